@@ -1,0 +1,68 @@
+"""The library's own exceptions.
+
+Every error a student can trigger (a bad shape, a NaN, a negative weight, an infeasible
+edit, a non-convex term, a solver failure) is raised as a subclass of :class:`ACMPCError`
+with a message that names the term, the time step and what to change. The CLI catches
+:class:`ACMPCError`, prints one line and exits non-zero.
+"""
+
+from __future__ import annotations
+
+
+class ACMPCError(Exception):
+    """Base class of every error raised on purpose by :mod:`acmpc_lib`.
+
+    Parameters
+    ----------
+    message:
+        What went wrong, in words.
+    term:
+        Name of the cost/constraint term involved, if any.
+    time_step:
+        Time step ``t`` involved, if any.
+    hint:
+        What the user should change.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        term: str | None = None,
+        time_step: int | None = None,
+        hint: str | None = None,
+    ) -> None:
+        self.term = term
+        self.time_step = time_step
+        self.hint = hint
+        self.bare_message = message
+        parts = []
+        if term is not None:
+            parts.append(f"term '{term}'")
+        if time_step is not None:
+            parts.append(f"time step t={time_step}")
+        where = (" at ".join(parts) + ": ") if parts else ""
+        text = where + message
+        if hint:
+            text += f" Hint: {hint}"
+        super().__init__(text)
+
+
+class ProblemDefinitionError(ACMPCError, ValueError):
+    """A problem, term or model was defined with bad data (shape, NaN, sign, range)."""
+
+
+class InfeasibleProblemError(ACMPCError):
+    """The constraints cannot be satisfied together."""
+
+
+class SolverError(ACMPCError):
+    """A numerical solver failed or did not converge."""
+
+
+class NotPositiveDefiniteError(ACMPCError):
+    """A matrix that must be positive definite (e.g. ``E_t`` of the recursion) is not."""
+
+
+class NonConvexTermError(ACMPCError):
+    """A user-written cvxpy term breaks the disciplined convex (DCP/DPP) rules."""

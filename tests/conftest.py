@@ -1,0 +1,1 @@
+"""Test configuration shared by the unit tests."""
