@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.komo.features import Feature
 
 
-class TermKind(str, Enum):
+class TermKind(StrEnum):
     """What a term contributes: a cost, an inequality ``<= 0`` or an equality ``= 0``."""
 
     COST = "cost"
