@@ -1,0 +1,58 @@
+"""``acmpc plan``: trajectory generation for the sliding task (5.5) with multistart."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from acmpc_lib.task import TaskConfig, generate_trajectory
+
+NAME = "plan"
+HELP = "solve the two-link sliding task (5.5) for a pull-to-table weight xi (multistart)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--xi", type=float, default=0.025,
+                        help="pull-to-table weight xi (default 0.025)")
+    parser.add_argument("--T", type=int, default=50, help="number of time steps (default 50)")
+    parser.add_argument("--tau", type=float, default=0.01, help="time step [s] (default 0.01)")
+    parser.add_argument("--table-height", type=float, default=-0.65,
+                        help="table height for the end-effector centre [m] (default -0.65)")
+    parser.add_argument("--method", choices=("al", "sqp"), default="al",
+                        help="offline solver (default al)")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Solve and return the plan: x (T x 2) [rad], lambda_table (T), contact, KKT residual."""
+    config = TaskConfig(xi=args.xi, T=args.T, tau=args.tau, table_height=args.table_height)
+    result = generate_trajectory(config, method=args.method)
+    plan, contact = result.plan, result.contact
+    return {
+        "xi": config.xi,
+        "cost": plan.cost,
+        "x": plan.x,
+        "lambda_table": contact.multiplier,
+        "kkt_residual": plan.kkt.max,
+        "active_steps": contact.active_steps,
+        "first_contact_step": contact.first_contact_step,
+        "sliding_steps": contact.sliding_steps,
+        "solve_time_s": sum(c.plan.solve_time_s for c in result.candidates if c.plan),
+        "method": plan.method,
+        "optimum": result.optimum,
+        "best_guess": result.best,
+        "candidates": [{k: v for k, v in row.items()} for row in result.table()],
+    }
+
+
+def format_text(result: dict[str, Any]) -> None:
+    """Human-readable summary."""
+    print(f"sliding task, xi = {result['xi']:g} ({result['method']}): cost {result['cost']:.6g}, "
+          f"KKT residual {result['kkt_residual']:.1e}, optimum {result['optimum']} "
+          f"(from guess '{result['best_guess']}')")
+    steps = result["active_steps"]
+    print(f"table contact at {len(steps)} steps, first contact step "
+          f"{result['first_contact_step']}, sliding phase {result['sliding_steps']} steps")
+    for row in result["candidates"]:
+        print(f"  guess {row['guess']:<14} -> {row['optimum']:<10} cost {row['cost']:.6g} "
+              f"KKT {row['kkt_residual']:.1e}{'  (best)' if row['best'] else ''}")
+    print(f"total solve time {result['solve_time_s']:.2f} s")
