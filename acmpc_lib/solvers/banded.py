@@ -56,3 +56,17 @@ def banded_solve(factor: tuple[np.ndarray, int], b: np.ndarray) -> np.ndarray:
     """Solve ``H x = b`` with a factor from :func:`banded_cholesky`."""
     cb, _ = factor
     return la.cho_solve_banded((cb, False), b, check_finite=False)
+
+
+def factor_matrix(factor: tuple[np.ndarray, int]) -> sp.csr_matrix:
+    """The upper-triangular banded ``U`` (sparse) of a factor with ``H = U^T U``."""
+    cb, u = factor
+    N = cb.shape[1]
+    rows, cols, vals = [], [], []
+    for off in range(u + 1):  # row u - off of cb holds the off-th superdiagonal
+        j = np.arange(off, N)
+        rows.append(j - off)
+        cols.append(j)
+        vals.append(cb[u - off, off:])
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(N, N))

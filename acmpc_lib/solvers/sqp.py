@@ -10,9 +10,26 @@ One iteration at the current ``(x, lambda, kappa)``:
 
    The first term is Gauss-Newton on the sum of squares; ``F^T F`` is the stage-wise
    positive part of the multiplier-weighted curvature (:mod:`acmpc_lib.solvers.curvature`),
-   which restores the second-order terms Gauss-Newton drops and gives fast local
-   convergence; ``delta`` is a small proximal (Levenberg) term that keeps the QP strictly
-   convex. The QP's constraint duals are the new multiplier estimates.
+   which restores the second-order terms Gauss-Newton drops; ``delta`` is a small proximal
+   (Levenberg) term that keeps the QP strictly convex. The QP's constraint duals are the
+   new multiplier estimates.
+
+   Clipping throws away *negative* curvature (e.g. ``lambda nabla^2 g`` of an obstacle
+   constraint ``R^2 - ||x - c||^2 <= 0`` is negative definite), which makes the final
+   convergence only linear. With ``hessian="auto"`` (default) we therefore first try the
+   exact Lagrangian Hessian ``H = 2 Jr^T Jr + C + delta I``: if its banded Cholesky factor
+   ``H = U^T U`` exists, the QP objective is the same quadratic model written as
+   ``grad f^T dx + 1/2 ||U dx||^2`` (exact Newton-SQP, quadratic convergence). If ``H`` is
+   indefinite, we add ``rho (||h + Jh dx||^2 + ||g_A + Jg_A dx||^2)`` over the equalities and
+   the predicted active inequalities
+   ``A = {lambda_i > 1e-8 max(lambda) or g_i >= 0}`` with
+   ``rho = rho0 * 10^j``, ``j = 0..8``, until ``H + 2 rho (Jh^T Jh + Jg_A^T Jg_A)`` is positive
+   definite: the penalty vanishes on the linearised active constraints, so the step and the
+   multipliers are those of the exact model whenever the active set is right (the classic
+   augmented-Lagrangian convexification). The QP's answer is kept only if every inequality
+   in ``A`` has a positive QP multiplier (the predicted active set was right); otherwise,
+   and if no ``rho`` works, the QP is re-solved in the clipped form. ``"clipped"`` and
+   ``"gauss-newton"`` force a form.
 3. Globalise with a backtracking line search on the l1 merit function
    ``phi(x) = f(x) + sigma (sum max(g, 0) + sum |h|)``: accept the first
    ``alpha in {1, 1/2, 1/4, ...}`` with ``phi(x + alpha dx) <= phi(x) + 1e-4 alpha D``, where
@@ -36,6 +53,7 @@ import scipy.sparse as sp
 
 from acmpc_lib.errors import InfeasibleProblemError, SolverError
 from acmpc_lib.komo import Evaluation, KOMOProblem, TermKind
+from acmpc_lib.solvers.banded import banded_cholesky, factor_matrix
 from acmpc_lib.solvers.curvature import StageCurvature
 from acmpc_lib.solvers.plan import Plan, kkt_residuals
 
@@ -59,12 +77,20 @@ def _violation_l1(ev: Evaluation) -> float:
 
 
 def _qp(ev: Evaluation, F: sp.csr_matrix | None, delta: float, rows_g=None, rows_h=None,
-        feasibility_only: bool = False):
-    """Build the QP subproblem; optional row subsets of g/h (used by the diagnosis)."""
+        feasibility_only: bool = False,
+        U: tuple[sp.csr_matrix, np.ndarray] | None = None):
+    """Build the QP subproblem; optional row subsets of g/h (used by the diagnosis).
+
+    With ``U = (U, q)`` the objective is ``q^T dx + 1/2 ||U dx||^2`` (exact Hessian form),
+    else the Gauss-Newton form with the factor ``F``.
+    """
     N = ev.Jr.shape[1]
     dx = cp.Variable(N, name="dx")
     if feasibility_only:
         objective = cp.Minimize(cp.sum_squares(dx))
+    elif U is not None:
+        U, q = U
+        objective = cp.Minimize(q @ dx + 0.5 * cp.sum_squares(U @ dx))
     else:
         obj = cp.sum_squares(ev.Jr @ dx + ev.r) + 0.5 * delta * cp.sum_squares(dx)
         if F is not None and F.shape[0]:
@@ -127,8 +153,55 @@ def diagnose_infeasibility(problem: KOMOProblem, ev: Evaluation) -> InfeasiblePr
              "constraint try another initial guess).")
 
 
+def _solve_step(problem: KOMOProblem, ev: Evaluation, F, delta: float, U, lam: np.ndarray,
+                kappa: np.ndarray, it: int):
+    """Solve one QP subproblem; returns ``(dx, lambda_QP, kappa_QP, status)``."""
+    prob, dx_var, ineq, eq = _qp(ev, F, delta, U=U)
+    status = _solve_cvxpy(prob)
+    if status in _INFEASIBLE:
+        raise diagnose_infeasibility(problem, ev)
+    if status not in _SOLVED:
+        raise SolverError(f"the QP subproblem of SQP iteration {it} ended with status "
+                          f"'{status}'.", hint="check the problem scaling; try solve_al.")
+    dx = np.asarray(dx_var.value)
+    lam_qp = np.maximum(np.asarray(ineq.dual_value), 0.0) if ineq is not None else lam
+    kappa_qp = np.asarray(eq.dual_value) if eq is not None else kappa
+    return dx, lam_qp, kappa_qp, status
+
+
+def _hessian_model(problem: KOMOProblem, ev: Evaluation, curvature: StageCurvature | None,
+                   lam: np.ndarray, kappa: np.ndarray, delta: float, mode: str):
+    """``(U, F, name, A)`` of the QP's quadratic model (see the module docstring).
+
+    ``A`` is the boolean mask of inequalities assumed active by the convexification (or
+    ``None`` when no assumption was made).
+    """
+    if curvature is None or curvature.empty:
+        return None, None, "gauss-newton", None
+    if mode == "auto":
+        C = problem.curvature(ev.x, lam, kappa, cost_second_order=True)
+        H = ev.gauss_newton_hessian() + C
+        grad = ev.cost_gradient
+        factor = banded_cholesky(H, delta)
+        if factor is not None:
+            return (factor_matrix(factor), grad), None, "exact", None
+        active = (lam > 1e-8 * float(np.max(lam, initial=0.0))) | (ev.g >= 0)
+        Ja = sp.vstack([ev.Jg[np.nonzero(active)[0]], ev.Jh]).tocsr()
+        ca = np.concatenate([ev.g[active], ev.h])
+        if Ja.shape[0]:
+            JtJ = (Ja.T @ Ja).tocsr()
+            rho0 = 1e-3 * (1.0 + float(np.max(np.abs(H.diagonal()))))
+            for j in range(9):
+                rho = rho0 * 10.0**j
+                factor = banded_cholesky(H + 2.0 * rho * JtJ, delta)
+                if factor is not None:
+                    q = grad + 2.0 * rho * (Ja.T @ ca)
+                    return (factor_matrix(factor), q), None, f"exact+rho={rho:.1e}", active
+    return None, curvature.factor(ev.x, lam, kappa), "clipped", None
+
+
 def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float = 1e-9,
-              max_iter: int = 100, delta: float = 1e-8, second_order: bool = True,
+              max_iter: int = 100, delta: float = 1e-8, hessian: str = "auto",
               strict: bool = True, verbose: bool = False) -> Plan:
     """Solve ``problem`` by SQP (see the module docstring) and return a :class:`Plan`.
 
@@ -139,7 +212,8 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
     tol: bound on every KKT residual (stationarity, primal, dual, complementarity).
     max_iter: maximal number of SQP iterations.
     delta: proximal (Levenberg) weight in the QP objective.
-    second_order: add the PSD-clipped constraint and residual curvature to the QP.
+    hessian: ``"auto"`` (exact Lagrangian Hessian when positive definite, else clipped),
+        ``"clipped"`` (Gauss-Newton + PSD-clipped curvature) or ``"gauss-newton"``.
     strict: raise :class:`SolverError` when ``tol`` is not reached in ``max_iter``; with
         ``False`` return the last iterate with ``info["converged"] = False``.
     verbose: print one line per iteration.
@@ -153,7 +227,10 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
     x = initial_guess(problem, x0)
     lam = np.zeros(problem.num_ineq)
     kappa = np.zeros(problem.num_eq)
-    curvature = StageCurvature(problem) if second_order else None
+    if hessian not in ("auto", "clipped", "gauss-newton"):
+        raise SolverError(f"unknown hessian mode '{hessian}'.",
+                          hint="use 'auto', 'clipped' or 'gauss-newton'.")
+    curvature = StageCurvature(problem) if hessian != "gauss-newton" else None
     sigma = 1.0
     ev = problem.evaluate(x)
     log: list[dict] = []
@@ -170,17 +247,13 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
             break
         if it == max_iter:
             break
-        F = None if curvature is None or curvature.empty else curvature.factor(x, lam, kappa)
-        prob, dx_var, ineq, eq = _qp(ev, F, delta)
-        status = _solve_cvxpy(prob)
-        if status in _INFEASIBLE:
-            raise diagnose_infeasibility(problem, ev)
-        if status not in _SOLVED:
-            raise SolverError(f"the QP subproblem of SQP iteration {it} ended with status "
-                              f"'{status}'.", hint="check the problem scaling; try solve_al.")
-        dx = np.asarray(dx_var.value).reshape(x.shape)
-        lam_qp = np.maximum(np.asarray(ineq.dual_value), 0.0) if ineq is not None else lam
-        kappa_qp = np.asarray(eq.dual_value) if eq is not None else kappa
+        U, F, model, active = _hessian_model(problem, ev, curvature, lam, kappa, delta, hessian)
+        dx, lam_qp, kappa_qp, status = _solve_step(problem, ev, F, delta, U, lam, kappa, it)
+        if active is not None and np.any(lam_qp[active] <= 1e-10 * np.max(lam_qp)):
+            F, model = curvature.factor(ev.x, lam, kappa), "clipped"
+            dx, lam_qp, kappa_qp, status = _solve_step(problem, ev, F, delta, None, lam,
+                                                       kappa, it)
+        dx = dx.reshape(x.shape)
         biggest = float(np.max(np.abs(np.concatenate([lam_qp, kappa_qp])), initial=0.0))
         if sigma < 1.1 * biggest:
             sigma = 2.0 * biggest
@@ -201,7 +274,7 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
         lam = lam + alpha * (lam_qp - lam)
         kappa = kappa + alpha * (kappa_qp - kappa)
         ev = problem.evaluate(x)
-        entry.update(alpha=alpha, sigma=sigma, qp_status=status,
+        entry.update(alpha=alpha, sigma=sigma, qp_status=status, hessian=model,
                      step_inf=float(np.max(np.abs(dx))))
     kkt = kkt_residuals(problem, x, lam, kappa, ev)
     if not converged and strict:
