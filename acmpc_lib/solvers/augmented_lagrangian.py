@@ -39,7 +39,12 @@ import scipy.sparse as sp
 
 from acmpc_lib.errors import InfeasibleProblemError, SolverError
 from acmpc_lib.komo import Evaluation, KOMOProblem
-from acmpc_lib.solvers.banded import banded_cholesky, banded_solve
+from acmpc_lib.solvers.banded import (
+    banded_solve,
+    cholesky_upper_banded,
+    gram_upper_banded,
+    to_upper_banded,
+)
 from acmpc_lib.solvers.plan import Plan, kkt_residuals
 from acmpc_lib.solvers.sqp import diagnose_infeasibility, initial_guess
 
@@ -71,31 +76,32 @@ class ALState:
         lam_hat, kappa_hat = self.effective_multipliers(ev)
         return ev.cost_gradient + ev.Jg.T @ lam_hat + ev.Jh.T @ kappa_hat
 
-    def gauss_newton(self, ev: Evaluation) -> sp.csr_matrix:
-        """``2 Jr^T Jr + 2 mu Jg_I^T Jg_I + 2 nu Jh^T Jh`` (banded, PSD)."""
-        active = ((self.lam > 0) | (ev.g >= 0)).astype(float)
-        Jg = sp.diags(active) @ ev.Jg
-        H = (2.0 * (ev.Jr.T @ ev.Jr) + 2.0 * self.mu * (Jg.T @ Jg)
-             + 2.0 * self.nu * (ev.Jh.T @ ev.Jh))
-        return sp.csr_matrix(H)
+    def gauss_newton(self, ev: Evaluation, u: int) -> np.ndarray:
+        """``2 Jr^T Jr + 2 mu Jg_I^T Jg_I + 2 nu Jh^T Jh``, upper banded ``(u+1, T n)``."""
+        active = (self.lam > 0) | (ev.g >= 0)
+        w = np.concatenate([np.full(ev.r.size, 2.0), np.full(int(active.sum()), 2.0 * self.mu),
+                            np.full(ev.h.size, 2.0 * self.nu)])
+        J = sp.vstack([ev.Jr, ev.Jg[np.nonzero(active)[0]], ev.Jh]).tocsr()
+        return gram_upper_banded(J, w, u)
 
 
 def _newton_direction(problem: KOMOProblem, state: ALState, ev: Evaluation,
                       grad: np.ndarray, eps: float, use_curvature: bool):
     """Solve the banded Newton system; returns ``(dx, eps_used, curvature_used)``."""
-    H = state.gauss_newton(ev)
-    scale = 1.0 + float(np.max(np.abs(H.diagonal()), initial=0.0))
+    u = (problem.k + 1) * problem.n - 1
+    H = state.gauss_newton(ev, u)
+    scale = 1.0 + float(np.max(np.abs(H[u]), initial=0.0))
     if use_curvature:
         lam_hat, kappa_hat = state.effective_multipliers(ev)
-        Hc = H + problem.curvature(ev.x, lam_hat, kappa_hat, cost_second_order=True)
-        factor = banded_cholesky(Hc, eps * scale)
+        C = problem.curvature(ev.x, lam_hat, kappa_hat, cost_second_order=True)
+        factor = cholesky_upper_banded(H + to_upper_banded(C, u), eps * scale)
         if factor is not None:
             d = -banded_solve(factor, grad)
             if grad @ d < 0:
                 return d, eps, True
     shift = eps
     while shift < 1e6:
-        factor = banded_cholesky(H, shift * scale)
+        factor = cholesky_upper_banded(H, shift * scale)
         if factor is not None:
             return -banded_solve(factor, grad), shift, False
         shift = max(10.0 * shift, 1e-12)

@@ -13,21 +13,30 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 
-def bandwidth(H: sp.spmatrix) -> int:
-    """The largest ``|i - j|`` over the stored non-zeros of ``H`` (0 for diagonal/empty)."""
+def bandwidth(H: sp.spmatrix | np.ndarray) -> int:
+    """The largest ``|i - j|`` over the (stored) non-zeros of ``H`` (0 for diagonal/empty)."""
+    if isinstance(H, np.ndarray):
+        i, j = np.nonzero(H)
+        return int(np.max(np.abs(i - j), initial=0))
     coo = sp.coo_matrix(H)
     if coo.nnz == 0:
         return 0
     return int(np.max(np.abs(coo.row - coo.col)))
 
 
-def to_upper_banded(H: sp.spmatrix, u: int) -> np.ndarray:
+def to_upper_banded(H: sp.spmatrix | np.ndarray, u: int) -> np.ndarray:
     """Upper banded storage ``ab (u+1, N)`` of symmetric ``H``: ``ab[u + i - j, j] = H[i, j]``.
 
-    Only the upper triangle ``i <= j`` of ``H`` is read; entries with ``j - i > u`` must be zero.
+    Only the upper triangle ``i <= j`` of ``H`` is read; entries with ``j - i > u`` must be
+    zero (checked for sparse input; a dense ``H`` is trusted to be banded).
     """
-    coo = sp.coo_matrix(H)
     N = H.shape[0]
+    if isinstance(H, np.ndarray):
+        ab = np.zeros((u + 1, N))
+        for off in range(u + 1):
+            ab[u - off, off:] = np.diagonal(H, off)
+        return ab
+    coo = sp.coo_matrix(H)
     keep = coo.row <= coo.col
     i, j, v = coo.row[keep], coo.col[keep], coo.data[keep]
     if np.any(j - i > u):
@@ -37,19 +46,44 @@ def to_upper_banded(H: sp.spmatrix, u: int) -> np.ndarray:
     return ab
 
 
-def banded_cholesky(H: sp.spmatrix, shift: float = 0.0) -> tuple[np.ndarray, int] | None:
-    """Banded Cholesky factor of ``H + shift I`` or ``None`` if it is not positive definite.
+def gram_upper_banded(J: sp.csr_matrix, w: np.ndarray, u: int) -> np.ndarray:
+    """Upper banded storage of ``J^T diag(w) J`` for a banded ``J (m, N)``, shape ``(u+1, N)``.
 
-    Returns ``(cb, u)`` for :func:`banded_solve`.
+    Computed diagonal by diagonal with elementwise products (no BLAS threads, which are slow
+    to wake up for such small products) from a dense copy of ``J``; ``u`` is the half-bandwidth
+    of the product (``(k+1) n - 1`` for a KOMO Jacobian).
     """
-    u = bandwidth(H)
-    ab = to_upper_banded(H, u)
+    Jd = J.toarray()
+    N = Jd.shape[1]
+    WJ = np.asarray(w, dtype=float)[:, None] * Jd
+    ab = np.zeros((u + 1, N))
+    ab[u] = np.einsum("ij,ij->j", WJ, Jd)
+    for off in range(1, min(u, N - 1) + 1):
+        ab[u - off, off:] = np.einsum("ij,ij->j", WJ[:, :-off], Jd[:, off:])
+    return ab
+
+
+def cholesky_upper_banded(ab: np.ndarray, shift: float = 0.0) -> tuple[np.ndarray, int] | None:
+    """Banded Cholesky of upper banded storage ``ab`` plus ``shift I``; ``None`` if not PD."""
+    u = ab.shape[0] - 1
+    ab = ab.copy()
     ab[u] += shift
     try:
         cb = la.cholesky_banded(ab, lower=False, check_finite=False)
     except la.LinAlgError:
         return None
     return cb, u
+
+
+def banded_cholesky(H: sp.spmatrix | np.ndarray, shift: float = 0.0,
+                    u: int | None = None) -> tuple[np.ndarray, int] | None:
+    """Banded Cholesky factor of ``H + shift I`` or ``None`` if it is not positive definite.
+
+    ``u`` is the half-bandwidth (computed from ``H`` when omitted). Returns ``(cb, u)`` for
+    :func:`banded_solve`.
+    """
+    u = bandwidth(H) if u is None else u
+    return cholesky_upper_banded(to_upper_banded(H, u), shift)
 
 
 def banded_solve(factor: tuple[np.ndarray, int], b: np.ndarray) -> np.ndarray:
