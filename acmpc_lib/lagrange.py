@@ -97,14 +97,14 @@ def derive_two_link(params: ArmParameters | None = None) -> SymbolicArm:
         kinetic += sp.Rational(1, 2) * masses[body] * (vel.T * vel)[0]
         kinetic += sp.Rational(1, 2) * inertia[body] * omega[body] ** 2
         potential += masses[body] * s["g"] * pos[1]
-    kinetic = sp.simplify(kinetic)
+    kinetic = sp.trigsimp(sp.expand(kinetic))
     lagrangian = kinetic - potential
     # d/dt dL/d(dq) via the chain rule on (q, dq) -> (dq, ddq)
     dL_ddq = sp.Matrix([sp.diff(lagrangian, v) for v in dq])
     ddt = dL_ddq.jacobian(q) * dq + dL_ddq.jacobian(dq) * ddq
-    eom = sp.simplify(ddt - sp.Matrix([sp.diff(lagrangian, v) for v in q]))
-    M = sp.simplify(eom.jacobian(ddq))
-    F = sp.simplify(eom - M * ddq)
+    eom = (ddt - sp.Matrix([sp.diff(lagrangian, v) for v in q])).expand()
+    M = eom.jacobian(ddq)
+    F = (eom - M * ddq).expand()
     return SymbolicArm(q=(q1, q2), dq=(dq1, dq2), positions=positions, kinetic=kinetic,
-                       potential=sp.simplify(potential), lagrangian=lagrangian, M=M, F=F,
+                       potential=potential, lagrangian=lagrangian, M=M, F=F,
                        symbols=s, params=params)
