@@ -24,7 +24,8 @@ The problem is non-convex (the table is a non-convex obstacle in joint space), s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import brentq
@@ -124,8 +125,12 @@ def table_distance_feature(arm: TwoLinkArm, table_height: float, *, sign: float 
     return PointFeature(fun, jac, hess=hess, n=2, dim=1, name=name)
 
 
-def table_task(config: TaskConfig | None = None) -> KOMOProblem:
+def table_task(config: TaskConfig | None = None, *,
+               table_times: Iterable[int] | None = None) -> KOMOProblem:
     """Problem (5.5) as a :class:`KOMOProblem` with ``T`` steps, ``k = 2``, ``n = 2``.
+
+    ``table_times`` restricts the table inequality to some steps (default: all ``0..T-1``),
+    e.g. to replace it by an equality during a window (Exercise 5.2).
 
     Terms (names are stable; multipliers are looked up by them):
 
@@ -142,7 +147,8 @@ def table_task(config: TaskConfig | None = None) -> KOMOProblem:
         cost("pull_to_table", table_distance_feature(c.arm, c.table_height), steps,
              weight=c.xi),
         inequality("table", table_distance_feature(c.arm, c.table_height, sign=-1.0,
-                                                   name="table_penetration"), steps),
+                                                   name="table_penetration"),
+                   steps if table_times is None else np.asarray(list(table_times), int)),
         equality("final_position", position(2), T - 1, target=np.asarray(c.target, float)),
         equality("final_velocity", velocity(2), T - 1),
     ]
@@ -396,3 +402,13 @@ def generate_trajectory(config: TaskConfig | None = None, method: str = "al",
     assert best.plan is not None
     return TrajectoryResult(c, problem, best.plan, best.guess, best.optimum,
                             contact_summary(best.plan, tau=c.tau), candidates)
+
+
+def sweep_xi(xis: Sequence[float], config: TaskConfig | None = None, method: str = "al",
+             ) -> list[TrajectoryResult]:
+    """:func:`generate_trajectory` (full multistart) for each pull-to-table weight in ``xis``.
+
+    ``config`` supplies everything but ``xi``. Nothing is cached: every call re-solves.
+    """
+    base = TaskConfig() if config is None else config
+    return [generate_trajectory(replace(base, xi=float(xi)), method=method) for xi in xis]
