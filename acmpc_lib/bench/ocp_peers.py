@@ -5,17 +5,17 @@ Two peers, both optional (``pip install -r benchmarks/requirements.txt``):
 * **CasADi + IPOPT** (``casadi``): the same variables ``x_{0:T-1}``, the same cost
   ``sum_s ||x_{s-2} - 2 x_{s-1} + x_s||^2 + xi D_c(x_s)^2``, the same inequalities
   ``-D_c(x_s) <= 0`` with ``p_y`` from the same kinematics, the same final equalities
-  ``x_{T-2} = x_{T-1} = x*``. Exact Hessian, interior point, ``xi`` is a parameter so the
-  NLP is built once and reused.
+  written as ours (``x_{T-1} = x*``, ``x_{T-1} - x_{T-2} = 0``). Exact Hessian, interior
+  point; ``xi`` is a parameter so the NLP is built once and reused.
 * **rai KOMO** (``robotic``): a planar two-link ``ry.Config`` (two ``hingeZ`` joints, links
   of length ``l1``, ``l2`` pointing down at ``q = 0``, so its ``position`` feature of the tip
   frame is our ``p(q)``). The acceleration cost is ``qItself`` of order 2; rai divides
   differences by its slice duration ``1/T`` (one phase of unit length), so its scale is
   ``(1/T)^2`` to give back our unitless second difference. Pull-to-table and table are the
   ``y`` row of ``position`` (scale matrix ``[[0, 1, 0]]``). The end condition is
-  ``x_{T-1} = x*`` plus zero velocity ``x_{T-1} - x_{T-2} = 0``, the same feasible set as
-  ours. rai's prefix is the configuration it is given, repeated ``k`` times, which is our
-  prefix ``x_{-2} = x_{-1}`` (a prefix with two different rows cannot be posed and raises).
+  ``x_{T-1} = x*`` plus zero velocity ``x_{T-1} - x_{T-2} = 0``, as ours. rai's prefix is
+  the configuration it is given, repeated ``k`` times, which is our prefix
+  ``x_{-2} = x_{-1}`` (a prefix with two different rows cannot be posed and raises).
 
 Every result is scored by the caller's own yardstick (``KOMOProblem.cost`` and
 ``constraint_violation``), so the costs of all solvers are measured by one function;
@@ -51,7 +51,7 @@ class TableOCPSpec:
     ----------
     T: number of steps (variables ``x_0 .. x_{T-1}``).
     prefix: ``(2, 2)`` fixed ``x_{-2}, x_{-1}`` [rad].
-    target: ``(2,)`` final configuration ``x*`` held at ``T-2`` and ``T-1`` [rad].
+    target: ``(2,)`` final configuration ``x*``, reached at rest at ``T-1`` [rad].
     xi: weight of the pull-to-table cost ``xi D_c^2`` [1/m^2].
     y_table: height of the table surface for the end-effector centre [m].
     l1, l2: link lengths [m].
@@ -91,10 +91,10 @@ class TableOCPSpec:
         return float(np.sum(acc**2) + self.xi * np.sum(self.table_distance(x) ** 2))
 
     def violation(self, x: np.ndarray) -> float:
-        """``max(max(-D_c, 0), |x_{T-2} - x*|, |x_{T-1} - x*|)`` [rad or m]."""
+        """``max(max(-D_c, 0), |x_{T-1} - x*|, |x_{T-1} - x_{T-2}|)`` [rad or m]."""
         x = np.asarray(x, dtype=float)
-        ends = np.abs(x[-2:] - self.target)
-        return float(max(np.max(-self.table_distance(x), initial=0.0), ends.max()))
+        ends = max(np.abs(x[-1] - self.target).max(), np.abs(x[-1] - x[-2]).max())
+        return float(max(np.max(-self.table_distance(x), initial=0.0), ends))
 
     @classmethod
     def from_task(cls, config: Any) -> TableOCPSpec:
@@ -214,7 +214,7 @@ class IpoptTableOCP:
             f += ca.sumsqr(acc) + xi * (py - spec.y_table) ** 2
             table.append(-(py - spec.y_table))
         target = ca.DM(spec.target).T
-        g = ca.vertcat(*table, (X[T - 2, :] - target).T, (X[T - 1, :] - target).T)
+        g = ca.vertcat(*table, (X[T - 1, :] - target).T, (X[T - 1, :] - X[T - 2, :]).T)
         opts = {"print_time": False,
                 "ipopt": {"print_level": 0, "sb": "yes", "tol": tol,
                           "bound_relax_factor": 0.0}}

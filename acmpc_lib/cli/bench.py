@@ -1,0 +1,175 @@
+"""``acmpc bench``: a quick version of benchmarks 1-3 (offline solve, one MPC step, sweep and
+closed loop), medians measured side by side in one run, in under a minute.
+
+    acmpc bench --json                  # everything, one JSON object
+    acmpc bench --only ocp --repeats 3  # one section
+
+Layout of the JSON object (times are medians; ``null`` for anything that did not run, with
+the reason under ``"skipped"``)::
+
+    {"ocp": {"sqp_s", "al_s", "ipopt_s", "komo_s", "costs": {...}, ...},
+     "step": {"H": [...], "cvxpy_ms": [...], "clarabel_bare_ms": [...], "fast_ms": [...],
+              "fast_solver": str, "solvers_ms": {NAME: [...]}},
+     "sweep_s": float, "closed_loop_realtime_factor": float,
+     "skipped": {what: why}, "machine": {...}}
+
+The peers (CasADi + IPOPT, rai KOMO) are optional: ``pip install -r
+benchmarks/requirements.txt``. The MPC-step and closed-loop numbers come from the functions
+of ``benchmarks/bench_mpc_step.py`` and ``benchmarks/bench_closed_loop.py`` (loaded from the
+repository), the sweep from ``benchmarks/bench_sweep.py``. The full benchmarks are those
+scripts; see ``benchmarks/README.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import platform
+import sys
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+NAME = "bench"
+HELP = "quick benchmarks: offline solve vs IPOPT/KOMO, one MPC step per QP solver, sweep, loop"
+
+SECTIONS = ("ocp", "step", "sweep", "closed_loop")
+QUICK_HORIZONS = (1, 2, 5, 10, 20, 50)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--only", choices=SECTIONS, action="append",
+                        help="run only this section (repeatable); default: all")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="timed repeats per figure (median reported); default 3")
+    parser.add_argument("--xi", type=float, default=0.025,
+                        help="pull-to-table weight of the offline task; default 0.025")
+    parser.add_argument("--horizons", default=",".join(map(str, QUICK_HORIZONS)),
+                        help="MPC horizons of the step timing, comma separated")
+    parser.add_argument("--no-peers", action="store_true",
+                        help="skip CasADi+IPOPT and rai KOMO even when installed")
+
+
+def benchmarks_dir() -> Path:
+    """``benchmarks/`` of the repository this library was installed from (editable)."""
+    return Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+def load_benchmark(name: str) -> ModuleType | None:
+    """Import ``benchmarks/<name>.py`` as a module, ``None`` when the file is missing."""
+    path = benchmarks_dir() / f"{name}.py"
+    if not path.exists():
+        return None
+    spec = importlib.util.spec_from_file_location(f"acmpc_benchmarks_{name}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _machine() -> dict[str, Any]:
+    return {"python": platform.python_version(), "platform": platform.platform(),
+            "cpus": os.cpu_count()}
+
+
+def _ocp(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any]:
+    from acmpc_lib.bench.ocp import PEERS, compare_ocp
+
+    peers = () if args.no_peers else PEERS
+    cmp = compare_ocp(args.xi, repeats=args.repeats, peers=peers)
+    out = cmp.as_dict()
+    for name in PEERS:
+        if args.no_peers:
+            skipped[f"ocp.{name}"] = "skipped: --no-peers"
+        elif name in out["skipped"]:
+            skipped[f"ocp.{name}"] = out["skipped"][name]
+        out.setdefault(f"{name}_s", None)
+        out["costs"].setdefault(name, None)
+    return out
+
+
+def _step(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any] | None:
+    horizons = [int(h) for h in str(args.horizons).split(",") if h.strip()]
+    mod = load_benchmark("bench_mpc_step")
+    fn = getattr(mod, "quick_step_benchmark", None) if mod is not None else None
+    if fn is None:
+        skipped["step"] = ("skipped: benchmarks/bench_mpc_step.py with quick_step_benchmark("
+                           "horizons, repeats) not available")
+        return None
+    return fn(horizons=horizons, repeats=args.repeats)
+
+
+def _sweep(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
+    mod = load_benchmark("bench_sweep")
+    fn = getattr(mod, "quick_sweep_seconds", None) if mod is not None else None
+    if fn is None:
+        skipped["sweep_s"] = "skipped: benchmarks/bench_sweep.py not available"
+        return None
+    try:
+        return float(fn())
+    except ImportError as exc:
+        skipped["sweep_s"] = f"skipped: {exc}"
+        return None
+
+
+def _closed_loop(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
+    mod = load_benchmark("bench_closed_loop")
+    fn = getattr(mod, "realtime_factor", None) if mod is not None else None
+    if fn is None:
+        skipped["closed_loop_realtime_factor"] = (
+            "skipped: benchmarks/bench_closed_loop.py with realtime_factor() not available")
+        return None
+    return float(fn())
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the selected sections; see the module docstring for the layout."""
+    sections = set(args.only or SECTIONS)
+    skipped: dict[str, str] = {}
+    result: dict[str, Any] = {"ocp": None, "step": None, "sweep_s": None,
+                              "closed_loop_realtime_factor": None}
+    if "ocp" in sections:
+        result["ocp"] = _ocp(args, skipped)
+    if "step" in sections:
+        result["step"] = _step(args, skipped)
+    if "sweep" in sections:
+        result["sweep_s"] = _sweep(args, skipped)
+    if "closed_loop" in sections:
+        result["closed_loop_realtime_factor"] = _closed_loop(args, skipped)
+    result["skipped"] = skipped
+    result["machine"] = _machine()
+    return result
+
+
+def format_text(result: dict[str, Any]) -> None:
+    """A short human-readable summary of :func:`run`'s result."""
+    ocp = result.get("ocp")
+    if ocp:
+        print(f"offline solve of task (5.5), xi = {ocp['xi']}, from '{ocp['guess']}':")
+        for name in ("sqp", "al", "ipopt", "komo"):
+            t, c = ocp.get(f"{name}_s"), ocp["costs"].get(name)
+            if t is None:
+                print(f"  {name:6s} not run")
+            else:
+                print(f"  {name:6s} {1e3 * t:8.1f} ms   cost {c:.12f}")
+        if ocp.get("time_ratio") is not None:
+            print(f"  our faster / fastest peer ({ocp['fastest_peer']}): "
+                  f"{ocp['time_ratio']:.2f} x; cost gap {ocp['cost_gap_rel']:+.1e} relative")
+    step = result.get("step")
+    if step:
+        print("one ACMPC step [ms]:")
+        print("  H        " + " ".join(f"{h:>7d}" for h in step["H"]))
+        rows = {"cvxpy": step.get("cvxpy_ms"), "clarabel": step.get("clarabel_bare_ms"),
+                **{k: v for k, v in step.get("solvers_ms", {}).items()}}
+        for name, vals in rows.items():
+            if vals:
+                print(f"  {name:8s} " + " ".join("    n/a" if v is None else f"{v:7.2f}"
+                                                 for v in vals))
+    if result.get("sweep_s") is not None:
+        print(f"shooting sweep: {result['sweep_s']:.2f} s")
+    if result.get("closed_loop_realtime_factor") is not None:
+        print(f"closed loop: {result['closed_loop_realtime_factor']:.2f} x real time")
+    for what, why in result.get("skipped", {}).items():
+        print(f"{what}: {why}")

@@ -1,0 +1,80 @@
+"""``acmpc bench --json``: the shape of the JSON object, with peers present or missing.
+
+Never asserts a time: only that every figure is there (a number, or ``null`` with a reason).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from acmpc_lib.bench import ocp_peers
+from acmpc_lib.cli import main
+
+OCP_KEYS = {"sqp_s", "al_s", "ipopt_s", "komo_s", "costs"}
+
+
+def _run(capsys, *argv: str) -> dict:
+    code = main(["bench", "--json", *argv])
+    out = capsys.readouterr().out
+    assert code == 0
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert len(lines) == 1, "--json must print exactly one JSON object"
+    return json.loads(lines[0])
+
+
+def _check_ocp(ocp: dict) -> None:
+    assert OCP_KEYS <= set(ocp)
+    assert set(ocp["costs"]) == {"sqp", "al", "ipopt", "komo"}
+    for name in ("sqp", "al"):
+        assert isinstance(ocp[f"{name}_s"], float) and ocp[f"{name}_s"] > 0
+        assert isinstance(ocp["costs"][name], float)
+
+
+def test_bench_json_with_peers_missing(capsys, monkeypatch):
+    """A missing peer gives null and a clear 'skipped: <package> not installed' note."""
+    def missing(name: str) -> tuple[bool, str]:
+        return False, f"skipped: {ocp_peers.PEER_MODULES[name]} not installed"
+
+    monkeypatch.setattr(ocp_peers, "peer_available", missing)
+    out = _run(capsys, "--only", "ocp", "--repeats", "1")
+    assert {"ocp", "step", "sweep_s", "closed_loop_realtime_factor", "skipped"} <= set(out)
+    ocp = out["ocp"]
+    _check_ocp(ocp)
+    assert ocp["ipopt_s"] is None and ocp["komo_s"] is None
+    assert ocp["costs"]["ipopt"] is None and ocp["time_ratio"] is None
+    assert out["skipped"]["ocp.ipopt"] == "skipped: casadi not installed"
+    assert out["skipped"]["ocp.komo"] == "skipped: robotic not installed"
+    # sections not asked for stay null
+    assert out["step"] is None and out["sweep_s"] is None
+
+
+def test_bench_json_with_installed_peers(capsys):
+    """With the peers installed, their cost matches ours (same problem, same optimum)."""
+    for name in ("ipopt", "komo"):
+        if not ocp_peers.peer_available(name)[0]:
+            pytest.skip(f"peer {name} not installed")
+    out = _run(capsys, "--only", "ocp", "--repeats", "1")
+    ocp = out["ocp"]
+    _check_ocp(ocp)
+    for name in ("ipopt", "komo"):
+        assert ocp[f"{name}_s"] > 0
+        assert ocp["costs"][name] == pytest.approx(ocp["costs"]["sqp"], rel=1e-6)
+    assert isinstance(ocp["time_ratio"], float)
+    assert ocp["cost_ok"] is True
+    assert not any(k.startswith("ocp.") for k in out["skipped"])
+
+
+def test_bench_text_output_names_skipped_sections(capsys, monkeypatch):
+    monkeypatch.setattr(ocp_peers, "peer_available",
+                        lambda name: (False, "skipped: casadi not installed"))
+    assert main(["bench", "--only", "ocp", "--repeats", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "ipopt" in text and "not run" in text and "skipped: casadi not installed" in text
+
+
+def test_bench_unknown_section_exits_2(capsys):
+    with pytest.raises(SystemExit) as err:
+        main(["bench", "--only", "nonsense"])
+    assert err.value.code == 2
