@@ -1,0 +1,42 @@
+"""``acmpc oned``: solve the 1D example (thesis 5.1) and print the plan."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from acmpc_lib.oned import oned_problem
+from acmpc_lib.solvers import METHODS, solve
+
+NAME = "oned"
+HELP = "solve the 1D example (5.1): rest-to-rest motion minimising squared differences"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--T", type=int, default=50, help="number of time steps (default 50)")
+    parser.add_argument("--k", type=int, default=2, choices=(1, 2, 3),
+                        help="penalised difference: 1 velocity, 2 acceleration, 3 jerk")
+    parser.add_argument("--method", choices=sorted(METHODS), default="sqp",
+                        help="offline solver: sqp (cvxpy+Clarabel) or al (augmented Lagrangian)")
+    parser.add_argument("--target", type=float, default=1.0, help="final position x*_{T-1}")
+    parser.add_argument("--tol", type=float, default=1e-9, help="KKT tolerance")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    problem = oned_problem(T=args.T, k=args.k, target=args.target)
+    plan = solve(problem, args.method, tol=args.tol)
+    return {
+        "T": problem.T,
+        "k": problem.k,
+        "method": plan.method,
+        "cost": plan.cost,
+        "x": plan.x[:, 0],
+        "kkt_residual": plan.kkt.max,
+        "kkt": plan.kkt.as_dict(),
+        "kappa": {name: plan.multipliers(name).ravel() for name in
+                  ("final_position", "final_velocity")},
+        "iterations": plan.iterations,
+        "mu": plan.mu,
+        "nu": plan.nu,
+        "solve_time_s": plan.solve_time_s,
+    }
