@@ -1,0 +1,27 @@
+"""The approximate constrained MPC step (thesis 4.1, Algorithm 4.1): one QP per step.
+
+    from acmpc_lib.mpc import ACMPC, MPCConfig
+    ctrl = ACMPC(plan, cost_to_go, MPCConfig(H=10, rho=1.0))
+    step = ctrl.make_step(t, prefix)     # step.x is x_t, step.prediction x_{t:t+H-1}
+
+Modules: :mod:`~acmpc_lib.mpc.config` (MPCConfig), :mod:`~acmpc_lib.mpc.step_qp` (the QP's
+structure and numbers, StepQP), :mod:`~acmpc_lib.mpc.backends` (cvxpy / Clarabel /
+qpsolvers), :mod:`~acmpc_lib.mpc.controller` (ACMPC, StepResult, MPCStats).
+"""
+
+from acmpc_lib.mpc.config import BACKENDS, LINEARIZATIONS, MPCConfig
+from acmpc_lib.mpc.controller import (
+    ACMPC,
+    MPCStats,
+    StepResult,
+    clear_structure_cache,
+    problem_signature,
+    structure_cache_size,
+)
+from acmpc_lib.mpc.step_qp import StepQP, StepStructure
+
+__all__ = [
+    "ACMPC", "BACKENDS", "LINEARIZATIONS", "MPCConfig", "MPCStats", "StepQP", "StepResult",
+    "StepStructure", "clear_structure_cache", "problem_signature",
+    "structure_cache_size",
+]

@@ -1,0 +1,104 @@
+"""Configuration of the approximate constrained MPC step (thesis 4.1, Algorithm 4.1)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import qpsolvers
+
+from acmpc_lib.errors import ProblemDefinitionError
+
+LINEARIZATIONS = ("plan", "previous")
+BACKENDS = ("cvxpy", "clarabel", "qpsolvers")
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """How one ACMPC step is posed and solved.
+
+    Attributes
+    ----------
+    H:
+        Prediction horizon (number of decision steps), ``1 <= H <= T``. ``H = 1`` is the
+        approximate constrained LQR, ``H = T`` complete replanning. When ``t + H >= T`` the
+        step solves the remaining problem ``x_{t:T-1}`` with the final constraints and
+        without cost-to-go or tube term (shrinking horizon, Algorithm 4.1 lines 8-9).
+    rho:
+        Tube weight ``rho >= 0`` of ``rho ||x*_{t+H-1} - x_{t+H-1}||^2`` (unitless, like
+        the costs; ``x`` in the problem's units, e.g. rad).
+    linearization:
+        Point about which nonlinear features are linearized: ``"plan"`` (the offline plan
+        ``x*``, all precomputed at ``setup()``) or ``"previous"`` (the previous step's
+        prediction shifted by one step, the plan filling the new last slot).
+    sqp_iterations:
+        QPs per step (``>= 1``). Iteration ``i > 1`` re-linearizes about the solution of
+        iteration ``i - 1`` (a Gauss-Newton SQP step on the horizon problem).
+    sqp_tolerance:
+        Stop the SQP iterations early when ``max |x_new - x_old|`` falls below this.
+    backend:
+        ``"cvxpy"`` (teaching path: a DPP cvxpy problem solved by Clarabel), ``"clarabel"``
+        (the same QP assembled directly as sparse matrices, solved by a persistent Clarabel
+        solver whose data are updated in place) or ``"qpsolvers"`` (the same matrices handed
+        to ``qpsolvers.solve_problem`` with solver ``solver``).
+    solver:
+        qpsolvers solver name for ``backend="qpsolvers"`` (e.g. ``"daqp"``, ``"piqp"``).
+    slack_weight:
+        Weight of the exact L1 penalty on the inequality slacks. ``None`` picks
+        ``max(1e3, 10 max lambda*)`` from the plan's multipliers (an exact penalty must
+        exceed the multipliers of the QP).
+    slack_quadratic:
+        Small quadratic weight on the slacks (keeps the QP strictly convex for active-set
+        solvers; does not change the answer while the slacks are zero).
+    tolerance:
+        Interior-point tolerance passed to Clarabel / iterative solvers.
+    solver_options:
+        Extra keyword options for the solver (override the defaults above).
+    """
+
+    H: int
+    rho: float = 1.0
+    linearization: str = "plan"
+    sqp_iterations: int = 1
+    sqp_tolerance: float = 1e-10
+    backend: str = "cvxpy"
+    solver: str = "clarabel"
+    slack_weight: float | None = None
+    slack_quadratic: float = 1e-6
+    tolerance: float = 1e-9
+    solver_options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.H, bool) or int(self.H) != self.H or self.H < 1:
+            raise ProblemDefinitionError(
+                f"the horizon H must be an integer >= 1, got {self.H}.", term="H",
+                hint="H = 1 is the approximate constrained LQR, H = T full replanning.")
+        if not self.rho >= 0:
+            raise ProblemDefinitionError(
+                f"the tube weight rho must be >= 0, got {self.rho}.", term="rho",
+                hint="a negative tube weight rewards leaving the plan; use rho >= 0.")
+        if self.linearization not in LINEARIZATIONS:
+            raise ProblemDefinitionError(
+                f"unknown linearization '{self.linearization}'.", term="linearization",
+                hint=f"choose one of {LINEARIZATIONS}.")
+        if int(self.sqp_iterations) != self.sqp_iterations or self.sqp_iterations < 1:
+            raise ProblemDefinitionError(
+                f"sqp_iterations must be an integer >= 1, got {self.sqp_iterations}.",
+                term="sqp_iterations", hint="1 solves one QP per step.")
+        if self.backend not in BACKENDS:
+            raise ProblemDefinitionError(
+                f"unknown backend '{self.backend}'.", term="backend",
+                hint=f"choose one of {BACKENDS}.")
+        if self.backend == "qpsolvers" and self.solver not in qpsolvers.available_solvers:
+            raise ProblemDefinitionError(
+                f"qpsolvers solver '{self.solver}' is not installed.", term="solver",
+                hint=f"installed: {sorted(qpsolvers.available_solvers)}.")
+        if self.slack_weight is not None and not self.slack_weight > 0:
+            raise ProblemDefinitionError(
+                f"slack_weight must be positive, got {self.slack_weight}.",
+                term="slack_weight", hint="use None for the automatic choice.")
+        if not self.slack_quadratic >= 0:
+            raise ProblemDefinitionError("slack_quadratic must be >= 0.",
+                                         term="slack_quadratic")
+        if not self.tolerance > 0:
+            raise ProblemDefinitionError("tolerance must be positive.", term="tolerance")

@@ -1,0 +1,567 @@
+"""The approximate constrained MPC controller (thesis 4.1, Algorithm 4.1, 4.3).
+
+At step ``t`` with measured prefix ``x_{t-k:t-1}`` the controller solves
+
+    min_{x_{t:t+H-1}}  sum_{s=t}^{t+H-1} f_s(x_{s-k:s}) + J_{t+H}(x_{t+H-k:t+H-1})
+                       + rho ||x*_{t+H-1} - x_{t+H-1}||^2
+    s.t.  g_s(x_{s-k:s}) <= 0,  h_s(x_{s-k:s}) = 0      (s = t .. t+H-1)
+
+as one QP: costs enter through their Gauss-Newton model (residuals linearized), the
+inequalities and equalities linearized, all about the plan (default) or the previous
+step's shifted prediction. The inequalities are softened with slacks and an exact L1
+penalty so the QP stays feasible even when the measured state already violates them.
+When ``t + H >= T`` the step solves the remaining problem ``x_{t:T-1}`` with the final
+constraints and no cost-to-go or tube (shrinking horizon). ``H = 1`` is the approximate
+constrained LQR, ``H = T`` complete replanning, through the same class.
+
+Fallback: if the solver gives no usable answer the controller returns the cost-to-go
+policy ``x_t = -E_t^{-1} (C_t^T z + e_t)`` (``z`` the prefix), rolled forward over the
+horizon for the prediction, and counts it (``stats.fallback_count``). If even the policy is
+unavailable (singular ``E_t``) the plan's ``x*_t`` is returned.
+
+The controller knows nothing of robots: it returns configurations ``x_t``; a robot-aware
+wrapper turns them into torques.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import time
+import weakref
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from acmpc_lib.cost_to_go import CostToGo
+from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.komo.problem import KOMOProblem
+from acmpc_lib.komo.terms import Term, TermKind
+from acmpc_lib.mpc.backends import (
+    RawSolution,
+    default_solver_options,
+    solve_clarabel,
+    solve_cvxpy,
+    solve_qpsolvers,
+)
+from acmpc_lib.mpc.config import MPCConfig
+from acmpc_lib.mpc.step_qp import BlockLayout, BlockValues, StepQP, StepStructure
+from acmpc_lib.solvers.plan import Plan
+
+_KIND = {TermKind.COST: "cost", TermKind.INEQ: "ineq", TermKind.EQ: "eq"}
+
+
+# ---------------------------------------------------------------------- results
+@dataclass
+class StepResult:
+    """The answer of one :meth:`ACMPC.make_step`.
+
+    Attributes
+    ----------
+    t: time step.
+    x: ``(n,)`` the configuration ``x_t`` to realise next.
+    prediction: ``(L, n)`` predicted ``x_{t:t+L-1}`` (``L = min(H, T - t)``).
+    status: the solver's status (or ``"fallback: ..."``).
+    iterations: solver iterations summed over the SQP iterations (``None`` if unknown).
+    sqp_iterations: QPs solved in this step.
+    solve_time_s: wall time inside the solver calls [s].
+    step_time_s: wall time of the whole step, assembly included [s].
+    used_fallback: ``True`` when the cost-to-go policy replaced the QP answer.
+    slack_max: largest inequality slack (``> 0``: a linearized inequality had to give).
+    objective: the step QP's model objective at the answer (``nan`` on fallback).
+    shrinking: ``True`` when the step solved the remaining problem (``t + H >= T``).
+    """
+
+    t: int
+    x: np.ndarray
+    prediction: np.ndarray
+    status: str
+    iterations: int | None
+    sqp_iterations: int
+    solve_time_s: float
+    step_time_s: float
+    used_fallback: bool
+    slack_max: float
+    objective: float
+    shrinking: bool
+
+
+@dataclass
+class MPCStats:
+    """Per-step records of a controller since its last :meth:`ACMPC.reset`.
+
+    Arrays have one entry per step taken; ``iterations`` is ``nan`` where unknown.
+    """
+
+    t: np.ndarray
+    status: list[str]
+    iterations: np.ndarray
+    solve_time_s: np.ndarray
+    step_time_s: np.ndarray
+    used_fallback: np.ndarray
+    slack_max: np.ndarray
+    fallback_count: int
+
+    def summary(self) -> dict[str, Any]:
+        """Plain-dict summary: medians/p99 of the times [s], fallbacks, worst slack."""
+        st = self.step_time_s
+        return {"steps": len(self.t), "fallback_count": self.fallback_count,
+                "median_step_time_s": float(np.median(st)) if len(st) else float("nan"),
+                "p99_step_time_s": float(np.percentile(st, 99)) if len(st) else float("nan"),
+                "max_slack": float(np.max(self.slack_max, initial=0.0))}
+
+
+# ---------------------------------------------------------------------- shared cache
+_STRUCTURES: OrderedDict[tuple, StepStructure] = OrderedDict()
+_MAX_STRUCTURES = 4096
+_SIGNATURES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def clear_structure_cache() -> None:
+    """Forget every cached step structure (and the cvxpy problems/solvers built on them)."""
+    _STRUCTURES.clear()
+
+
+def structure_cache_size() -> int:
+    """Number of cached step structures (shared by all controllers)."""
+    return len(_STRUCTURES)
+
+
+def _term_scale(term: Term) -> float:
+    return float(np.sqrt(term.weight)) if term.kind is TermKind.COST else float(term.weight)
+
+
+def _const_jacobian(term: Term, n: int) -> np.ndarray | None:
+    f = term.feature
+    if not f.linear:
+        return None
+    return _term_scale(term) * f.jacobian(np.zeros((1, f.order + 1, n)))[0]
+
+
+def problem_signature(problem: KOMOProblem) -> str:
+    """A hash of everything that fixes the *structure* of the step QPs of ``problem``.
+
+    Sizes, each term's name, kind, order, dimension, time steps and, for linear features,
+    the (scaled) constant Jacobian that the cvxpy problem embeds. Values that change per
+    step (targets, linearizations, nonlinear weights) are not part of it, so e.g. the task
+    with another pull-to-table weight shares the cached problems.
+    """
+    sig = _SIGNATURES.get(problem)
+    if sig is None:
+        h = hashlib.sha1(f"{problem.T},{problem.k},{problem.n}".encode())
+        for term in problem.terms:
+            f = term.feature
+            h.update(f"|{term.name},{term.kind.value},{f.order},{f.dim},{f.linear}".encode())
+            h.update(np.asarray(term.times, dtype=np.int64).tobytes())
+            jac = _const_jacobian(term, problem.n)
+            if jac is not None:
+                h.update(np.ascontiguousarray(jac).tobytes())
+        sig = _SIGNATURES[problem] = h.hexdigest()
+    return sig
+
+
+# ---------------------------------------------------------------------- offline data
+@dataclass
+class _TermData:
+    """One term, precomputed at setup: sorted times, plan linearization at every time."""
+
+    term: Term
+    kind: str
+    times: np.ndarray  # sorted
+    order_idx: np.ndarray  # into term.times
+    scale: float
+    targets: np.ndarray  # (len, d), sorted like times
+    const_jac: np.ndarray | None
+    J_plan: np.ndarray  # (len, d, (kt+1) n)
+    c0_plan: np.ndarray  # (len, d)
+
+
+@dataclass
+class _StepPlan:
+    """What step ``t`` needs that does not depend on the measurement."""
+
+    t: int
+    L: int
+    shrinking: bool
+    structure: StepStructure
+    term_slices: list[tuple[int, np.ndarray]]  # (term index, index into sorted times)
+    plan_values: list[BlockValues] | None  # term blocks linearized at the plan (pre-fold)
+
+
+@dataclass
+class _Terminal:
+    """Cost-to-go ``J(z) = ||L z + l||^2 + g^T z + const``, ``L`` padded to ``(k n, k n)``.
+
+    Padding with zero rows keeps the Parameter shapes fixed while the rank of ``V_t`` may
+    change from step to step (a PSD-singular ``V_t`` is allowed).
+    """
+
+    L: np.ndarray
+    l: np.ndarray
+    g: np.ndarray
+    const: float
+
+
+def _terminal(ctg: CostToGo, t: int) -> _Terminal:
+    fac = ctg.factor(t)
+    kn = ctg.k * ctg.n
+    L = np.zeros((kn, kn))
+    l_vec = np.zeros(kn)
+    L[:fac.L.shape[0]] = fac.L
+    l_vec[:fac.L.shape[0]] = fac.l
+    return _Terminal(L, l_vec, np.asarray(fac.g, float), float(fac.const))
+
+
+# ---------------------------------------------------------------------- controller
+class ACMPC:
+    """Approximate constrained MPC built from a plan and its cost-to-go.
+
+    Lifecycle (like do-mpc): ``ctrl = ACMPC(plan, ctg, MPCConfig(H=10))``,
+    ``ctrl.setup()`` (precomputes every step's structure and the plan linearizations; also
+    called by the first ``make_step``), then ``ctrl.make_step(t, prefix)`` for
+    ``t = 0 .. T-1``.
+
+    Parameters
+    ----------
+    plan: the offline solution (problem, ``x*``, multipliers).
+    cost_to_go: the quadratic cost-to-go of ``plan`` (any mode; ``"exact"`` adds the
+        separator constraints ``A z = b``).
+    config: an :class:`MPCConfig`; keyword ``overrides`` replace its fields (or build one:
+        ``ACMPC(plan, ctg, H=5, rho=1.0)``).
+    """
+
+    def __init__(self, plan: Plan, cost_to_go: CostToGo, config: MPCConfig | None = None,
+                 **overrides: Any) -> None:
+        if config is None:
+            if "H" not in overrides:
+                raise ProblemDefinitionError("no horizon given.", term="H",
+                                             hint="pass MPCConfig(H=...) or H=...")
+            config = MPCConfig(**overrides)
+        elif overrides:
+            config = dataclasses.replace(config, **overrides)
+        problem = plan.problem
+        self.plan, self.cost_to_go, self.config, self.problem = plan, cost_to_go, config, problem
+        self.T, self.k, self.n = problem.T, problem.k, problem.n
+        if config.H > self.T:
+            raise ProblemDefinitionError(
+                f"the horizon H={config.H} is longer than the task (T={self.T}).", term="H",
+                hint=f"use H <= T = {self.T}; H = T is already complete replanning.")
+        ctg = cost_to_go
+        if ctg.k != self.k or ctg.n != self.n or ctg.T != self.T:
+            raise ProblemDefinitionError(
+                f"the cost-to-go (T={ctg.T}, k={ctg.k}, n={ctg.n}) does not belong to the "
+                f"plan's problem (T={self.T}, k={self.k}, n={self.n}).", term="cost_to_go",
+                hint="build the cost-to-go from this plan.")
+        if plan.x.shape != (self.T, self.n):
+            raise ProblemDefinitionError(f"plan.x has shape {plan.x.shape}, expected "
+                                         f"({self.T}, {self.n}).", term="plan")
+        self._is_setup = False
+        self.reset()
+
+    # ------------------------------------------------------------------ lifecycle
+    def setup(self) -> ACMPC:
+        """Precompute everything that does not depend on the measurement (idempotent)."""
+        if self._is_setup:
+            return self
+        cfg, problem = self.config, self.problem
+        self._ext_plan = problem.extended(self.plan.x)
+        self._terms = [self._term_data(term) for term in problem.terms]
+        ctg = self.cost_to_go
+        self._terminal = [_terminal(ctg, i) for i in range(self.T + 1)]
+        lam = np.asarray(self.plan.lam, dtype=float)
+        self.slack_weight = (cfg.slack_weight if cfg.slack_weight is not None
+                             else max(1e3, 10.0 * float(np.max(np.abs(lam), initial=0.0))))
+        opts = dict(default_solver_options("clarabel" if cfg.backend != "qpsolvers"
+                                           else cfg.solver, cfg.tolerance))
+        opts.update(cfg.solver_options)
+        self._solver_options = opts
+        self._signature = problem_signature(problem)
+        self._steps = [self._step_plan(t) for t in range(self.T)]
+        self._is_setup = True
+        return self
+
+    def reset(self) -> None:
+        """Forget the step history and the previous prediction (statistics restart)."""
+        self._prev: tuple[int, np.ndarray] | None = None
+        self._records: list[StepResult] = []
+
+    @property
+    def H(self) -> int:
+        return self.config.H
+
+    @property
+    def stats(self) -> MPCStats:
+        """Per-step arrays (status, iterations, times, fallback flags, slacks)."""
+        rec = self._records
+        return MPCStats(
+            t=np.array([r.t for r in rec], dtype=int),
+            status=[r.status for r in rec],
+            iterations=np.array([np.nan if r.iterations is None else r.iterations
+                                 for r in rec], dtype=float),
+            solve_time_s=np.array([r.solve_time_s for r in rec]),
+            step_time_s=np.array([r.step_time_s for r in rec]),
+            used_fallback=np.array([r.used_fallback for r in rec], dtype=bool),
+            slack_max=np.array([r.slack_max for r in rec]),
+            fallback_count=int(sum(r.used_fallback for r in rec)))
+
+    # ------------------------------------------------------------------ offline pieces
+    def _term_data(self, term: Term) -> _TermData:
+        f, k = term.feature, self.k
+        order_idx = np.argsort(term.times, kind="stable")
+        times = np.asarray(term.times, dtype=int)[order_idx]
+        targets = term.targets()[order_idx]
+        scale = _term_scale(term)
+        rows = times[:, None] + (k - f.order) + np.arange(f.order + 1)[None, :]
+        windows = self._ext_plan[rows]  # (m, kt+1, n)
+        J = scale * f.jacobian(windows)
+        c0 = scale * (f.value(windows) - targets) - np.einsum(
+            "mdw,mw->md", J, windows.reshape(len(times), -1))
+        return _TermData(term, _KIND[term.kind], times, order_idx, scale, targets,
+                         _const_jacobian(term, self.n), J, c0)
+
+    def _step_plan(self, t: int) -> _StepPlan:
+        H, T = self.H, self.T
+        L = min(H, T - t)
+        shrinking = t + H >= T
+        slices, key_parts = [], []
+        for i, td in enumerate(self._terms):
+            lo, hi = np.searchsorted(td.times, [t, t + L])
+            if hi > lo:
+                idx = np.arange(lo, hi)
+                slices.append((i, idx))
+                key_parts.append((i, (td.times[idx] - t).tobytes()))
+        m_sep = 0
+        if not shrinking and self.cost_to_go.mode == "exact":
+            m_sep = self._separator(t + H)[0].shape[0]
+        key = (self._signature, L, shrinking, tuple(key_parts), m_sep)
+        structure = _STRUCTURES.get(key)
+        if structure is None:
+            structure = self._build_structure(key, t, L, shrinking, slices, m_sep)
+            _STRUCTURES[key] = structure
+            if len(_STRUCTURES) > _MAX_STRUCTURES:
+                _STRUCTURES.popitem(last=False)
+        plan_values = None
+        if self.config.linearization == "plan":
+            plan_values = [BlockValues(self._terms[i].J_plan[idx], self._terms[i].c0_plan[idx])
+                           for i, idx in slices]
+        return _StepPlan(t, L, shrinking, structure, slices, plan_values)
+
+    def _build_structure(self, key: tuple, t: int, L: int, shrinking: bool,
+                         slices: list[tuple[int, np.ndarray]], m_sep: int) -> StepStructure:
+        k, n = self.k, self.n
+        blocks = []
+        for i, idx in slices:
+            td = self._terms[i]
+            kt = td.term.feature.order
+            s = td.times[idx]
+            rows = (s - t)[:, None] + (k - kt) + np.arange(kt + 1)[None, :]
+            blocks.append(BlockLayout(td.term.name, td.kind, rows, td.term.feature.dim,
+                                      td.const_jac, s))
+        terminal_rows = None
+        if not shrinking:
+            terminal_rows = np.arange(L, L + k)
+            none = np.array([-1])
+            blocks.append(BlockLayout("cost_to_go", "cost", terminal_rows[None, :], k * n,
+                                      None, none))
+            blocks.append(BlockLayout("tube", "cost", np.array([[k + L - 1]]), n, None, none))
+            if m_sep:
+                blocks.append(BlockLayout("separator", "eq", terminal_rows[None, :], m_sep,
+                                          None, none))
+        return StepStructure(key, blocks, k=k, n=n, L=L, terminal_rows=terminal_rows)
+
+    def _separator(self, tau: int) -> tuple[np.ndarray, np.ndarray]:
+        A, b = self.cost_to_go.separator_constraint(tau)
+        return (np.asarray(A, float).reshape(-1, self.k * self.n),
+                np.asarray(b, float).ravel())
+
+    # ------------------------------------------------------------------ one step
+    def _check_step(self, t: int, prefix: np.ndarray) -> np.ndarray:
+        if isinstance(t, bool) or int(t) != t or not 0 <= t < self.T:
+            raise ProblemDefinitionError(f"the step must be an integer in [0, {self.T - 1}], "
+                                         f"got {t}.", time_step=None, hint="t = 0 .. T-1.")
+        prefix = np.asarray(prefix, dtype=float)
+        if prefix.shape == (self.k * self.n,):
+            prefix = prefix.reshape(self.k, self.n)
+        if prefix.shape != (self.k, self.n):
+            raise ProblemDefinitionError(
+                f"the prefix has shape {prefix.shape}, expected (k, n) = ({self.k}, {self.n}).",
+                term="prefix", time_step=int(t),
+                hint="pass the last k measured configurations x_{t-k:t-1}, oldest first.")
+        if not np.all(np.isfinite(prefix)):
+            raise ProblemDefinitionError("the prefix contains NaN or inf.", term="prefix",
+                                         time_step=int(t),
+                                         hint="check the state estimate / measurement.")
+        return prefix
+
+    def _linearize(self, sp_: _StepPlan, ext_lin: np.ndarray) -> list[BlockValues]:
+        """Term blocks linearized about the extended trajectory ``ext_lin (k+L, n)``."""
+        out = []
+        for (i, idx), blk in zip(sp_.term_slices, sp_.structure.blocks, strict=False):
+            td = self._terms[i]
+            f = td.term.feature
+            W = ext_lin[blk.ext_rows]  # (m, kt+1, n)
+            J = td.scale * f.jacobian(W)
+            c0 = td.scale * (f.value(W) - td.targets[idx]) - np.einsum(
+                "mdw,mw->md", J, W.reshape(len(idx), -1))
+            out.append(BlockValues(J, c0))
+        return out
+
+    def _values(self, sp_: _StepPlan, term_values: list[BlockValues], prefix: np.ndarray
+                ) -> tuple[list[BlockValues], np.ndarray, float]:
+        """Fold the prefix into the offsets, append terminal blocks; q_lin and constant."""
+        k, n, L, t = self.k, self.n, sp_.L, sp_.t
+        ext_pre = np.zeros((k + L, n))
+        ext_pre[:k] = prefix
+        blocks = sp_.structure.blocks
+        values = []
+        for blk, val in zip(blocks, term_values, strict=False):
+            values.append(self._fold(blk, val, ext_pre))
+        q_lin = np.zeros(L * n)
+        extra = 0.0
+        if not sp_.shrinking:
+            tau = t + self.H
+            term = self._terminal[tau]
+            rows = sp_.structure.terminal_rows
+            values.append(self._fold(blocks[len(values)],
+                                     BlockValues(term.L[None], term.l[None]), ext_pre))
+            gz = term.g.reshape(k, n)
+            for j, r in enumerate(rows):
+                if r >= k:
+                    q_lin[(r - k) * n:(r - k + 1) * n] += gz[j]
+                else:
+                    extra += float(gz[j] @ prefix[r])
+            extra += term.const
+            sr = np.sqrt(self.config.rho)
+            values.append(BlockValues((sr * np.eye(n))[None],
+                                      (-sr * self.plan.x[t + L - 1])[None]))
+            if len(blocks) > len(values):
+                A, b = self._separator(tau)
+                values.append(self._fold(blocks[len(values)],
+                                         BlockValues(A[None], -b[None]), ext_pre))
+        return values, q_lin, extra
+
+    def _fold(self, blk: BlockLayout, val: BlockValues, ext_pre: np.ndarray) -> BlockValues:
+        """Move the prefix columns of ``J`` into ``c`` (``ext_pre``: prefix, then zeros)."""
+        touches = blk.ext_rows.min(axis=1) < self.k
+        if not np.any(touches):
+            return val
+        c = val.c.copy()
+        W = ext_pre[blk.ext_rows[touches]].reshape(int(touches.sum()), -1)
+        c[touches] += np.einsum("mdw,mw->md", val.J[touches], W)
+        return BlockValues(val.J, c)
+
+    def _initial_ext(self, sp_: _StepPlan, prefix: np.ndarray) -> np.ndarray | None:
+        """Linearization point for "previous": shifted prediction, plan for new slots."""
+        t, L, k = sp_.t, sp_.L, self.k
+        ext = np.empty((k + L, self.n))
+        ext[:k] = prefix
+        ext[k:] = self.plan.x[t:t + L]
+        if self._prev is not None and self._prev[0] == t - 1:
+            shifted = self._prev[1][1:]
+            m = min(len(shifted), L)
+            ext[k:k + m] = shifted[:m]
+        return ext
+
+    def _solve(self, structure: StepStructure, values: list[BlockValues], q_lin: np.ndarray,
+               extra: float) -> RawSolution:
+        cfg = self.config
+        if cfg.backend == "cvxpy":
+            return solve_cvxpy(structure, values, q_lin, extra, self.slack_weight,
+                               cfg.slack_quadratic, self._solver_options)
+        parts = structure.assemble(values, q_lin, extra, self.slack_weight,
+                                   cfg.slack_quadratic)
+        if cfg.backend == "clarabel":
+            return solve_clarabel(structure, parts, self._solver_options)
+        return solve_qpsolvers(structure, parts, cfg.solver, self._solver_options)
+
+    def step_qp(self, t: int, prefix: np.ndarray,
+                linearization_point: np.ndarray | None = None) -> StepQP:
+        """The QP of step ``t`` (as the direct back-ends see it), without solving it.
+
+        ``linearization_point``: optional ``(L, n)`` trajectory to linearize about
+        (default: the configured one, i.e. the plan or the shifted previous prediction).
+        """
+        self.setup()
+        prefix = self._check_step(t, prefix)
+        structure, values, q_lin, extra = self._prepare(t, prefix, linearization_point)
+        parts = structure.assemble(values, q_lin, extra, self.slack_weight,
+                                   self.config.slack_quadratic)
+        return structure.step_qp(parts)
+
+    def _prepare(self, t: int, prefix: np.ndarray, lin: np.ndarray | None):
+        sp_ = self._steps[t]
+        if lin is not None:
+            ext = np.vstack([prefix, np.asarray(lin, float).reshape(sp_.L, self.n)])
+            term_values = self._linearize(sp_, ext)
+        elif sp_.plan_values is not None:
+            term_values = sp_.plan_values
+        else:
+            term_values = self._linearize(sp_, self._initial_ext(sp_, prefix))
+        values, q_lin, extra = self._values(sp_, term_values, prefix)
+        return sp_.structure, values, q_lin, extra
+
+    def make_step(self, t: int, prefix: np.ndarray) -> StepResult:
+        """Solve step ``t`` from the measured prefix ``x_{t-k:t-1}`` (``(k, n)``).
+
+        Returns a :class:`StepResult` whose ``x`` is ``x_t``. Never raises on a solver
+        failure: the documented fallback answers instead (and is counted).
+        """
+        t_start = time.perf_counter()
+        self.setup()
+        prefix = self._check_step(t, prefix)
+        t = int(t)
+        if t == 0:
+            self._prev = None
+        sp_ = self._steps[t]
+        cfg = self.config
+        lin = None
+        solve_time, iters, status, sol = 0.0, 0, "", None
+        it = 0
+        for it in range(1, cfg.sqp_iterations + 1):  # noqa: B007
+            structure, values, q_lin, extra = self._prepare(t, prefix, lin)
+            raw = self._solve(structure, values, q_lin, extra)
+            solve_time += raw.solve_time_s
+            iters = None if (iters is None or raw.iterations is None) else iters + raw.iterations
+            status = raw.status
+            if not raw.success:
+                sol = None
+                break
+            x_new = raw.y[:sp_.L * self.n].reshape(sp_.L, self.n)
+            change = np.inf if sol is None else float(np.max(np.abs(x_new - sol[0])))
+            sol = (x_new, raw)
+            lin = x_new
+            if change < cfg.sqp_tolerance:
+                break
+        if sol is not None:
+            pred, raw = sol
+            slack = raw.y[sp_.L * self.n:]
+            result = StepResult(t, pred[0].copy(), pred, status, iters, it, solve_time, 0.0,
+                                False, float(np.max(slack, initial=0.0)), raw.objective,
+                                sp_.shrinking)
+        else:
+            pred, why = self._fallback(t, prefix, sp_.L)
+            result = StepResult(t, pred[0].copy(), pred, f"fallback ({why}) after solver "
+                                f"status '{status}'", iters, it, solve_time, 0.0, True,
+                                0.0, float("nan"), sp_.shrinking)
+        self._prev = (t, result.prediction)
+        result.step_time_s = time.perf_counter() - t_start
+        self._records.append(result)
+        return result
+
+    def _fallback(self, t: int, prefix: np.ndarray, L: int) -> tuple[np.ndarray, str]:
+        """Cost-to-go policy rolled over the horizon; the plan if the policy fails."""
+        z = prefix.copy()
+        out = np.empty((L, self.n))
+        try:
+            for j in range(L):
+                x = self.cost_to_go.policy(t + j, z)
+                if not np.all(np.isfinite(x)):
+                    raise np.linalg.LinAlgError("non-finite policy")
+                out[j] = x
+                z = np.vstack([z[1:], x[None]])
+            return out, "cost-to-go policy"
+        except (np.linalg.LinAlgError, IndexError, ValueError):
+            return self.plan.x[t:t + L].copy(), "plan"
+

@@ -1,0 +1,286 @@
+"""The QP of one ACMPC step: its structure (cached) and its numbers (per step).
+
+At step ``t`` the decision variables are ``x_{t:t+L-1}`` (``L = min(H, T - t)`` slots).
+The *extended* trajectory of the step has ``k + L`` rows: row ``j`` is ``x_{t-k+j}``; rows
+``0..k-1`` are the measured prefix (data), rows ``k..k+L-1`` the variables.
+
+Everything in the step is a list of :class:`BlockLayout` s, groups of linear(ized) rows
+
+    r_i = J_i vec(ext[ext_rows_i]) + c_i          (i = 0..m-1, r_i in R^d)
+
+of kind ``"cost"`` (adds ``||r||^2``), ``"ineq"`` (``r <= slack``, ``slack >= 0``,
+penalised by ``w_1 sum slack + w_2 ||slack||^2``) or ``"eq"`` (``r = 0``). Stage terms,
+the factored cost-to-go ``||L z + l||^2``, the tube term and the exact-mode separator
+constraint ``A z = b`` are all blocks. Columns of ``J`` that belong to prefix rows are
+folded into ``c`` at each step (the prefix is data), so the matrices only see variables.
+
+:class:`StepStructure` holds what does not change from step to step (which rows exist, the
+sparsity patterns); it is cached by a key and shared between controllers of the same problem
+structure. :class:`StepQP` is one step's QP in the standard form
+
+    min_y  1/2 y^T P y + q^T y + constant   s.t.  G y <= h,  A y = b,
+
+``y = [vec(x_{t:t+L-1}) (L n); slack (m_g)]``, that both solver back-ends are built from or
+checked against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+KINDS = ("cost", "ineq", "eq")
+
+
+class SparsePattern:
+    """A fixed CSC sparsity pattern filled from a list of (row, col, value) entries.
+
+    Duplicated ``(row, col)`` pairs are summed. The pattern keeps explicit zeros so that a
+    solver that updates matrix data in place (Clarabel) always sees the same structure.
+    """
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> None:
+        rows = np.asarray(rows, dtype=np.int64)
+        cols = np.asarray(cols, dtype=np.int64)
+        self.shape = shape
+        key = cols * max(shape[0], 1) + rows
+        uniq, inverse = np.unique(key, return_inverse=True)
+        self.inverse = inverse.ravel()
+        self.indices = (uniq % max(shape[0], 1)).astype(np.int32)
+        ucols = uniq // max(shape[0], 1)
+        self.indptr = np.searchsorted(ucols, np.arange(shape[1] + 1)).astype(np.int32)
+        self.nnz = len(uniq)
+        self.flat = (self.indices.astype(np.int64) * shape[1] + ucols)
+
+    def data(self, values: np.ndarray) -> np.ndarray:
+        """CSC data vector (length ``nnz``) for entry values ``(len(rows),)``."""
+        return np.bincount(self.inverse, weights=values, minlength=self.nnz)
+
+    def matrix(self, values: np.ndarray) -> sp.csc_matrix:
+        """The sparse matrix for entry values."""
+        return sp.csc_matrix((self.data(values), self.indices, self.indptr), shape=self.shape)
+
+    def dense(self, values: np.ndarray) -> np.ndarray:
+        """The same matrix as a dense array."""
+        out = np.zeros(self.shape)
+        out.flat[self.flat] = self.data(values)
+        return out
+
+
+@dataclass(frozen=True)
+class BlockLayout:
+    """Where one group of linear(ized) rows sits (see the module docstring).
+
+    Attributes
+    ----------
+    name: term name (or ``"cost_to_go"``, ``"tube"``, ``"separator"``).
+    kind: ``"cost"``, ``"ineq"`` or ``"eq"``.
+    ext_rows: ``(m, nw)`` extended-trajectory rows of each row group's window.
+    d: rows per group.
+    const_jac: ``(d, nw n)`` when ``J`` is the same for every group and every step (a linear
+        feature): the cvxpy back-end then embeds it as a constant; else ``None``.
+    times: ``(m,)`` time step of each group (for messages), ``-1`` for the terminal blocks.
+    """
+
+    name: str
+    kind: str
+    ext_rows: np.ndarray
+    d: int
+    const_jac: np.ndarray | None
+    times: np.ndarray
+
+    @property
+    def m(self) -> int:
+        return self.ext_rows.shape[0]
+
+    @property
+    def rows(self) -> int:
+        """Number of scalar rows ``m d``."""
+        return self.m * self.d
+
+
+@dataclass
+class BlockValues:
+    """Numbers of one block at one step: ``J (m, d, nw n)`` and ``c (m, d)``.
+
+    ``J`` columns of prefix rows are irrelevant (already folded into ``c``).
+    """
+
+    J: np.ndarray
+    c: np.ndarray
+
+
+@dataclass
+class StepQP:
+    """One step's QP ``min 1/2 y^T P y + q^T y + constant, G y <= h, A y = b``.
+
+    ``y = [vec(x_{t:t+L-1}) (L n,); slack (n_slack,)]``. ``P`` is the full symmetric
+    matrix (sparse CSC, banded in the ``x`` block); ``constant`` makes ``objective(y)`` the
+    step's model objective (stage cost model + cost-to-go + tube + slack penalty).
+    """
+
+    P: sp.csc_matrix
+    q: np.ndarray
+    G: sp.csc_matrix
+    h: np.ndarray
+    A: sp.csc_matrix
+    b: np.ndarray
+    constant: float
+    L: int
+    n: int
+    n_slack: int
+
+    @property
+    def n_x(self) -> int:
+        return self.L * self.n
+
+    def objective(self, y: np.ndarray) -> float:
+        """``1/2 y^T P y + q^T y + constant``."""
+        y = np.asarray(y, dtype=float)
+        return float(0.5 * y @ (self.P @ y) + self.q @ y + self.constant)
+
+    def trajectory(self, y: np.ndarray) -> np.ndarray:
+        """The ``(L, n)`` predicted trajectory inside ``y``."""
+        return np.asarray(y[:self.n_x]).reshape(self.L, self.n)
+
+    def slack(self, y: np.ndarray) -> np.ndarray:
+        return np.asarray(y[self.n_x:])
+
+    def kkt_residual(self, y: np.ndarray, z: np.ndarray, w: np.ndarray) -> float:
+        """Infinity norm of the stationarity residual ``P y + q + G^T z + A^T w``."""
+        r = self.P @ y + self.q + self.G.T @ z + self.A.T @ w
+        return float(np.max(np.abs(r), initial=0.0))
+
+
+class StepStructure:
+    """Everything about a step QP that does not depend on the numbers.
+
+    Built once per structure key (horizon length ``L``, which term is active in which slot,
+    whether the terminal cost-to-go/tube are present) and shared by every controller of
+    the same problem structure. Back-ends attach their own cached objects (the cvxpy
+    problem, the persistent Clarabel solver) in :attr:`backend_cache`.
+    """
+
+    def __init__(self, key: tuple, blocks: list[BlockLayout], *, k: int, n: int, L: int,
+                 terminal_rows: np.ndarray | None) -> None:
+        self.key, self.blocks, self.k, self.n, self.L = key, blocks, k, n, L
+        self.terminal_rows = terminal_rows  # ext rows of z = x_{t+L-k:t+L-1}, or None
+        self.backend_cache: dict = {}
+        self.n_x = L * n
+        sizes = dict.fromkeys(KINDS, 0)
+        self.offsets: list[int] = []
+        for blk in blocks:
+            self.offsets.append(sizes[blk.kind])
+            sizes[blk.kind] += blk.rows
+        self.m = sizes
+        self.n_slack = sizes["ineq"]
+        self.n_y = self.n_x + self.n_slack
+        self._build_entries()
+        self._build_patterns()
+
+    # -------------------------------------------------------------- entry bookkeeping
+    def _build_entries(self) -> None:
+        k, n = self.k, self.n
+        per_kind = {kind: ([], [], [], []) for kind in KINDS}  # masks, rows, cols, pair info
+        self.masks: list[np.ndarray] = []
+        cost_entry_count = 0
+        pa, pb = [], []
+        for blk, off in zip(self.blocks, self.offsets, strict=True):
+            m, d, nw = blk.m, blk.d, blk.ext_rows.shape[1]
+            ext = np.repeat(blk.ext_rows, n, axis=1)  # (m, nw n)
+            comp = np.tile(np.arange(n), nw)
+            col = (ext - k) * n + comp[None, :]  # (m, w)
+            col = np.broadcast_to(col[:, None, :], (m, d, nw * n))
+            row = off + np.arange(m)[:, None] * d + np.arange(d)[None, :]
+            row = np.broadcast_to(row[:, :, None], (m, d, nw * n))
+            mask = (col >= 0).ravel()
+            self.masks.append(mask)
+            masks, rows, cols, _ = per_kind[blk.kind]
+            rows.append(row.ravel()[mask])
+            cols.append(col.ravel()[mask])
+            if blk.kind == "cost":
+                idx = np.full(m * d * nw * n, -1, dtype=np.int64)
+                idx[mask] = cost_entry_count + np.arange(int(mask.sum()))
+                cost_entry_count += int(mask.sum())
+                idx = idx.reshape(m * d, nw * n)
+                a = np.broadcast_to(idx[:, :, None], (m * d, nw * n, nw * n)).ravel()
+                b = np.broadcast_to(idx[:, None, :], (m * d, nw * n, nw * n)).ravel()
+                keep = (a >= 0) & (b >= 0)
+                pa.append(a[keep])
+                pb.append(b[keep])
+
+        def cat(parts: list[np.ndarray]) -> np.ndarray:
+            return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+        self.entry_rows = {kind: cat(per_kind[kind][1]) for kind in KINDS}
+        self.entry_cols = {kind: cat(per_kind[kind][2]) for kind in KINDS}
+        self.pair_a, self.pair_b = cat(pa), cat(pb)
+
+    def _build_patterns(self) -> None:
+        nx, ns, ny = self.n_x, self.n_slack, self.n_y
+        cols = self.entry_cols["cost"]
+        sl = nx + np.arange(ns)
+        prow = np.concatenate([cols[self.pair_a], sl])
+        pcol = np.concatenate([cols[self.pair_b], sl])
+        self.P_full = SparsePattern(prow, pcol, (ny, ny))
+        upper = prow <= pcol
+        self._P_upper = upper
+        self.P_triu = SparsePattern(prow[upper], pcol[upper], (ny, ny))
+        mg, mh = self.m["ineq"], self.m["eq"]
+        # G = [[G_x, -I], [0, -I]], h = [-c_g, 0]
+        g_rows = np.concatenate([self.entry_rows["ineq"], np.arange(mg), mg + np.arange(mg)])
+        g_cols = np.concatenate([self.entry_cols["ineq"], sl, sl])
+        self.G = SparsePattern(g_rows, g_cols, (2 * mg, ny))
+        self.A = SparsePattern(self.entry_rows["eq"], self.entry_cols["eq"], (mh, ny))
+        # Clarabel: one stacked matrix [A; G] with cones Zero(mh), Nonnegative(2 mg)
+        self.K = SparsePattern(np.concatenate([self.entry_rows["eq"], mh + g_rows]),
+                               np.concatenate([self.entry_cols["eq"], g_cols]),
+                               (mh + 2 * mg, ny))
+        self._slack_g_values = -np.ones(2 * mg)
+
+    # -------------------------------------------------------------- numbers
+    def entry_values(self, values: list[BlockValues], kind: str) -> tuple[np.ndarray,
+                                                                          np.ndarray]:
+        """Concatenated nonzero entries and offsets ``c`` of all blocks of one kind."""
+        ev, cv = [], []
+        for blk, val, mask in zip(self.blocks, values, self.masks, strict=True):
+            if blk.kind == kind:
+                ev.append(val.J.ravel()[mask])
+                cv.append(val.c.ravel())
+        if not ev:
+            return np.zeros(0), np.zeros(0)
+        return np.concatenate(ev), np.concatenate(cv)
+
+    def assemble(self, values: list[BlockValues], q_lin: np.ndarray, constant: float,
+                 slack_weight: float, slack_quadratic: float) -> dict[str, np.ndarray]:
+        """Entry values and vectors of the step QP (used by :meth:`step_qp` and back-ends).
+
+        ``q_lin`` is the linear objective on ``x`` (``(L n,)``, e.g. ``2 w`` of the
+        cost-to-go); ``constant`` the part of the objective the blocks do not carry.
+        Returns ``P_entries`` (values for :attr:`P_full`), ``q``, ``G_entries``, ``h``,
+        ``A_entries``, ``b`` and ``constant``.
+        """
+        nx, ns = self.n_x, self.n_slack
+        rv, rc = self.entry_values(values, "cost")
+        p_entries = np.concatenate([2.0 * rv[self.pair_a] * rv[self.pair_b],
+                                    np.full(ns, 2.0 * slack_quadratic)])
+        q = np.empty(self.n_y)
+        rows = self.entry_rows["cost"]
+        q[:nx] = 2.0 * np.bincount(self.entry_cols["cost"], weights=rv * rc[rows],
+                                   minlength=nx) + q_lin
+        q[nx:] = slack_weight
+        gv, gc = self.entry_values(values, "ineq")
+        av, ac = self.entry_values(values, "eq")
+        return {"P_entries": p_entries, "q": q,
+                "G_entries": np.concatenate([gv, self._slack_g_values]),
+                "h": np.concatenate([-gc, np.zeros(ns)]), "A_entries": av, "b": -ac,
+                "constant": float(rc @ rc) + float(constant)}
+
+    def step_qp(self, parts: dict[str, np.ndarray]) -> StepQP:
+        """The :class:`StepQP` from :meth:`assemble`'s output."""
+        return StepQP(P=self.P_full.matrix(parts["P_entries"]), q=parts["q"],
+                      G=self.G.matrix(parts["G_entries"]), h=parts["h"],
+                      A=self.A.matrix(parts["A_entries"]), b=parts["b"],
+                      constant=parts["constant"], L=self.L, n=self.n, n_slack=self.n_slack)
