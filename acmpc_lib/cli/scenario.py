@@ -1,0 +1,84 @@
+"""``acmpc scenario N``: run closed-loop scenario 1-4 (thesis 5.2.4) and print its metrics.
+
+    acmpc scenario 3 --json --seeds 4
+    {"scenario": 3, "params": {...}, "controllers": {"replanning": {"cost": ..., ...}, ...}}
+
+Controllers: scenario 1 and 4 ``acmpc``; scenario 2 ``acmpc_h1 .. acmpc_h50``; scenario 3
+``replanning``, ``acmpc_h10``, ``acmpc_h2``, ``aclqr``, ``pid``. With ``--seeds K > 1`` every
+metric is ``{"mean", "std"}`` over the seeds ``S .. S+K-1``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from acmpc_lib.errors import ProblemDefinitionError
+
+NAME = "scenario"
+HELP = "run closed-loop scenario 1-4 (plan vs closed loop, compliance, contact) and report metrics"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("number", type=int, choices=[1, 2, 3, 4], help="scenario 1..4")
+    parser.add_argument("--seed", type=int, default=0, help="first noise seed (default 0)")
+    parser.add_argument("--seeds", type=int, default=1, help="number of seeds (default 1)")
+    parser.add_argument("--H", type=int, nargs="+", default=None,
+                        help="ACMPC horizon(s): scenario 1/4 the horizon (default 5); "
+                             "scenario 2/3 the list of horizons to compare")
+    parser.add_argument("--table-offset", type=float, default=None,
+                        help="move the simulator's table up by D metres (default 0; "
+                             "scenario 4: 0.05)")
+    parser.add_argument("--rho", type=float, default=None, help="tube weight (default 1)")
+    parser.add_argument("--tolerance", type=float, default=None,
+                        help="tolerance band for t_b (default 0.05 rad)")
+    parser.add_argument("--space", choices=["joint", "ee"], default=None,
+                        help="where t_b measures the distance to the plan (default joint)")
+    parser.add_argument("--controllers", type=str, default=None,
+                        help="comma-separated subset of the scenario's controllers")
+    parser.add_argument("--jobs", type=int, default=None, help="parallel processes")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from acmpc_lib.scenarios import run_scenario, scenario_config, scenario_controllers
+
+    n = args.number
+    overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,
+                                 "tolerance_space": args.space,
+                                 "table_offset": args.table_offset}
+    horizons = args.H
+    if n in (1, 4) and horizons:
+        if len(horizons) != 1:
+            raise ProblemDefinitionError(f"scenario {n} takes one horizon, got {horizons}.",
+                                         term="H", hint="e.g. --H 10")
+        overrides["H"] = horizons[0]
+        horizons = None
+    controllers = scenario_controllers(n, horizons)
+    if args.controllers:
+        wanted = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        unknown = [c for c in wanted if c not in controllers]
+        if unknown:
+            raise ProblemDefinitionError(
+                f"scenario {n} has no controller {unknown}.", term="controllers",
+                hint=f"choose from {sorted(controllers)}.")
+        controllers = {c: controllers[c] for c in wanted}
+    config = scenario_config(n, **overrides)
+    result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
+                          n_jobs=args.jobs)
+    return result.to_json()
+
+
+def format_text(result: dict[str, Any]) -> None:
+    """A small table: one line per controller."""
+    print(f"scenario {result['scenario']}  (seeds {result['params']['seeds']})")
+    keys = ["cost", "eta_c", "t_b", "first_contact_time", "sliding_fraction",
+            "contact_force_mean", "contact_force_max", "fallbacks", "max_step_time_s"]
+    print("controller".ljust(12) + "".join(k[:12].rjust(14) for k in keys))
+    for name, metrics in result["controllers"].items():
+        cells = []
+        for k in keys:
+            v = metrics[k]
+            if isinstance(v, dict):
+                v = v["mean"]
+            cells.append("-".rjust(14) if v is None else f"{v:14.4g}")
+        print(name.ljust(12) + "".join(cells))
