@@ -237,3 +237,23 @@ def test_thesis_torque_derivative_and_errors():
     # plus the derivative of F(q, (x_next - q)/tau) through the velocity
     dF = numerical_derivative(lambda xn: ARM.bias(q, (xn - q) / TAU), q + 0.001, eps=1e-6)
     assert np.allclose(D, ARM.mass_matrix(q) / TAU**2 + dF, rtol=1e-6)
+
+
+# ---------------------------------------------------------------- CLI
+def test_cli_model_and_simulate(capsys):
+    import json
+
+    from acmpc_lib.cli import main
+
+    assert main(["model", "--q", "0.3", "0.2", "--dq", "1", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= {"M", "F", "p", "J"}
+    assert np.allclose(out["M"], ARM.mass_matrix(np.array([0.3, 0.2])))
+    assert np.allclose(out["p"], ARM.forward_kinematics(np.array([0.3, 0.2])))
+    assert main(["simulate", "--q", "1", "0.5", "--dq", "0", "0", "--duration", "0.5",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["energy_drift"] < 1e-6 and len(out["t"]) == len(out["q"]) == 51
+    assert main(["simulate", "--duration", "0.3", "--table", "-0.9", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["max_contact_force"] > 0
+    assert main(["simulate", "--duration", "-1"]) == 2
