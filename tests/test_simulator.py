@@ -254,6 +254,7 @@ def test_cli_model_and_simulate(capsys):
                  "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["energy_drift"] < 1e-6 and len(out["t"]) == len(out["q"]) == 51
-    assert main(["simulate", "--duration", "0.3", "--table", "-0.9", "--json"]) == 0
+    assert main(["simulate", "--q", "1", "0", "--duration", "1", "--table", "-0.9",
+                 "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["max_contact_force"] > 0
     assert main(["simulate", "--duration", "-1"]) == 2
