@@ -57,6 +57,8 @@ class FeedbackGain:
         between active and inactive within ``eps``); the central gain then averages the
         two sides.
     eps: the perturbation used [rad].
+    K_forward, K_backward: ``(n, k n)`` the one-sided difference quotients (equal to ``K``
+        where the step is smooth; at a kink they are the two affine pieces' gains).
     """
 
     t: int
@@ -64,6 +66,8 @@ class FeedbackGain:
     x: np.ndarray
     kink: float
     eps: float
+    K_forward: np.ndarray | None = None
+    K_backward: np.ndarray | None = None
 
 
 def _check_prefix(prefix: np.ndarray, t: int | None = None) -> np.ndarray:
@@ -117,7 +121,7 @@ def feedback_gain(step: StepMap, prefix: np.ndarray, *, t: int = -1,
         bwd[:, c] = (x0 - xm) / eps
     K = 0.5 * (fwd + bwd)
     return FeedbackGain(t=t, K=K, x=x0, kink=float(np.max(np.abs(fwd - bwd), initial=0.0)),
-                        eps=eps)
+                        eps=eps, K_forward=fwd, K_backward=bwd)
 
 
 def policy_gain(ctg: CostToGo, t: int) -> np.ndarray:
@@ -370,3 +374,87 @@ def error_gains(Phi: np.ndarray, n: int) -> ErrorGains:
     pos = np.linalg.norm(Phi[:, -n:, :], ord=2, axis=(1, 2))
     _, _, vt = np.linalg.svd(Phi[-1])
     return ErrorGains(sep, pos, vt[0])
+
+
+# --------------------------------------------------------------------------- along the plan
+@dataclass(frozen=True)
+class StiffnessPoint:
+    """The local feedback law of a controller at one step of the plan.
+
+    Attributes
+    ----------
+    t: control step (the state is at ``x*_{t-1}``, the step heads for ``x_t``).
+    gain: the :class:`FeedbackGain` of a position controller (``None`` for a torque law).
+    joint: :class:`JointImpedance` at the plan's state ``(x*_{t-1}, (x*_{t-1}-x*_{t-2})/tau)``.
+    ellipse: the end-effector :class:`StiffnessEllipse` (``None`` where ``J`` is singular,
+        e.g. the stretched start pose).
+    """
+
+    t: int
+    gain: FeedbackGain | None
+    joint: JointImpedance
+    ellipse: StiffnessEllipse | None
+
+
+def _plan_state(plan_ext: np.ndarray, k: int, t: int, tau: float):
+    q = plan_ext[k + t - 1]
+    return q, (q - plan_ext[k + t - 2]) / tau
+
+
+def _ellipse_at(arm, q: np.ndarray, K_q: np.ndarray, t: int) -> StiffnessEllipse | None:
+    try:
+        K_x = cartesian_stiffness(K_q, arm.jacobian(q), time_step=t)
+    except ProblemDefinitionError:
+        return None
+    return stiffness_ellipse(K_x, arm.forward_kinematics(q))
+
+
+def mpc_stiffness_along_plan(mpc, arm, tau: float, steps: Sequence[int], *,
+                             eps: float = 1e-4) -> list[StiffnessPoint]:
+    """Stiffness of an :class:`~acmpc_lib.mpc.ACMPC` (positions -> torques by the thesis rule).
+
+    ``mpc`` must linearise about the plan with one QP per step (the default), so that
+    ``mpc.make_step(t, prefix).x`` is a pure function of the prefix; ``steps`` are control
+    steps ``t >= 1`` (``t - 2 >= -k`` so the plan state is defined).
+    """
+    from acmpc_lib.transcription import prefix_from_state, torque_from_positions
+
+    if getattr(mpc.config, "linearization", "plan") != "plan" or mpc.config.sqp_iterations != 1:
+        raise ProblemDefinitionError(
+            "the step is only a pure function of the prefix when it is linearised about the "
+            "plan with a single QP.", term="mpc_stiffness_along_plan",
+            hint="use MPCConfig(linearization='plan', sqp_iterations=1).")
+    k = mpc.problem.k
+    ext = mpc.problem.extended(mpc.plan.x)
+    out = []
+    for t in steps:
+        q, dq = _plan_state(ext, k, t, tau)
+        prefix = prefix_from_state(q, dq, tau)
+        fg = feedback_gain(lambda p, t=t: np.asarray(mpc.make_step(t, p).x, float), prefix,
+                           t=t, eps=eps)
+        imp = impedance_from_gain(
+            fg.K, lambda w: torque_from_positions(arm, w[0], w[1], w[2], tau),
+            lambda a, b: prefix_from_state(a, b, tau), q, dq, fg.x)
+        out.append(StiffnessPoint(t, fg, imp, _ellipse_at(arm, q, imp.stiffness, t)))
+    return out
+
+
+def controller_stiffness_along_plan(controller, arm, plan_ext: np.ndarray, k: int, tau: float,
+                                    steps: Sequence[int], *, eps: float = 1e-5
+                                    ) -> list[StiffnessPoint]:
+    """Stiffness of any torque controller (e.g. the PID) by differences of ``make_step``.
+
+    The controller is ``reset()`` before every call, so integrators start empty and the
+    result is the law of a single step. ``plan_ext``: ``(k + T, n)`` prefix and plan.
+    """
+    out = []
+    for t in steps:
+        q, dq = _plan_state(plan_ext, k, t, tau)
+
+        def torque(a, b, t=t):
+            controller.reset()
+            return np.asarray(controller.make_step(t, a, b), float)
+
+        imp = impedance_from_torque_map(torque, q, dq, eps=eps)
+        out.append(StiffnessPoint(t, None, imp, _ellipse_at(arm, q, imp.stiffness, t)))
+    return out
