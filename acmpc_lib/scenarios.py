@@ -243,13 +243,17 @@ class PlannedTask:
     Attributes
     ----------
     task: the :class:`~acmpc_lib.task.TrajectoryResult` (problem, best plan, contact).
-    cost_to_go: the :class:`~acmpc_lib.cost_to_go.CostToGo` of the plan.
+    cost_to_go: the :class:`~acmpc_lib.cost_to_go.CostToGo` of the plan, made convex by
+        :func:`psd_cost_to_go`.
     sliding_steps: planned sliding control steps ``s`` (first..last touching step).
+    clipped_eigenvalue: the most negative eigenvalue of any ``V_t`` before clipping (0 when
+        the cost-to-go was convex already).
     """
 
     task: Any
     cost_to_go: Any
     sliding_steps: np.ndarray
+    clipped_eigenvalue: float = 0.0
 
     @property
     def plan(self):
@@ -271,12 +275,33 @@ def planned_task(xi: float = 0.025) -> PlannedTask:
         from acmpc_lib.task import TaskConfig, generate_trajectory
 
         task = generate_trajectory(TaskConfig(xi=key))
-        ctg = build_cost_to_go(task.problem, task.plan)
+        ctg, clipped = psd_cost_to_go(build_cost_to_go(task.problem, task.plan))
         c = task.contact
         steps = (np.zeros(0, dtype=int) if c.first_contact_step is None
                  else np.arange(c.first_contact_step, c.last_contact_step + 1))
-        _PLANNED[key] = PlannedTask(task, ctg, steps)
+        _PLANNED[key] = PlannedTask(task, ctg, steps, clipped)
     return _PLANNED[key]
+
+
+def psd_cost_to_go(ctg):
+    """A copy of ``ctg`` whose ``V_t`` have their negative eigenvalues set to zero.
+
+    The terminal cost of the MPC's QP must be convex. On the sliding task the fixed
+    Lagrangian's curvature (multiplier times the curvature of the table distance at the
+    impact) leaves ``V_t`` of the steps before contact slightly indefinite (eigenvalues of
+    about ``-2e-4`` next to a largest of about ``1``-``5``). Clipping them changes the
+    terminal cost only along those directions. Returns ``(ctg, most negative eigenvalue)``.
+    """
+    import dataclasses
+
+    V = np.array(ctg.V, dtype=float, copy=True)
+    worst = 0.0
+    for t in range(V.shape[0]):
+        sym = 0.5 * (V[t] + V[t].T)
+        lam, Q = np.linalg.eigh(sym)
+        worst = min(worst, float(lam[0]) if lam.size else 0.0)
+        V[t] = (Q * np.maximum(lam, 0.0)) @ Q.T if lam.size and lam[0] < 0 else sym
+    return dataclasses.replace(ctg, V=V), worst
 
 
 def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,

@@ -5,7 +5,7 @@ position ``x_t``. The adapter turns the measured state into that prefix and the 
 a joint torque, both through :mod:`acmpc_lib.transcription` (3.1.1):
 
     prefix = prefix_from_state(q, dq, tau)                 # x_{t-1} = q, x_{t-2} = q - tau dq
-    x_t    = acmpc.make_step(t, prefix).x_t
+    x_t    = acmpc.make_step(t, prefix).x
     u      = torque_for_next_position(arm, q, dq, x_t, tau)
 
 The horizon ``H`` names the classic special cases: ``H = 1`` is the approximate constrained
@@ -53,8 +53,7 @@ class ACMPCController:
     def reset(self) -> None:
         """Forget warm starts of a previous run."""
         self.setup()
-        if hasattr(self.mpc, "reset"):
-            self.mpc.reset()
+        self.mpc.reset()
         self._stats = StepStats(status="not run")
 
     def make_step(self, t: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
@@ -65,9 +64,9 @@ class ACMPCController:
         q = np.asarray(q, float)
         dq = np.asarray(dq, float)
         step = self.mpc.make_step(t, prefix_from_state(q, dq, self.tau))
-        x_t = np.asarray(step.x_t, float)
+        x_t = np.asarray(step.x, float)
         u = np.asarray(torque_for_next_position(self.arm, q, dq, x_t, self.tau), float)
-        self._stats = StepStats(status=str(getattr(step, "status", "ok")),
+        self._stats = StepStats(status=str(step.status),
                                 solve_time_s=time.perf_counter() - start,
-                                fallback=bool(getattr(step, "fallback", False)), x_next=x_t)
+                                fallback=bool(step.used_fallback), x_next=x_t)
         return u
