@@ -290,6 +290,29 @@ def stage_model(problem: KOMOProblem, plan: Plan, t: int, *, augmented: bool = T
                       augmented, active)
 
 
+def fixed_lagrangian(problem: KOMOProblem, plan: Plan, t: int, window: np.ndarray, *,
+                     augmented: bool = True, mu: float | None = None, nu: float | None = None,
+                     active_tol: float = 1e-9) -> float:
+    """The actual (not the quadratic model of the) per-step fixed (augmented) Lagrangian.
+
+    ``f_t(w) + lambda_t*^T g_t(w) + kappa_t*^T h_t(w)`` (+ ``mu g^T I g + nu h^T h`` when
+    ``augmented``) at a window ``w = x_{t-k:t}`` of shape ``(k+1, n)``, with the multipliers
+    and the indicator ``I_lambda`` frozen at the plan. For checking :func:`stage_model` (its
+    value, gradient and Hessian at the plan) by finite differences.
+    """
+    at_plan = problem.stage(t, problem.window(plan.x, t))
+    st = problem.stage(t, np.asarray(window, dtype=float).reshape(problem.k + 1, problem.n))
+    lam = _stage_multipliers(problem, plan.lam, "ineq", t, st.g_rows, st.g.size)
+    kap = _stage_multipliers(problem, plan.kappa, "eq", t, st.h_rows, st.h.size)
+    value = float(st.r @ st.r + lam @ st.g + kap @ st.h)
+    if augmented:
+        active = (lam > active_tol) | (at_plan.g >= -active_tol)
+        Ig = np.where(active, st.g, 0.0)
+        value += (float(mu or 0.0) * float(Ig @ Ig)
+                  + float(nu or 0.0) * float(st.h @ st.h))
+    return value
+
+
 def _stage_multipliers(problem: KOMOProblem, vec: np.ndarray, kind: str, t: int,
                        rows: list[tuple[str, int, int]], size: int) -> np.ndarray:
     """Multipliers of the constraint rows active at ``t``, ordered like ``problem.stage``."""

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from _lq_reference import kkt_plan, random_lq_problem, remaining_optimum
 
-from acmpc_lib.cost_to_go import build_cost_to_go, stage_model
+from acmpc_lib.cost_to_go import build_cost_to_go, fixed_lagrangian, stage_model
 from acmpc_lib.errors import NotPositiveDefiniteError, ProblemDefinitionError
 from acmpc_lib.komo import (
     KOMOProblem,
@@ -217,6 +217,8 @@ def test_stage_hessian_fd_fallback_matches_analytic_and_the_true_lagrangian():
 
         w0 = ma.center.ravel()
         assert np.isclose(lagr(w0), ma.value)
+        w1 = w0 + 0.1 * np.random.default_rng(t).normal(size=w0.size)
+        assert np.isclose(fixed_lagrangian(pa, plan_a, t, w1, mu=3.0, nu=2.0), lagr(w1))
         assert np.allclose(numerical_derivative(lagr, w0).ravel(), ma.gradient, atol=1e-6)
         hess = numerical_derivative(lambda w, f=lagr: numerical_derivative(f, w, 1e-4).ravel(),
                                     w0, 1e-4)
