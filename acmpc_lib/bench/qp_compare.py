@@ -7,8 +7,10 @@ The QP is a :class:`qpsolvers.Problem`::
 (the MPC step's QP is handed over in this form). Each solver gets the matrices in the
 format it prefers (sparse CSC for Clarabel, OSQP, PIQP; dense for DAQP and ProxQP), at the
 tolerances listed in :data:`SOLVER_SETTINGS`. The reference is Clarabel called directly at
-tight tolerance; every answer is compared with it (``||x - x_ref||_inf``) and checked on its
-own by the KKT residuals qpsolvers computes (primal residual, dual residual, duality gap).
+:data:`REFERENCE_TOLERANCE`: the step QPs are badly conditioned (the slacks carry almost
+no curvature), so a 1e-9 duality gap can still leave ~1e-5 in ``x``. Every answer is
+compared with the reference (``||x - x_ref||_inf``) and checked on its own by the KKT
+residuals qpsolvers computes (primal residual, dual residual, duality gap).
 
 Times are medians of repeated calls of the whole solve (conversion, set-up and
 factorisation included: what one MPC step pays when the QP changes every step).
@@ -17,6 +19,7 @@ factorisation included: what one MPC step pays when the QP changes every step).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import clarabel
 import numpy as np
@@ -37,6 +40,9 @@ SOLVER_SETTINGS: dict[str, dict[str, float | bool | int]] = {
     "proxqp": {"eps_abs": 1e-9},
     "piqp": {"eps_abs": 1e-9, "eps_rel": 1e-9},
 }
+
+#: Clarabel tolerance of the reference solution every answer is compared with.
+REFERENCE_TOLERANCE = 1e-12
 
 _SPARSE = {"clarabel", "osqp", "piqp", "highs", "scs"}
 
@@ -86,6 +92,28 @@ class QPSolverRun:
     dual_residual: float
     duality_gap: float
     objective: float
+
+
+def as_qp_problem(qp) -> qpsolvers.Problem:
+    """A :class:`qpsolvers.Problem` from anything with ``P, q, G, h, A, b`` (a ``StepQP``).
+
+    A ``qpsolvers.Problem`` is returned unchanged; empty ``G`` or ``A`` become ``None``.
+    """
+    if isinstance(qp, qpsolvers.Problem):
+        return qp
+    try:
+        P, q, G, h, A, b = (getattr(qp, name) for name in ("P", "q", "G", "h", "A", "b"))
+    except AttributeError as exc:
+        raise ProblemDefinitionError(
+            f"{type(qp).__name__} is not a QP: {exc}.",
+            hint="pass a qpsolvers.Problem or an object with P, q, G, h, A, b.") from None
+
+    def rows(M, v):
+        return (None, None) if M is None or M.shape[0] == 0 else (sp.csc_matrix(M), v)
+
+    G, h = rows(G, h)
+    A, b = rows(A, b)
+    return qpsolvers.Problem(sp.csc_matrix(P), np.asarray(q, float), G, h, A, b)
 
 
 def qp_size(problem: qpsolvers.Problem) -> QPSize:
@@ -177,19 +205,27 @@ def _objective(problem: qpsolvers.Problem, x: np.ndarray) -> float:
     return float(0.5 * x @ (problem.P @ x) + np.asarray(problem.q) @ x)
 
 
-def compare_qp_solvers(problem: qpsolvers.Problem, solvers: tuple[str, ...] = QP_SOLVERS, *,
+def compare_qp_solvers(problem: Any, solvers: tuple[str, ...] = QP_SOLVERS, *,
                        repeats: int = 5, x_ref: np.ndarray | None = None
                        ) -> list[QPSolverRun]:
     """Solve ``problem`` with Clarabel directly and with each of ``solvers`` via qpsolvers.
 
+    ``x_ref`` defaults to Clarabel at :data:`REFERENCE_TOLERANCE` (not timed).
+
+    ``problem`` is a ``qpsolvers.Problem`` or a ``StepQP`` (see :func:`as_qp_problem`).
+
     Solvers that are not installed are skipped. Returns one :class:`QPSolverRun` each, the
     direct Clarabel call first (``"clarabel_bare"``).
     """
+    problem = as_qp_problem(problem)
     if problem.P is None or problem.P.shape[0] == 0:
         raise ProblemDefinitionError("the QP has no variables.")
-    timing = measure(lambda: solve_clarabel_bare(problem), repeats=repeats, warmup=1)
+    tol = float(SOLVER_SETTINGS["clarabel"]["tol_gap_abs"])
+    timing = measure(lambda: solve_clarabel_bare(problem, tol=tol), repeats=repeats, warmup=1)
     x_bare, iters_bare, _ = timing.result
-    x_ref = x_bare if x_ref is None else np.asarray(x_ref, dtype=float)
+    if x_ref is None:
+        x_ref = solve_clarabel_bare(problem, tol=REFERENCE_TOLERANCE)[0]
+    x_ref = np.asarray(x_ref, dtype=float)
     sparse_pb = _as(problem, sparse=True)
     ref_solution = qpsolvers.solve_problem(sparse_pb, solver="clarabel",
                                            **SOLVER_SETTINGS["clarabel"])
