@@ -5,8 +5,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from acmpc_lib.cost_to_go import build_cost_to_go
 from acmpc_lib.oned import oned_problem
 from acmpc_lib.solvers import METHODS, solve
+
+DEFAULT_NU = 1e3  # penalty of the penalised cost-to-go when the plan carries none (SQP)
 
 NAME = "oned"
 HELP = "solve the 1D example (5.1): rest-to-rest motion minimising squared differences"
@@ -20,11 +23,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="offline solver: sqp (cvxpy+Clarabel) or al (augmented Lagrangian)")
     parser.add_argument("--target", type=float, default=1.0, help="final position x*_{T-1}")
     parser.add_argument("--tol", type=float, default=1e-9, help="KKT tolerance")
+    parser.add_argument("--cost-to-go", dest="cost_to_go", default="penalised",
+                        choices=("penalised", "exact"),
+                        help="cost-to-go: fixed augmented Lagrangian (penalty nu) or exact "
+                        "(equalities kept as constraints)")
+    parser.add_argument("--nu", type=float, default=None,
+                        help="equality penalty of the penalised cost-to-go (default: the AL "
+                        f"plan's final nu, or {DEFAULT_NU:g} for an SQP plan)")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     problem = oned_problem(T=args.T, k=args.k, target=args.target)
     plan = solve(problem, args.method, tol=args.tol)
+    nu = args.nu if args.nu is not None else (plan.nu if plan.nu is not None else DEFAULT_NU)
+    ctg = build_cost_to_go(problem, plan, mode=args.cost_to_go, nu=nu)
     return {
         "T": problem.T,
         "k": problem.k,
@@ -39,4 +51,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "mu": plan.mu,
         "nu": plan.nu,
         "solve_time_s": plan.solve_time_s,
+        "direct_cost": plan.cost,
+        "cost_to_go": ctg.mode,
+        "cost_to_go_nu": ctg.nu,
+        "V_eigmax": ctg.eigmax(),
     }
