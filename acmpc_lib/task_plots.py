@@ -77,7 +77,7 @@ def plot_table_multipliers(results: Sequence[TrajectoryResult], *, ax=None,
     for res, col in zip(results, _colors(len(results)), strict=True):
         ax.plot(res.config.times_s, res.contact.multiplier, ".-", color=col,
                 label=rf"$\xi$ = {res.config.xi:g}")
-    ax.set(xlabel="time [s]", ylabel=r"$\lambda_s$ [1/m]", title=title)
+    ax.set(xlabel="time [s]", ylabel=r"$\lambda_s$ [cost / m]", title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return ax
