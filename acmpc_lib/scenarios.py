@@ -318,6 +318,12 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         gains = PIDGains(omega=config.pid_omega)
         ctrl: Controller = PIDController.from_plan(arm, plan.x, plan.problem.prefix, tau,
                                                    gains, name=name)
+    elif name == "acmpc_extended":  # ACMPC + the sliding extension (thesis 6.2)
+        from acmpc_lib.controllers.sliding_extension import SlidingExtension
+
+        inner = make_controller("acmpc", planned, config, horizon)
+        c = planned.task.config
+        ctrl = SlidingExtension(inner, arm, plan.x, plan.problem.prefix, c.table_height, tau)
     else:
         H = horizon if horizon is not None else _horizon_of(name, config, plan.problem.T)
         from acmpc_lib.controllers.acmpc_controller import ACMPCController

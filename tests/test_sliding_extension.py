@@ -49,18 +49,26 @@ def synthetic_plan():
     arm = TwoLinkArm()
     base = np.linspace([0.6, 0.3], [-0.6, 0.9], 12)
     heights = np.array([0.08, 0.04, 0.01, 0, 0, 0, 0, 0, 0, 0.01, 0.04, 0.08]) + Y_TABLE
-    plan = np.array([shift_height(arm, q, h - arm.forward_kinematics(q)[1], iterations=6)
+    plan = np.array([shift_height(arm, q, h - arm.forward_kinematics(q)[1])
                      for q, h in zip(base, heights, strict=True)])
     prefix = np.array([plan[0], plan[0]])
     return arm, plan, prefix
 
 
-def test_shift_height_moves_only_vertically():
+def test_shift_height_is_the_projection_onto_the_height_level_set():
     arm = TwoLinkArm()
-    q = np.array([0.3, 0.8])
-    qs = shift_height(arm, q, -0.04)
-    np.testing.assert_allclose(arm.forward_kinematics(qs) - arm.forward_kinematics(q),
-                               [0.0, -0.04], atol=1e-9)
+    rng = np.random.default_rng(0)
+    for q in ([0.3, 0.8], [1.2, -0.05], [-0.9, 1.6]):  # the second is nearly stretched
+        q = np.array(q)
+        qs = shift_height(arm, q, -0.04)
+        assert arm.forward_kinematics(qs)[1] - arm.forward_kinematics(q)[1] == pytest.approx(
+            -0.04, abs=1e-10)
+        # (nearly) the nearest point: no other point of the level set close by is closer
+        grad = arm.jacobian(qs)[1]
+        tangent = np.array([-grad[1], grad[0]]) / np.linalg.norm(grad)
+        for step in 1e-3 * rng.normal(size=5):
+            other = shift_height(arm, qs + step * tangent, 0.0)
+            assert np.linalg.norm(other - q) >= np.linalg.norm(qs - q) * (1 - 1e-4)
 
 
 def test_sliding_window_and_errors(synthetic_plan):
@@ -87,8 +95,8 @@ def test_projection_shows_the_plan_height(synthetic_plan):
     for t in range(len(plan)):
         x_prev = plan[t - 1] if t >= 1 else prefix[-1]
         x_prev2 = plan[t - 2] if t >= 2 else prefix[0]
-        q = shift_height(arm, x_prev, d, 4)
-        dq = (q - shift_height(arm, x_prev2, d, 4)) / TAU
+        q = shift_height(arm, x_prev, d)
+        dq = (q - shift_height(arm, x_prev2, d)) / TAU
         ext.make_step(t, q, dq)
         _, q_seen, dq_seen = inner.seen[-1]
         if ext.in_window(t):
@@ -99,9 +107,6 @@ def test_projection_shows_the_plan_height(synthetic_plan):
                       - arm.forward_kinematics(q_seen - TAU * dq_seen)[1]) / TAU
             v_plan = (arm.forward_kinematics(x_prev)[1] - arm.forward_kinematics(x_prev2)[1]) / TAU
             assert v_seen == pytest.approx(v_plan, abs=1e-7)
-            # ... at the real horizontal position
-            assert arm.forward_kinematics(q_seen)[0] == pytest.approx(
-                arm.forward_kinematics(q)[0], abs=1e-7)
         elif t < ext.first_step:
             np.testing.assert_allclose(q_seen, q)
     # after the window the shift fades out linearly (2/3, 1/3, 0 of the last one)
@@ -124,7 +129,7 @@ def test_adaptation_freezes_the_first_contact_height(synthetic_plan):
     d = 0.02  # the real table (and the arm on it) 2 cm higher
     heights = []
     for t in range(len(plan)):
-        q = shift_height(arm, plan[t - 1] if t >= 1 else prefix[-1], d, 4)
+        q = shift_height(arm, plan[t - 1] if t >= 1 else prefix[-1], d)
         heights.append(arm.forward_kinematics(q)[1])
         now[0] = t
         ext.make_step(t, q, np.zeros(2))

@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controllers", type=str, default=None,
                         help="comma-separated subset of the scenario's controllers")
     parser.add_argument("--jobs", type=int, default=None, help="parallel processes")
+    parser.add_argument("--extension", action="store_true",
+                        help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
+                             "extension of thesis 6.2) beside 'acmpc'")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -54,6 +57,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         overrides["H"] = horizons[0]
         horizons = None
     controllers = scenario_controllers(n, horizons)
+    if getattr(args, "extension", False):
+        if n != 4:
+            raise ProblemDefinitionError("--extension belongs to scenario 4 (moved table).",
+                                         term="extension", hint="use: acmpc scenario 4 "
+                                         "--extension --table-offset D")
+        controllers["acmpc_extended"] = controllers.get("acmpc")
     if args.controllers:
         wanted = [c.strip() for c in args.controllers.split(",") if c.strip()]
         unknown = [c for c in wanted if c not in controllers]

@@ -19,7 +19,8 @@ During the *window* (the planned sliding steps, started ``lead_steps`` early):
    * ``"project"`` (b): the end-effector height of the measured prefix ``x_{t-2}, x_{t-1}``
      is replaced by the plan's height at those instants (a vertical shift of each
      configuration, solved with two Newton steps on ``p_y``). In the sliding phase the plan
-     lies on the table, so this *is* the projection onto the model's constraint surface; the
+     lies on the table, so this *is* the projection onto the model's constraint surface
+     (along ``grad p_y``, :func:`shift_height`); the
      MPC keeps controlling the motion *along* the table and no longer sees (or fights) the
      normal error.
    * ``"adapt"`` (a): the table offset is estimated from the measured contact: at the first
@@ -77,7 +78,11 @@ class SlidingExtensionConfig:
     target_force: ``F_target`` [N], the normal force pushed into the table (>= 0; 0 switches
         the force law off).
     normal_damping: ``D_n`` [N s/m] on the EE's normal velocity relative to the plan; sets
-        the approach speed ``F_target / D_n`` when there is no contact.
+        the approach speed ``F_target / D_n`` when there is no contact. The 10 ms hold
+        makes this a sampled velocity feedback, stable only for ``D_n tau < 2 m_eff``
+        (``m_eff`` = 9-22 kg along the normal, :func:`acmpc_lib.contact.effective_mass`),
+        i.e. ``D_n < ~1800 N s/m``; 1500 brakes the approach enough that the arm does not
+        bounce off a lower table.
     lead_steps: the window starts this many control steps before the first planned contact.
     fade_steps: after the window the shift of the measurement decays to 0 over these steps.
     contact_threshold: [N] force above which ``contact_sensor`` counts as contact (mode
@@ -86,7 +91,7 @@ class SlidingExtensionConfig:
 
     mode: str = "project"
     target_force: float = 300.0
-    normal_damping: float = 1000.0
+    normal_damping: float = 1500.0
     lead_steps: int = 4
     fade_steps: int = 3
     contact_threshold: float = 1.0
@@ -108,21 +113,23 @@ class SlidingExtensionConfig:
                                              term="sliding_extension")
 
 
-def shift_height(arm: TwoLinkArm, q: np.ndarray, dy: float, iterations: int = 6,
+def shift_height(arm: TwoLinkArm, q: np.ndarray, dy: float, iterations: int = 8,
                  tol: float = 1e-12) -> np.ndarray:
-    """Configuration near ``q`` whose EE centre is ``dy`` [m] higher (same ``x``).
+    """The configuration nearest to ``q`` whose EE centre is ``dy`` [m] higher.
 
-    Newton steps on ``p(q') = p(q) + (0, dy)`` until the residual is below ``tol`` [m];
-    ``(2,) -> (2,)`` [rad].
+    Projection onto the level set ``p_y(q') = p_y(q) + dy``: Gauss-Newton steps along
+    ``grad p_y`` (minimal joint change; well conditioned even for the stretched arm, where a
+    purely vertical Cartesian shift is not). ``(2,) -> (2,)`` [rad].
     """
     q = np.asarray(q, dtype=float)
-    goal = arm.forward_kinematics(q) + np.array([0.0, dy])
+    goal = float(arm.forward_kinematics(q)[1]) + float(dy)
     qs = q.copy()
     for _ in range(iterations):
-        res = goal - arm.forward_kinematics(qs)
-        if np.max(np.abs(res)) < tol:
+        res = goal - float(arm.forward_kinematics(qs)[1])
+        if abs(res) < tol:
             break
-        qs = qs + np.linalg.solve(arm.jacobian(qs), res)
+        grad = arm.jacobian(qs)[1]
+        qs = qs + grad * (res / float(grad @ grad))
     return qs
 
 
