@@ -130,14 +130,14 @@ def stable_step_size(arm: TwoLinkArm, q: np.ndarray, contact: TableContact,
         return bool(np.all(np.abs(rk4_amplification(h * lam)) <= 1.0 + 1e-12))
 
     grid = np.geomspace(1e-7, h_max, 400)
-    ok = np.array([stable(h) for h in grid])
+    ok = np.all(np.abs(rk4_amplification(grid[:, None] * lam[None, :])) <= 1.0 + 1e-12, axis=1)
     if ok.all():
         return float(h_max)
     first_bad = int(np.argmin(ok))
     if first_bad == 0:
         return 0.0
     lo, hi = grid[first_bad - 1], grid[first_bad]
-    for _ in range(60):
+    for _ in range(50):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if stable(mid) else (lo, mid)
     return float(lo)
