@@ -115,11 +115,11 @@ class SlidingExtensionConfig:
 
 def shift_height(arm: TwoLinkArm, q: np.ndarray, dy: float, iterations: int = 8,
                  tol: float = 1e-12) -> np.ndarray:
-    """The configuration nearest to ``q`` whose EE centre is ``dy`` [m] higher.
+    """A configuration near ``q`` whose EE centre is ``dy`` [m] higher.
 
-    Projection onto the level set ``p_y(q') = p_y(q) + dy``: Gauss-Newton steps along
-    ``grad p_y`` (minimal joint change; well conditioned even for the stretched arm, where a
-    purely vertical Cartesian shift is not). ``(2,) -> (2,)`` [rad].
+    Projection onto the level set ``p_y(q') = p_y(q) + dy`` by Gauss-Newton steps along
+    ``grad p_y`` (to first order the minimal joint change; well conditioned even for the
+    stretched arm, where a purely vertical Cartesian shift is not). ``(2,) -> (2,)`` [rad].
     """
     q = np.asarray(q, dtype=float)
     goal = float(arm.forward_kinematics(q)[1]) + float(dy)
