@@ -1,7 +1,7 @@
 """``acmpc figures``: execute every chapter notebook headless and write all its figures.
 
 The headless alternative to ``jupyter lab notebooks/``: each notebook runs top to bottom in
-a fresh kernel (``MPLBACKEND=Agg``) and every PNG it displays is written to
+a fresh kernel (inline matplotlib backend) and every PNG it displays is written to
 ``OUT/<notebook>/fig_<cell>_<k>.png``. A failing cell is reported with its notebook and
 cell number and the command exits non-zero.
 """
@@ -51,7 +51,8 @@ def run(args: argparse.Namespace) -> dict:
         raise ACMPCError(f"no chapter notebooks found in {nb_dir}.",
                          hint="run from the repository root or pass --notebooks DIR.")
     out = Path(args.out)
-    os.environ["MPLBACKEND"] = "Agg"
+    # the inline backend renders PNGs in a headless kernel (Agg would show nothing)
+    os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
     report = []
     for path in paths:
         nb = nbformat.read(path, as_version=4)
