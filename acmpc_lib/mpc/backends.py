@@ -101,13 +101,17 @@ class CvxpyStep:
         self.slack = None
         self.w1 = cp.Parameter(nonneg=True, name="slack_weight")
         self.w2 = cp.Parameter(nonneg=True, name="sqrt_slack_quadratic")
-        if res["ineq"]:
+        mg, mh = s.m["ineq"], s.m["eq"]
+        if s.n_slack:
+            # one slack vector: s (inequalities), then p and m (equalities r = p - m)
             self.slack = cp.Variable(s.n_slack, nonneg=True, name="slack")
-            constraints.append(cp.hstack(res["ineq"]) <= self.slack)
             objective = objective + self.w1 * cp.sum(self.slack) + cp.sum_squares(
                 self.w2 * self.slack)
+        if res["ineq"]:
+            constraints.append(cp.hstack(res["ineq"]) <= self.slack[:mg])
         if res["eq"]:
-            constraints.append(cp.hstack(res["eq"]) == 0)
+            constraints.append(cp.hstack(res["eq"]) == self.slack[mg:mg + mh]
+                               - self.slack[mg + mh:])
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
 
     def set_values(self, values: list[BlockValues], q_lin: np.ndarray, slack_weight: float,
@@ -188,8 +192,8 @@ def solve_clarabel(structure: StepStructure, parts: dict[str, np.ndarray],
         cones = []
         if s.m["eq"]:
             cones.append(clarabel.ZeroConeT(s.m["eq"]))
-        if s.m["ineq"]:
-            cones.append(clarabel.NonnegativeConeT(2 * s.m["ineq"]))
+        if s.m["ineq"] or s.n_slack:
+            cones.append(clarabel.NonnegativeConeT(s.m["ineq"] + s.n_slack))
         P = sp.csc_matrix((p_data, s.P_triu.indices, s.P_triu.indptr), shape=s.P_triu.shape)
         K = sp.csc_matrix((k_data, s.K.indices, s.K.indptr), shape=s.K.shape)
         solver = clarabel.DefaultSolver(P, parts["q"], K, rhs, cones,
@@ -213,7 +217,7 @@ def qpsolvers_problem(structure: StepStructure, parts: dict[str, np.ndarray],
     s = structure
     build = (lambda pat, v: pat.dense(v)) if dense else (lambda pat, v: pat.matrix(v))
     P = build(s.P_full, parts["P_entries"])
-    G = build(s.G, parts["G_entries"]) if s.m["ineq"] else None
+    G = build(s.G, parts["G_entries"]) if s.G.shape[0] else None
     A = build(s.A, parts["A_entries"]) if s.m["eq"] else None
     return qpsolvers.Problem(P, parts["q"], G, parts["h"] if G is not None else None,
                              A, parts["b"] if A is not None else None)

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from acmpc_lib.cost_to_go import CostToGo
-from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.errors import NotPositiveDefiniteError, ProblemDefinitionError
 from acmpc_lib.komo.problem import KOMOProblem
 from acmpc_lib.komo.terms import Term, TermKind
 from acmpc_lib.mpc.backends import (
@@ -204,14 +204,33 @@ class _Terminal:
     const: float
 
 
-def _terminal(ctg: CostToGo, t: int) -> _Terminal:
-    fac = ctg.factor(t)
+def _terminal(ctg: CostToGo, t: int) -> tuple[_Terminal, float | None]:
+    """The padded factor of ``J_t``; projects an indefinite ``V_t`` onto the PSD cone.
+
+    Returns the factor and, when ``V_t`` had to be projected (its negative eigenvalues set
+    to zero so the step QP stays convex), the most negative eigenvalue; else ``None``.
+    """
     kn = ctg.k * ctg.n
+    projected = None
+    try:
+        fac = ctg.factor(t)
+        L_f, l_f, g, const = fac.L, fac.l, np.asarray(fac.g, float), float(fac.const)
+    except NotPositiveDefiniteError:
+        V = 0.5 * (ctg.V[t] + ctg.V[t].T)
+        e, Q = np.linalg.eigh(V)
+        projected = float(e[0])
+        keep = e > 1e-12 * max(1.0, float(np.max(np.abs(e))))
+        Qk, ek = Q[:, keep], e[keep]
+        L_f = np.sqrt(ek)[:, None] * Qk.T
+        proj = Qk.T @ ctg.v[t]
+        l_f = proj / np.sqrt(ek)
+        g = 2.0 * (ctg.v[t] - Qk @ proj)
+        const = float(ctg.theta[t] - l_f @ l_f)
     L = np.zeros((kn, kn))
     l_vec = np.zeros(kn)
-    L[:fac.L.shape[0]] = fac.L
-    l_vec[:fac.L.shape[0]] = fac.l
-    return _Terminal(L, l_vec, np.asarray(fac.g, float), float(fac.const))
+    L[:L_f.shape[0]] = L_f
+    l_vec[:L_f.shape[0]] = l_f
+    return _Terminal(L, l_vec, g, const), projected
 
 
 # ---------------------------------------------------------------------- controller
@@ -269,7 +288,13 @@ class ACMPC:
         self._ext_plan = problem.extended(self.plan.x)
         self._terms = [self._term_data(term) for term in problem.terms]
         ctg = self.cost_to_go
-        self._terminal = [_terminal(ctg, i) for i in range(self.T + 1)]
+        self._terminal: dict[int, _Terminal] = {}
+        #: time steps whose indefinite V_t was projected onto the PSD cone -> min eigenvalue
+        self.projected_cost_to_go: dict[int, float] = {}
+        for tau in range(min(self.H, self.T), self.T):  # the J_{t+H} a step can use
+            self._terminal[tau], neg = _terminal(ctg, tau)
+            if neg is not None:
+                self.projected_cost_to_go[tau] = neg
         lam = np.asarray(self.plan.lam, dtype=float)
         self.slack_weight = (cfg.slack_weight if cfg.slack_weight is not None
                              else max(1e3, 10.0 * float(np.max(np.abs(lam), initial=0.0))))
@@ -372,6 +397,7 @@ class ACMPC:
         return StepStructure(key, blocks, k=k, n=n, L=L, terminal_rows=terminal_rows)
 
     def _separator(self, tau: int) -> tuple[np.ndarray, np.ndarray]:
+        """The exact-mode constraint ``A z = b`` on the separator of ``J_tau``."""
         A, b = self.cost_to_go.separator_constraint(tau)
         return (np.asarray(A, float).reshape(-1, self.k * self.n),
                 np.asarray(b, float).ravel())

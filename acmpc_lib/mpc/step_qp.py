@@ -8,8 +8,12 @@ Everything in the step is a list of :class:`BlockLayout` s, groups of linear(ize
 
     r_i = J_i vec(ext[ext_rows_i]) + c_i          (i = 0..m-1, r_i in R^d)
 
-of kind ``"cost"`` (adds ``||r||^2``), ``"ineq"`` (``r <= slack``, ``slack >= 0``,
-penalised by ``w_1 sum slack + w_2 ||slack||^2``) or ``"eq"`` (``r = 0``). Stage terms,
+of kind ``"cost"`` (adds ``||r||^2``), ``"ineq"`` (``r <= s``, ``s >= 0``) or ``"eq"``
+(``r = p - m``, ``p, m >= 0``). All slacks are penalised by ``w_1 sum(slack) +
+w_2 ||slack||^2``: an exact (L1) penalty, so while the linearized constraints can be met
+(and ``w_1`` exceeds their multipliers) the slacks are zero and the answer is that of the
+hard-constrained QP; when they cannot (a prefix already inside the table, final equalities
+out of reach of a short remaining horizon) the QP still has an answer. Stage terms,
 the factored cost-to-go ``||L z + l||^2``, the tube term and the exact-mode separator
 constraint ``A z = b`` are all blocks. Columns of ``J`` that belong to prefix rows are
 folded into ``c`` at each step (the prefix is data), so the matrices only see variables.
@@ -20,8 +24,8 @@ structure. :class:`StepQP` is one step's QP in the standard form
 
     min_y  1/2 y^T P y + q^T y + constant   s.t.  G y <= h,  A y = b,
 
-``y = [vec(x_{t:t+L-1}) (L n); slack (m_g)]``, that both solver back-ends are built from or
-checked against.
+``y = [vec(x_{t:t+L-1}) (L n); s (m_g); p (m_h); m (m_h)]``, that both solver back-ends
+are built from or checked against.
 """
 
 from __future__ import annotations
@@ -116,7 +120,8 @@ class BlockValues:
 class StepQP:
     """One step's QP ``min 1/2 y^T P y + q^T y + constant, G y <= h, A y = b``.
 
-    ``y = [vec(x_{t:t+L-1}) (L n,); slack (n_slack,)]``. ``P`` is the full symmetric
+    ``y = [vec(x_{t:t+L-1}) (L n,); slack (n_slack,)]``, the slacks ordered ``s`` of the
+    inequalities, then ``p`` and ``m`` of the equalities. ``P`` is the full symmetric
     matrix (sparse CSC, banded in the ``x`` block); ``constant`` makes ``objective(y)`` the
     step's model objective (stage cost model + cost-to-go + tube + slack penalty).
     """
@@ -175,7 +180,7 @@ class StepStructure:
             self.offsets.append(sizes[blk.kind])
             sizes[blk.kind] += blk.rows
         self.m = sizes
-        self.n_slack = sizes["ineq"]
+        self.n_slack = sizes["ineq"] + 2 * sizes["eq"]
         self.n_y = self.n_x + self.n_slack
         self._build_entries()
         self._build_patterns()
@@ -229,16 +234,19 @@ class StepStructure:
         self._P_upper = upper
         self.P_triu = SparsePattern(prow[upper], pcol[upper], (ny, ny))
         mg, mh = self.m["ineq"], self.m["eq"]
-        # G = [[G_x, -I], [0, -I]], h = [-c_g, 0]
-        g_rows = np.concatenate([self.entry_rows["ineq"], np.arange(mg), mg + np.arange(mg)])
-        g_cols = np.concatenate([self.entry_cols["ineq"], sl, sl])
-        self.G = SparsePattern(g_rows, g_cols, (2 * mg, ny))
-        self.A = SparsePattern(self.entry_rows["eq"], self.entry_cols["eq"], (mh, ny))
-        # Clarabel: one stacked matrix [A; G] with cones Zero(mh), Nonnegative(2 mg)
-        self.K = SparsePattern(np.concatenate([self.entry_rows["eq"], mh + g_rows]),
-                               np.concatenate([self.entry_cols["eq"], g_cols]),
-                               (mh + 2 * mg, ny))
-        self._slack_g_values = -np.ones(2 * mg)
+        # G = [[G_x, -I_s, 0, 0], [0, -I (all slacks)]], h = [-c_g, 0]
+        g_rows = np.concatenate([self.entry_rows["ineq"], np.arange(mg), mg + np.arange(ns)])
+        g_cols = np.concatenate([self.entry_cols["ineq"], sl[:mg], sl])
+        self.G = SparsePattern(g_rows, g_cols, (mg + ns, ny))
+        # A = [A_x, 0, -I_p, I_m], b = -c_h
+        a_rows = np.concatenate([self.entry_rows["eq"], np.arange(mh), np.arange(mh)])
+        a_cols = np.concatenate([self.entry_cols["eq"], sl[mg:mg + mh], sl[mg + mh:]])
+        self.A = SparsePattern(a_rows, a_cols, (mh, ny))
+        # Clarabel: one stacked matrix [A; G] with cones Zero(mh), Nonnegative(mg + ns)
+        self.K = SparsePattern(np.concatenate([a_rows, mh + g_rows]),
+                               np.concatenate([a_cols, g_cols]), (mh + mg + ns, ny))
+        self._slack_g_values = -np.ones(mg + ns)
+        self._slack_a_values = np.concatenate([-np.ones(mh), np.ones(mh)])
 
     # -------------------------------------------------------------- numbers
     def entry_values(self, values: list[BlockValues], kind: str) -> tuple[np.ndarray,
@@ -275,7 +283,8 @@ class StepStructure:
         av, ac = self.entry_values(values, "eq")
         return {"P_entries": p_entries, "q": q,
                 "G_entries": np.concatenate([gv, self._slack_g_values]),
-                "h": np.concatenate([-gc, np.zeros(ns)]), "A_entries": av, "b": -ac,
+                "h": np.concatenate([-gc, np.zeros(ns)]),
+                "A_entries": np.concatenate([av, self._slack_a_values]), "b": -ac,
                 "constant": float(rc @ rc) + float(constant)}
 
     def step_qp(self, parts: dict[str, np.ndarray]) -> StepQP:
