@@ -159,3 +159,18 @@ def test_force_law_pushes_into_the_table(synthetic_plan):
                                                                         rel=1e-6)
     # outside the window nothing is added
     assert np.allclose(ext.make_step(0, prefix[-1], np.zeros(2)), 0.0)
+
+
+def test_closed_loop_on_a_lower_table_slides_where_plain_acmpc_does_not():
+    """Scenario 4 with the table 2 cm lower than planned, one noise seed (measured first:
+    plain ACMPC never touches it; the extension is in contact for ~0.9 of the phase)."""
+    from acmpc_lib.sliding_study import run_offset_study, study_table
+
+    rows = {(r["controller"], r["offset"]): r
+            for r in study_table(run_offset_study([-0.02, 0.0], seeds=(0,)))}
+    plain, ext = rows[("acmpc", -0.02)], rows[("acmpc_extended", -0.02)]
+    assert plain["sliding_fraction_min"] < 0.1
+    assert ext["sliding_fraction_min"] >= 0.8
+    assert ext["force_mean"] > 0
+    # the extension's forces stay below what plain ACMPC produces on the nominal table
+    assert ext["force_max"] < rows[("acmpc", 0.0)]["force_max_run"]

@@ -81,8 +81,14 @@ class SlidingExtensionConfig:
         the approach speed ``F_target / D_n`` when there is no contact. The 10 ms hold
         makes this a sampled velocity feedback, stable only for ``D_n tau < 2 m_eff``
         (``m_eff`` = 9-22 kg along the normal, :func:`acmpc_lib.contact.effective_mass`),
-        i.e. ``D_n < ~1800 N s/m``; 1500 brakes the approach enough that the arm does not
-        bounce off a lower table.
+        i.e. ``D_n < ~1800 N s/m``.
+
+    Defaults (1000 N, 800 N s/m, 2 lead steps) come from a sweep over ``F_target`` in
+    {300, 600, 1000} N, ``D_n`` in {800, 1500} N s/m and 0/2/4 lead steps on the grid of
+    table offsets -0.03..0.05 m with three noise seeds (notebook 09): the smallest force
+    that kept the end-effector in contact for >= 90 % of the planned sliding phase at every
+    offset and seed; a weak push (300 N) lets the arm bounce off after the impact, a stiff
+    damper (1500) slows the approach to a lower table.
     lead_steps: the window starts this many control steps before the first planned contact.
     fade_steps: after the window the shift of the measurement decays to 0 over these steps.
     contact_threshold: [N] force above which ``contact_sensor`` counts as contact (mode
@@ -90,9 +96,9 @@ class SlidingExtensionConfig:
     """
 
     mode: str = "project"
-    target_force: float = 300.0
-    normal_damping: float = 1500.0
-    lead_steps: int = 4
+    target_force: float = 1000.0
+    normal_damping: float = 800.0
+    lead_steps: int = 2
     fade_steps: int = 3
     contact_threshold: float = 1.0
 
