@@ -26,8 +26,7 @@ class ExerciseFeedback:
     message: str
 
     def __str__(self) -> str:
-        status = "SOLVED" if self.solved else "NOT YET SOLVED"
-        return f"[Exercise {self.exercise}] {status}: {self.message}"
+        return f"[Exercise {self.exercise}] {self.message}"
 
     def _repr_markdown_(self) -> str:
         icon = "✅" if self.solved else "⏳"

@@ -185,6 +185,16 @@ class KOMOProblem:
             self._layouts[term.kind].append(lay)
             sizes[term.kind] += lay.rows
         self.sizes = sizes
+        # CSR structure of each stacked Jacobian, fixed by the problem's structure: an
+        # evaluation only fills the data array (no COO -> CSR conversion per call).
+        self._csr: dict[TermKind, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        for kind, lays in self._layouts.items():
+            rows = np.concatenate([lay.jac_rows for lay in lays] or [np.zeros(0, int)])
+            cols = np.concatenate([lay.jac_cols for lay in lays] or [np.zeros(0, int)])
+            order = np.lexsort((cols, rows))
+            indptr = np.zeros(sizes[kind] + 1, dtype=np.int64)
+            np.add.at(indptr, rows + 1, 1)
+            self._csr[kind] = (order, cols[order].astype(np.int64), np.cumsum(indptr))
         self._terms_at: list[list[Term]] = [[] for _ in range(self.T)]
         for term in self.terms:
             for t in term.times:
@@ -275,7 +285,7 @@ class KOMOProblem:
     def _evaluate_kind(self, X: np.ndarray, kind: TermKind, jac: bool):
         m = self.sizes[kind]
         vals = np.empty(m)
-        data, rows, cols = [], [], []
+        data = []
         for lay in self._layouts[kind]:
             xs = X[lay.ext_index]
             f = lay.term.feature
@@ -284,15 +294,11 @@ class KOMOProblem:
             if jac:
                 J = lay.scale * f.jacobian(xs)
                 data.append(J.ravel()[lay.mask])
-                rows.append(lay.jac_rows)
-                cols.append(lay.jac_cols)
         if not jac:
             return vals, None
-        if data:
-            J = sp.csr_matrix((np.concatenate(data), (np.concatenate(rows),
-                               np.concatenate(cols))), shape=(m, self.num_vars))
-        else:
-            J = sp.csr_matrix((m, self.num_vars))
+        order, indices, indptr = self._csr[kind]
+        flat = np.concatenate(data) if data else np.zeros(0)
+        J = sp.csr_matrix((flat[order], indices, indptr), shape=(m, self.num_vars))
         return vals, J
 
     def evaluate(self, x: np.ndarray, *, jacobians: bool = True) -> Evaluation:
