@@ -51,7 +51,11 @@ class OffsetRun:
 def run_offset_study(offsets: Sequence[float], seeds: Sequence[int] = (0,), *,
                      extension: SlidingExtensionConfig | None = None, H: int = 5,
                      noise_sigma: float = 25.0, xi: float = 0.025) -> list[OffsetRun]:
-    """Run plain ACMPC and the extension for every offset [m] and seed (sequentially)."""
+    """Run plain ACMPC and the extension for every offset [m] and seed (sequentially).
+
+    The extension's contact sensor (used by ``mode="adapt"``) reads the simulator's normal
+    force at the last control instant.
+    """
     from acmpc_lib.scenarios import (
         evaluate,
         make_controller,
@@ -69,12 +73,16 @@ def run_offset_study(offsets: Sequence[float], seeds: Sequence[int] = (0,), *,
         config = scenario_config(4, table_offset=float(offset), H=H, noise_sigma=noise_sigma,
                                  xi=xi)
         plain = make_controller("acmpc", planned, config)
-        extended = SlidingExtension(make_controller("acmpc", planned, config), c.arm, plan.x,
-                                    plan.problem.prefix, c.table_height, c.tau, extension)
+        current: list = [None]  # the running simulator, read by the contact sensor
+        extended = SlidingExtension(
+            make_controller("acmpc", planned, config), c.arm, plan.x, plan.problem.prefix,
+            c.table_height, c.tau, extension,
+            contact_sensor=lambda current=current: float(current[0].log.contact_force[-1]))
         extended.setup()
         for name, ctrl in zip(CONTROLLERS, (plain, extended), strict=True):
             for seed in seeds:
                 sim = make_simulator(planned, config, int(seed))
+                current[0] = sim
                 res = run_closed_loop(ctrl, sim, plan.x, plan.problem.prefix)
                 m = evaluate(res, planned, config)
                 out.append(OffsetRun(

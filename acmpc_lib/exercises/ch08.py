@@ -1,0 +1,62 @@
+"""Exercise checks of chapter 8 (stiffness along the plan, error gains).
+
+* 8.1 :func:`check_cartesian_stiffness` - map a joint stiffness to the end-effector by hand,
+  ``K_x = J^{-T} K_q J^{-1}`` [N/m].
+* 8.2 :func:`check_soft_start` - pick a horizon ``H`` for which the controller, at step
+  ``t = 5`` of the plan, has a direction of *negative* end-effector stiffness: a push along it
+  is not pulled back (the controller re-plans around it instead).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+
+#: 8.2: the step at which the end-effector stiffness is inspected.
+SOFT_START_STEP = 5
+
+
+def check_cartesian_stiffness(K_x: np.ndarray, K_q: np.ndarray, J: np.ndarray
+                              ) -> ExerciseFeedback:
+    """8.1: is ``K_x`` the end-effector stiffness of the joint stiffness ``K_q`` at ``J``?"""
+    ex = "8.1 Cartesian stiffness"
+    K_x = np.asarray(K_x, dtype=float)
+    K_q = np.asarray(K_q, dtype=float)
+    J = np.asarray(J, dtype=float)
+    if K_x.shape != (2, 2) or not np.all(np.isfinite(K_x)):
+        return not_yet(ex, f"K_x must be a finite 2x2 matrix, got shape {K_x.shape}.",
+                       "combine K_q with the inverse of the Jacobian J.")
+    Jinv = np.linalg.inv(J)
+    expected = Jinv.T @ K_q @ Jinv
+    if np.allclose(K_x, expected, rtol=1e-6, atol=1e-6 * np.abs(expected).max()):
+        lam = np.linalg.eigvalsh(0.5 * (K_x + K_x.T))
+        return correct(ex, f"the end-effector stiffness has eigenvalues {lam[0]:.0f} and "
+                       f"{lam[1]:.0f} N/m (virtual work: J^T K_x J = K_q).")
+    if np.allclose(K_x, J.T @ K_q @ J) or np.allclose(K_x, J @ K_q @ J.T):
+        return not_yet(ex, "that maps the other way (it would take a Cartesian stiffness to "
+                       "the joints).", "a displacement dp = J dq; the force f = -K_x dp must "
+                       "give the torque J^T f = -K_q dq, so K_x = J^{-T} K_q J^{-1}.")
+    return not_yet(ex, "K_x does not reproduce K_q through the kinematics.",
+                   "check that J^T K_x J equals K_q; use np.linalg.inv(J).")
+
+
+def check_soft_start(points: Sequence) -> ExerciseFeedback:
+    """8.2: do the stiffness points (from :func:`acmpc_lib.stiffness.mpc_stiffness_along_plan`
+    with the student's horizon) show a negative end-effector stiffness at ``t = 5``?"""
+    ex = "8.2 soft start"
+    at = [p for p in points if getattr(p, "t", None) == SOFT_START_STEP]
+    if not at or at[0].ellipse is None:
+        return not_yet(ex, f"no end-effector stiffness at t = {SOFT_START_STEP} in the points.",
+                       f"compute the stiffness for steps that include t = {SOFT_START_STEP}.")
+    lam = at[0].ellipse.eigenvalues
+    if lam[0] < 0:
+        return correct(ex, f"at t = {SOFT_START_STEP} the smallest end-effector stiffness is "
+                       f"{lam[0]:.0f} N/m: a push along that direction is not resisted, the "
+                       "controller lets the arm go and re-plans the rest of the motion.")
+    return not_yet(ex, f"the smallest end-effector stiffness at t = {SOFT_START_STEP} is still "
+                   f"{lam[0]:.0f} N/m > 0: the controller pulls back in every direction.",
+                   "a longer horizon lets the step see the cost of the whole motion, not only "
+                   "the cost-to-go's pull to the plan; try H = 5, 10, 20.")
