@@ -207,3 +207,27 @@ def test_transition_products_predict_policy_shooting(oned_ctg):
     Phi = transition_products(closed_loop_matrices([policy_gain(ctg, t) for t in range(T)]))
     for j in range(T + 1):
         np.testing.assert_allclose(Phi[j] @ delta.ravel(), dev[j:j + k].ravel(), atol=1e-9)
+
+
+def test_acmpc_h1_step_gain_equals_cost_to_go_policy_gain_off_the_table():
+    """The ACMPC QP with H = 1 and no tube is the recursion's own one-step problem wherever
+    no constraint is active (before the contact, after the lift-off, before the final step):
+    its finite-difference gain must be -E_t^{-1} C_t^T up to the QP tolerance. On the table
+    (the QP keeps the constraint, the penalised model does not) they must differ."""
+    from acmpc_lib.mpc import ACMPC, MPCConfig
+    from acmpc_lib.scenarios import planned_task
+
+    P = planned_task(0.025)
+    mpc = ACMPC(P.plan, P.cost_to_go, MPCConfig(H=1, rho=0.0, backend="clarabel"))
+    mpc.setup()
+    ext = P.problem.extended(P.plan.x)
+    on_table = set(P.sliding_steps.tolist())
+    for t in (1, 5, 40, 45):
+        assert t not in on_table
+        fg = feedback_gain(lambda p, t=t: np.asarray(mpc.make_step(t, p).x), ext[t:t + 2],
+                           t=t)
+        K = policy_gain(P.cost_to_go, t)
+        np.testing.assert_allclose(fg.K, K, atol=1e-3 * np.abs(K).max())
+    t = int(P.sliding_steps[len(P.sliding_steps) // 3])
+    fg = feedback_gain(lambda p: np.asarray(mpc.make_step(t, p).x), ext[t:t + 2], t=t)
+    assert np.max(np.abs(fg.K - policy_gain(P.cost_to_go, t))) > 1e-2
