@@ -16,7 +16,7 @@ SIZE_KEYS = ("variables", "inequalities", "equalities")
 
 def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
                   qps: Mapping[int, Any]) -> ExerciseFeedback:
-    """Exercise 10.1: predict the size of the step QP at ``t = 0`` from the horizon ``H``.
+    """Exercise 10.1: predict the size of the step QP at ``t = 0`` from the horizon ``H < T``.
 
     ``predict(H)`` returns ``{"variables": ..., "inequalities": ..., "equalities": ...}``
     (rows of ``G`` and of ``A``); ``qps`` maps each ``H`` to its step QP (a ``StepQP`` or a
@@ -44,9 +44,9 @@ def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
         if wrong:
             what = ", ".join(f"{k}: you said {g}, the QP has {a}" for k, (g, a) in wrong.items())
             return not_yet(ex, f"at H = {H}: {what}.",
-                           "each slack s >= 0 is itself an inequality row of G; and when the "
-                           "horizon reaches the end of the task (H = T) the final equalities "
-                           "come in while the cost-to-go goes away.")
+                           "each table inequality gets its own slack s, and s >= 0 is itself "
+                           "a row of G; equalities only enter once the horizon reaches the "
+                           "end of the task.")
     hs = sorted(qps)
     return correct(ex, f"your formula matches the QP for H = {hs}. The QP grows linearly in H "
                    "and stays banded, which is why a sparse interior-point or an active-set "
