@@ -34,3 +34,11 @@ def test_exact_mode_and_bad_nu(capsys):
     assert abs(pen["V_eigmax"][5] - out["V_eigmax"][5]) < 1e-3 * out["V_eigmax"][5]
     assert main(["oned", "--json", "--nu", "-1"]) == 2
     assert "nu" in capsys.readouterr().err
+
+
+def test_shooting_cost_equals_direct_cost_for_the_lq_example(capsys):
+    for H in ("1", "5"):
+        out = _run(capsys, "--T", "20", "--H", H, "--cost-to-go", "exact")
+        assert out["H"] == int(H)
+        assert abs(out["shooting_cost"] - out["direct_cost"]) < 1e-9 * out["direct_cost"]
+        assert out["shooting_constraint_violation"] < 1e-9

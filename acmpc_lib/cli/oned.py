@@ -6,7 +6,9 @@ import argparse
 from typing import Any
 
 from acmpc_lib.cost_to_go import build_cost_to_go
+from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.oned import oned_problem
+from acmpc_lib.shooting import forward_shoot
 from acmpc_lib.solvers import METHODS, solve
 
 DEFAULT_NU = 1e3  # penalty of the penalised cost-to-go when the plan carries none (SQP)
@@ -27,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=("penalised", "exact"),
                         help="cost-to-go: fixed augmented Lagrangian (penalty nu) or exact "
                         "(equalities kept as constraints)")
+    parser.add_argument("--H", type=int, default=5,
+                        help="horizon of the forward shooting (5.3) (default 5; 1 = thesis)")
     parser.add_argument("--nu", type=float, default=None,
                         help="equality penalty of the penalised cost-to-go (default: the AL "
                         f"plan's final nu, or {DEFAULT_NU:g} for an SQP plan)")
@@ -37,6 +41,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     plan = solve(problem, args.method, tol=args.tol)
     nu = args.nu if args.nu is not None else (plan.nu if plan.nu is not None else DEFAULT_NU)
     ctg = build_cost_to_go(problem, plan, mode=args.cost_to_go, nu=nu)
+    shot = forward_shoot(ACMPC(plan, ctg, MPCConfig(H=args.H, rho=0.0, backend="clarabel",
+                                                    tolerance=1e-12)))
     return {
         "T": problem.T,
         "k": problem.k,
@@ -52,6 +58,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "nu": plan.nu,
         "solve_time_s": plan.solve_time_s,
         "direct_cost": plan.cost,
+        "H": args.H,
+        "shooting_cost": shot.cost,
+        "shooting_constraint_violation": shot.max_constraint_violation,
+        "shooting_max_deviation": float(abs(shot.x - plan.x).max()),
         "cost_to_go": ctg.mode,
         "cost_to_go_nu": ctg.nu,
         "V_eigmax": ctg.eigmax(),

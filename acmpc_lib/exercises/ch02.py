@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from acmpc_lib.cost_to_go import build_cost_to_go
+from acmpc_lib.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.komo import KOMOProblem
+from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.oned import oned_problem
-from acmpc_lib.solvers import solve
+from acmpc_lib.shooting import forward_shoot
+from acmpc_lib.solvers import Plan, solve
 
 
 def end_eigenvalue(nu: float, T: int = 50) -> float:
@@ -43,3 +46,33 @@ def check_end_eigenvalue(nu: float | None, prediction: float | None) -> Exercise
             "J = z^T V z + ..., no factor 1/2).")
     return not_yet(ex, f"your prediction {prediction:.6g} is {100 * rel:.0f} % off the value "
                    f"for nu = {nu:g}.", hint)
+
+
+def check_other_start(problem: KOMOProblem, plan: Plan, ctg: CostToGo, *, H: int,
+                      start: float = -0.5) -> ExerciseFeedback:
+    """Exercise 2.2: shoot from another start at rest and meet that start's direct solution.
+
+    Runs forward shooting (5.3) with horizon ``H`` from ``x_{-2} = x_{-1} = start`` using the
+    cost-to-go ``ctg`` of the nominal ``plan``; solved when the shot trajectory is within
+    ``1e-6`` of the direct solution from that start and satisfies the final constraints.
+    """
+    ex = "2.2 shooting from another start"
+    prefix = np.full((problem.k, problem.n), float(start))
+    direct = solve(problem.with_terms(problem.terms, prefix=prefix), "sqp")
+    shot = forward_shoot(ACMPC(plan, ctg, MPCConfig(H=H, rho=0.0, backend="clarabel",
+                                                    tolerance=1e-12)), prefix)
+    err = float(np.max(np.abs(shot.x - direct.x)))
+    summary = (f"H={H}, mode='{ctg.mode}'" + (f", nu={ctg.nu:g}" if ctg.nu else "")
+               + f": max |x_shoot - x_direct| = {err:.1e}, shooting cost - direct cost = "
+               f"{shot.cost - direct.cost:.1e}, constraint violation "
+               f"{shot.max_constraint_violation:.1e}.")
+    if err < 1e-6 and shot.max_constraint_violation < 1e-6:
+        why = ("the exact cost-to-go is the true optimal cost of the rest of the problem for "
+               "any separator, so Bellman's principle holds exactly from every start."
+               if ctg.mode == "exact" else
+               "a large penalty makes the cost-to-go close to the exact one, so the wrong "
+               "multipliers (those of the nominal start) matter less and less.")
+        return correct(ex, summary + " Why: " + why)
+    return not_yet(ex, summary, "the penalised cost-to-go carries the multipliers kappa* of "
+                   "the nominal start and a finite spring nu; make the cost-to-go exact "
+                   "(mode='exact') or much stiffer (larger nu).")
