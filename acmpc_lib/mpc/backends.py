@@ -40,15 +40,24 @@ class RawSolution:
 
 
 def default_solver_options(solver: str, tolerance: float) -> dict[str, Any]:
-    """Tight, solver-specific tolerances so every back-end returns the same step."""
+    """Tight, solver-specific tolerances so every back-end returns the same step.
+
+    The step QPs are badly conditioned (smooth costs with little curvature next to stiff
+    cost-to-go directions): an interior-point duality gap ``eps`` leaves errors of order
+    ``sqrt(eps / curvature)`` in ``x``, hence the default ``tolerance = 1e-12`` (about two
+    more Clarabel iterations than 1e-9, and ~1e-7 in ``x`` instead of ~1e-5). First-order
+    and proximal solvers get a floor they can reach.
+    """
     tol = float(tolerance)
     return {
         "clarabel": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol,
-                     "tol_ktratio": 1e-8},
-        "osqp": {"eps_abs": tol, "eps_rel": tol, "max_iter": 200000, "polishing": True},
-        "proxqp": {"eps_abs": tol, "eps_rel": 0.0},
-        "piqp": {"eps_abs": tol, "eps_rel": tol},
-        "scs": {"eps_abs": tol, "eps_rel": tol},
+                     "tol_ktratio": min(1e-8, 100 * tol)},
+        "daqp": {"primal_tol": tol, "dual_tol": tol},
+        "osqp": {"eps_abs": max(tol, 1e-9), "eps_rel": max(tol, 1e-9), "max_iter": 200000,
+                 "polishing": True},
+        "proxqp": {"eps_abs": max(tol, 1e-10), "eps_rel": 0.0},
+        "piqp": {"eps_abs": max(tol, 1e-10), "eps_rel": max(tol, 1e-10)},
+        "scs": {"eps_abs": max(tol, 1e-9), "eps_rel": max(tol, 1e-9)},
     }.get(solver, {})
 
 

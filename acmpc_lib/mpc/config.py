@@ -51,7 +51,8 @@ class MPCConfig:
         Small quadratic weight on the slacks (keeps the QP strictly convex for active-set
         solvers; does not change the answer while the slacks are zero).
     tolerance:
-        Interior-point tolerance passed to Clarabel / iterative solvers.
+        Solver tolerance (Clarabel gap/feasibility, DAQP primal/dual; floored for
+        first-order solvers, see :func:`acmpc_lib.mpc.backends.default_solver_options`).
     solver_options:
         Extra keyword options for the solver (override the defaults above).
     """
@@ -65,7 +66,7 @@ class MPCConfig:
     solver: str = "clarabel"
     slack_weight: float | None = None
     slack_quadratic: float = 1e-6
-    tolerance: float = 1e-9
+    tolerance: float = 1e-12
     solver_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

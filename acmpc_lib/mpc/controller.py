@@ -303,6 +303,8 @@ class ACMPC:
         opts.update(cfg.solver_options)
         self._solver_options = opts
         self._signature = problem_signature(problem)
+        self._sqrt_rho = float(np.sqrt(cfg.rho))
+        self._tube_J = (self._sqrt_rho * np.eye(self.n))[None]
         self._steps = [self._step_plan(t) for t in range(self.T)]
         self._is_setup = True
         return self
@@ -440,42 +442,46 @@ class ACMPC:
         k, n, L, t = self.k, self.n, sp_.L, sp_.t
         ext_pre = np.zeros((k + L, n))
         ext_pre[:k] = prefix
-        blocks = sp_.structure.blocks
-        values = []
-        for blk, val in zip(blocks, term_values, strict=False):
-            values.append(self._fold(blk, val, ext_pre))
+        st = sp_.structure
+        blocks, groups = st.blocks, st.prefix_groups
+        values = [self._fold(groups[i], blocks[i].ext_rows, val, ext_pre)
+                  for i, val in enumerate(term_values)]
         q_lin = np.zeros(L * n)
         extra = 0.0
         if not sp_.shrinking:
             tau = t + self.H
             term = self._terminal[tau]
-            rows = sp_.structure.terminal_rows
-            values.append(self._fold(blocks[len(values)],
+            i = len(values)
+            values.append(self._fold(groups[i], blocks[i].ext_rows,
                                      BlockValues(term.L[None], term.l[None]), ext_pre))
             gz = term.g.reshape(k, n)
-            for j, r in enumerate(rows):
+            for j, r in enumerate(st.terminal_rows):
                 if r >= k:
                     q_lin[(r - k) * n:(r - k + 1) * n] += gz[j]
                 else:
                     extra += float(gz[j] @ prefix[r])
             extra += term.const
-            sr = np.sqrt(self.config.rho)
-            values.append(BlockValues((sr * np.eye(n))[None],
-                                      (-sr * self.plan.x[t + L - 1])[None]))
+            values.append(BlockValues(self._tube_J, (-self._sqrt_rho * self.plan.x[t + L - 1])
+                                      [None]))
             if len(blocks) > len(values):
                 A, b = self._separator(tau)
-                values.append(self._fold(blocks[len(values)],
+                i = len(values)
+                values.append(self._fold(groups[i], blocks[i].ext_rows,
                                          BlockValues(A[None], -b[None]), ext_pre))
         return values, q_lin, extra
 
-    def _fold(self, blk: BlockLayout, val: BlockValues, ext_pre: np.ndarray) -> BlockValues:
-        """Move the prefix columns of ``J`` into ``c`` (``ext_pre``: prefix, then zeros)."""
-        touches = blk.ext_rows.min(axis=1) < self.k
-        if not np.any(touches):
+    @staticmethod
+    def _fold(groups: np.ndarray, rows: np.ndarray, val: BlockValues,
+              ext_pre: np.ndarray) -> BlockValues:
+        """Move the prefix columns of ``J`` into ``c`` (``ext_pre``: prefix, then zeros).
+
+        ``groups``: the row groups whose window ``rows`` reaches into the prefix.
+        """
+        if groups.size == 0:
             return val
         c = val.c.copy()
-        W = ext_pre[blk.ext_rows[touches]].reshape(int(touches.sum()), -1)
-        c[touches] += np.einsum("mdw,mw->md", val.J[touches], W)
+        W = ext_pre[rows[groups]].reshape(groups.size, -1)
+        c[groups] += np.einsum("mdw,mw->md", val.J[groups], W)
         return BlockValues(val.J, c)
 
     def _initial_ext(self, sp_: _StepPlan, prefix: np.ndarray) -> np.ndarray | None:

@@ -182,6 +182,8 @@ class StepStructure:
         self.m = sizes
         self.n_slack = sizes["ineq"] + 2 * sizes["eq"]
         self.n_y = self.n_x + self.n_slack
+        #: per block, the row groups whose window reaches into the prefix (folded per step)
+        self.prefix_groups = [np.nonzero(blk.ext_rows.min(axis=1) < k)[0] for blk in blocks]
         self._build_entries()
         self._build_patterns()
 
