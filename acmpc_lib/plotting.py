@@ -82,7 +82,8 @@ def plot_end_effector_path(results: Sequence[ClosedLoopResult], table_height: fl
                    label="table (simulator)")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_aspect("equal", adjustable="datalim")
+    limited = xlim is not None or ylim is not None
+    ax.set_aspect("equal", adjustable="box" if limited else "datalim")
     if xlim is not None:
         ax.set_xlim(*xlim)
     if ylim is not None:
