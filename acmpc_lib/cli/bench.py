@@ -10,7 +10,8 @@ the reason under ``"skipped"``)::
     {"ocp": {"sqp_s", "al_s", "ipopt_s", "komo_s", "costs": {...}, ...},
      "step": {"H": [...], "cvxpy_ms": [...], "clarabel_bare_ms": [...], "fast_ms": [...],
               "fast_solver": str, "solvers_ms": {NAME: [...]}},
-     "sweep_s": float, "closed_loop_realtime_factor": float,
+     "sweep_s": float,                      # shooting sweep H = 1..50 at one xi
+     "closed_loop_realtime_factor": float,  # scenario 1, H = 10: 0.5 s / wall time
      "skipped": {what: why}, "machine": {...}}
 
 The peers (CasADi + IPOPT, rai KOMO) are optional: ``pip install -r
@@ -36,6 +37,7 @@ HELP = "quick benchmarks: offline solve vs IPOPT/KOMO, one MPC step per QP solve
 
 SECTIONS = ("ocp", "step", "sweep", "closed_loop")
 QUICK_HORIZONS = (1, 2, 5, 10, 20, 50)
+QUICK_SWEEP_HMAX = 50
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run only this section (repeatable); default: all")
     parser.add_argument("--repeats", type=int, default=3,
                         help="timed repeats per figure (median reported); default 3")
+    parser.add_argument("--step-repeats", type=int, default=1,
+                        help="replays of the whole task per horizon in the step timing "
+                             "(each replay is T = 50 steps); default 1")
     parser.add_argument("--xi", type=float, default=0.025,
                         help="pull-to-table weight of the offline task; default 0.025")
     parser.add_argument("--horizons", default=",".join(map(str, QUICK_HORIZONS)),
@@ -98,7 +103,7 @@ def _step(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any] |
         skipped["step"] = ("skipped: benchmarks/bench_mpc_step.py with quick_step_benchmark("
                            "horizons, repeats) not available")
         return None
-    return fn(horizons=horizons, repeats=args.repeats)
+    return fn(horizons=horizons, repeats=args.step_repeats)
 
 
 def _sweep(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
@@ -108,20 +113,49 @@ def _sweep(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
         skipped["sweep_s"] = "skipped: benchmarks/bench_sweep.py not available"
         return None
     try:
-        return float(fn())
+        return float(fn(xi=args.xi, hmax=QUICK_SWEEP_HMAX))
     except ImportError as exc:
         skipped["sweep_s"] = f"skipped: {exc}"
         return None
 
 
+def closed_loop_realtime_factor(H: int = 10, repeats: int = 1) -> float:
+    """``duration / wall time`` of scenario 1 (ACMPC, direct Clarabel back-end), median.
+
+    Uses the public scenario API (``acmpc_lib.scenarios``) the same way as
+    ``benchmarks/bench_closed_loop.py``; one untimed warm-up run first.
+    """
+    from acmpc_lib.bench.timing import measure
+    from acmpc_lib.scenarios import (
+        make_controller,
+        make_simulator,
+        planned_task,
+        run_closed_loop,
+        scenario_config,
+    )
+
+    planned = planned_task(0.025)
+    cfg = scenario_config(1, H=H, backend="clarabel")
+    plan = planned.plan
+    ctrl = make_controller("acmpc", planned, cfg)
+    duration = plan.problem.T * planned.task.config.tau
+
+    def once():
+        return run_closed_loop(ctrl, make_simulator(planned, cfg, 0), plan.x,
+                               plan.problem.prefix)
+
+    return duration / measure(once, repeats=repeats, warmup=1).median_s
+
+
 def _closed_loop(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
     mod = load_benchmark("bench_closed_loop")
     fn = getattr(mod, "realtime_factor", None) if mod is not None else None
-    if fn is None:
-        skipped["closed_loop_realtime_factor"] = (
-            "skipped: benchmarks/bench_closed_loop.py with realtime_factor() not available")
+    try:
+        return float(fn() if fn is not None else closed_loop_realtime_factor(
+            repeats=args.repeats))
+    except ImportError as exc:
+        skipped["closed_loop_realtime_factor"] = f"skipped: {exc}"
         return None
-    return float(fn())
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
