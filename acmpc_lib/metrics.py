@@ -22,7 +22,7 @@ Definitions
 * **first contact time**: the first simulation instant at which the end-effector
   penetrates the table (gap ``D_c < 0``) [s].
 * **planned sliding phase**: control steps ``s`` from the first to the last step where the
-  plan touches the table (``D_c(x*_s) <= contact_tol``); in time, the periods
+  plan touches the table (:func:`acmpc_lib.task.contact_summary`); in time, the periods
   ``[s tau, (s+1) tau]``.
 * **sliding fraction**: fraction of the planned sliding steps at whose end (the instant
   ``(s+1) tau`` where ``x_s`` is reached) the end-effector is in contact (gap < 0).
@@ -112,17 +112,6 @@ def first_contact_time(times: np.ndarray, gap: np.ndarray) -> float:
     """First instant [s] with ``gap < 0`` (penetration); ``nan`` if never."""
     hit = np.nonzero(np.asarray(gap, float) < 0)[0]
     return float(np.asarray(times, float)[hit[0]]) if hit.size else float("nan")
-
-
-def planned_sliding_steps(plan_gap: np.ndarray, contact_tol: float = 1e-3) -> np.ndarray:
-    """Control steps ``s`` of the planned sliding phase (first..last touching step).
-
-    ``plan_gap``: ``(T,)`` ``D_c(x*_s)`` [m]. Returns an int array (empty if never touching).
-    """
-    touching = np.nonzero(np.asarray(plan_gap, float) <= contact_tol)[0]
-    if touching.size == 0:
-        return np.zeros(0, dtype=int)
-    return np.arange(touching[0], touching[-1] + 1)
 
 
 @dataclass(frozen=True)

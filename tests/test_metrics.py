@@ -13,7 +13,6 @@ from acmpc_lib.metrics import (
     contact_stats,
     first_contact_time,
     measured_prefix,
-    planned_sliding_steps,
     settling_time,
     tracking_error,
 )
@@ -71,15 +70,12 @@ def test_tracking_error_is_euclidean_and_checks_shapes():
         tracking_error(a, np.zeros((3, 2)))
 
 
-def test_first_contact_and_planned_sliding_steps():
+def test_first_contact_time():
     t = np.arange(11) * 0.1
     gap = np.ones(11)
     gap[4:7] = -0.01
     assert first_contact_time(t, gap) == pytest.approx(0.4)
     assert np.isnan(first_contact_time(t, np.ones(11)))
-    plan_gap = np.array([0.3, 0.1, 0.0, 0.0, 0.05, 0.0, 0.2])
-    np.testing.assert_array_equal(planned_sliding_steps(plan_gap, 1e-6), [2, 3, 4, 5])
-    assert planned_sliding_steps(np.ones(5)).size == 0
 
 
 def test_contact_stats_on_a_square_force_pulse():
