@@ -221,6 +221,11 @@ class StepStructure:
         def cat(parts: list[np.ndarray]) -> np.ndarray:
             return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
+        self.kind_blocks = {kind: [i for i, b in enumerate(self.blocks) if b.kind == kind]
+                            for kind in KINDS}
+        self.kind_mask = {kind: np.concatenate([self.masks[i] for i in self.kind_blocks[kind]])
+                          if self.kind_blocks[kind] else np.zeros(0, dtype=bool)
+                          for kind in KINDS}
         self.entry_rows = {kind: cat(per_kind[kind][1]) for kind in KINDS}
         self.entry_cols = {kind: cat(per_kind[kind][2]) for kind in KINDS}
         self.pair_a, self.pair_b = cat(pa), cat(pb)
@@ -254,14 +259,12 @@ class StepStructure:
     def entry_values(self, values: list[BlockValues], kind: str) -> tuple[np.ndarray,
                                                                           np.ndarray]:
         """Concatenated nonzero entries and offsets ``c`` of all blocks of one kind."""
-        ev, cv = [], []
-        for blk, val, mask in zip(self.blocks, values, self.masks, strict=True):
-            if blk.kind == kind:
-                ev.append(val.J.ravel()[mask])
-                cv.append(val.c.ravel())
-        if not ev:
+        idx = self.kind_blocks[kind]
+        if not idx:
             return np.zeros(0), np.zeros(0)
-        return np.concatenate(ev), np.concatenate(cv)
+        J = np.concatenate([values[i].J.ravel() for i in idx])
+        c = np.concatenate([values[i].c.ravel() for i in idx])
+        return J[self.kind_mask[kind]], c
 
     def assemble(self, values: list[BlockValues], q_lin: np.ndarray, constant: float,
                  slack_weight: float, slack_quadratic: float) -> dict[str, np.ndarray]:
