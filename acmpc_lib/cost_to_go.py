@@ -45,6 +45,7 @@ any other separator entry, so ``J_t`` stays a function of the whole separator.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -203,6 +204,26 @@ class CostToGo:
     def eigmax(self) -> np.ndarray:
         """Largest eigenvalue of ``V_t`` for ``t = 0 .. T``, shape ``(T+1,)``."""
         return np.array([np.linalg.eigvalsh(V)[-1] for V in self.V])
+
+    def psd_clipped(self) -> tuple[CostToGo, float]:
+        """A copy whose ``V_t`` have their negative eigenvalues set to zero.
+
+        The MPC's terminal cost must be convex. On the sliding task the multiplier-weighted
+        curvature of the table distance leaves the ``V_t`` of the steps before contact
+        slightly indefinite (about ``-2e-4`` beside a largest eigenvalue of 1-5): the fixed
+        Lagrangian is only curved upwards on the tangent space of the active constraints.
+        Clipping changes the terminal cost only along those directions; ``v_t``, ``theta_t``
+        and the policy are kept. Returns ``(cost_to_go, most negative eigenvalue)``.
+        """
+        V = np.array(self.V, dtype=float, copy=True)
+        worst = 0.0
+        for t in range(V.shape[0]):
+            sym = 0.5 * (V[t] + V[t].T)
+            lam, Q = np.linalg.eigh(sym)
+            if lam.size:
+                worst = min(worst, float(lam[0]))
+            V[t] = (Q * np.maximum(lam, 0.0)) @ Q.T if lam.size and lam[0] < 0 else sym
+        return dataclasses.replace(self, V=V), worst
 
     def factor(self, t: int, tol: float = 1e-12) -> QuadraticFactor:
         """``J_t`` as ``||L z + l||^2 + g^T z + const`` (eigen-based, works for PSD-singular V).

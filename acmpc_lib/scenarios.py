@@ -284,24 +284,8 @@ def planned_task(xi: float = 0.025) -> PlannedTask:
 
 
 def psd_cost_to_go(ctg):
-    """A copy of ``ctg`` whose ``V_t`` have their negative eigenvalues set to zero.
-
-    The terminal cost of the MPC's QP must be convex. On the sliding task the fixed
-    Lagrangian's curvature (multiplier times the curvature of the table distance at the
-    impact) leaves ``V_t`` of the steps before contact slightly indefinite (eigenvalues of
-    about ``-2e-4`` next to a largest of about ``1``-``5``). Clipping them changes the
-    terminal cost only along those directions. Returns ``(ctg, most negative eigenvalue)``.
-    """
-    import dataclasses
-
-    V = np.array(ctg.V, dtype=float, copy=True)
-    worst = 0.0
-    for t in range(V.shape[0]):
-        sym = 0.5 * (V[t] + V[t].T)
-        lam, Q = np.linalg.eigh(sym)
-        worst = min(worst, float(lam[0]) if lam.size else 0.0)
-        V[t] = (Q * np.maximum(lam, 0.0)) @ Q.T if lam.size and lam[0] < 0 else sym
-    return dataclasses.replace(ctg, V=V), worst
+    """``(ctg with PSD V_t, most negative eigenvalue)``; see :meth:`CostToGo.psd_clipped`."""
+    return ctg.psd_clipped()
 
 
 def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
