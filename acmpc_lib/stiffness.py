@@ -267,13 +267,14 @@ class StiffnessEllipse:
     directions: np.ndarray
     asymmetry: float
 
-    def outline(self, scale: float, num: int = 64) -> np.ndarray:
+    def outline(self, scale: float, num: int = 64, max_radius: float = np.inf) -> np.ndarray:
         """Points ``(num, 2)`` [m] of the ellipse with semi-axes ``scale * |eigenvalue|``.
 
-        ``scale`` is in m per (N/m); pick it so the largest ellipse fits the plot.
+        ``scale`` is in m per (N/m); pick it so the largest ellipse fits the plot. Semi-axes
+        longer than ``max_radius`` [m] are cut to it (for near-singular poses).
         """
         s = np.linspace(0.0, 2.0 * np.pi, num)
-        radii = scale * np.abs(self.eigenvalues)
+        radii = np.minimum(scale * np.abs(self.eigenvalues), max_radius)
         local = np.stack([radii[0] * np.cos(s), radii[1] * np.sin(s)], axis=1)
         return self.center + local @ self.directions.T
 
