@@ -174,3 +174,19 @@ def test_closed_loop_on_a_lower_table_slides_where_plain_acmpc_does_not():
     assert ext["force_mean"] > 0
     # the extension's forces stay below what plain ACMPC produces on the nominal table
     assert ext["force_max"] < rows[("acmpc", 0.0)]["force_max_run"]
+
+
+def test_cli_scenario_4_extension(capsys):
+    import json
+
+    from acmpc_lib.cli import main
+
+    assert main(["scenario", "4", "--extension", "--table-offset", "-0.03", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    ctrls = out["controllers"]
+    assert set(ctrls) == {"acmpc", "acmpc_extended"}
+    assert set(ctrls["acmpc"]) == set(ctrls["acmpc_extended"])
+    assert ctrls["acmpc_extended"]["sliding_fraction"] > ctrls["acmpc"]["sliding_fraction"]
+    assert out["params"]["table_offset"] == -0.03
+    # the extension belongs to scenario 4
+    assert main(["scenario", "1", "--extension", "--json"]) == 2
