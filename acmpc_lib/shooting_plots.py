@@ -49,6 +49,8 @@ def plot_cost_vs_horizon(curves: Sequence[ShootingCurve], *, ax=None, relative: 
     if relative:
         ax.axhline(0.0, color="k", lw=1, label="direct optimum")
         ax.set_yscale("symlog", linthresh=1e-8)
+        if min(float(np.min(c.relative_excess)) for c in curves) >= 0:
+            ax.set_ylim(bottom=0.0)
         ax.set_ylabel(r"$(J_\mathrm{shoot} - J_\mathrm{direct}) / J_\mathrm{direct}$")
     else:
         ax.plot([], [], "k--", lw=1, label="direct optimum")
@@ -60,19 +62,25 @@ def plot_cost_vs_horizon(curves: Sequence[ShootingCurve], *, ax=None, relative: 
 
 
 def plot_violation_vs_horizon(curves: Sequence[ShootingCurve], *, ax=None,
-                              title: str = "Worst true constraint violation"):
-    """Worst true table penetration [mm] (solid) and final-state error [mrad] (dotted)."""
+                              title: str = "Worst true constraint violation",
+                              floor: float = 1e-16):
+    """Worst true table penetration [m] (solid) and final-state error [rad] (dotted) vs H.
+
+    Log axis; zeros (and anything below ``floor``) are drawn at ``floor``.
+    """
     ax = _axes(ax)
     for curve, col in zip(curves, _colors(len(curves)), strict=True):
-        ax.plot(curve.Hs, 1e3 * curve.table_violation, ".-", color=col, label=curve.label)
-        ax.plot(curve.Hs, 1e3 * curve.final_violation, ":", color=col)
-    ax.plot([], [], "k-", label="table penetration [mm]")
-    ax.plot([], [], "k:", label="final position/velocity error [mrad]")
-    ax.axhline(1e3 * FEASIBILITY_TOL, color="red", lw=1, ls="--",
-               label=f"tolerance {FEASIBILITY_TOL:g} (m / rad)")
-    ax.set_yscale("symlog", linthresh=1e-6)
-    ax.set(xlabel="prediction horizon $H$ [steps]", ylabel="violation [mm] / [mrad]",
-           title=title)
+        ax.plot(curve.Hs, np.maximum(curve.table_violation, floor), ".-", color=col,
+                label=curve.label)
+        ax.plot(curve.Hs, np.maximum(curve.final_violation, floor), ":", color=col)
+    ax.plot([], [], "k-", label="table penetration [m]")
+    ax.plot([], [], "k:", label="final position/velocity error [rad]")
+    ax.axhline(FEASIBILITY_TOL, color="red", lw=1, ls="--",
+               label=f"feasibility tolerance {FEASIBILITY_TOL:g}")
+    ax.set_yscale("log")
+    ax.set_ylim(floor / 3, None)
+    ax.set(xlabel="prediction horizon $H$ [steps]",
+           ylabel=f"violation [m] / [rad] (0 drawn at {floor:g})", title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return ax
