@@ -69,3 +69,20 @@ def test_bad_arguments_raise_library_errors(plan_result):
         shoot_task(plan_result, [1], cost_to_go="nope")
     with pytest.raises(ProblemDefinitionError):
         shoot_task(plan_result, [1], start=(1.3, -0.26), direct=plan_result)
+
+
+def test_horizons_beyond_every_projected_cost_to_go_reproduce_the_plan():
+    """Step t uses J_{t+H}; when no J_{t+H} is a PSD-projected one, the plan is a KKT point
+    of every step QP and must be reproduced; shorter horizons may drift."""
+    from acmpc_lib.cost_to_go import build_cost_to_go
+    from acmpc_lib.mpc import ACMPC, MPCConfig
+
+    res = generate_trajectory(TaskConfig(xi=0.1))
+    ctg = build_cost_to_go(res.problem, res.plan)
+    projected = ACMPC(res.plan, ctg, MPCConfig(H=1)).setup().projected_cost_to_go
+    assert projected, "the test needs an indefinite V_t (the table's negative curvature)"
+    last = max(projected)
+    curve = shoot_task(res, [last, last + 1, last + 5])
+    assert np.all(np.abs(curve.relative_excess[1:]) < 1e-7)
+    assert np.max(np.abs(curve.sweep.results[1].x - res.plan.x)) < 1e-5
+    assert curve.relative_excess[0] > 10 * np.abs(curve.relative_excess[1:]).max()
