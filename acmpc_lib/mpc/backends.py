@@ -17,6 +17,7 @@ import cvxpy as cp
 import numpy as np
 import qpsolvers
 
+from acmpc_lib.errors import NonConvexTermError
 from acmpc_lib.mpc.step_qp import BlockValues, StepStructure
 
 #: qpsolvers solvers that work on dense matrices (we hand them dense arrays directly).
@@ -70,7 +71,7 @@ class CvxpyStep:
     vectorised over the horizon: one expression per block, never one per time step.
     """
 
-    def __init__(self, structure: StepStructure) -> None:
+    def __init__(self, structure: StepStructure, extra_cost=None, t: int | None = None) -> None:
         s = structure
         k, n, L = s.k, s.n, s.L
         self.x = cp.Variable((L, n), name="x")
@@ -106,6 +107,8 @@ class CvxpyStep:
         objective = self.q_lin @ cp.vec(self.x, order="C")
         if res["cost"]:
             objective = objective + cp.sum_squares(cp.hstack(res["cost"]))
+        if extra_cost is not None:
+            objective = objective + student_term(extra_cost, self.x, t)
         constraints = []
         self.slack = None
         self.w1 = cp.Parameter(nonneg=True, name="slack_weight")
@@ -160,13 +163,53 @@ def _cvxpy_iterations(problem: cp.Problem) -> int | None:
     return None if stats is None or stats.num_iters is None else int(stats.num_iters)
 
 
+def student_term(extra_cost, x: cp.Variable, t: int | None = None) -> cp.Expression:
+    """Evaluate and check a student's cvxpy cost term ``extra_cost(x)``.
+
+    The term must be a scalar, convex, DCP (and DPP) expression: the step minimises it.
+    Anything else raises :class:`NonConvexTermError` saying what was found and what to
+    write instead (cvxpy's own DCP errors are caught and explained the same way).
+    """
+    hint = ("a cost that is minimised must be convex: write it as a weight >= 0 times "
+            "cp.sum_squares(...), cp.norm1(...) or cp.sum(cp.pos(...)); products of variables "
+            "(x[:, 0] * x[:, 1]), -cp.sum_squares(...) and cp.sqrt(...) are not convex.")
+    try:
+        expr = extra_cost(x)
+    except cp.error.DCPError as exc:
+        raise NonConvexTermError(f"cvxpy rejected the term: {exc}", term="extra_cost",
+                                 time_step=t, hint=hint) from None
+    if not isinstance(expr, cp.Expression):
+        raise NonConvexTermError(
+            f"the term returned {type(expr).__name__}, not a cvxpy expression.",
+            term="extra_cost", time_step=t, hint="build it from the variable x with cvxpy atoms.")
+    if expr.size != 1:
+        raise NonConvexTermError(
+            f"the term has shape {expr.shape}; a cost term must be a scalar.",
+            term="extra_cost", time_step=t, hint="wrap it in cp.sum(...) or cp.sum_squares(...).")
+    if not expr.is_convex():
+        found = {"UNKNOWN": "of unknown curvature (not DCP)"}.get(expr.curvature,
+                                                                   expr.curvature.lower())
+        raise NonConvexTermError(f"the term is {found}, not convex.",
+                                 term="extra_cost", time_step=t, hint=hint)
+    if not expr.is_dcp(dpp=True):
+        raise NonConvexTermError("the term breaks cvxpy's DPP rules.", term="extra_cost",
+                                 time_step=t, hint="use constants, not cp.Parameter products.")
+    return cp.reshape(expr, ())
+
+
 def solve_cvxpy(structure: StepStructure, values: list[BlockValues], q_lin: np.ndarray,
                 extra_constant: float, slack_weight: float, slack_quadratic: float,
-                options: dict[str, Any]) -> RawSolution:
-    """Solve with the structure's cached :class:`CvxpyStep` (built on first use)."""
-    step = structure.backend_cache.get("cvxpy")
+                options: dict[str, Any], extra_cost=None, t: int | None = None) -> RawSolution:
+    """Solve with the structure's cached :class:`CvxpyStep` (built on first use).
+
+    ``extra_cost``: optional student term (see :func:`student_term`); the step is cached
+    per term so shared structures stay untouched.
+    """
+    # the key holds the function itself (an id() could be reused after garbage collection)
+    key = "cvxpy" if extra_cost is None else ("cvxpy", extra_cost)
+    step = structure.backend_cache.get(key)
     if step is None:
-        step = structure.backend_cache["cvxpy"] = CvxpyStep(structure)
+        step = structure.backend_cache[key] = CvxpyStep(structure, extra_cost, t)
     step.set_values(values, q_lin, slack_weight, slack_quadratic)
     return step.solve(extra_constant, options)
 

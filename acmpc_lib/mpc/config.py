@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,6 +54,11 @@ class MPCConfig:
     tolerance:
         Solver tolerance (Clarabel gap/feasibility, DAQP primal/dual; floored for
         first-order solvers, see :func:`acmpc_lib.mpc.backends.default_solver_options`).
+    extra_cost:
+        Optional student term for the cvxpy back-end: a function of the horizon variable
+        ``x`` (a ``cp.Variable`` of shape ``(L, n)``, rows ``x_t .. x_{t+L-1}``) returning a
+        scalar convex cvxpy expression that is added to every step's objective. A concave or
+        non-DCP term raises :class:`~acmpc_lib.errors.NonConvexTermError` with an explanation.
     solver_options:
         Extra keyword options for the solver (override the defaults above).
     """
@@ -68,8 +74,18 @@ class MPCConfig:
     slack_quadratic: float = 1e-6
     tolerance: float = 1e-12
     solver_options: dict[str, Any] = field(default_factory=dict)
+    extra_cost: Callable[[Any], Any] | None = None
 
     def __post_init__(self) -> None:
+        if self.extra_cost is not None:
+            if not callable(self.extra_cost):
+                raise ProblemDefinitionError(
+                    "extra_cost must be a function x -> cvxpy expression.", term="extra_cost",
+                    hint="e.g. extra_cost=lambda x: 0.1 * cp.sum_squares(x[:, 1]).")
+            if self.backend != "cvxpy":
+                raise ProblemDefinitionError(
+                    f"a cvxpy extra_cost needs backend='cvxpy', got '{self.backend}'.",
+                    term="extra_cost", hint="use backend='cvxpy' (the teaching path).")
         if isinstance(self.H, bool) or int(self.H) != self.H or self.H < 1:
             raise ProblemDefinitionError(
                 f"the horizon H must be an integer >= 1, got {self.H}.", term="H",

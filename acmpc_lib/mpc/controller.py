@@ -501,7 +501,8 @@ class ACMPC:
         cfg = self.config
         if cfg.backend == "cvxpy":
             return solve_cvxpy(structure, values, q_lin, extra, self.slack_weight,
-                               cfg.slack_quadratic, self._solver_options)
+                               cfg.slack_quadratic, self._solver_options,
+                               extra_cost=cfg.extra_cost)
         parts = structure.assemble(values, q_lin, extra, self.slack_weight,
                                    cfg.slack_quadratic)
         if cfg.backend == "clarabel":
