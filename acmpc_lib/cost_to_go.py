@@ -426,20 +426,19 @@ def _check_pd(S: np.ndarray, t: int, what: str) -> None:
         raise _not_pd(t, float(lam[0]), what)
 
 
+def _zero_blocks(T: int, k: int, n: int) -> tuple[np.ndarray, ...]:
+    """Zero arrays ``V, v, theta (T+1 ...)`` and ``E, C, e, D, d, c, K, kff (T ...)``."""
+    kn = k * n
+    return (np.zeros((T + 1, kn, kn)), np.zeros((T + 1, kn)), np.zeros(T + 1),
+            np.zeros((T, n, n)), np.zeros((T, kn, n)), np.zeros((T, n)),
+            np.zeros((T, kn, kn)), np.zeros((T, kn)), np.zeros(T),
+            np.zeros((T, n, kn)), np.zeros((T, n)))
+
+
 def _recursion(models: list[StageModel], k: int, n: int) -> CostToGo:
     """Backward recursion (4.3)-(4.4) from ``V_T = 0``."""
     T, kn = len(models), k * n
-    V = np.zeros((T + 1, kn, kn))
-    v = np.zeros((T + 1, kn))
-    theta = np.zeros(T + 1)
-    E = np.zeros((T, n, n))
-    C = np.zeros((T, kn, n))
-    e = np.zeros((T, n))
-    D = np.zeros((T, kn, kn))
-    d = np.zeros((T, kn))
-    c = np.zeros(T)
-    K = np.zeros((T, n, kn))
-    kff = np.zeros((T, n))
+    V, v, theta, E, C, e, D, d, c, K, kff = _zero_blocks(T, k, n)
     for t in range(T - 1, -1, -1):
         M, m, c0 = models[t].quadratic()
         M = M.copy()
@@ -476,17 +475,7 @@ def _dense(models: list[StageModel], k: int, n: int, *, constrained: bool) -> Co
     c_all = 0.0
     G_rows: list[np.ndarray] = []
     b_rows: list[np.ndarray] = []
-    V = np.zeros((T + 1, kn, kn))
-    v = np.zeros((T + 1, kn))
-    theta = np.zeros(T + 1)
-    E = np.zeros((T, n, n))
-    C = np.zeros((T, kn, n))
-    e = np.zeros((T, n))
-    D = np.zeros((T, kn, kn))
-    d = np.zeros((T, kn))
-    c = np.zeros(T)
-    K = np.zeros((T, n, kn))
-    kff = np.zeros((T, n))
+    V, v, theta, E, C, e, D, d, c, K, kff = _zero_blocks(T, k, n)
     A_list = [np.zeros((0, kn)) for _ in range(T + 1)]
     b_list = [np.zeros(0) for _ in range(T + 1)]
     for t in range(T - 1, -1, -1):
