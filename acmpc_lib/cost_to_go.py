@@ -225,16 +225,17 @@ class CostToGo:
             V[t] = (Q * np.maximum(lam, 0.0)) @ Q.T if lam.size and lam[0] < 0 else sym
         return dataclasses.replace(self, V=V), worst
 
-    def factor(self, t: int, tol: float = 1e-12) -> QuadraticFactor:
+    def factor(self, t: int, tol: float = 1e-12, *, project: bool = False) -> QuadraticFactor:
         """``J_t`` as ``||L z + l||^2 + g^T z + const`` (eigen-based, works for PSD-singular V).
 
         Eigenvalues below ``tol * max(1, lambda_max)`` are treated as zero; negative ones
-        beyond that tolerance raise :class:`NotPositiveDefiniteError`.
+        beyond that tolerance raise :class:`NotPositiveDefiniteError`, unless ``project``:
+        then they are dropped too (``V_t`` projected onto the PSD cone, ``v_t`` kept).
         """
         V = 0.5 * (self.V[t] + self.V[t].T)
         lam, Q = np.linalg.eigh(V)
         thr = tol * max(1.0, float(np.max(np.abs(lam), initial=0.0)))
-        if lam.size and lam[0] < -thr * 1e3:
+        if not project and lam.size and lam[0] < -thr * 1e3:
             raise NotPositiveDefiniteError(
                 f"V_t has a negative eigenvalue {lam[0]:.3e}; the cost-to-go is not convex.",
                 term="cost_to_go", time_step=t,

@@ -214,18 +214,10 @@ def _terminal(ctg: CostToGo, t: int) -> tuple[_Terminal, float | None]:
     projected = None
     try:
         fac = ctg.factor(t)
-        L_f, l_f, g, const = fac.L, fac.l, np.asarray(fac.g, float), float(fac.const)
     except NotPositiveDefiniteError:
-        V = 0.5 * (ctg.V[t] + ctg.V[t].T)
-        e, Q = np.linalg.eigh(V)
-        projected = float(e[0])
-        keep = e > 1e-12 * max(1.0, float(np.max(np.abs(e))))
-        Qk, ek = Q[:, keep], e[keep]
-        L_f = np.sqrt(ek)[:, None] * Qk.T
-        proj = Qk.T @ ctg.v[t]
-        l_f = proj / np.sqrt(ek)
-        g = 2.0 * (ctg.v[t] - Qk @ proj)
-        const = float(ctg.theta[t] - l_f @ l_f)
+        fac = ctg.factor(t, project=True)
+        projected = float(ctg.eigvals(t)[0])
+    L_f, l_f, g, const = fac.L, fac.l, np.asarray(fac.g, float), float(fac.const)
     L = np.zeros((kn, kn))
     l_vec = np.zeros(kn)
     L[:L_f.shape[0]] = L_f
