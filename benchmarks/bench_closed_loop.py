@@ -16,14 +16,14 @@ import time
 
 import numpy as np
 
-from acmpc_lib.scenarios import (
+from acmpc_lib.arm.transcription import trajectory_torques
+from acmpc_lib.studies.scenarios import (
     make_controller,
     make_simulator,
     planned_task,
     run_closed_loop,
     scenario_config,
 )
-from acmpc_lib.transcription import trajectory_torques
 
 
 def _median_time(fn, repeats: int) -> float:

@@ -28,9 +28,9 @@ import clarabel
 import numpy as np
 import qpsolvers
 
-from acmpc_lib.cost_to_go import build_cost_to_go
 from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.mpc.backends import DENSE_SOLVERS, default_solver_options, qpsolvers_problem
+from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 
 HORIZONS = (1, 2, 5, 10, 20, 50)
 SOLVERS = ("daqp", "osqp", "proxqp", "piqp", "clarabel")
@@ -39,13 +39,13 @@ SOLVERS = ("daqp", "osqp", "proxqp", "piqp", "clarabel")
 def task_plan():
     """The plan and penalised cost-to-go of the sliding task (or the 1D example)."""
     try:
-        from acmpc_lib.task import TaskConfig, generate_trajectory
+        from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
 
         plan = generate_trajectory(TaskConfig(xi=0.025)).plan
         name = "two-link sliding task (xi=0.025)"
     except ImportError:  # pragma: no cover - before the task existed
-        from acmpc_lib.oned import oned_problem
         from acmpc_lib.solvers import solve
+        from acmpc_lib.tasks.oned import oned_problem
 
         plan = solve(oned_problem(T=50), "al")
         name = "1D example"

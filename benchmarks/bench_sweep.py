@@ -6,7 +6,7 @@ ratio to real time.
     python benchmarks/bench_sweep.py --xi 0.025 --hmax 10  # smaller
 
 For each xi the plan (augmented Lagrangian from the elbow-down guess) and its penalised
-cost-to-go are built first (timed separately), then ``acmpc_lib.shooting.shooting_sweep``
+cost-to-go are built first (timed separately), then ``acmpc_lib.studies.shooting.shooting_sweep``
 shoots the whole task once per horizon. Every shot replays T control steps of tau, so a sweep
 over m horizons "controls" ``m T tau`` seconds of motion; ``realtime_factor`` is that motion
 time over the wall time (above 1: faster than the real arm would move).
@@ -20,10 +20,10 @@ import time
 from typing import Any
 
 from acmpc_lib.cli import to_jsonable
-from acmpc_lib.cost_to_go import build_cost_to_go
-from acmpc_lib.shooting import shooting_sweep
+from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 from acmpc_lib.solvers import solve
-from acmpc_lib.task import TaskConfig, initial_guesses, table_task
+from acmpc_lib.studies.shooting import shooting_sweep
+from acmpc_lib.tasks.sliding import TaskConfig, initial_guesses, table_task
 
 SWEEP_XIS = (0.0, 0.025, 0.1)
 

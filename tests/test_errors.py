@@ -10,8 +10,8 @@ import pytest
 
 from acmpc_lib.errors import InfeasibleProblemError, ProblemDefinitionError
 from acmpc_lib.komo import KOMOProblem, acceleration, cost, equality, inequality, position
-from acmpc_lib.oned import oned_problem
 from acmpc_lib.solvers import solve, straight_line_guess
+from acmpc_lib.tasks.oned import oned_problem
 
 
 def _base_terms(T=10):

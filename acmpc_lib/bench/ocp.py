@@ -27,7 +27,7 @@ from acmpc_lib.bench.ocp_peers import (
 from acmpc_lib.bench.timing import measure, ratio
 from acmpc_lib.errors import ACMPCError, ProblemDefinitionError
 from acmpc_lib.solvers import solve
-from acmpc_lib.task import TaskConfig, initial_guesses, table_task
+from acmpc_lib.tasks.sliding import TaskConfig, initial_guesses, table_task
 
 OURS = ("sqp", "al")
 PEERS = ("ipopt", "komo")
@@ -139,7 +139,7 @@ def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int
                 peers: tuple[str, ...] = PEERS, ours: tuple[str, ...] = OURS) -> OCPComparison:
     """Solve task (5.5) at ``xi`` with ours and the peers from one guess; see module doc.
 
-    ``guess`` is a key of :func:`acmpc_lib.task.initial_guesses`.
+    ``guess`` is a key of :func:`acmpc_lib.tasks.sliding.initial_guesses`.
     """
     config = TaskConfig(xi=xi)
     guesses = initial_guesses(config)

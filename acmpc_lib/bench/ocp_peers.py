@@ -98,7 +98,7 @@ class TableOCPSpec:
 
     @classmethod
     def from_task(cls, config: Any) -> TableOCPSpec:
-        """The numbers of a :class:`acmpc_lib.task.TaskConfig` (its arm's link lengths)."""
+        """The numbers of a :class:`acmpc_lib.tasks.sliding.TaskConfig` (its arm's link lengths)."""
         arm = config.arm.params
         return cls(T=int(config.T), prefix=np.asarray(config.prefix, dtype=float),
                    target=np.asarray(config.target, dtype=float), xi=float(config.xi),

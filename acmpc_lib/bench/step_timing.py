@@ -10,8 +10,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from acmpc_lib.cost_to_go import CostToGo
 from acmpc_lib.mpc import ACMPC, MPCConfig, MPCStats
+from acmpc_lib.mpc.cost_to_go import CostToGo
 from acmpc_lib.solvers import Plan
 
 

@@ -122,11 +122,11 @@ def _sweep(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
 def closed_loop_realtime_factor(H: int = 10, repeats: int = 1) -> float:
     """``duration / wall time`` of scenario 1 (ACMPC, direct Clarabel back-end), median.
 
-    Uses the public scenario API (``acmpc_lib.scenarios``) the same way as
+    Uses the public scenario API (``acmpc_lib.studies.scenarios``) the same way as
     ``benchmarks/bench_closed_loop.py``; one untimed warm-up run first.
     """
     from acmpc_lib.bench.timing import measure
-    from acmpc_lib.scenarios import (
+    from acmpc_lib.studies.scenarios import (
         make_controller,
         make_simulator,
         planned_task,

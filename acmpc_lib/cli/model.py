@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from acmpc_lib.robot import TwoLinkArm
+from acmpc_lib.arm.robot import TwoLinkArm
 
 NAME = "model"
 HELP = "two-link arm model at (q, dq): M(q), F(q, dq), EE position p(q), Jacobian J(q)"

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from acmpc_lib.cost_to_go import build_cost_to_go
 from acmpc_lib.mpc import ACMPC, MPCConfig
-from acmpc_lib.oned import oned_problem
-from acmpc_lib.shooting import forward_shoot
+from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 from acmpc_lib.solvers import METHODS, solve
+from acmpc_lib.studies.shooting import forward_shoot
+from acmpc_lib.tasks.oned import oned_problem
 
 DEFAULT_NU = 1e3  # penalty of the penalised cost-to-go when the plan carries none (SQP)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from acmpc_lib.task import TaskConfig, generate_trajectory
+from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
 
 NAME = "plan"
 HELP = "solve the two-link sliding task (5.5) for a pull-to-table weight xi (multistart)"

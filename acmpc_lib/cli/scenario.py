@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from acmpc_lib.scenarios import run_scenario, scenario_config, scenario_controllers
+    from acmpc_lib.studies.scenarios import run_scenario, scenario_config, scenario_controllers
 
     n = args.number
     overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,

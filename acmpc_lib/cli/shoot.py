@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from acmpc_lib.cost_to_go import MODES
 from acmpc_lib.mpc import BACKENDS, LINEARIZATIONS
-from acmpc_lib.shooting_study import check_direct_is_lower_bound, shoot_task
-from acmpc_lib.task import TaskConfig, generate_trajectory
+from acmpc_lib.mpc.cost_to_go import MODES
+from acmpc_lib.studies.shooting_task import check_direct_is_lower_bound, shoot_task
+from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
 
 NAME = "shoot"
 HELP = "forward-shoot the sliding task (5.5) with the ACMPC step for several horizons H"

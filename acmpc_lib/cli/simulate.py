@@ -6,10 +6,10 @@ import argparse
 
 import numpy as np
 
-from acmpc_lib.contact import TableContact
+from acmpc_lib.arm.contact import TableContact
+from acmpc_lib.arm.robot import TwoLinkArm
+from acmpc_lib.arm.simulator import simulate
 from acmpc_lib.errors import ProblemDefinitionError
-from acmpc_lib.robot import TwoLinkArm
-from acmpc_lib.simulator import simulate
 
 NAME = "simulate"
 HELP = "simulate the unforced two-link arm (zero torque); table only with --table Y"

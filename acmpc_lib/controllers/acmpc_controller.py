@@ -2,7 +2,7 @@
 
 ``ACMPC`` works in positions only: given the prefix ``x_{t-2}, x_{t-1}`` it returns the next
 position ``x_t``. The adapter turns the measured state into that prefix and the answer into
-a joint torque, both through :mod:`acmpc_lib.transcription` (3.1.1):
+a joint torque, both through :mod:`acmpc_lib.arm.transcription` (3.1.1):
 
     prefix = prefix_from_state(q, dq, tau)                 # x_{t-1} = q, x_{t-2} = q - tau dq
     x_t    = acmpc.make_step(t, prefix).x
@@ -27,7 +27,7 @@ class ACMPCController:
     Parameters
     ----------
     mpc: an :class:`acmpc_lib.mpc.ACMPC` (its ``setup()`` is called by :meth:`setup`).
-    arm: the :class:`~acmpc_lib.robot.TwoLinkArm` model used for the inverse dynamics.
+    arm: the :class:`~acmpc_lib.arm.robot.TwoLinkArm` model used for the inverse dynamics.
     tau: control period [s].
     name: label in results (e.g. ``"acmpc_h10"``).
     """
@@ -58,7 +58,7 @@ class ACMPCController:
 
     def make_step(self, t: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Torque ``(n,)`` [N m] that drives the measured state towards the MPC's ``x_t``."""
-        from acmpc_lib.transcription import prefix_from_state, torque_for_next_position
+        from acmpc_lib.arm.transcription import prefix_from_state, torque_for_next_position
 
         start = time.perf_counter()
         q = np.asarray(q, float)

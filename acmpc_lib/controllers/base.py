@@ -1,6 +1,6 @@
 """The controller interface every closed-loop controller implements.
 
-The runner (:func:`acmpc_lib.scenarios.run_closed_loop`) knows controllers only through
+The runner (:func:`acmpc_lib.studies.scenarios.run_closed_loop`) knows controllers only through
 :class:`Controller`: ``setup()`` once (build QPs, precompute gains), ``reset()`` before a
 run, then one ``make_step(t, q, dq)`` per control period. Control step ``t`` (``0 .. T-1``)
 is called at time ``t * tau`` with the measured joint positions ``q`` [rad] and velocities

@@ -117,10 +117,10 @@ class PIDController:
         """Reference, velocity and feed-forward from a planned trajectory.
 
         ``plan_x``: ``(T, n)`` plan ``x*_{0:T-1}``; ``prefix``: ``(2, n)`` ``x*_{-2}, x*_{-1}``.
-        ``arm`` supplies the inverse dynamics (through :mod:`acmpc_lib.transcription`) and
+        ``arm`` supplies the inverse dynamics (through :mod:`acmpc_lib.arm.transcription`) and
         the mass matrices of the gain schedule; ``gains`` default: :class:`PIDGains` ().
         """
-        from acmpc_lib.transcription import trajectory_torques
+        from acmpc_lib.arm.transcription import trajectory_torques
 
         ext = np.vstack([np.asarray(prefix, float), np.asarray(plan_x, float)])
         reference = ext[1:]  # x*_{t-1}, t = 0 .. T

@@ -60,9 +60,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from acmpc_lib.arm.robot import TwoLinkArm
 from acmpc_lib.controllers.base import Controller, StepStats
 from acmpc_lib.errors import ProblemDefinitionError
-from acmpc_lib.robot import TwoLinkArm
 
 MODES = ("project", "adapt")
 
@@ -80,7 +80,7 @@ class SlidingExtensionConfig:
     normal_damping: ``D_n`` [N s/m] on the EE's normal velocity relative to the plan; sets
         the approach speed ``F_target / D_n`` when there is no contact. The 10 ms hold
         makes this a sampled velocity feedback, stable only for ``D_n tau < 2 m_eff``
-        (``m_eff`` = 9-22 kg along the normal, :func:`acmpc_lib.contact.effective_mass`),
+        (``m_eff`` = 9-22 kg along the normal, :func:`acmpc_lib.arm.contact.effective_mass`),
         i.e. ``D_n < ~1800 N s/m``.
 
     Defaults (1000 N, 800 N s/m, 2 lead steps) come from a sweep over ``F_target`` in

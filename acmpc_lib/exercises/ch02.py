@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from acmpc_lib.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
 from acmpc_lib.komo import KOMOProblem
 from acmpc_lib.mpc import ACMPC, MPCConfig
-from acmpc_lib.oned import oned_problem
-from acmpc_lib.shooting import forward_shoot
+from acmpc_lib.mpc.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.solvers import Plan, solve
+from acmpc_lib.studies.shooting import forward_shoot
+from acmpc_lib.tasks.oned import oned_problem
 
 
 def end_eigenvalue(nu: float, T: int = 50) -> float:

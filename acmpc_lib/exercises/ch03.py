@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from acmpc_lib.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.errors import ACMPCError, NotPositiveDefiniteError
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
 from acmpc_lib.komo import KOMOProblem
+from acmpc_lib.mpc.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.solvers import solve
 
 

@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from acmpc_lib.contact import TableContact, effective_mass, stable_step_size
+from acmpc_lib.arm.contact import TableContact, effective_mass, stable_step_size
+from acmpc_lib.arm.robot import TwoLinkArm
+from acmpc_lib.arm.simulator import simulate
 from acmpc_lib.errors import SolverError
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
-from acmpc_lib.robot import TwoLinkArm
-from acmpc_lib.simulator import simulate
 
 TOOL_MASS = 8.4
 """End-effector mass [kg] with the 3 kg tool of exercise 4.1."""

@@ -9,7 +9,7 @@ import numpy as np
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
 from acmpc_lib.komo import TermKind
 from acmpc_lib.solvers import Plan
-from acmpc_lib.task import TaskConfig, TrajectoryResult, contact_summary
+from acmpc_lib.tasks.sliding import TaskConfig, TrajectoryResult, contact_summary
 
 #: Sliding phase Exercise 5.1 asks for [s].
 SLIDING_TARGET_S = 0.30

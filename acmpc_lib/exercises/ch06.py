@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
-from acmpc_lib.shooting_study import ShootingCurve, shoot_task
-from acmpc_lib.task import TrajectoryResult
+from acmpc_lib.studies.shooting_task import ShootingCurve, shoot_task
+from acmpc_lib.tasks.sliding import TrajectoryResult
 
 #: The perturbed start of both exercises [rad] (scenario 2's initial condition).
 PERTURBED_START = (1.3, -0.26)

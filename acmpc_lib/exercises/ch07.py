@@ -20,7 +20,7 @@ TARGET_PID_T_B = 0.2
 
 
 def _scenario3(name: str, horizon: int | None, **overrides):
-    from acmpc_lib.scenarios import run_scenario, scenario_config
+    from acmpc_lib.studies.scenarios import run_scenario, scenario_config
 
     run = run_scenario(3, {name: horizon}, scenario_config(3, **overrides), seed=0, seeds=1,
                        n_jobs=1)

@@ -44,8 +44,9 @@ def check_cartesian_stiffness(K_x: np.ndarray, K_q: np.ndarray, J: np.ndarray
 
 
 def check_soft_start(points: Sequence) -> ExerciseFeedback:
-    """8.2: do the stiffness points (from :func:`acmpc_lib.stiffness.mpc_stiffness_along_plan`
-    with the student's horizon) show a negative end-effector stiffness at ``t = 5``?"""
+    """8.2: do the stiffness points (from
+    :func:`acmpc_lib.studies.stiffness.mpc_stiffness_along_plan` with the student's horizon)
+    show a negative end-effector stiffness at ``t = 5``?"""
     ex = "8.2 soft start"
     at = [p for p in points if getattr(p, "t", None) == SOFT_START_STEP]
     if not at or at[0].ellipse is None:

@@ -1,6 +1,6 @@
 """Exercise checks of chapter 9 (the sliding extension on a misplaced table).
 
-Both checks take the runs of :func:`acmpc_lib.sliding_study.run_offset_study` made with the
+Both checks take the runs of :func:`acmpc_lib.studies.sliding.run_offset_study` made with the
 student's :class:`~acmpc_lib.controllers.sliding_extension.SlidingExtensionConfig`.
 
 * 9.1 :func:`check_lower_table_force` - choose the target normal force so that the arm slides

@@ -4,7 +4,8 @@
     ctrl = ACMPC(plan, cost_to_go, MPCConfig(H=10, rho=1.0))
     step = ctrl.make_step(t, prefix)     # step.x is x_t, step.prediction x_{t:t+H-1}
 
-Modules: :mod:`~acmpc_lib.mpc.config` (MPCConfig), :mod:`~acmpc_lib.mpc.step_qp` (the QP's
+Modules: :mod:`~acmpc_lib.mpc.cost_to_go` (the quadratic cost-to-go, recursion (4.4)),
+:mod:`~acmpc_lib.mpc.config` (MPCConfig), :mod:`~acmpc_lib.mpc.step_qp` (the QP's
 structure and numbers, StepQP), :mod:`~acmpc_lib.mpc.backends` (cvxpy / Clarabel /
 qpsolvers), :mod:`~acmpc_lib.mpc.controller` (ACMPC, StepResult, MPCStats).
 """
@@ -18,10 +19,12 @@ from acmpc_lib.mpc.controller import (
     problem_signature,
     structure_cache_size,
 )
+from acmpc_lib.mpc.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.mpc.step_qp import StepQP, StepStructure
 
 __all__ = [
-    "ACMPC", "BACKENDS", "LINEARIZATIONS", "MPCConfig", "MPCStats", "StepQP", "StepResult",
+    "ACMPC", "BACKENDS", "CostToGo", "LINEARIZATIONS", "MPCConfig", "MPCStats", "StepQP",
+    "StepResult", "build_cost_to_go",
     "StepStructure", "clear_structure_cache", "problem_signature",
     "structure_cache_size",
 ]

@@ -35,7 +35,6 @@ from typing import Any
 
 import numpy as np
 
-from acmpc_lib.cost_to_go import CostToGo
 from acmpc_lib.errors import NotPositiveDefiniteError, ProblemDefinitionError
 from acmpc_lib.komo.problem import KOMOProblem
 from acmpc_lib.komo.terms import Term, TermKind
@@ -47,6 +46,7 @@ from acmpc_lib.mpc.backends import (
     solve_qpsolvers,
 )
 from acmpc_lib.mpc.config import MPCConfig
+from acmpc_lib.mpc.cost_to_go import CostToGo
 from acmpc_lib.mpc.step_qp import BlockLayout, BlockValues, StepQP, StepStructure
 from acmpc_lib.solvers.plan import Plan
 

@@ -1,0 +1,18 @@
+"""The two-link arm (thesis 5.2.1): model, contact, the discrete/continuous seam, simulator.
+
+Knows nothing of optimisation; every later stage may import it.
+
+* :mod:`~acmpc_lib.arm.robot`: kinematics and Lagrange dynamics (:class:`TwoLinkArm`).
+* :mod:`~acmpc_lib.arm.lagrange`: the sympy derivation the numpy model is tested against.
+* :mod:`~acmpc_lib.arm.contact`: the table as a spring-damper (:class:`TableContact`).
+* :mod:`~acmpc_lib.arm.transcription`: positions <-> torques, measured state -> prefix.
+* :mod:`~acmpc_lib.arm.simulator`: RK4 with zero-order-hold torques, noise, disturbances.
+* :mod:`~acmpc_lib.arm.animation`: drawings and animations (imports matplotlib).
+"""
+
+from acmpc_lib.arm.contact import TableContact
+from acmpc_lib.arm.robot import ArmParameters, TwoLinkArm
+from acmpc_lib.arm.simulator import ForceDisturbance, SimulationLog, Simulator, simulate
+
+__all__ = ["ArmParameters", "ForceDisturbance", "SimulationLog", "Simulator", "TableContact",
+           "TwoLinkArm", "simulate"]

@@ -1,0 +1,327 @@
+"""RK4 simulation of the two-link arm with table contact, torque noise and a force disturbance.
+
+Lifecycle (like do-mpc's simulator)::
+
+    sim = Simulator(arm, TableContact(), tau=0.01, substeps=10, noise_sigma=25.0, seed=1)
+    sim.setup()                      # precomputes constants (also done lazily)
+    sim.reset(q0, dq0)               # initial state, empty log, noise generator re-seeded
+    q, dq = sim.make_step(u)         # holds u + noise for tau seconds (substeps RK4 steps)
+    log = sim.log                    # SimulationLog of numpy arrays
+
+One control period: the torque ``u`` (plus one Gaussian draw ``sigma * N(0, I)`` per period) is
+held constant (zero-order hold) while ``substeps`` classical RK4 steps of ``h = tau/substeps``
+integrate ``M ddq + F = u + noise + tau_contact + J^T f_ext``. The contact and the external
+force are re-evaluated at every RK4 stage (the dynamics switch when the EE touches the table).
+
+What the log holds (:class:`SimulationLog`):
+
+* ``states``: :class:`StateLog` at every control step, ``K + 1`` rows for ``K`` steps
+  (row 0 = the initial state): ``t``, ``q``, ``dq``, EE position, contact force (applied and
+  raw) evaluated at that state.
+* ``u``, ``noise``, ``applied_torque`` (``= u + noise``): ``K`` rows, row ``k`` held during
+  ``[t_k, t_{k+1})``.
+* ``substeps``: with ``record_substeps=True`` a second :class:`StateLog` at every RK4 substep
+  (``K * substeps + 1`` rows), for smooth contact-force plots; otherwise ``None``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from acmpc_lib.arm.contact import TableContact
+from acmpc_lib.arm.robot import TwoLinkArm
+from acmpc_lib.errors import ProblemDefinitionError, SolverError
+
+
+@dataclass(frozen=True)
+class ForceDisturbance:
+    """A constant Cartesian force [N] on the EE centre during ``[t_start, t_end)`` [s].
+
+    Default: scenario 3 of the thesis, ``f = (3000, 4000) N`` during 0.07-0.08 s.
+    """
+
+    force: tuple[float, float] = (3000.0, 4000.0)
+    t_start: float = 0.07
+    t_end: float = 0.08
+
+    def at(self, t: float) -> tuple[float, float]:
+        """The force [N] at time ``t`` [s]."""
+        if self.t_start <= t < self.t_end:
+            return float(self.force[0]), float(self.force[1])
+        return 0.0, 0.0
+
+
+@dataclass(frozen=True)
+class StateLog:
+    """States sampled at ``N`` instants.
+
+    Attributes
+    ----------
+    t: ``(N,)`` [s]; q: ``(N, 2)`` [rad]; dq: ``(N, 2)`` [rad/s];
+    ee: ``(N, 2)`` EE centre [m]; contact_force: ``(N,)`` normal force the table applies [N]
+    (clamped if the contact clamps); contact_force_raw: ``(N,)`` the raw spring+damper value
+    (can be negative; equals ``contact_force`` when not clamping). Zeros without a table.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ee: np.ndarray
+    contact_force: np.ndarray
+    contact_force_raw: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimulationLog:
+    """Everything a run recorded (see the module docstring for the row conventions)."""
+
+    states: StateLog
+    u: np.ndarray
+    noise: np.ndarray
+    applied_torque: np.ndarray
+    substeps: StateLog | None
+    tau: float
+
+    @property
+    def t(self) -> np.ndarray:
+        """Control-step times ``(K+1,)`` [s]."""
+        return self.states.t
+
+    @property
+    def q(self) -> np.ndarray:
+        """Joint angles at the control steps ``(K+1, 2)`` [rad]."""
+        return self.states.q
+
+    @property
+    def dq(self) -> np.ndarray:
+        """Joint velocities at the control steps ``(K+1, 2)`` [rad/s]."""
+        return self.states.dq
+
+    @property
+    def ee(self) -> np.ndarray:
+        """EE centre at the control steps ``(K+1, 2)`` [m]."""
+        return self.states.ee
+
+    @property
+    def contact_force(self) -> np.ndarray:
+        """Applied table force at the control steps ``(K+1,)`` [N]."""
+        return self.states.contact_force
+
+
+class Simulator:
+    """Fixed-step RK4 simulator of the arm (see the module docstring).
+
+    Parameters
+    ----------
+    arm: the model simulated (may differ from the controller's model).
+    contact: the simulator's table, or ``None`` for free motion.
+    tau: control period [s]; substeps: RK4 steps per period (step ``tau/substeps``).
+    noise_sigma: standard deviation [N m] of the torque noise per joint and period.
+    seed: seed of the noise generator (``reset`` re-seeds it, so runs repeat exactly).
+    disturbance: optional external force on the EE.
+    record_substeps: also log the state at every RK4 substep.
+    """
+
+    def __init__(self, arm: TwoLinkArm, contact: TableContact | None = None, tau: float = 0.01,
+                 substeps: int = 10, noise_sigma: float = 0.0, seed: int | None = None,
+                 disturbance: ForceDisturbance | None = None,
+                 record_substeps: bool = False) -> None:
+        if not (np.isfinite(tau) and tau > 0):
+            raise ProblemDefinitionError(f"tau = {tau!r} must be positive.", term="Simulator",
+                                         hint="The thesis uses tau = 0.01 s.")
+        if int(substeps) != substeps or substeps < 1:
+            raise ProblemDefinitionError(f"substeps = {substeps!r} must be a positive integer.",
+                                         term="Simulator", hint="The thesis uses 10.")
+        if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
+            raise ProblemDefinitionError(f"noise_sigma = {noise_sigma!r} must be >= 0.",
+                                         term="Simulator", hint="The thesis uses 25 N m.")
+        self.arm = arm
+        self.contact = contact
+        self.tau = float(tau)
+        self.substeps = int(substeps)
+        self.noise_sigma = float(noise_sigma)
+        self.seed = seed
+        self.disturbance = disturbance
+        self.record_substeps = record_substeps
+        self._ready = False
+        self._state: list[float] | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def setup(self) -> Simulator:
+        """Precompute the constants of the hot loop. Returns ``self``."""
+        k, p = self.arm.constants, self.arm.params
+        self._c = (k.A, k.B, k.C, p.g * k.P1, p.g * k.P2, p.l1, p.l2)
+        c = self.contact
+        self._table = None if c is None else (c.height, c.stiffness, c.damping, c.clamp)
+        self._ready = True
+        return self
+
+    def reset(self, q0: np.ndarray, dq0: np.ndarray | None = None) -> Simulator:
+        """Set the initial state ``q0, dq0`` ``(2,)`` at ``t = 0``, clear the log, re-seed."""
+        if not self._ready:
+            self.setup()
+        q0 = np.asarray(q0, dtype=float)
+        dq0 = np.zeros(2) if dq0 is None else np.asarray(dq0, dtype=float)
+        if q0.shape != (2,) or dq0.shape != (2,) or not np.all(np.isfinite([*q0, *dq0])):
+            raise ProblemDefinitionError("q0 and dq0 must be finite arrays of shape (2,).",
+                                         term="Simulator.reset", hint="e.g. q0=[pi/2, 0].")
+        self._rng = np.random.default_rng(self.seed)
+        self._t = 0.0
+        self._state = [float(q0[0]), float(q0[1]), float(dq0[0]), float(dq0[1])]
+        self._rows: list[list[float]] = []
+        self._fine: list[list[float]] = []
+        self._inputs: list[tuple[float, float, float, float]] = []
+        self._rows.append(self._record(self._t, self._state))
+        if self.record_substeps:
+            self._fine.append(self._rows[-1])
+        return self
+
+    @property
+    def t(self) -> float:
+        """Current simulation time [s]."""
+        return self._t
+
+    @property
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current ``(q, dq)``."""
+        s = self._require_state()
+        return np.array(s[:2]), np.array(s[2:])
+
+    def _require_state(self) -> list[float]:
+        if self._state is None:
+            raise ProblemDefinitionError("the simulator has no state yet.", term="Simulator",
+                                         hint="Call sim.reset(q0, dq0) before make_step(u).")
+        return self._state
+
+    # ------------------------------------------------------------------ physics (hot path)
+    def _contact(self, q1: float, q2: float, d1: float, d2: float) -> tuple[float, float]:
+        """Raw and applied normal force [N] at a state (0, 0 without contact)."""
+        if self._table is None:
+            return 0.0, 0.0
+        height, k, d, clamp = self._table
+        l1, l2 = self._c[5], self._c[6]
+        b = q1 + q2
+        dist = -l1 * math.cos(q1) - l2 * math.cos(b) - height
+        if dist >= 0.0:
+            return 0.0, 0.0
+        g1 = l1 * math.sin(q1) + l2 * math.sin(b)
+        g2 = l2 * math.sin(b)
+        raw = -k * dist - d * (g1 * d1 + g2 * d2)
+        return raw, (max(raw, 0.0) if clamp else raw)
+
+    def _rhs(self, t: float, q1: float, q2: float, d1: float, d2: float,
+             u1: float, u2: float) -> tuple[float, float]:
+        """Joint accelerations [rad/s^2] with contact and disturbance torques."""
+        A, B, C, G1, G2, l1, l2 = self._c
+        c2, s2 = math.cos(q2), math.sin(q2)
+        b = q1 + q2
+        sa, sb, ca, cb = math.sin(q1), math.sin(b), math.cos(q1), math.cos(b)
+        h = C * s2
+        r1 = u1 + h * (2.0 * d1 * d2 + d2 * d2) - G1 * sa - G2 * sb
+        r2 = u2 - h * d1 * d1 - G2 * sb
+        # Jacobian of the EE centre (rows x, y)
+        jx1, jx2 = l1 * ca + l2 * cb, l2 * cb
+        jy1, jy2 = l1 * sa + l2 * sb, l2 * sb
+        if self._table is not None:
+            f = self._contact(q1, q2, d1, d2)[1]
+            r1 += jy1 * f
+            r2 += jy2 * f
+        if self.disturbance is not None:
+            fx, fy = self.disturbance.at(t)
+            r1 += jx1 * fx + jy1 * fy
+            r2 += jx2 * fx + jy2 * fy
+        m11, m12, m22 = A + B + 2.0 * C * c2, B + C * c2, B
+        det = m11 * m22 - m12 * m12
+        return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+    def _rk4(self, t: float, s: list[float], h: float, u1: float, u2: float) -> list[float]:
+        q1, q2, d1, d2 = s
+        f = self._rhs
+        a1, a2 = f(t, q1, q2, d1, d2, u1, u2)
+        hh = 0.5 * h
+        k2q1, k2q2 = d1 + hh * a1, d2 + hh * a2
+        b1, b2 = f(t + hh, q1 + hh * d1, q2 + hh * d2, k2q1, k2q2, u1, u2)
+        k3q1, k3q2 = d1 + hh * b1, d2 + hh * b2
+        c1, c2 = f(t + hh, q1 + hh * k2q1, q2 + hh * k2q2, k3q1, k3q2, u1, u2)
+        k4q1, k4q2 = d1 + h * c1, d2 + h * c2
+        e1, e2 = f(t + h, q1 + h * k3q1, q2 + h * k3q2, k4q1, k4q2, u1, u2)
+        s6 = h / 6.0
+        return [q1 + s6 * (d1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1),
+                q2 + s6 * (d2 + 2.0 * k2q2 + 2.0 * k3q2 + k4q2),
+                d1 + s6 * (a1 + 2.0 * b1 + 2.0 * c1 + e1),
+                d2 + s6 * (a2 + 2.0 * b2 + 2.0 * c2 + e2)]
+
+    def _record(self, t: float, s: list[float]) -> list[float]:
+        q1, q2, d1, d2 = s
+        l1, l2 = self._c[5], self._c[6]
+        raw, applied = self._contact(q1, q2, d1, d2)
+        ex = l1 * math.sin(q1) + l2 * math.sin(q1 + q2)
+        ey = -l1 * math.cos(q1) - l2 * math.cos(q1 + q2)
+        return [t, q1, q2, d1, d2, ex, ey, applied, raw]
+
+    # ------------------------------------------------------------------ stepping
+    def make_step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Hold ``u + noise`` [N m] ``(2,)`` for one period; return the new ``(q, dq)``."""
+        s = self._require_state()
+        u = np.asarray(u, dtype=float)
+        if u.shape != (2,) or not np.all(np.isfinite(u)):
+            raise ProblemDefinitionError(
+                f"torque {u!r} must be a finite array of shape (2,).", term="Simulator.make_step",
+                time_step=len(self._inputs), hint="Check the controller's output.")
+        n1, n2 = ((self._rng.normal(0.0, self.noise_sigma, 2)) if self.noise_sigma > 0
+                  else (0.0, 0.0))
+        u1, u2 = float(u[0]) + float(n1), float(u[1]) + float(n2)
+        h = self.tau / self.substeps
+        step = len(self._inputs)
+        for i in range(self.substeps):
+            s = self._rk4(self._t + i * h, s, h, u1, u2)
+            if self.record_substeps:
+                self._fine.append(self._record(step * self.tau + (i + 1) * h, s))
+        if not all(math.isfinite(v) for v in s):
+            raise SolverError(
+                "the simulation diverged (non-finite state).", term="Simulator",
+                time_step=step,
+                hint="The RK4 step is too large for the contact stiffness: increase substeps "
+                     "or lower TableContact.stiffness (see contact.stable_step_size).")
+        self._state = s
+        self._t = (step + 1) * self.tau
+        self._inputs.append((float(u[0]), float(u[1]), float(n1), float(n2)))
+        self._rows.append(self._record(self._t, s))
+        return np.array(s[:2]), np.array(s[2:])
+
+    @property
+    def log(self) -> SimulationLog:
+        """The recorded run as arrays (a fresh copy on every access)."""
+        self._require_state()
+        inp = np.array(self._inputs, dtype=float).reshape(-1, 4)
+        return SimulationLog(states=_state_log(self._rows), u=inp[:, :2], noise=inp[:, 2:],
+                             applied_torque=inp[:, :2] + inp[:, 2:],
+                             substeps=_state_log(self._fine) if self.record_substeps else None,
+                             tau=self.tau)
+
+
+def _state_log(rows: list[list[float]]) -> StateLog:
+    a = np.array(rows, dtype=float).reshape(-1, 9)
+    return StateLog(t=a[:, 0], q=a[:, 1:3].copy(), dq=a[:, 3:5].copy(), ee=a[:, 5:7].copy(),
+                    contact_force=a[:, 7].copy(), contact_force_raw=a[:, 8].copy())
+
+
+def simulate(arm: TwoLinkArm, q0: np.ndarray, dq0: np.ndarray, torques: np.ndarray,
+             contact: TableContact | None = None, tau: float = 0.01, substeps: int = 10,
+             noise_sigma: float = 0.0, seed: int | None = None,
+             disturbance: ForceDisturbance | None = None,
+             record_substeps: bool = False) -> SimulationLog:
+    """Open-loop run: hold each row of ``torques`` ``(K, 2)`` [N m] for ``tau``; return the log."""
+    torques = np.asarray(torques, dtype=float)
+    if torques.ndim != 2 or torques.shape[1] != 2:
+        raise ProblemDefinitionError(f"torques has shape {torques.shape}, expected (K, 2).",
+                                     term="simulate", hint="One row per control period.")
+    sim = Simulator(arm, contact, tau=tau, substeps=substeps, noise_sigma=noise_sigma,
+                    seed=seed, disturbance=disturbance, record_substeps=record_substeps)
+    sim.reset(q0, dq0)
+    for u in torques:
+        sim.make_step(u)
+    return sim.log

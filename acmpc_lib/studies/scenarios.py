@@ -1,0 +1,545 @@
+"""Closed-loop runs: one runner for every controller, and the thesis's scenarios 1-4 (5.2.4).
+
+    result = run_closed_loop(controller, simulator, plan_x, plan_prefix, q0, dq0, tau)
+    metrics = evaluate(result, problem, ...)
+
+The runner resets the simulator to ``(q0, dq0)`` and, for ``t = 0 .. T-1``, measures
+``q(t tau), dq(t tau)``, asks the controller for a torque, and lets the simulator integrate
+one control period (zero-order hold, noise and disturbances are the simulator's business).
+It records everything a plot or metric needs in a :class:`ClosedLoopResult`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from acmpc_lib.arm.transcription import trajectory_torques
+from acmpc_lib.controllers.base import Controller
+from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.studies.metrics import (
+    METRIC_NAMES,
+    Metrics,
+    closed_loop_cost,
+    compliance,
+    contact_stats,
+    first_contact_time,
+    settling_time,
+    tracking_error,
+)
+
+
+@dataclass
+class ClosedLoopResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    controller: the controller's name.
+    tau: control period [s].
+    times: ``(T+1,)`` control instants ``i tau`` [s].
+    q, dq: ``(T+1, n)`` measured positions [rad] and velocities [rad/s] at the instants.
+    u: ``(T, n)`` torques commanded by the controller [N m] (before noise).
+    plan_x: ``(T, n)`` the plan ``x*_{0:T-1}``; plan_prefix: ``(k, n)`` its prefix.
+    ee: ``(T+1, 2)`` end-effector centre at the instants [m].
+    times_fine: ``(N,)`` simulation instants [s] (every RK4 substep).
+    q_fine: ``(N, n)`` positions there [rad]; ee_fine: ``(N, 2)`` [m].
+    gap_fine: ``(N,)`` the simulator's table distance ``D_c`` [m] (negative: penetration).
+    contact_force_fine: ``(N,)`` normal contact force [N] (positive pushes the arm out).
+    u_applied: ``(T, n)`` torques the simulator applied, noise included [N m].
+    step_time_s: ``(T,)`` wall time of each ``make_step`` [s].
+    status: ``T`` solver statuses; fallback: ``(T,)`` bool.
+    x_next: ``(T, n)`` positions the controller aimed for (NaN when it does not say).
+    plan_ee: ``(T+1, 2)`` the plan's end-effector centre at the instants [m].
+    plan_u: ``(T, n)`` the plan's torques ``u*_t`` [N m] (inverse dynamics of the plan).
+    info: anything else (seed, scenario parameters).
+    """
+
+    controller: str
+    tau: float
+    times: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    u: np.ndarray
+    plan_x: np.ndarray
+    plan_prefix: np.ndarray
+    ee: np.ndarray
+    times_fine: np.ndarray
+    q_fine: np.ndarray
+    ee_fine: np.ndarray
+    gap_fine: np.ndarray
+    contact_force_fine: np.ndarray
+    u_applied: np.ndarray
+    step_time_s: np.ndarray
+    status: list[str]
+    fallback: np.ndarray
+    x_next: np.ndarray
+    plan_ee: np.ndarray
+    plan_u: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def T(self) -> int:
+        return len(self.u)
+
+    @property
+    def plan_at_instants(self) -> np.ndarray:
+        """``(T+1, n)`` the plan at the control instants: row ``i`` is ``x*_{i-1}``."""
+        return np.vstack([self.plan_prefix[-1:], self.plan_x])
+
+    @property
+    def gap_instants(self) -> np.ndarray:
+        """``(T+1,)`` table distance at the control instants [m]."""
+        idx = np.searchsorted(self.times_fine, self.times - 1e-12)
+        return self.gap_fine[np.minimum(idx, len(self.gap_fine) - 1)]
+
+
+# --------------------------------------------------------------------------- the runner
+def run_closed_loop(controller: Controller, simulator, plan_x: np.ndarray,
+                    plan_prefix: np.ndarray, *, q0: np.ndarray | None = None,
+                    dq0: np.ndarray | None = None,
+                    info: dict[str, Any] | None = None) -> ClosedLoopResult:
+    """Run ``controller`` on ``simulator`` for the ``T = len(plan_x)`` control steps.
+
+    Parameters
+    ----------
+    controller: any :class:`~acmpc_lib.controllers.base.Controller` (already ``setup()``).
+    simulator: an :class:`acmpc_lib.arm.simulator.Simulator` (its ``arm``, ``tau``, ``contact``,
+        ``reset(q0, dq0)``, ``make_step(u) -> (q, dq)``, ``log``); build it with
+        ``record_substeps=True`` for contact forces at every RK4 substep.
+    plan_x: ``(T, n)`` plan; plan_prefix: ``(k, n)`` its prefix [rad].
+    q0, dq0: ``(n,)`` initial state of the simulator; default: the plan's start at rest.
+    info: stored in the result.
+    """
+    plan_x = np.asarray(plan_x, float)
+    plan_prefix = np.asarray(plan_prefix, float)
+    if plan_x.ndim != 2 or plan_prefix.ndim != 2 or plan_prefix.shape[1] != plan_x.shape[1]:
+        raise ProblemDefinitionError(
+            f"plan {plan_x.shape} and prefix {plan_prefix.shape} must be (T, n) and (k, n).",
+            term="run_closed_loop", hint="pass plan.x and plan.problem.prefix.")
+    T, n = plan_x.shape
+    tau = float(simulator.tau)
+    arm = simulator.arm
+    q0 = plan_prefix[-1].copy() if q0 is None else np.asarray(q0, float)
+    dq0 = np.zeros(n) if dq0 is None else np.asarray(dq0, float)
+    simulator.reset(q0, dq0)
+    controller.reset()
+
+    q = np.empty((T + 1, n))
+    dq = np.empty((T + 1, n))
+    u = np.empty((T, n))
+    x_next = np.full((T, n), np.nan)
+    step_time = np.empty(T)
+    fallback = np.zeros(T, dtype=bool)
+    status: list[str] = []
+    q[0], dq[0] = q0, dq0
+    for t in range(T):
+        start = time.perf_counter()
+        u[t] = controller.make_step(t, q[t], dq[t])
+        step_time[t] = time.perf_counter() - start
+        st = controller.stats
+        status.append(st.status)
+        fallback[t] = st.fallback
+        if st.x_next is not None:
+            x_next[t] = st.x_next
+        q[t + 1], dq[t + 1] = simulator.make_step(u[t])
+    fine = _fine_log(simulator)
+    plan_inst = np.vstack([plan_prefix[-1:], plan_x])
+    plan_u = trajectory_torques(arm, plan_prefix, plan_x, tau)
+    return ClosedLoopResult(
+        controller=controller.name, tau=tau, times=np.arange(T + 1) * tau, q=q, dq=dq, u=u,
+        plan_x=plan_x, plan_prefix=plan_prefix, ee=arm.forward_kinematics(q),
+        times_fine=fine["t"], q_fine=fine["q"], ee_fine=fine["ee"],
+        gap_fine=fine["gap"], contact_force_fine=fine["force"], u_applied=fine["u_applied"],
+        step_time_s=step_time, status=status, fallback=fallback, x_next=x_next,
+        plan_ee=arm.forward_kinematics(plan_inst), plan_u=plan_u, info=dict(info or {}))
+
+
+def _fine_log(simulator) -> dict[str, np.ndarray]:
+    """The simulator's finest log: every RK4 substep if recorded, else the control steps."""
+    log = simulator.log
+    fine = log.substeps if log.substeps is not None else log.states
+    height = simulator.contact.height if simulator.contact is not None else -np.inf
+    return {"t": fine.t, "q": fine.q, "ee": fine.ee, "gap": fine.ee[:, 1] - height,
+            "force": fine.contact_force, "u_applied": log.applied_torque}
+
+
+# --------------------------------------------------------------------------- scenarios
+#: Controllers of scenario 3 (Table 5.1) and their horizons (``None``: the PID).
+SCENARIO3_CONTROLLERS: dict[str, int | None] = {
+    "replanning": 50, "acmpc_h10": 10, "acmpc_h2": 2, "aclqr": 1, "pid": None}
+#: Horizons of scenario 2 (Fig 5.7).
+SCENARIO2_HORIZONS: tuple[int, ...] = (1, 2, 5, 10, 20, 50)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Everything that defines a closed-loop experiment (defaults: scenario 1).
+
+    Attributes
+    ----------
+    xi: pull-to-table weight of the plan (5.5).
+    H: ACMPC horizon for the controller named ``"acmpc"``.
+    rho: tube weight.
+    noise_sigma: std of the torque noise per joint and control period [N m].
+    q0_sim: ``(2,)`` initial positions of the simulator [rad] (``None``: the plan's start);
+        the simulator starts at rest.
+    disturbance_force: ``(2,)`` force on the end-effector centre [N] (``None``: none).
+    disturbance_window: ``(t_start, t_end)`` [s] of the force.
+    table_offset: the simulator's table moved up by this much [m] (the controller's table
+        stays where the plan put it).
+    clamp_contact: clamp the contact force at zero (``False``: the thesis's raw force).
+    tolerance: tolerance band for ``t_b`` [rad in joint space, m in end-effector space].
+    tolerance_space: ``"joint"`` or ``"ee"``.
+    backend: ACMPC QP backend (see :class:`acmpc_lib.mpc.MPCConfig`).
+    pid_omega: natural frequency of the PID's error dynamics [rad/s].
+    """
+
+    xi: float = 0.025
+    H: int = 5
+    rho: float = 1.0
+    noise_sigma: float = 25.0
+    q0_sim: tuple[float, float] | None = None
+    disturbance_force: tuple[float, float] | None = None
+    disturbance_window: tuple[float, float] = (0.07, 0.08)
+    table_offset: float = 0.0
+    clamp_contact: bool = False
+    tolerance: float = 0.05
+    tolerance_space: str = "joint"
+    backend: str = "clarabel"
+    pid_omega: float = 2 * np.pi * 5.0
+
+    def __post_init__(self) -> None:
+        if self.tolerance_space not in ("joint", "ee"):
+            raise ProblemDefinitionError(
+                f"tolerance_space must be 'joint' or 'ee', got '{self.tolerance_space}'.",
+                term="tolerance_space", hint="'joint' measures rad, 'ee' metres.")
+        if not self.noise_sigma >= 0:
+            raise ProblemDefinitionError(f"noise_sigma must be >= 0, got {self.noise_sigma}.",
+                                         term="noise_sigma")
+        if not self.tolerance > 0:
+            raise ProblemDefinitionError(f"tolerance must be > 0, got {self.tolerance}.",
+                                         term="tolerance", hint="e.g. 0.05 rad or 0.02 m.")
+
+    @property
+    def t_reference(self) -> float:
+        """The instant ``t_b`` is measured from [s]: the disturbance start, else 0."""
+        return self.disturbance_window[0] if self.disturbance_force is not None else 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict of the parameters (for the CLI's ``params``)."""
+        from dataclasses import asdict
+
+        return asdict(self)
+
+
+@dataclass
+class PlannedTask:
+    """The offline part shared by every controller of a scenario.
+
+    Attributes
+    ----------
+    task: the :class:`~acmpc_lib.tasks.sliding.TrajectoryResult` (problem, best plan, contact).
+    cost_to_go: the :class:`~acmpc_lib.mpc.cost_to_go.CostToGo` of the plan, made convex by
+        :func:`psd_cost_to_go`.
+    sliding_steps: planned sliding control steps ``s`` (first..last touching step).
+    clipped_eigenvalue: the most negative eigenvalue of any ``V_t`` before clipping (0 when
+        the cost-to-go was convex already).
+    """
+
+    task: Any
+    cost_to_go: Any
+    sliding_steps: np.ndarray
+    clipped_eigenvalue: float = 0.0
+
+    @property
+    def plan(self):
+        return self.task.plan
+
+    @property
+    def problem(self):
+        return self.task.problem
+
+
+_PLANNED: dict[float, PlannedTask] = {}
+
+
+def planned_task(xi: float = 0.025) -> PlannedTask:
+    """Plan (5.5) for ``xi`` and build its cost-to-go (cached per process)."""
+    key = float(xi)
+    if key not in _PLANNED:
+        from acmpc_lib.mpc.cost_to_go import build_cost_to_go
+        from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
+
+        task = generate_trajectory(TaskConfig(xi=key))
+        ctg, clipped = psd_cost_to_go(build_cost_to_go(task.problem, task.plan))
+        c = task.contact
+        steps = (np.zeros(0, dtype=int) if c.first_contact_step is None
+                 else np.arange(c.first_contact_step, c.last_contact_step + 1))
+        _PLANNED[key] = PlannedTask(task, ctg, steps, clipped)
+    return _PLANNED[key]
+
+
+def psd_cost_to_go(ctg):
+    """``(ctg with PSD V_t, most negative eigenvalue)``; see :meth:`CostToGo.psd_clipped`."""
+    return ctg.psd_clipped()
+
+
+def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
+                    horizon: int | None = None) -> Controller:
+    """Build the controller called ``name`` (``pid``, ``acmpc``, ``acmpc_h<H>``,
+    ``aclqr``, ``replanning``) for a planned task; ``horizon`` overrides the name's ``H``.
+    """
+    arm = planned.task.config.arm
+    tau = planned.task.config.tau
+    plan = planned.plan
+    if name == "pid":
+        from acmpc_lib.controllers.pid import PIDController, PIDGains
+
+        gains = PIDGains(omega=config.pid_omega)
+        ctrl: Controller = PIDController.from_plan(arm, plan.x, plan.problem.prefix, tau,
+                                                   gains, name=name)
+    elif name == "acmpc_extended":  # ACMPC + the sliding extension (thesis 6.2)
+        from acmpc_lib.controllers.sliding_extension import SlidingExtension
+
+        inner = make_controller("acmpc", planned, config, horizon)
+        c = planned.task.config
+        ctrl = SlidingExtension(inner, arm, plan.x, plan.problem.prefix, c.table_height, tau)
+    else:
+        H = horizon if horizon is not None else _horizon_of(name, config, plan.problem.T)
+        from acmpc_lib.controllers.acmpc_controller import ACMPCController
+        from acmpc_lib.mpc import ACMPC, MPCConfig
+
+        mpc = ACMPC(plan, planned.cost_to_go,
+                    MPCConfig(H=min(H, plan.problem.T), rho=config.rho,
+                              backend=config.backend))
+        ctrl = ACMPCController(mpc, arm, tau, name=name)
+    ctrl.setup()
+    return ctrl
+
+
+def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
+    if name == "acmpc":
+        return config.H
+    if name == "aclqr":
+        return 1
+    if name == "replanning":
+        return T
+    if name.startswith("acmpc_h") and name[7:].isdigit():
+        return int(name[7:])
+    raise ProblemDefinitionError(
+        f"unknown controller '{name}'.", term="controller",
+        hint="use pid, acmpc, acmpc_h<H>, aclqr or replanning.")
+
+
+def make_simulator(planned: PlannedTask, config: ScenarioConfig, seed: int):
+    """The simulator of a scenario: noise, disturbance and the (moved) table."""
+    from acmpc_lib.arm.contact import TableContact
+    from acmpc_lib.arm.simulator import ForceDisturbance, Simulator
+
+    c = planned.task.config
+    contact = TableContact(height=c.table_height + config.table_offset,
+                           clamp=config.clamp_contact)
+    disturbance = None
+    if config.disturbance_force is not None:
+        disturbance = ForceDisturbance(tuple(map(float, config.disturbance_force)),
+                                       *config.disturbance_window)
+    sim = Simulator(c.arm, contact, tau=c.tau, noise_sigma=config.noise_sigma, seed=seed,
+                    disturbance=disturbance, record_substeps=True)
+    sim.setup()
+    return sim
+
+
+def evaluate(result: ClosedLoopResult, planned: PlannedTask,
+             config: ScenarioConfig) -> Metrics:
+    """All metrics of one run (definitions in :mod:`acmpc_lib.studies.metrics`)."""
+    e = error_to_plan(result, config.tolerance_space, planned.task.config.arm)
+    t_b = settling_time(result.times, e, config.tolerance, config.t_reference)
+    cs = contact_stats(planned.sliding_steps, result.tau, result.gap_instants,
+                       result.times_fine, result.gap_fine, result.contact_force_fine)
+    return Metrics(
+        cost=closed_loop_cost(planned.problem, result.q, result.dq[0], result.tau),
+        eta_c=compliance(t_b), t_b=t_b,
+        first_contact_time=first_contact_time(result.times_fine, result.gap_fine),
+        sliding_fraction=cs.sliding_fraction, contact_force_mean=cs.force_mean,
+        contact_force_max=cs.force_max, fallbacks=int(np.sum(result.fallback)),
+        max_step_time_s=float(np.max(result.step_time_s)))
+
+
+def error_to_plan(result: ClosedLoopResult, space: str, arm) -> np.ndarray:
+    """``(T+1,)`` distance to the plan at the control instants: joint [rad] or EE [m]."""
+    if space == "joint":
+        return tracking_error(result.q, result.plan_at_instants)
+    return tracking_error(result.ee, arm.forward_kinematics(result.plan_at_instants))
+
+
+@dataclass
+class ScenarioRun:
+    """All runs of one scenario.
+
+    Attributes
+    ----------
+    scenario: 1..4.
+    config: the :class:`ScenarioConfig` used.
+    seeds: the seeds run.
+    runs: ``{controller: [ClosedLoopResult per seed]}``.
+    metrics: ``{controller: [Metrics per seed]}``.
+    planned: the shared :class:`PlannedTask`.
+    """
+
+    scenario: int
+    config: ScenarioConfig
+    seeds: list[int]
+    runs: dict[str, list[ClosedLoopResult]]
+    metrics: dict[str, list[Metrics]]
+    planned: PlannedTask
+
+    def summary(self) -> dict[str, dict[str, Any]]:
+        """``{controller: {metric: value}}`` for one seed, ``{metric: {"mean", "std"}}`` else."""
+        return {name: summarize(ms) for name, ms in self.metrics.items()}
+
+    def to_json(self) -> dict[str, Any]:
+        """The CLI object ``{"scenario", "params", "controllers"}``."""
+        params = self.config.as_dict()
+        params["seeds"] = self.seeds
+        params["sliding_steps"] = [int(self.planned.sliding_steps[0]),
+                                   int(self.planned.sliding_steps[-1])] \
+            if self.planned.sliding_steps.size else []
+        return {"scenario": self.scenario, "params": params, "controllers": self.summary()}
+
+
+def summarize(metrics: list[Metrics]) -> dict[str, Any]:
+    """One seed: the metric values; several: ``{"mean", "std"}`` per metric.
+
+    Infinite values (``eta_c`` of a run that never left the band) are kept in the mean;
+    NaN (e.g. no contact at all) is ignored unless every seed is NaN.
+    """
+    dicts = [m.as_dict() for m in metrics]
+    if len(dicts) == 1:
+        return dicts[0]
+    out: dict[str, Any] = {}
+    for key in METRIC_NAMES:
+        vals = np.array([d[key] for d in dicts], float)
+        finite = vals[~np.isnan(vals)]
+        if finite.size == 0:
+            out[key] = {"mean": float("nan"), "std": float("nan")}
+        else:
+            with np.errstate(invalid="ignore"):
+                out[key] = {"mean": float(np.mean(finite)), "std": float(np.std(finite))}
+    return out
+
+
+def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: list[int],
+               scenario: int) -> tuple[list[ClosedLoopResult], list[Metrics]]:
+    """Worker: set one controller up once and run it for several seeds."""
+    planned = planned_task(config.xi)
+    ctrl = make_controller(name, planned, config, horizon)
+    runs, metrics = [], []
+    q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
+    for seed in seeds:
+        sim = make_simulator(planned, config, seed)
+        res = run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix, q0=q0,
+                              info={"seed": seed, "scenario": scenario})
+        runs.append(res)
+        metrics.append(evaluate(res, planned, config))
+    return runs, metrics
+
+
+def run_scenario(scenario: int, controllers: dict[str, int | None], config: ScenarioConfig,
+                 *, seed: int = 0, seeds: int = 1, n_jobs: int | None = None) -> ScenarioRun:
+    """Run every controller for seeds ``seed .. seed + seeds - 1``.
+
+    ``controllers``: ``{name: horizon or None}``. With ``n_jobs > 1`` (default: one job
+    per core when there is more than one run) the runs go to parallel processes
+    (joblib/loky); each process plans once and sets each controller up once.
+    """
+    if int(seeds) < 1:
+        raise ProblemDefinitionError(f"need at least one seed, got {seeds}.", term="seeds")
+    seed_list = [int(seed) + i for i in range(int(seeds))]
+    planned = planned_task(config.xi)
+    jobs = []
+    if n_jobs is None:
+        import os
+
+        n_jobs = min(os.cpu_count() or 1, len(controllers) * len(seed_list))
+    chunks = max(1, min(len(seed_list), int(n_jobs)))
+    for name, horizon in controllers.items():
+        for c in range(chunks):
+            part = seed_list[c::chunks]
+            if part:
+                jobs.append((name, horizon, part))
+    if n_jobs > 1 and len(jobs) > 1:
+        from joblib import Parallel, delayed
+
+        outs = Parallel(n_jobs=n_jobs)(delayed(_run_chunk)(name, h, config, part, scenario)
+                                       for name, h, part in jobs)
+    else:
+        outs = [_run_chunk(name, h, config, part, scenario) for name, h, part in jobs]
+    runs: dict[str, list[ClosedLoopResult]] = {name: [] for name in controllers}
+    metrics: dict[str, list[Metrics]] = {name: [] for name in controllers}
+    for (name, _, _), (r, m) in zip(jobs, outs, strict=True):
+        runs[name].extend(r)
+        metrics[name].extend(m)
+    for name in controllers:  # back to seed order
+        order = np.argsort([r.info["seed"] for r in runs[name]])
+        runs[name] = [runs[name][i] for i in order]
+        metrics[name] = [metrics[name][i] for i in order]
+    return ScenarioRun(scenario, config, seed_list, runs, metrics, planned)
+
+
+def scenario_config(scenario: int, **overrides: Any) -> ScenarioConfig:
+    """The parameters of scenario 1..4 (DESIGN.md "Scenarios"), with overrides."""
+    base: dict[str, Any] = {1: {}, 2: {"q0_sim": (1.3, -0.26)},
+                            3: {"disturbance_force": (3000.0, 4000.0),
+                                "disturbance_window": (0.07, 0.08)},
+                            4: {"table_offset": 0.05}}.get(scenario)  # type: ignore[assignment]
+    if base is None:
+        raise ProblemDefinitionError(f"there are scenarios 1..4, not {scenario}.",
+                                     term="scenario")
+    base.update({k: v for k, v in overrides.items() if v is not None})
+    return ScenarioConfig(**base)
+
+
+def scenario_controllers(scenario: int, horizons: list[int] | None = None
+                         ) -> dict[str, int | None]:
+    """Controller names of a scenario (``horizons`` overrides the ACMPC horizons)."""
+    if scenario == 2:
+        return {f"acmpc_h{h}": h for h in (horizons or SCENARIO2_HORIZONS)}
+    if scenario == 3:
+        if horizons:
+            return {**{f"acmpc_h{h}": h for h in horizons}, "pid": None}
+        return dict(SCENARIO3_CONTROLLERS)
+    return {"acmpc": (horizons[0] if horizons else None)}
+
+
+def scenario_1(seed: int = 0, seeds: int = 1, *, n_jobs: int | None = None,
+               **overrides: Any) -> ScenarioRun:
+    """Scenario 1 (Fig 5.6): nominal run, ACMPC H = 5, rho = 1, torque noise."""
+    return run_scenario(1, scenario_controllers(1), scenario_config(1, **overrides),
+                        seed=seed, seeds=seeds, n_jobs=n_jobs)
+
+
+def scenario_2(seed: int = 0, seeds: int = 1, *, horizons: list[int] | None = None,
+               n_jobs: int | None = None, **overrides: Any) -> ScenarioRun:
+    """Scenario 2 (Fig 5.7): simulator starts at (1.3, -0.26); H in 1, 2, 5, 10, 20, 50."""
+    return run_scenario(2, scenario_controllers(2, horizons), scenario_config(2, **overrides),
+                        seed=seed, seeds=seeds, n_jobs=n_jobs)
+
+
+def scenario_3(seed: int = 0, seeds: int = 1, *, horizons: list[int] | None = None,
+               n_jobs: int | None = None, **overrides: Any) -> ScenarioRun:
+    """Scenario 3 (Fig 5.8, Table 5.1): force (3000, 4000) N during 0.07-0.08 s;
+    replanning, ACMPC H = 10, H = 2, ACLQR and the PID."""
+    return run_scenario(3, scenario_controllers(3, horizons), scenario_config(3, **overrides),
+                        seed=seed, seeds=seeds, n_jobs=n_jobs)
+
+
+def scenario_4(seed: int = 0, seeds: int = 1, *, table_offset: float = 0.05,
+               n_jobs: int | None = None, **overrides: Any) -> ScenarioRun:
+    """Scenario 4 (Fig 5.9): the simulator's table moved up by ``table_offset`` [m]."""
+    return run_scenario(4, scenario_controllers(4),
+                        scenario_config(4, table_offset=table_offset, **overrides),
+                        seed=seed, seeds=seeds, n_jobs=n_jobs)

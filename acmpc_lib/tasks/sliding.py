@@ -1,0 +1,414 @@
+"""The two-link sliding task (thesis 5.2.2, problem (5.5)) and trajectory generation.
+
+The task moves the arm in ``T`` steps of ``tau`` from ``start`` (stretched to the right) to
+``target`` (link 1 left, link 2 down) with zero velocity at both ends, as smoothly as
+possible, while the end-effector centre stays above the table ``y = table_height`` and is
+pulled towards it with weight ``xi``::
+
+    min_x  sum_s ||x_{s-2} - 2 x_{s-1} + x_s||^2 + xi * D_c(x_s)^2
+    s.t.   -D_c(x_s) <= 0                      for s = 0..T-1      ("table")
+           x_{T-1} = target, x_{T-1} - x_{T-2} = 0                 ("final_position/velocity")
+
+with ``x_{-2} = x_{-1} = start`` as the prefix and ``D_c(q) = p_y(q) - table_height`` [m].
+
+The robot model supplies only plain functions (``table_distance`` and its derivatives); this
+module wraps them into :class:`~acmpc_lib.komo.PointFeature` objects, so the optimiser sees
+features and the robot never sees the optimiser.
+
+The problem is non-convex (the table is a non-convex obstacle in joint space), so
+:func:`generate_trajectory` solves it from several documented initial guesses
+(:func:`initial_guesses`), labels the local optimum each one reached
+(:func:`classify_optimum`) and keeps the cheapest converged one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import brentq
+
+from acmpc_lib.arm.robot import TwoLinkArm
+from acmpc_lib.errors import ACMPCError, ProblemDefinitionError, SolverError
+from acmpc_lib.komo import (
+    KOMOProblem,
+    PointFeature,
+    acceleration,
+    cost,
+    equality,
+    inequality,
+    position,
+    velocity,
+)
+from acmpc_lib.solvers import Plan, solve
+
+#: KKT tolerance a candidate must reach to count as converged (max of the four residuals).
+KKT_TOLERANCE = 1e-8
+
+#: Names of the local optima :func:`classify_optimum` distinguishes.
+OPTIMA = ("elbow-down", "elbow-up", "winding")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Parameters of the sliding task (5.5).
+
+    Attributes
+    ----------
+    xi: pull-to-table weight (``>= 0``) [1/m^2, the acceleration term is in rad^2].
+    T: number of time steps (decision variables ``x_0 .. x_{T-1}``).
+    tau: time step [s]; ``x_s`` is reached at ``(s + 1) tau``.
+    table_height: height of the table surface for the end-effector centre [m].
+    start: ``(q1, q2)`` [rad] of the prefix ``x_{-2} = x_{-1}``.
+    target: ``(q1, q2)`` [rad] of ``x_{T-2} = x_{T-1}``.
+    arm: the robot model providing ``table_distance`` and its derivatives.
+    """
+
+    xi: float = 0.025
+    T: int = 50
+    tau: float = 0.01
+    table_height: float = -0.65
+    start: tuple[float, float] = (math.pi / 2, 0.0)
+    target: tuple[float, float] = (-math.pi / 2, math.pi / 2)
+    arm: TwoLinkArm = field(default_factory=TwoLinkArm)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.xi) and self.xi >= 0):
+            raise ProblemDefinitionError(
+                f"xi must be a finite number >= 0, got {self.xi}.", term="pull_to_table",
+                hint="xi = 0 switches the pull-to-table term off; the thesis uses 0.025.")
+        if int(self.T) < 3:
+            raise ProblemDefinitionError(
+                f"T must be at least 3 (two final steps plus one free step), got {self.T}.")
+        if not (math.isfinite(self.tau) and self.tau > 0):
+            raise ProblemDefinitionError(f"tau must be positive, got {self.tau} s.")
+        for name in ("start", "target"):
+            q = np.asarray(getattr(self, name), dtype=float)
+            if q.shape != (2,) or not np.all(np.isfinite(q)):
+                raise ProblemDefinitionError(
+                    f"{name} must be two finite joint angles [rad], got {getattr(self, name)}.")
+
+    @property
+    def times_s(self) -> np.ndarray:
+        """Time [s] at which each ``x_s``, ``s = 0..T-1``, is reached: ``(s + 1) tau``."""
+        return (np.arange(self.T) + 1) * self.tau
+
+    @property
+    def prefix(self) -> np.ndarray:
+        """``x_{-2:-1}``, shape ``(2, 2)`` (the arm rests at ``start``)."""
+        return np.tile(np.asarray(self.start, dtype=float), (2, 1))
+
+
+# --------------------------------------------------------------------------- features
+def table_distance_feature(arm: TwoLinkArm, table_height: float, *, sign: float = 1.0,
+                           name: str = "table_distance") -> PointFeature:
+    """``sign * D_c(x_t)`` as a point feature (dim 1) [m].
+
+    ``D_c(q) = p_y(q) - table_height`` is negative when the end-effector centre is below
+    the table. ``sign=-1`` gives the penetration ``-D_c`` used by the inequality
+    ``-D_c <= 0``. Value, Jacobian and Hessian come from the robot's ``table_distance``,
+    ``table_distance_jacobian`` and ``table_distance_hessian``.
+    """
+    s = float(sign)
+
+    def fun(q: np.ndarray) -> np.ndarray:
+        return s * np.asarray(arm.table_distance(q, table_height), float).reshape(len(q), 1)
+
+    def jac(q: np.ndarray) -> np.ndarray:
+        return s * np.asarray(arm.table_distance_jacobian(q), float).reshape(len(q), 1, 2)
+
+    def hess(q: np.ndarray) -> np.ndarray:
+        return s * np.asarray(arm.table_distance_hessian(q), float).reshape(len(q), 1, 2, 2)
+
+    return PointFeature(fun, jac, hess=hess, n=2, dim=1, name=name)
+
+
+def table_task(config: TaskConfig | None = None, *,
+               table_times: Iterable[int] | None = None) -> KOMOProblem:
+    """Problem (5.5) as a :class:`KOMOProblem` with ``T`` steps, ``k = 2``, ``n = 2``.
+
+    ``table_times`` restricts the table inequality to some steps (default: all ``0..T-1``),
+    e.g. to replace it by an equality during a window (Exercise 5.2).
+
+    Terms (names are stable; multipliers are looked up by them):
+
+    * ``"acceleration"`` cost ``||x_{s-2} - 2 x_{s-1} + x_s||^2`` [rad^2], ``s = 0..T-1``;
+    * ``"pull_to_table"`` cost ``xi * D_c(x_s)^2``, ``s = 0..T-1``;
+    * ``"table"`` inequality ``-D_c(x_s) <= 0`` [m], ``s = 0..T-1``;
+    * ``"final_position"`` equality ``x_{T-1} = target``;
+    * ``"final_velocity"`` equality ``x_{T-1} - x_{T-2} = 0``.
+    """
+    c = TaskConfig() if config is None else config
+    T, steps = int(c.T), np.arange(int(c.T))
+    terms = [
+        cost("acceleration", acceleration(2), steps),
+        cost("pull_to_table", table_distance_feature(c.arm, c.table_height), steps,
+             weight=c.xi),
+        inequality("table", table_distance_feature(c.arm, c.table_height, sign=-1.0,
+                                                   name="table_penetration"),
+                   steps if table_times is None else np.asarray(list(table_times), int)),
+        equality("final_position", position(2), T - 1, target=np.asarray(c.target, float)),
+        equality("final_velocity", velocity(2), T - 1),
+    ]
+    return KOMOProblem(T, c.prefix, terms, name=f"sliding task (xi={c.xi:g})")
+
+
+# --------------------------------------------------------------------------- guesses
+def _contact_elbow_angle(config: TaskConfig, q1: float, q2_range: tuple[float, float]) -> float:
+    """``q2`` in ``q2_range`` with ``D_c(q1, q2) = 0``; the range midpoint if none exists."""
+    def dist(q2: float) -> float:
+        q = np.array([[q1, q2]])
+        return float(np.asarray(config.arm.table_distance(q, config.table_height)).ravel()[0])
+
+    a, b = q2_range
+    if dist(a) * dist(b) < 0:
+        return float(brentq(dist, a, b, xtol=1e-12))
+    return 0.5 * (a + b)
+
+
+def _through(config: TaskConfig, via: np.ndarray) -> np.ndarray:
+    """Piecewise-linear joint path ``start -> via (at T/2) -> target``, shape ``(T, 2)``."""
+    T = int(config.T)
+    s = np.arange(1, T + 1) / T
+    start, target = np.asarray(config.start, float), np.asarray(config.target, float)
+    first = start + (via - start) * np.minimum(2 * s, 1.0)[:, None]
+    return np.where((s <= 0.5)[:, None], first,
+                    via + (target - via) * np.maximum(2 * s - 1, 0.0)[:, None])
+
+
+def initial_guesses(config: TaskConfig | None = None) -> dict[str, np.ndarray]:
+    """The documented initial guesses of the multistart, each ``(T, 2)`` [rad].
+
+    * ``"straight_line"``: linear interpolation from ``start`` to ``target`` in joint
+      space. It passes *through* the table (near ``q = (0, pi/4)`` the arm points down),
+      so the solver must decide on which side of the obstacle to go.
+    * ``"elbow_down"``: piecewise linear through the configuration with link 1 pointing
+      straight down (``q1 = 0``) and the end-effector on the table with ``q2 > 0`` (the
+      elbow bent the same way as at the target), reached at ``T/2``.
+    * ``"elbow_up"``: the same via point with the elbow bent the other way (``q2 < 0``).
+    * ``"winding"``: the elbow-up pose reached with ``q2`` wound one full turn forward
+      (``q2 + 2 pi``), i.e. link 2 swings once around the elbow.
+    """
+    c = TaskConfig() if config is None else config
+    start, target = np.asarray(c.start, float), np.asarray(c.target, float)
+    T = int(c.T)
+    s = (np.arange(1, T + 1) / T)[:, None]
+    q2_down = _contact_elbow_angle(c, 0.0, (0.0, math.pi))
+    q2_up = _contact_elbow_angle(c, 0.0, (-math.pi, 0.0))
+    return {
+        "straight_line": start + (target - start) * s,
+        "elbow_down": _through(c, np.array([0.0, q2_down])),
+        "elbow_up": _through(c, np.array([0.0, q2_up])),
+        "winding": _through(c, np.array([0.0, q2_up + 2 * math.pi])),
+    }
+
+
+def classify_optimum(config: TaskConfig, x: np.ndarray) -> str:
+    """Which kind of local optimum ``x (T, 2)`` is: one of :data:`OPTIMA`.
+
+    The arm must swing link 1 through ``q1 = 0`` (pointing down) to go from ``start`` to
+    ``target``; the table forbids doing so with a nearly stretched elbow. The label is read
+    from the elbow angle when ``q1`` crosses zero:
+
+    * ``"winding"``: link 2 swings past a half turn somewhere (``|q2| >= pi``, it folds
+      over link 1), or link 1 swings down more than once (``q1`` crosses zero 3+ times), or
+      never;
+    * otherwise ``"elbow-down"`` if ``q2 > 0`` at the crossing (bent as at the target),
+      ``"elbow-up"`` if ``q2 < 0``.
+    """
+    X = np.vstack([config.prefix, np.asarray(x, float)])
+    q1 = X[:, 0]
+    above = q1 > 0
+    cross = np.nonzero(above[:-1] != above[1:])[0]
+    if cross.size != 1 or np.max(np.abs(X[:, 1])) >= math.pi:
+        return "winding"
+    i = int(cross[0])
+    w = q1[i] / (q1[i] - q1[i + 1]) if q1[i] != q1[i + 1] else 0.0
+    q2 = X[i, 1] + w * (X[i + 1, 1] - X[i, 1])
+    if 0.0 < q2 < math.pi:
+        return "elbow-down"
+    if -math.pi < q2 < 0.0:
+        return "elbow-up"
+    return "winding"
+
+
+# --------------------------------------------------------------------------- contact
+@dataclass(frozen=True)
+class ContactSummary:
+    """Where a plan touches the table.
+
+    Attributes
+    ----------
+    active_steps: ``(m,)`` steps ``s`` with ``D_c(x_s) <= tol`` (contact).
+    first_contact_step, last_contact_step: first/last active step (``None`` if none).
+    sliding_steps: length of the sliding phase ``last - first + 1`` in steps (0 if none);
+        it can contain a few steps where the end-effector lifts off by a fraction of a
+        millimetre, see ``active_steps``.
+    first_contact_time_s: ``(first + 1) tau`` [s] (``None`` if no contact).
+    sliding_time_s: ``sliding_steps * tau`` [s].
+    distance: ``(T,)`` ``D_c(x_s)`` [m].
+    multiplier: ``(T,)`` multiplier ``lambda_s >= 0`` of the ``"table"`` inequality.
+    """
+
+    active_steps: np.ndarray
+    first_contact_step: int | None
+    last_contact_step: int | None
+    sliding_steps: int
+    first_contact_time_s: float | None
+    sliding_time_s: float
+    distance: np.ndarray
+    multiplier: np.ndarray
+
+    @property
+    def num_active(self) -> int:
+        """Number of steps in contact."""
+        return int(self.active_steps.size)
+
+
+def contact_summary(plan: Plan, *, tau: float = 0.01, tol: float = 1e-6) -> ContactSummary:
+    """Contact of a plan of :func:`table_task`: active table steps, first contact, sliding.
+
+    ``tol`` [m] is the distance below which a step counts as in contact.
+    """
+    problem = plan.problem
+    ev = problem.evaluate(plan.x, jacobians=False)
+    distance = -problem.split(ev.g, "ineq")["table"][:, 0]
+    times = problem.term("table").times
+    full = np.full(problem.T, np.inf)
+    full[times] = distance
+    lam = np.zeros(problem.T)
+    lam[times] = plan.multipliers("table")[:, 0]
+    active = np.nonzero(full <= tol)[0]
+    if active.size == 0:
+        return ContactSummary(active, None, None, 0, None, 0.0, full, lam)
+    first, last = int(active[0]), int(active[-1])
+    steps = last - first + 1
+    return ContactSummary(active, first, last, steps, (first + 1) * tau, steps * tau, full, lam)
+
+
+# --------------------------------------------------------------------------- multistart
+@dataclass
+class Candidate:
+    """One start of the multistart.
+
+    Attributes
+    ----------
+    guess: name of the initial guess (a key of :func:`initial_guesses`).
+    plan: the solver's plan, ``None`` if the solver raised.
+    cost: objective at the plan (``inf`` if it failed).
+    kkt_residual: max KKT residual (``inf`` if it failed).
+    optimum: label from :func:`classify_optimum` (``"failed"`` if it failed).
+    converged: ``kkt_residual <= tol``.
+    error: the solver's message when it raised.
+    """
+
+    guess: str
+    plan: Plan | None
+    cost: float
+    kkt_residual: float
+    optimum: str
+    converged: bool
+    error: str | None = None
+
+
+@dataclass
+class TrajectoryResult:
+    """The outcome of :func:`generate_trajectory`.
+
+    Attributes
+    ----------
+    config: the task.
+    problem: the :class:`KOMOProblem` solved.
+    plan: the best converged plan (lowest cost).
+    best: the name of the guess that produced it.
+    optimum: its label (see :func:`classify_optimum`).
+    contact: its :class:`ContactSummary`.
+    candidates: every start, best or not.
+    """
+
+    config: TaskConfig
+    problem: KOMOProblem
+    plan: Plan
+    best: str
+    optimum: str
+    contact: ContactSummary
+    candidates: list[Candidate]
+
+    @property
+    def distinct_optima(self) -> dict[str, float]:
+        """Lowest cost reached per optimum label among converged candidates."""
+        out: dict[str, float] = {}
+        for c in self.candidates:
+            if c.converged:
+                out[c.optimum] = min(out.get(c.optimum, math.inf), c.cost)
+        return out
+
+    def table(self) -> list[dict[str, object]]:
+        """One row per candidate (guess, optimum, cost, KKT residual, converged)."""
+        return [{"guess": c.guess, "optimum": c.optimum, "cost": c.cost,
+                 "kkt_residual": c.kkt_residual, "converged": c.converged,
+                 "best": c.guess == self.best} for c in self.candidates]
+
+
+def generate_trajectory(config: TaskConfig | None = None, method: str = "al",
+                        guesses: dict[str, np.ndarray] | None = None, *,
+                        tol: float = KKT_TOLERANCE) -> TrajectoryResult:
+    """Solve (5.5) from every initial guess and keep the cheapest converged plan.
+
+    Parameters
+    ----------
+    config: the task (default :class:`TaskConfig`).
+    method: ``"al"`` (default: fast, and its plan carries the penalties ``mu``, ``nu`` the
+        fixed augmented Lagrangian (5.2) reuses) or ``"sqp"`` (see
+        :func:`acmpc_lib.solvers.solve`).
+    guesses: ``{name: (T, 2)}`` initial trajectories [rad]; default :func:`initial_guesses`.
+    tol: KKT tolerance a candidate must reach to be eligible.
+
+    Raises
+    ------
+    SolverError: when no start converges to ``tol``.
+    """
+    c = TaskConfig() if config is None else config
+    problem = table_task(c)
+    guesses = initial_guesses(c) if guesses is None else guesses
+    if not guesses:
+        raise ProblemDefinitionError("no initial guess given.",
+                                     hint="pass None to use initial_guesses(config).")
+    candidates = []
+    for name, x0 in guesses.items():
+        x0 = problem.check_trajectory(x0)
+        try:
+            plan = solve(problem, method=method, x0=x0)
+        except ACMPCError as exc:
+            candidates.append(Candidate(name, None, math.inf, math.inf, "failed", False,
+                                        str(exc)))
+            continue
+        res = plan.kkt.max
+        candidates.append(Candidate(name, plan, float(plan.cost), float(res),
+                                    classify_optimum(c, plan.x), bool(res <= tol)))
+    ok = [cand for cand in candidates if cand.converged]
+    if not ok:
+        worst = min(candidates, key=lambda cand: cand.kkt_residual)
+        raise SolverError(
+            f"no initial guess converged to KKT <= {tol:g} (best residual "
+            f"{worst.kkt_residual:.2e} from '{worst.guess}').", term="table",
+            hint="try another method ('sqp'/'al'), a smaller xi, or your own guess.")
+    # ties (several guesses reaching the same optimum, costs equal to solver precision)
+    # go to the first guess listed, so the choice does not flicker with round-off
+    lowest = min(cand.cost for cand in ok)
+    best = next(cand for cand in ok if cand.cost <= lowest + 1e-9 * (1.0 + abs(lowest)))
+    assert best.plan is not None
+    return TrajectoryResult(c, problem, best.plan, best.guess, best.optimum,
+                            contact_summary(best.plan, tau=c.tau), candidates)
+
+
+def sweep_xi(xis: Sequence[float], config: TaskConfig | None = None, method: str = "al",
+             ) -> list[TrajectoryResult]:
+    """:func:`generate_trajectory` (full multistart) for each pull-to-table weight in ``xis``.
+
+    ``config`` supplies everything but ``xi``. Nothing is cached: every call re-solves.
+    """
+    base = TaskConfig() if config is None else config
+    return [generate_trajectory(replace(base, xi=float(xi)), method=method) for xi in xis]

@@ -1,0 +1,44 @@
+"""``acmpc oned --json``: the cost-to-go fields (V_eigmax, --cost-to-go, --nu)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from acmpc_lib.cli import main
+from acmpc_lib.mpc.cost_to_go import build_cost_to_go
+from acmpc_lib.solvers import solve
+from acmpc_lib.tasks.oned import oned_problem
+
+
+def _run(capsys, *argv) -> dict:
+    assert main(["oned", "--json", *argv]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_eigmax_matches_the_library(capsys):
+    out = _run(capsys, "--T", "20", "--nu", "100")
+    problem = oned_problem(T=20)
+    ctg = build_cost_to_go(problem, solve(problem, "sqp"), nu=100.0)
+    assert np.allclose(out["V_eigmax"], ctg.eigmax(), rtol=1e-9)
+    assert len(out["V_eigmax"]) == 21 and out["cost_to_go_nu"] == 100.0
+    assert out["direct_cost"] == out["cost"]
+
+
+def test_exact_mode_and_bad_nu(capsys):
+    out = _run(capsys, "--T", "20", "--cost-to-go", "exact")
+    assert out["cost_to_go"] == "exact" and out["cost_to_go_nu"] is None
+    pen = _run(capsys, "--T", "20", "--nu", "1e6")
+    # far from the end the penalised eigenvalues approach the exact ones
+    assert abs(pen["V_eigmax"][5] - out["V_eigmax"][5]) < 1e-3 * out["V_eigmax"][5]
+    assert main(["oned", "--json", "--nu", "-1"]) == 2
+    assert "nu" in capsys.readouterr().err
+
+
+def test_shooting_cost_equals_direct_cost_for_the_lq_example(capsys):
+    for H in ("1", "5"):
+        out = _run(capsys, "--T", "20", "--H", H, "--cost-to-go", "exact")
+        assert out["H"] == int(H)
+        assert abs(out["shooting_cost"] - out["direct_cost"]) < 1e-9 * out["direct_cost"]
+        assert out["shooting_constraint_violation"] < 1e-9

@@ -1,0 +1,52 @@
+"""Exercise checks of chapter 4 fed a correct and a typical wrong answer."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from acmpc_lib.arm.contact import TableContact, stable_step_size
+from acmpc_lib.arm.robot import ArmParameters, TwoLinkArm
+from acmpc_lib.exercises.ch04 import (
+    PRESS_FORCE,
+    TOOL_MASS,
+    check_static_torque,
+    check_stiffness_for_step,
+    damping_ratio,
+    exercise_41_pose,
+    max_stable_stiffness,
+    pose_on_table,
+)
+
+
+def test_41_static_torque():
+    table = TableContact()
+    default = TwoLinkArm()
+    assert not check_static_torque(default, default.gravity(np.zeros(2))).solved
+    arm = TwoLinkArm(ArmParameters(m_ee=TOOL_MASS))
+    q = exercise_41_pose(arm, table)
+    # typical wrong answers: gravity alone (the table carries nothing), or J instead of J^T
+    assert not check_static_torque(arm, arm.gravity(q)).solved
+    wrong = arm.gravity(q) - arm.jacobian(q) @ np.array([0.0, PRESS_FORCE])
+    assert not check_static_torque(arm, wrong).solved
+    right = arm.gravity(q) - arm.jacobian(q).T @ np.array([0.0, PRESS_FORCE])
+    fb = check_static_torque(arm, right)
+    assert fb.solved, fb.message
+    assert not check_static_torque(arm, np.array([np.nan, 0.0])).solved
+
+
+def test_42_stiffness_for_step():
+    arm = TwoLinkArm()
+    assert not check_stiffness_for_step(arm, TableContact()).solved  # default: too stiff
+    q = pose_on_table(arm, 0.3, -0.65)
+    zeta = damping_ratio(arm, q, TableContact())
+    k_max = max_stable_stiffness(arm, q, zeta, 0.01)
+    # the bound is sharp: a bit above it the contact mode is unstable at 10 ms
+    scaled = [TableContact(stiffness=f * k_max, damping=TableContact().damping * np.sqrt(
+        f * k_max / TableContact().stiffness)) for f in (0.1, 0.8, 1.05)]
+    assert stable_step_size(arm, q, scaled[1]) >= 0.01 > stable_step_size(arm, q, scaled[2])
+    assert not check_stiffness_for_step(arm, scaled[0]).solved  # too soft
+    assert not check_stiffness_for_step(arm, scaled[2]).solved  # unstable
+    # typical wrong answer: lower k tenfold only; the damper is then overdamping (ratio > 1)
+    assert not check_stiffness_for_step(arm, TableContact(stiffness=2e5)).solved
+    fb = check_stiffness_for_step(arm, scaled[1])
+    assert fb.solved, fb.message

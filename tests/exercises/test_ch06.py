@@ -1,0 +1,61 @@
+"""Exercise checks of chapter 6 fed a correct and a typical wrong answer."""
+
+from __future__ import annotations
+
+import pytest
+
+from acmpc_lib.exercises.ch06 import (
+    PERTURBED_START,
+    REL_TOL,
+    TUBE_HORIZON,
+    check_smallest_horizon,
+    check_tube_term,
+)
+from acmpc_lib.studies.shooting_task import shoot_task
+from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
+
+
+@pytest.fixture(scope="module")
+def plan_result():
+    return generate_trajectory(TaskConfig(xi=0.025))
+
+
+@pytest.fixture(scope="module")
+def direct():
+    return generate_trajectory(TaskConfig(xi=0.025, start=PERTURBED_START))
+
+
+def test_tube_term_default_rho_is_not_yet_solved(plan_result, direct):
+    curve = shoot_task(plan_result, [TUBE_HORIZON], rho=1.0, start=PERTURBED_START,
+                       direct=direct)
+    fb = check_tube_term(curve)
+    assert not fb.solved and "Hint" in fb.message
+
+
+def test_tube_term_dropped_solves_it(plan_result, direct):
+    curve = shoot_task(plan_result, [TUBE_HORIZON], rho=0.0, start=PERTURBED_START,
+                       direct=direct)
+    assert abs(curve.relative_excess[0]) <= REL_TOL   # the claim the check relies on
+    assert check_tube_term(curve).solved
+
+
+def test_tube_term_from_the_nominal_start_is_not_accepted(plan_result):
+    fb = check_tube_term(shoot_task(plan_result, [TUBE_HORIZON], rho=0.0))
+    assert not fb.solved and "perturbed start" in fb.message
+
+
+def test_smallest_horizon_right_too_short_and_too_long(plan_result, direct):
+    sweep = shoot_task(plan_result, range(1, 16), rho=1.0, start=PERTURBED_START,
+                       direct=direct)
+    best = sweep.smallest_horizon_within(REL_TOL)
+    assert best is not None and best > 1   # H = 1 is not good enough with the tube on
+    assert check_smallest_horizon(best, plan_result, direct=direct).solved
+    short = check_smallest_horizon(best - 1, plan_result, direct=direct)
+    assert not short.solved and "more than" in short.message
+    long = check_smallest_horizon(best + 1, plan_result, direct=direct)
+    assert not long.solved and "shorter horizon" in long.message
+
+
+def test_smallest_horizon_rejects_a_non_horizon(plan_result):
+    assert not check_smallest_horizon(0, plan_result).solved
+    assert not check_smallest_horizon(2.5, plan_result).solved

@@ -1,0 +1,139 @@
+"""Offline solvers: KKT residuals, agreement of SQP and AL, the 1D example vs a linear solve."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from acmpc_lib.komo import (
+    KOMOProblem,
+    PointFeature,
+    acceleration,
+    cost,
+    equality,
+    inequality,
+    position,
+    velocity,
+)
+from acmpc_lib.solvers import kkt_residuals, solve, straight_line_guess
+from acmpc_lib.tasks.oned import oned_problem
+
+TOL = 1e-8
+
+
+def _linear_kkt_solution(problem: KOMOProblem):
+    """Brute-force: the equality-constrained least squares (5.1) as one KKT linear system."""
+    x0 = np.zeros((problem.T, problem.n))
+    ev = problem.evaluate(x0)  # everything is affine: r = Jr x + r0, h = Jh x + h0
+    A, C = ev.Jr.toarray(), ev.Jh.toarray()
+    N, m = A.shape[1], C.shape[0]
+    K = np.block([[2 * A.T @ A, C.T], [C, np.zeros((m, m))]])
+    sol = np.linalg.solve(K, np.concatenate([-2 * A.T @ ev.r, -ev.h]))
+    return sol[:N].reshape(problem.T, problem.n), sol[N:]
+
+
+def _disk_problem(T: int = 30) -> KOMOProblem:
+    """Move a point from (0,0) to (2,0) at rest around a disk: an active nonlinear inequality."""
+    c, R = np.array([1.0, 0.1]), 0.5
+    disk = PointFeature(lambda q: (R**2 - ((q - c) ** 2).sum(1))[:, None],
+                        lambda q: (-2 * (q - c))[:, None, :], n=2, dim=1,
+                        hess=lambda q: np.broadcast_to(-2 * np.eye(2), (q.shape[0], 1, 2, 2)),
+                        name="disk")
+    return KOMOProblem(T, np.zeros((2, 2)), [
+        cost("acceleration", acceleration(2), range(T)),
+        inequality("obstacle", disk, range(T)),
+        equality("final_position", position(2), T - 1, target=np.array([2.0, 0.0])),
+        equality("final_velocity", velocity(2), T - 1),
+    ])
+
+
+@pytest.fixture(scope="module")
+def disk_plans():
+    p = _disk_problem()
+    x0 = straight_line_guess(p, [2.0, 0.0])
+    return p, solve(p, "sqp", x0), solve(p, "al", x0)
+
+
+@pytest.mark.parametrize("method", ["sqp", "al"])
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_oned_matches_linear_kkt_solve(method, k):
+    p = oned_problem(T=40, k=k)
+    plan = solve(p, method)
+    x_ref, kappa_ref = _linear_kkt_solution(p)
+    assert plan.kkt.max <= TOL
+    # the jerk Hessian is ill-conditioned (smallest eigenvalue ~ (pi/T)^6), so a KKT residual
+    # of 1e-8 bounds the error in x less tightly for k = 3
+    np.testing.assert_allclose(plan.x, x_ref, atol=1e-7 if k < 3 else 1e-6)
+    np.testing.assert_allclose(plan.kappa, kappa_ref, rtol=1e-5, atol=1e-9)
+    assert plan.cost == pytest.approx(p.cost(x_ref), rel=1e-6)
+    # the plan's residuals are recomputed from scratch, not copied from the solver
+    assert kkt_residuals(p, plan.x, plan.lam, plan.kappa).max <= TOL
+
+
+def test_oned_solution_is_symmetric_and_monotone():
+    plan = solve(oned_problem(T=50), "sqp")
+    x = plan.x[:, 0]
+    # rest-to-rest with zero-acceleration ends: x_{t} + x_{T-3-t} = 1 (point symmetry)
+    np.testing.assert_allclose(x[:-2] + x[:-2][::-1], 1.0, atol=1e-7)
+    assert np.all(np.diff(x) >= -1e-9)
+
+
+@pytest.mark.parametrize("index", [1, 2])
+def test_disk_problem_kkt(disk_plans, index):
+    p, plan = disk_plans[0], disk_plans[index]
+    kkt = kkt_residuals(p, plan.x, plan.lam, plan.kappa)
+    assert kkt.stationarity <= TOL and kkt.primal <= TOL
+    assert kkt.dual <= TOL and kkt.complementarity <= TOL
+    assert np.all(plan.lam >= 0)
+    assert plan.lam.max() > 1e-4  # the obstacle is really active
+    assert plan.active_inequalities().sum() >= 1
+
+
+def test_sqp_and_al_agree_on_disk_problem(disk_plans):
+    _, sqp, al = disk_plans
+    np.testing.assert_allclose(sqp.x, al.x, atol=1e-6)
+    np.testing.assert_allclose(sqp.lam, al.lam, atol=1e-6 * sqp.lam.max())
+    np.testing.assert_allclose(sqp.kappa, al.kappa, rtol=1e-5, atol=1e-8)
+    assert sqp.cost == pytest.approx(al.cost, rel=1e-7)
+
+
+def test_disk_plan_is_a_local_minimum(disk_plans):
+    """Feasible perturbations along the active constraint do not lower the cost."""
+    p, plan, _ = disk_plans
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        x = plan.x + 1e-3 * rng.normal(size=plan.x.shape)
+        x[-2:] = plan.x[-2:]  # keep the final equalities
+        if p.constraint_violation(x) == 0.0:
+            assert p.cost(x) >= plan.cost - 1e-12
+
+
+def test_al_returns_penalties_and_sqp_does_not(disk_plans):
+    _, sqp, al = disk_plans
+    assert sqp.mu is None and sqp.nu is None
+    assert al.mu > 0 and al.nu > 0
+    assert al.log[-1]["mu"] == al.mu and al.log[-1]["nu"] == al.nu
+
+
+def test_straight_line_guess_endpoints():
+    p = _disk_problem(T=10)
+    x0 = straight_line_guess(p, [2.0, 0.0])
+    assert x0.shape == (10, 2)
+    np.testing.assert_allclose(x0[-1], [2.0, 0.0])
+    np.testing.assert_allclose(np.diff(x0, axis=0), [[0.2, 0.0]] * 9)
+
+
+def test_multipliers_per_term(disk_plans):
+    p, plan, _ = disk_plans
+    lam = plan.multipliers("obstacle")
+    assert lam.shape == (p.T, 1)
+    assert plan.multipliers("final_position").shape == (1, 2)
+
+
+def test_sqp_converges_quadratically_at_the_end(disk_plans):
+    """The last SQP iterations use the exact (convexified) Hessian model."""
+    _, sqp, _ = disk_plans
+    models = [e.get("hessian", "") for e in sqp.log[:-1]]
+    assert models[-1].startswith("exact")
+    res = [e["stationarity"] for e in sqp.log]
+    assert res[-1] < 1e-3 * res[-2] or res[-1] < 1e-12

@@ -1,0 +1,149 @@
+"""The closed-loop runner, the PID baseline, scenario seeding and the CLI's JSON."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from acmpc_lib.arm.simulator import Simulator, simulate
+from acmpc_lib.arm.transcription import trajectory_torques
+from acmpc_lib.cli import main
+from acmpc_lib.controllers import Controller, PIDController, PIDGains, StepStats
+from acmpc_lib.studies.metrics import METRIC_NAMES, closed_loop_cost
+from acmpc_lib.studies.scenarios import (
+    error_to_plan,
+    planned_task,
+    psd_cost_to_go,
+    run_closed_loop,
+    run_scenario,
+    scenario_config,
+)
+
+
+@pytest.fixture(scope="module")
+def planned():
+    return planned_task(0.025)
+
+
+class Replay:
+    """A trivial controller: plays a fixed torque sequence."""
+
+    name = "replay"
+
+    def __init__(self, torques: np.ndarray) -> None:
+        self.torques = torques
+        self.calls: list[int] = []
+
+    @property
+    def stats(self) -> StepStats:
+        return StepStats(status="replay")
+
+    def setup(self) -> None:
+        pass
+
+    def reset(self) -> None:
+        self.calls = []
+
+    def make_step(self, t: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        self.calls.append(t)
+        return self.torques[t]
+
+
+def _free_sim(planned, **kw) -> Simulator:
+    return Simulator(planned.task.config.arm, None, tau=planned.task.config.tau,
+                     record_substeps=True, **kw)
+
+
+def test_runner_with_a_replay_controller_equals_the_open_loop_simulation(planned):
+    plan, arm, tau = planned.plan, planned.task.config.arm, planned.task.config.tau
+    u = trajectory_torques(arm, plan.problem.prefix, plan.x, tau)
+    ctrl = Replay(u)
+    assert isinstance(ctrl, Controller)
+    res = run_closed_loop(ctrl, _free_sim(planned), plan.x, plan.problem.prefix)
+    log = simulate(arm, plan.problem.prefix[-1], np.zeros(2), u, tau=tau)
+    assert ctrl.calls == list(range(plan.problem.T))
+    np.testing.assert_allclose(res.q, log.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.u, u)
+    np.testing.assert_allclose(res.plan_u, u)
+    assert res.q.shape == (plan.problem.T + 1, 2) and res.times_fine.shape == (501,)
+    np.testing.assert_allclose(res.ee, arm.forward_kinematics(res.q))
+    np.testing.assert_allclose(res.plan_at_instants[1:], plan.x)
+
+
+def test_task_cost_of_the_plan_itself_is_the_plan_cost(planned):
+    plan = planned.plan
+    q = np.vstack([plan.problem.prefix[-1:], plan.x])
+    assert closed_loop_cost(planned.problem, q, np.zeros(2), 0.01) == pytest.approx(
+        plan.cost, rel=1e-10)
+
+
+def test_pid_tracks_the_plan_far_better_than_its_own_feedforward(planned):
+    plan, arm = planned.plan, planned.task.config.arm
+    cfg = scenario_config(1, noise_sigma=0.0)
+    pid = PIDController.from_plan(arm, plan.x, plan.problem.prefix, 0.01)
+    open_loop = PIDController.from_plan(arm, plan.x, plan.problem.prefix, 0.01,
+                                        PIDGains(omega=1e-6, integral_time=1e9))
+    errs = {}
+    for ctrl in (pid, open_loop):
+        res = run_closed_loop(ctrl, _free_sim(planned), plan.x, plan.problem.prefix)
+        errs[ctrl] = error_to_plan(res, cfg.tolerance_space, arm)
+    assert errs[pid].max() < 0.1 * errs[open_loop].max()
+    assert errs[pid][-1] < 0.02  # rad, at the end of the task
+
+
+def test_pid_stiffer_gains_track_tighter(planned):
+    plan, arm = planned.plan, planned.task.config.arm
+    worst = []
+    for omega in (10.0, 20.0, 40.0):
+        pid = PIDController.from_plan(arm, plan.x, plan.problem.prefix, 0.01,
+                                      PIDGains(omega=omega))
+        sim = _free_sim(planned, noise_sigma=25.0, seed=3)
+        res = run_closed_loop(pid, sim, plan.x, plan.problem.prefix)
+        worst.append(error_to_plan(res, "joint", arm).max())
+    assert worst[0] > worst[1] > worst[2]
+
+
+def test_psd_cost_to_go_clips_only_negative_directions(planned):
+    V = planned.cost_to_go.V
+    for t in range(V.shape[0]):
+        assert np.linalg.eigvalsh(V[t])[0] >= -1e-12
+    fixed, worst = psd_cost_to_go(planned.cost_to_go)
+    assert worst == pytest.approx(0.0, abs=1e-12)  # already PSD: nothing to clip
+    np.testing.assert_allclose(fixed.V, V, atol=1e-12)
+
+
+def test_seeds_are_reproducible_and_differ(planned):
+    cfg = scenario_config(3)
+    a = run_scenario(3, {"pid": None}, cfg, seed=5, seeds=2, n_jobs=1)
+    b = run_scenario(3, {"pid": None}, cfg, seed=5, seeds=2, n_jobs=1)
+    np.testing.assert_array_equal(a.runs["pid"][0].q, b.runs["pid"][0].q)
+    assert not np.allclose(a.runs["pid"][0].q, a.runs["pid"][1].q)
+    assert [r.info["seed"] for r in a.runs["pid"]] == [5, 6]
+
+
+def test_parallel_runs_match_sequential_ones(planned):
+    cfg = scenario_config(1)
+    seq = run_scenario(1, {"pid": None}, cfg, seed=0, seeds=2, n_jobs=1)
+    par = run_scenario(1, {"pid": None}, cfg, seed=0, seeds=2, n_jobs=2)
+    for r_seq, r_par in zip(seq.runs["pid"], par.runs["pid"], strict=True):
+        np.testing.assert_allclose(r_seq.q, r_par.q, atol=1e-12)
+
+
+def test_cli_json_shape_one_and_several_seeds(capsys):
+    assert main(["scenario", "3", "--json", "--controllers", "pid,aclqr", "--jobs", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"scenario", "params", "controllers"}
+    assert out["scenario"] == 3 and set(out["controllers"]) == {"pid", "aclqr"}
+    assert set(out["controllers"]["pid"]) == set(METRIC_NAMES)
+    assert main(["scenario", "3", "--json", "--controllers", "pid", "--seeds", "2",
+                 "--jobs", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["params"]["seeds"] == [0, 1]
+    assert set(out["controllers"]["pid"]["eta_c"]) == {"mean", "std"}
+
+
+def test_cli_rejects_unknown_controllers(capsys):
+    assert main(["scenario", "3", "--json", "--controllers", "nope"]) == 2
+    assert "no controller" in capsys.readouterr().err
