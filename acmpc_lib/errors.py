@@ -66,3 +66,22 @@ class NotPositiveDefiniteError(ACMPCError):
 
 class NonConvexTermError(ACMPCError):
     """A user-written cvxpy term breaks the disciplined convex (DCP/DPP) rules."""
+
+
+class FallbackWarning(UserWarning):
+    """A solver step did not give a usable answer and a documented fallback answered.
+
+    Raised (as a warning, once per controller and fallback kind) next to the counter
+    ``stats.fallback_count`` that records every fallback.
+
+    Attributes
+    ----------
+    kind: which fallback answered (e.g. ``"policy"``, ``"plan"``, ``"sqp"``).
+    time_step: the first time step ``t`` where it happened.
+    status: the solver status (or the exception / rejection reason).
+    """
+
+    def __init__(self, message: str, *, kind: str | None = None,
+                 time_step: int | None = None, status: str | None = None) -> None:
+        super().__init__(message)
+        self.kind, self.time_step, self.status = kind, time_step, status

@@ -15,9 +15,7 @@ from acmpc_lib.mpc.controller import (
     ACMPC,
     MPCStats,
     StepResult,
-    clear_structure_cache,
     problem_signature,
-    structure_cache_size,
 )
 from acmpc_lib.mpc.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.mpc.step_qp import StepQP, StepStructure
@@ -25,6 +23,5 @@ from acmpc_lib.mpc.step_qp import StepQP, StepStructure
 __all__ = [
     "ACMPC", "BACKENDS", "CostToGo", "LINEARIZATIONS", "MPCConfig", "MPCStats", "StepQP",
     "StepResult", "build_cost_to_go",
-    "StepStructure", "clear_structure_cache", "problem_signature",
-    "structure_cache_size",
+    "StepStructure", "problem_signature",
 ]

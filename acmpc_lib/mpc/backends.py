@@ -1,9 +1,19 @@
-"""Solver back-ends for the step QP: cvxpy (teaching path), direct Clarabel, qpsolvers.
+"""Solver back-ends for the step QP: cvxpy (teaching path), direct Clarabel, DAQP, qpsolvers.
 
-Each back-end turns a :class:`~acmpc_lib.mpc.step_qp.StepStructure` plus one step's
-:class:`~acmpc_lib.mpc.step_qp.BlockValues` into a :class:`RawSolution`. Objects that are
-expensive to build (the DPP cvxpy problem, the persistent Clarabel solver) are stored in the
-structure's ``backend_cache`` so they are built once per structure and shared.
+Each back-end is a *workspace*: an object owned by one controller for one time step ``t``,
+built once by :meth:`ACMPC.setup` from the step's structure and its numbers at the plan
+(so its state never depends on what was solved before), then fed one step's numbers per
+call. Workspaces expose the same three methods:
+
+* ``vector(values, q_lin, extra) -> u``: the prefix-dependent numbers of the step as one
+  flat vector (for ``linearization="plan"`` this is an affine function of the prefix that
+  the controller precomputes, see :class:`~acmpc_lib.mpc.controller.ACMPC`);
+* ``solve_vector(u)``: update only those numbers in the persistent solver and solve;
+* ``solve_full(values, q_lin, extra)``: update matrices and vectors (re-linearized steps).
+
+Every call returns a :class:`RawSolution`; a solver exception, a non-optimal status or a
+non-finite answer is a failed solution with the reason in ``status`` (the controller
+counts it as a fallback and warns), never an exception.
 """
 
 from __future__ import annotations
@@ -16,12 +26,15 @@ import clarabel
 import cvxpy as cp
 import numpy as np
 import qpsolvers
+import scipy.sparse as sp
 
-from acmpc_lib.errors import NonConvexTermError
+from acmpc_lib.errors import NonConvexTermError, ProblemDefinitionError
 from acmpc_lib.mpc.step_qp import BlockValues, StepStructure
 
 #: qpsolvers solvers that work on dense matrices (we hand them dense arrays directly).
 DENSE_SOLVERS = ("daqp", "quadprog", "qpoases", "proxqp")
+_CLARABEL_OK = ("Solved", "AlmostSolved")
+_INF = np.inf
 
 
 @dataclass
@@ -29,7 +42,8 @@ class RawSolution:
     """What a back-end returns for one QP.
 
     ``y``: ``[vec(x) ; slack]`` or ``None`` on failure; ``objective``: model objective
-    including constants; ``status``: solver's own status string; ``success``: usable answer.
+    including constants; ``status``: solver's own status string (or the reason the answer
+    was rejected); ``success``: usable answer.
     """
 
     y: np.ndarray | None
@@ -38,6 +52,18 @@ class RawSolution:
     success: bool
     iterations: int | None
     solve_time_s: float
+
+
+def _failed(status: str, dt: float, iterations: int | None = None) -> RawSolution:
+    return RawSolution(None, np.nan, status, False, iterations, dt)
+
+
+def _checked(y: np.ndarray, objective: float, status: str, iterations: int | None,
+             dt: float) -> RawSolution:
+    """Reject a non-finite answer whatever the solver's status says."""
+    if not (np.all(np.isfinite(y)) and np.isfinite(objective)):
+        return _failed(f"non-finite answer (solver status '{status}')", dt, iterations)
+    return RawSolution(y, objective, status, True, iterations, dt)
 
 
 def default_solver_options(solver: str, tolerance: float) -> dict[str, Any]:
@@ -62,18 +88,327 @@ def default_solver_options(solver: str, tolerance: float) -> dict[str, Any]:
     }.get(solver, {})
 
 
+def known_solver_options(solver: str) -> set[str] | None:
+    """Option names ``solver`` accepts (``None``: not known, passed through unchecked)."""
+    if solver == "clarabel":
+        return {a for a in dir(clarabel.DefaultSettings()) if not a.startswith("_")
+                and a != "default"}
+    if solver == "daqp":
+        import daqp
+
+        return set(daqp.Model().settings)
+    return None
+
+
+def check_solver_options(solver: str, options: dict[str, Any]) -> None:
+    """Raise :class:`ProblemDefinitionError` for an option ``solver`` does not know."""
+    known = known_solver_options(solver)
+    if known is None:
+        return
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise ProblemDefinitionError(
+            f"unknown {solver} option(s) {unknown}.", term="solver_options",
+            hint=f"{solver} accepts: {', '.join(sorted(known))}.")
+
+
+# ---------------------------------------------------------------------- Clarabel
+def _clarabel_settings(options: dict[str, Any]) -> clarabel.DefaultSettings:
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.presolve_enable = False  # required for in-place data updates
+    settings.input_sparse_dropzeros = False
+    for key, value in options.items():
+        setattr(settings, key, value)
+    return settings
+
+
+def _clarabel_solve(solver: clarabel.DefaultSolver, x_cols: slice | None, constant: float,
+                    t0: float) -> RawSolution:
+    try:
+        sol = solver.solve()
+    except Exception as exc:  # noqa: BLE001  (any solver crash becomes a failed step)
+        return _failed(f"clarabel raised {type(exc).__name__}: {exc}",
+                       time.perf_counter() - t0)
+    dt = time.perf_counter() - t0
+    status = str(sol.status)
+    if status not in _CLARABEL_OK:
+        return _failed(status, dt, int(sol.iterations))
+    x = np.array(sol.x)
+    y = x if x_cols is None else x[x_cols]
+    return _checked(y, float(sol.obj_val) + constant, status, int(sol.iterations), dt)
+
+
+class ClarabelWorkspace:
+    """The step QP assembled directly; one persistent Clarabel solver, data updated in place.
+
+    The vector ``u`` of :meth:`vector` is ``[q (n_y); rhs = [b; h]; rc; extra]`` where
+    ``rc`` are the cost residual offsets (the objective constant is ``rc.rc + extra``).
+    """
+
+    def __init__(self, structure: StepStructure, values: list[BlockValues],
+                 q_lin: np.ndarray, extra: float, slack_weight: float,
+                 slack_quadratic: float, options: dict[str, Any]) -> None:
+        s = self.structure = structure
+        self.slack_weight, self.slack_quadratic = slack_weight, slack_quadratic
+        self.options = options
+        parts = s.assemble(values, q_lin, extra, slack_weight, slack_quadratic)
+        cones = []
+        if s.m["eq"]:
+            cones.append(clarabel.ZeroConeT(s.m["eq"]))
+        if s.m["ineq"] or s.n_slack:
+            cones.append(clarabel.NonnegativeConeT(s.m["ineq"] + s.n_slack))
+        P, K, rhs = self._matrices(parts)
+        self.solver = clarabel.DefaultSolver(
+            sp.csc_matrix((P, s.P_triu.indices, s.P_triu.indptr), shape=s.P_triu.shape),
+            parts["q"], sp.csc_matrix((K, s.K.indices, s.K.indptr), shape=s.K.shape),
+            rhs, cones, _clarabel_settings(options))
+        self._n_q, self._n_rhs = s.n_y, len(rhs)
+        self._base = (P, K)  # the matrices solve_vector assumes (restored after solve_full)
+        self._dirty = False
+
+    def _matrices(self, parts: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+        s = self.structure
+        return (s.P_triu.data(parts["P_entries"][s._P_upper]),
+                s.K.data(np.concatenate([parts["A_entries"], parts["G_entries"]])),
+                np.concatenate([parts["b"], parts["h"]]))
+
+    def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
+               ) -> np.ndarray:
+        s = self.structure
+        parts = s.assemble(values, q_lin, extra, self.slack_weight, self.slack_quadratic)
+        rc = s.entry_values(values, "cost")[1]
+        return np.concatenate([parts["q"], parts["b"], parts["h"], rc, [extra]])
+
+    def solve_vector(self, u: np.ndarray) -> RawSolution:
+        t0 = time.perf_counter()
+        nq, nr = self._n_q, self._n_rhs
+        rc = u[nq + nr:-1]
+        mats = {}
+        if self._dirty:
+            mats, self._dirty = {"P": self._base[0], "A": self._base[1]}, False
+        try:
+            self.solver.update(q=u[:nq], b=u[nq:nq + nr], **mats)
+        except Exception as exc:  # noqa: BLE001
+            return _failed(f"clarabel update raised {type(exc).__name__}: {exc}",
+                           time.perf_counter() - t0)
+        return _clarabel_solve(self.solver, None, float(rc @ rc + u[-1]), t0)
+
+    def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
+                   ) -> RawSolution:
+        s = self.structure
+        parts = s.assemble(values, q_lin, extra, self.slack_weight, self.slack_quadratic)
+        P, K, rhs = self._matrices(parts)
+        t0 = time.perf_counter()
+        self._dirty = True
+        try:
+            self.solver.update(P=P, q=parts["q"], A=K, b=rhs)
+        except Exception as exc:  # noqa: BLE001
+            return _failed(f"clarabel update raised {type(exc).__name__}: {exc}",
+                           time.perf_counter() - t0)
+        return _clarabel_solve(self.solver, None, parts["constant"], t0)
+
+
+# ---------------------------------------------------------------------- DAQP
+class DaqpWorkspace:
+    """The step QP on a persistent dense ``daqp.Model`` (the fast path).
+
+    DAQP's form ``min 1/2 y^T H y + f^T y, blower <= [y; A_d y] <= bupper``: simple bounds
+    on every variable (``x`` free, slacks ``>= 0``), then the inequality rows
+    ``G_x x - s <= h`` and the equality rows ``A_x x - p + m = b`` (sense 5). Each solve
+    starts from the active set of the step solved at the plan's own prefix during
+    ``setup()`` (a fixed warm start, so an answer never depends on earlier calls).
+    ``u = [f; bupper_rows; blower_rows; rc; extra]``.
+    """
+
+    def __init__(self, structure: StepStructure, values: list[BlockValues],
+                 q_lin: np.ndarray, extra: float, slack_weight: float,
+                 slack_quadratic: float, options: dict[str, Any]) -> None:
+        import daqp
+
+        s = self.structure = structure
+        self.slack_weight, self.slack_quadratic = slack_weight, slack_quadratic
+        nx, ns, mg, mh = s.n_x, s.n_slack, s.m["ineq"], s.m["eq"]
+        self._ny, self._mg, self._mh = s.n_y, mg, mh
+        parts = s.assemble(values, q_lin, extra, slack_weight, slack_quadratic)
+        H, A_d = self._matrices(parts)
+        self._bounds_up = np.full(s.n_y, _INF)
+        self._bounds_lo = np.concatenate([np.full(nx, -_INF), np.zeros(ns)])
+        self._sense0 = np.concatenate([np.zeros(s.n_y + mg, dtype=np.int32),
+                                       np.full(mh, 5, dtype=np.int32)])
+        bu, bl = self._bounds(parts["h"][:mg], parts["b"])
+        self.model = daqp.Model()
+        self.model.settings = dict(options)
+        flag, _ = self.model.setup(H, parts["q"], A_d, bu, bl, self._sense0.copy())
+        self._base = (H, A_d)  # the matrices solve_vector assumes (restored after solve_full)
+        self._dirty = False
+        self._rows = mg + mh
+        self.warm_sense = self._sense0.copy()
+        if flag >= 0:
+            _, _, exitflag, info = self.model.solve()
+            if exitflag > 0:
+                self.warm_sense = self._active_sense(info["lam"])
+
+    def _matrices(self, parts: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        s = self.structure
+        H = s.P_full.dense(parts["P_entries"])
+        A_d = np.vstack([s.G.dense(parts["G_entries"])[:self._mg],
+                         s.A.dense(parts["A_entries"])])
+        return H, A_d
+
+    def _bounds(self, h: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (np.concatenate([self._bounds_up, h, b]),
+                np.concatenate([self._bounds_lo, np.full(self._mg, -_INF), b]))
+
+    def _active_sense(self, lam: np.ndarray) -> np.ndarray:
+        """DAQP sense flags of the active set ``lam != 0`` (1 active, +2 at the lower bound)."""
+        sense = self._sense0.copy()
+        free = sense == 0
+        act = free & (lam != 0)
+        sense[act] = 1 + 2 * (lam[act] < 0)
+        return sense
+
+    def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
+               ) -> np.ndarray:
+        s = self.structure
+        parts = s.assemble(values, q_lin, extra, self.slack_weight, self.slack_quadratic)
+        bu, bl = self._bounds(parts["h"][:self._mg], parts["b"])
+        rc = s.entry_values(values, "cost")[1]
+        return np.concatenate([parts["q"], bu, bl, rc, [extra]])
+
+    def _solve(self, H: np.ndarray, f: np.ndarray, constant: float, t0: float
+               ) -> RawSolution:
+        """Solve; the objective is recomputed from ``H``, ``f`` (DAQP's ``fval`` is coarse)."""
+        try:
+            y, _, exitflag, info = self.model.solve()
+        except Exception as exc:  # noqa: BLE001
+            return _failed(f"daqp raised {type(exc).__name__}: {exc}",
+                           time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        iters = int(info["iterations"])
+        if exitflag <= 0:
+            return _failed(f"daqp exitflag {exitflag}", dt, iters)
+        fval = 0.5 * float(y @ (H @ y)) + float(f @ y)
+        return _checked(y, fval + constant, f"daqp exitflag {exitflag}", iters, dt)
+
+    def solve_vector(self, u: np.ndarray) -> RawSolution:
+        t0 = time.perf_counter()
+        ny, m = self._ny, self._ny + self._rows
+        rc = u[ny + 2 * m:-1]
+        mats = {}
+        if self._dirty:
+            mats, self._dirty = {"H": self._base[0], "A": self._base[1]}, False
+        self.model.update(f=u[:ny], bupper=u[ny:ny + m], blower=u[ny + m:ny + 2 * m],
+                          sense=self.warm_sense, **mats)
+        return self._solve(self._base[0], u[:ny], float(rc @ rc + u[-1]), t0)
+
+    def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
+                   ) -> RawSolution:
+        s = self.structure
+        parts = s.assemble(values, q_lin, extra, self.slack_weight, self.slack_quadratic)
+        H, A_d = self._matrices(parts)
+        bu, bl = self._bounds(parts["h"][:self._mg], parts["b"])
+        t0 = time.perf_counter()
+        self._dirty = True
+        self.model.update(H=H, f=parts["q"], A=A_d, bupper=bu, blower=bl,
+                          sense=self.warm_sense)
+        return self._solve(H, parts["q"], parts["constant"], t0)
+
+
+# ---------------------------------------------------------------------- qpsolvers
+def qpsolvers_problem(structure: StepStructure, parts: dict[str, np.ndarray],
+                      dense: bool) -> qpsolvers.Problem:
+    """The step QP as a ``qpsolvers.Problem`` (dense arrays or sparse CSC)."""
+    s = structure
+    build = (lambda pat, v: pat.dense(v)) if dense else (lambda pat, v: pat.matrix(v))
+    P = build(s.P_full, parts["P_entries"])
+    G = build(s.G, parts["G_entries"]) if s.G.shape[0] else None
+    A = build(s.A, parts["A_entries"]) if s.m["eq"] else None
+    return qpsolvers.Problem(P, parts["q"], G, parts["h"] if G is not None else None,
+                             A, parts["b"] if A is not None else None)
+
+
+class QpsolversWorkspace:
+    """Any qpsolvers solver: the matrices are rebuilt per call (no persistent solver)."""
+
+    def __init__(self, structure: StepStructure, values: list[BlockValues],
+                 q_lin: np.ndarray, extra: float, slack_weight: float,
+                 slack_quadratic: float, options: dict[str, Any], solver: str) -> None:
+        self.structure, self.solver, self.options = structure, solver, options
+        self.slack_weight, self.slack_quadratic = slack_weight, slack_quadratic
+        self._parts = structure.assemble(values, q_lin, extra, slack_weight, slack_quadratic)
+        self._problem = qpsolvers_problem(structure, self._parts,
+                                          dense=solver in DENSE_SOLVERS)
+
+    def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
+               ) -> np.ndarray:
+        s = self.structure
+        parts = s.assemble(values, q_lin, extra, self.slack_weight, self.slack_quadratic)
+        rc = s.entry_values(values, "cost")[1]
+        return np.concatenate([parts["q"], parts["h"], parts["b"], rc, [extra]])
+
+    def _solve(self, problem: qpsolvers.Problem, constant: float) -> RawSolution:
+        t0 = time.perf_counter()
+        try:
+            sol = qpsolvers.solve_problem(problem, solver=self.solver, **self.options)
+        except Exception as exc:  # noqa: BLE001  (any solver crash becomes a failed step)
+            return _failed(f"{self.solver} raised {type(exc).__name__}: {exc}",
+                           time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        if not sol.found or sol.x is None:
+            return _failed(f"{self.solver}: not found", dt)
+        y = np.asarray(sol.x, dtype=float)
+        obj = float(0.5 * y @ (problem.P @ y) + problem.q @ y + constant)
+        return _checked(y, obj, "found", _qpsolvers_iterations(sol), dt)
+
+    def solve_vector(self, u: np.ndarray) -> RawSolution:
+        p, ny = self._problem, self.structure.n_y
+        mG = 0 if p.h is None else len(p.h)
+        mA = 0 if p.b is None else len(p.b)
+        rc = u[ny + mG + mA:-1]
+        problem = qpsolvers.Problem(p.P, u[:ny], p.G, u[ny:ny + mG] if mG else None,
+                                    p.A, u[ny + mG:ny + mG + mA] if mA else None)
+        return self._solve(problem, float(rc @ rc + u[-1]))
+
+    def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
+                   ) -> RawSolution:
+        s = self.structure
+        parts = s.assemble(values, q_lin, extra, self.slack_weight, self.slack_quadratic)
+        problem = qpsolvers_problem(s, parts, dense=self.solver in DENSE_SOLVERS)
+        return self._solve(problem, parts["constant"])
+
+
+def _qpsolvers_iterations(sol: qpsolvers.Solution) -> int | None:
+    extras = sol.extras or {}
+    info = extras.get("info")
+    for source in (extras, info if isinstance(info, dict) else {}):
+        for key in ("iter", "iterations", "num_iters", "iter_count"):
+            if key in source:
+                try:
+                    return int(source[key])
+                except (TypeError, ValueError):
+                    pass
+    for attr in ("iter", "iterations"):
+        if info is not None and hasattr(info, attr):
+            return int(getattr(info, attr))
+    return None
+
+
 # ---------------------------------------------------------------------- cvxpy
 class CvxpyStep:
-    """The step QP as a DPP cvxpy problem (built once per structure).
+    """The step QP as one DPP cvxpy ``Problem`` with ``Parameter`` s (one per structure).
 
     Quadratics are written as ``cp.sum_squares(J w + c)`` with ``J`` a constant (linear
     features) or a Parameter (linearized features, the cost-to-go factor, the tube),
     vectorised over the horizon: one expression per block, never one per time step.
+    cvxpy compiles the problem once (``get_problem_data``); :class:`CvxpyWorkspace` then
+    drives the compiled parameter maps.
     """
 
     def __init__(self, structure: StepStructure, extra_cost=None, t: int | None = None) -> None:
         s = structure
         k, n, L = s.k, s.n, s.L
+        self.structure = s
         self.x = cp.Variable((L, n), name="x")
         ext = cp.vstack([np.zeros((k, n)), self.x])
         self.c_params: list[cp.Parameter] = []
@@ -115,8 +450,10 @@ class CvxpyStep:
         self.w2 = cp.Parameter(nonneg=True, name="sqrt_slack_quadratic")
         mg, mh = s.m["ineq"], s.m["eq"]
         if s.n_slack:
-            # one slack vector: s (inequalities), then p and m (equalities r = p - m)
-            self.slack = cp.Variable(s.n_slack, nonneg=True, name="slack")
+            # one slack vector: s (inequalities), then p and m (equalities r = p - m);
+            # no variable attribute, so the compiled problem keeps this variable's columns
+            self.slack = cp.Variable(s.n_slack, name="slack")
+            constraints.append(self.slack >= 0)
             objective = objective + self.w1 * cp.sum(self.slack) + cp.sum_squares(
                 self.w2 * self.slack)
         if res["ineq"]:
@@ -125,10 +462,11 @@ class CvxpyStep:
             constraints.append(cp.hstack(res["eq"]) == self.slack[mg:mg + mh]
                                - self.slack[mg + mh:])
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
+        self.compiled: CompiledMaps | None = None
 
     def set_values(self, values: list[BlockValues], q_lin: np.ndarray, slack_weight: float,
                    slack_quadratic: float) -> None:
-        """Copy one step's numbers into the Parameters (no re-canonicalisation)."""
+        """Copy one step's numbers into the Parameters (cvxpy's public route)."""
         for C, jps, val in zip(self.c_params, self.j_params, values, strict=True):
             C.value = val.c
             if len(jps) == 1 and val.J.shape[0] == 1:
@@ -140,22 +478,32 @@ class CvxpyStep:
         self.w1.value = slack_weight
         self.w2.value = float(np.sqrt(slack_quadratic))
 
-    def solve(self, constant: float, options: dict[str, Any]) -> RawSolution:
+    def compile(self) -> CompiledMaps:
+        """cvxpy's compiled parameter maps (Parameters must hold values)."""
+        if self.compiled is None:
+            self.compiled = CompiledMaps(self)
+        return self.compiled
+
+    def solve_reference(self, constant: float, options: dict[str, Any]) -> RawSolution:
+        """``Problem.solve`` with the Parameters' current values (the public API; slow).
+
+        Kept as the reference the compiled path is tested against on every run.
+        """
         t0 = time.perf_counter()
         try:
             self.problem.solve(solver=cp.CLARABEL, **options)
             status = self.problem.status
-        except cp.error.SolverError as exc:  # the solver crashed or gave up
-            status = f"solver_error: {exc}"
+        except Exception as exc:  # noqa: BLE001  (any solver crash becomes a failed step)
+            return _failed(f"cvxpy raised {type(exc).__name__}: {exc}",
+                           time.perf_counter() - t0)
         dt = time.perf_counter() - t0
-        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.x.value is not None
-        if not ok:
-            return RawSolution(None, np.nan, status, False, _cvxpy_iterations(self.problem), dt)
+        iters = _cvxpy_iterations(self.problem)
+        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self.x.value is None:
+            return _failed(status, dt, iters)
         y = self.x.value.ravel()
         if self.slack is not None:
             y = np.concatenate([y, self.slack.value])
-        return RawSolution(y, float(self.problem.value) + constant, status, True,
-                           _cvxpy_iterations(self.problem), dt)
+        return _checked(y, float(self.problem.value) + constant, status, iters, dt)
 
 
 def _cvxpy_iterations(problem: cp.Problem) -> int | None:
@@ -163,25 +511,204 @@ def _cvxpy_iterations(problem: cp.Problem) -> int | None:
     return None if stats is None or stats.num_iters is None else int(stats.num_iters)
 
 
+class CompiledMaps:
+    """cvxpy's compiled maps of a DPP problem for Clarabel, driven directly.
+
+    ``problem.get_problem_data(cp.CLARABEL)`` compiles the problem once into a
+    ``ParamConeProg`` whose data are linear in the parameter vector ``p`` (each
+    Parameter's values in Fortran order at its column, then a constant 1):
+    ``P.data = R_P p``, ``[A | b].data = R_A p`` (CSC patterns fixed) and
+    ``[q; d] = Q p``. This is what ``apply_parameters`` computes; here each is one sparse
+    product into a preallocated pattern, so a step costs three products and a Clarabel
+    update. Clarabel's form is ``A_c y + s = b_c``, ``s`` in the cones, with
+    ``A_c = -A``, ``b_c = b`` (cvxpy's ``ConicSolver.apply``). Relies on cvxpy internals
+    (pinned 1.9.3); ``tests/mpc/test_controller.py`` compares with ``Problem.solve``.
+    """
+
+    def __init__(self, step: CvxpyStep) -> None:
+        from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import (
+            dims_to_solver_cones,
+        )
+
+        data, _, _ = step.problem.get_problem_data(cp.CLARABEL)
+        prog = data["param_prob"]
+        self.cones = dims_to_solver_cones(data["dims"])
+        n = prog.x.size
+        self.n_var = n
+        col = prog.param_id_to_col
+        self.param_size = prog.total_param_size + 1
+        self.constant_col = col[-1] if -1 in col else prog.total_param_size
+        self.cols = {p.id: (col[p.id], p.size) for p in step.problem.parameters()}
+        if self.constant_col != prog.total_param_size:  # cvxpy's layout changed: say so
+            raise RuntimeError("cvxpy's compiled parameter layout is not the expected one; "
+                               "CompiledMaps needs cvxpy==1.9.3 (pinned).")
+        prog.reduced_P.cache()
+        prog.reduced_A.cache()
+        RP = prog.reduced_P.reduced_mat
+        RA = prog.reduced_A.reduced_mat
+        p_idx, p_ptr, p_shape = prog.reduced_P.problem_data_index
+        a_idx, a_ptr, a_shape = prog.reduced_A.problem_data_index
+        # P: Clarabel wants the upper triangle; keep the entries with row <= col, in order
+        p_cols = np.repeat(np.arange(p_shape[1]), np.diff(p_ptr))
+        upper = p_idx <= p_cols
+        self.RP = sp.csr_matrix(RP)[np.nonzero(upper)[0]]
+        self.P_indices = np.asarray(p_idx[upper], dtype=np.int64)
+        self.P_indptr = np.concatenate([[0], np.cumsum(np.bincount(
+            p_cols[upper], minlength=p_shape[1]))]).astype(np.int64)
+        # A | b: the last CSC column of the stuffed matrix is the offset b
+        nA = int(a_ptr[n])
+        RA = sp.csr_matrix(RA)
+        self.RA_mat, self.RA_b = -RA[:nA], RA[nA:]
+        self.A_indices, self.A_indptr = np.asarray(a_idx[:nA]), np.asarray(a_ptr[:n + 1])
+        self.b_rows = np.asarray(a_idx[nA:])
+        self.m = a_shape[0]
+        self.Q = sp.csr_matrix(prog.q)
+        self.x_cols = self._cols(prog, step.x)
+        self.slack_cols = None if step.slack is None else self._cols(prog, step.slack)
+
+    @staticmethod
+    def _cols(prog, var: cp.Variable) -> np.ndarray:
+        """Columns of ``var`` (C order of its value) in the compiled variable vector."""
+        start = prog.var_id_to_col[var.id]
+        return start + np.arange(var.size).reshape(var.shape, order="F").ravel(order="C") \
+            if var.ndim == 2 else start + np.arange(var.size)
+
+    def matrices(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Data vectors of ``P`` (upper CSC) and of ``A_c`` for parameter vector ``p``."""
+        return self.RP @ p, self.RA_mat @ p
+
+    def vectors(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """``q``, ``b_c`` and the constant ``d`` for parameter vector ``p``."""
+        qd = self.Q @ p
+        b = np.zeros(self.m)
+        b[self.b_rows] = self.RA_b @ p
+        return qd[:-1], b, float(qd[-1])
+
+
+class CvxpyWorkspace:
+    """The teaching path of one step ``t``: the cvxpy problem, solved by Clarabel.
+
+    The Parameters of the structure's :class:`CvxpyStep` are the interface: a step's
+    numbers are written into the parameter vector exactly where cvxpy puts each
+    Parameter's value, then :class:`CompiledMaps` turn it into Clarabel's data; one
+    Clarabel solver per step is kept alive and updated. ``u = [p; extra]``.
+    """
+
+    def __init__(self, step: CvxpyStep, values: list[BlockValues], q_lin: np.ndarray,
+                 extra: float, slack_weight: float, slack_quadratic: float,
+                 options: dict[str, Any]) -> None:
+        self.step = step
+        self.slack_weight, self.slack_quadratic = slack_weight, slack_quadratic
+        step.set_values(values, q_lin, slack_weight, slack_quadratic)
+        maps = self.maps = step.compile()
+        s = step.structure
+        # the (column, size, shape) of each block's parameters, to write p directly
+        self._c_slots = [maps.cols[C.id] for C in step.c_params]
+        self._j_slots = [[maps.cols[J.id] for J in jps] for jps in step.j_params]
+        self._q_slot = maps.cols[step.q_lin.id][0]
+        # the slack weights are absent when the step has no slacks
+        self._w_slots = [(maps.cols[w.id][0], v) for w, v in
+                         ((step.w1, slack_weight), (step.w2, np.sqrt(slack_quadratic)))
+                         if w.id in maps.cols]
+        u = self.vector(values, q_lin, extra)
+        p = u[:-1]
+        P, A = maps.matrices(p)
+        q, b, _ = maps.vectors(p)
+        n = maps.n_var
+        self.solver = clarabel.DefaultSolver(
+            sp.csc_matrix((P, maps.P_indices, maps.P_indptr), shape=(n, n)), q,
+            sp.csc_matrix((A, maps.A_indices, maps.A_indptr), shape=(maps.m, n)), b,
+            maps.cones, _clarabel_settings(options))
+        self._base = (P, A)  # the matrices solve_vector assumes (restored after solve_full)
+        self._dirty = False
+        y_cols = [maps.x_cols] + ([] if maps.slack_cols is None else [maps.slack_cols])
+        self._y_cols = np.concatenate(y_cols)
+        self._n_slack = s.n_slack
+
+    def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
+               ) -> np.ndarray:
+        """``[p; extra]``: every Parameter's value at its column of ``p`` (Fortran order)."""
+        u = np.zeros(self.maps.param_size + 1)
+        for (col, size), jslots, val in zip(self._c_slots, self._j_slots, values,
+                                            strict=True):
+            u[col:col + size] = val.c.ravel(order="F")
+            if len(jslots) == 1 and val.J.shape[0] == 1:
+                jc, js = jslots[0]
+                u[jc:jc + js] = val.J[0].ravel(order="F")
+            else:
+                for a, (jc, js) in enumerate(jslots):
+                    u[jc:jc + js] = val.J[:, a, :].ravel(order="F")
+        u[self._q_slot:self._q_slot + len(q_lin)] = q_lin
+        for col, value in self._w_slots:
+            u[col] = value
+        u[self.maps.constant_col] = 1.0
+        u[-1] = extra
+        return u
+
+    def solve_vector(self, u: np.ndarray) -> RawSolution:
+        t0 = time.perf_counter()
+        p = u[:-1]
+        q, b, d = self.maps.vectors(p)
+        mats = {}
+        if self._dirty:
+            mats, self._dirty = {"P": self._base[0], "A": self._base[1]}, False
+        try:
+            self.solver.update(q=q, b=b, **mats)
+        except Exception as exc:  # noqa: BLE001
+            return _failed(f"clarabel update raised {type(exc).__name__}: {exc}",
+                           time.perf_counter() - t0)
+        return _clarabel_solve(self.solver, self._y_cols, d + float(u[-1]), t0)
+
+    def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
+                   ) -> RawSolution:
+        u = self.vector(values, q_lin, extra)
+        t0 = time.perf_counter()
+        p = u[:-1]
+        P, A = self.maps.matrices(p)
+        q, b, d = self.maps.vectors(p)
+        self._dirty = True
+        try:
+            self.solver.update(P=P, q=q, A=A, b=b)
+        except Exception as exc:  # noqa: BLE001
+            return _failed(f"clarabel update raised {type(exc).__name__}: {exc}",
+                           time.perf_counter() - t0)
+        return _clarabel_solve(self.solver, self._y_cols, d + extra, t0)
+
+
 def student_term(extra_cost, x: cp.Variable, t: int | None = None) -> cp.Expression:
     """Evaluate and check a student's cvxpy cost term ``extra_cost(x)``.
 
-    The term must be a scalar, convex, DCP (and DPP) expression: the step minimises it.
-    Anything else raises :class:`NonConvexTermError` saying what was found and what to
-    write instead (cvxpy's own DCP errors are caught and explained the same way).
+    The term must be a scalar, convex, DCP (and DPP) expression with finite constants
+    that indexes ``x`` (shape ``(L, n)``) within its shape: the step minimises it.
+    Anything else raises :class:`NonConvexTermError` (curvature, DCP) or
+    :class:`ProblemDefinitionError` (bad index, NaN/inf) saying what was found and what to
+    write instead; cvxpy's own errors are caught and explained the same way.
     """
     hint = ("a cost that is minimised must be convex: write it as a weight >= 0 times "
             "cp.sum_squares(...), cp.norm1(...) or cp.sum(cp.pos(...)); products of variables "
             "(x[:, 0] * x[:, 1]), -cp.sum_squares(...) and cp.sqrt(...) are not convex.")
+    L, n = x.shape
     try:
         expr = extra_cost(x)
     except cp.error.DCPError as exc:
         raise NonConvexTermError(f"cvxpy rejected the term: {exc}", term="extra_cost",
                                  time_step=t, hint=hint) from None
+    except (IndexError, ValueError, TypeError) as exc:
+        raise ProblemDefinitionError(
+            f"the term could not be built on x of shape ({L}, {n}): "
+            f"{type(exc).__name__}: {exc}", term="extra_cost", time_step=t,
+            hint=f"x has one row per predicted step and n = {n} column(s) (x[:, 0]"
+                 + (f" .. x[:, {n - 1}]" if n > 1 else "") + "); index within them and "
+                 "use constants of matching shape.") from None
     if not isinstance(expr, cp.Expression):
         raise NonConvexTermError(
             f"the term returned {type(expr).__name__}, not a cvxpy expression.",
             term="extra_cost", time_step=t, hint="build it from the variable x with cvxpy atoms.")
+    for const in expr.constants():
+        if not np.all(np.isfinite(np.asarray(const.value, dtype=float))):
+            raise ProblemDefinitionError(
+                "the term contains a NaN or inf constant.", term="extra_cost", time_step=t,
+                hint="check the weights and targets you wrote into the term.")
     if expr.size != 1:
         raise NonConvexTermError(
             f"the term has shape {expr.shape}; a cost term must be a scalar.",
@@ -194,117 +721,4 @@ def student_term(extra_cost, x: cp.Variable, t: int | None = None) -> cp.Express
     if not expr.is_dcp(dpp=True):
         raise NonConvexTermError("the term breaks cvxpy's DPP rules.", term="extra_cost",
                                  time_step=t, hint="use constants, not cp.Parameter products.")
-    return cp.reshape(expr, ())
-
-
-def solve_cvxpy(structure: StepStructure, values: list[BlockValues], q_lin: np.ndarray,
-                extra_constant: float, slack_weight: float, slack_quadratic: float,
-                options: dict[str, Any], extra_cost=None, t: int | None = None) -> RawSolution:
-    """Solve with the structure's cached :class:`CvxpyStep` (built on first use).
-
-    ``extra_cost``: optional student term (see :func:`student_term`); the step is cached
-    per term so shared structures stay untouched.
-    """
-    # the key holds the function itself (an id() could be reused after garbage collection)
-    key = "cvxpy" if extra_cost is None else ("cvxpy", extra_cost)
-    step = structure.backend_cache.get(key)
-    if step is None:
-        step = structure.backend_cache[key] = CvxpyStep(structure, extra_cost, t)
-    step.set_values(values, q_lin, slack_weight, slack_quadratic)
-    return step.solve(extra_constant, options)
-
-
-# ---------------------------------------------------------------------- Clarabel
-_CLARABEL_OK = ("Solved", "AlmostSolved")
-
-
-def _clarabel_settings(options: dict[str, Any]) -> clarabel.DefaultSettings:
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.presolve_enable = False  # required for in-place data updates
-    settings.input_sparse_dropzeros = False
-    for key, value in options.items():
-        setattr(settings, key, value)
-    return settings
-
-
-def solve_clarabel(structure: StepStructure, parts: dict[str, np.ndarray],
-                   options: dict[str, Any]) -> RawSolution:
-    """Solve with a persistent Clarabel solver of this structure, updating its data."""
-    s = structure
-    p_data = s.P_triu.data(parts["P_entries"][s._P_upper])
-    k_data = s.K.data(np.concatenate([parts["A_entries"], parts["G_entries"]]))
-    rhs = np.concatenate([parts["b"], parts["h"]])
-    key = ("clarabel", tuple(sorted(options.items())))
-    t0 = time.perf_counter()
-    solver = s.backend_cache.get(key)
-    if solver is None:
-        import scipy.sparse as sp
-
-        cones = []
-        if s.m["eq"]:
-            cones.append(clarabel.ZeroConeT(s.m["eq"]))
-        if s.m["ineq"] or s.n_slack:
-            cones.append(clarabel.NonnegativeConeT(s.m["ineq"] + s.n_slack))
-        P = sp.csc_matrix((p_data, s.P_triu.indices, s.P_triu.indptr), shape=s.P_triu.shape)
-        K = sp.csc_matrix((k_data, s.K.indices, s.K.indptr), shape=s.K.shape)
-        solver = clarabel.DefaultSolver(P, parts["q"], K, rhs, cones,
-                                        _clarabel_settings(options))
-        s.backend_cache[key] = solver
-    else:
-        solver.update(P=p_data, q=parts["q"], A=k_data, b=rhs)
-    sol = solver.solve()
-    dt = time.perf_counter() - t0
-    status = str(sol.status)
-    ok = status in _CLARABEL_OK
-    y = np.array(sol.x) if ok else None
-    obj = float(sol.obj_val) + parts["constant"] if ok else np.nan
-    return RawSolution(y, obj, status, ok, int(sol.iterations), dt)
-
-
-# ---------------------------------------------------------------------- qpsolvers
-def qpsolvers_problem(structure: StepStructure, parts: dict[str, np.ndarray],
-                      dense: bool) -> qpsolvers.Problem:
-    """The step QP as a ``qpsolvers.Problem`` (dense arrays or sparse CSC)."""
-    s = structure
-    build = (lambda pat, v: pat.dense(v)) if dense else (lambda pat, v: pat.matrix(v))
-    P = build(s.P_full, parts["P_entries"])
-    G = build(s.G, parts["G_entries"]) if s.G.shape[0] else None
-    A = build(s.A, parts["A_entries"]) if s.m["eq"] else None
-    return qpsolvers.Problem(P, parts["q"], G, parts["h"] if G is not None else None,
-                             A, parts["b"] if A is not None else None)
-
-
-def solve_qpsolvers(structure: StepStructure, parts: dict[str, np.ndarray], solver: str,
-                    options: dict[str, Any]) -> RawSolution:
-    """Solve with ``qpsolvers.solve_problem(problem, solver)``."""
-    t0 = time.perf_counter()
-    problem = qpsolvers_problem(structure, parts, dense=solver in DENSE_SOLVERS)
-    try:
-        sol = qpsolvers.solve_problem(problem, solver=solver, **options)
-        ok = bool(sol.found) and sol.x is not None and np.all(np.isfinite(sol.x))
-        status = "found" if ok else "not_found"
-    except Exception as exc:  # noqa: BLE001  (any solver crash becomes a failed step)
-        sol, ok, status = None, False, f"error: {exc}"
-    dt = time.perf_counter() - t0
-    if not ok:
-        return RawSolution(None, np.nan, status, False, None, dt)
-    y = np.asarray(sol.x, dtype=float)
-    obj = float(0.5 * y @ (problem.P @ y) + parts["q"] @ y + parts["constant"])
-    return RawSolution(y, obj, status, True, _qpsolvers_iterations(sol), dt)
-
-
-def _qpsolvers_iterations(sol: qpsolvers.Solution) -> int | None:
-    extras = sol.extras or {}
-    info = extras.get("info")
-    for source in (extras, info if isinstance(info, dict) else {}):
-        for key in ("iter", "iterations", "num_iters", "iter_count"):
-            if key in source:
-                try:
-                    return int(source[key])
-                except (TypeError, ValueError):
-                    pass
-    for attr in ("iter", "iterations"):
-        if info is not None and hasattr(info, attr):
-            return int(getattr(info, attr))
-    return None
+    return cp.reshape(expr, (), order="C")

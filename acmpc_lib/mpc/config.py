@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -9,6 +10,7 @@ from typing import Any
 import qpsolvers
 
 from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.mpc.backends import check_solver_options
 
 LINEARIZATIONS = ("plan", "previous")
 BACKENDS = ("cvxpy", "clarabel", "qpsolvers")
@@ -94,6 +96,11 @@ class MPCConfig:
             raise ProblemDefinitionError(
                 f"the tube weight rho must be >= 0, got {self.rho}.", term="rho",
                 hint="a negative tube weight rewards leaving the plan; use rho >= 0.")
+        if not math.isfinite(self.rho):
+            raise ProblemDefinitionError(
+                f"the tube weight rho must be finite, got {self.rho}.", term="rho",
+                hint="an infinite weight pins x_{t+H-1} to the plan; use a large finite "
+                     "rho (e.g. 1e3) instead.")
         if self.linearization not in LINEARIZATIONS:
             raise ProblemDefinitionError(
                 f"unknown linearization '{self.linearization}'.", term="linearization",
@@ -110,12 +117,26 @@ class MPCConfig:
             raise ProblemDefinitionError(
                 f"qpsolvers solver '{self.solver}' is not installed.", term="solver",
                 hint=f"installed: {sorted(qpsolvers.available_solvers)}.")
-        if self.slack_weight is not None and not self.slack_weight > 0:
+        if self.slack_weight is not None and not 0 < self.slack_weight < math.inf:
             raise ProblemDefinitionError(
-                f"slack_weight must be positive, got {self.slack_weight}.",
-                term="slack_weight", hint="use None for the automatic choice.")
-        if not self.slack_quadratic >= 0:
-            raise ProblemDefinitionError("slack_quadratic must be >= 0.",
-                                         term="slack_quadratic")
-        if not self.tolerance > 0:
-            raise ProblemDefinitionError("tolerance must be positive.", term="tolerance")
+                f"slack_weight must be positive and finite, got {self.slack_weight}.",
+                term="slack_weight", hint="use None for the automatic choice (an infinite "
+                "weight would make the softened constraints hard again).")
+        if not 0 <= self.slack_quadratic < math.inf:
+            raise ProblemDefinitionError(
+                f"slack_quadratic must be >= 0 and finite, got {self.slack_quadratic}.",
+                term="slack_quadratic")
+        if not 0 < self.tolerance < math.inf:
+            raise ProblemDefinitionError(
+                f"tolerance must be positive and finite, got {self.tolerance}.",
+                term="tolerance", hint="e.g. 1e-12 (the default) .. 1e-6.")
+        if not (math.isfinite(self.sqp_tolerance) and self.sqp_tolerance >= 0):
+            raise ProblemDefinitionError(
+                f"sqp_tolerance must be >= 0 and finite, got {self.sqp_tolerance}.",
+                term="sqp_tolerance")
+        if not isinstance(self.solver_options, dict):
+            raise ProblemDefinitionError(
+                f"solver_options must be a dict, got {type(self.solver_options).__name__}.",
+                term="solver_options", hint="e.g. solver_options={'max_iter': 50}.")
+        check_solver_options("clarabel" if self.backend != "qpsolvers" else self.solver,
+                             self.solver_options)

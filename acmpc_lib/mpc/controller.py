@@ -28,22 +28,22 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import time
-import weakref
-from collections import OrderedDict
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from acmpc_lib.errors import NotPositiveDefiniteError, ProblemDefinitionError
+from acmpc_lib.errors import FallbackWarning, NotPositiveDefiniteError, ProblemDefinitionError
 from acmpc_lib.komo.problem import KOMOProblem
 from acmpc_lib.komo.terms import Term, TermKind
 from acmpc_lib.mpc.backends import (
-    RawSolution,
+    ClarabelWorkspace,
+    CvxpyStep,
+    CvxpyWorkspace,
+    DaqpWorkspace,
+    QpsolversWorkspace,
     default_solver_options,
-    solve_clarabel,
-    solve_cvxpy,
-    solve_qpsolvers,
 )
 from acmpc_lib.mpc.config import MPCConfig
 from acmpc_lib.mpc.cost_to_go import CostToGo
@@ -72,6 +72,10 @@ class StepResult:
     slack_max: largest inequality slack (``> 0``: a linearized inequality had to give).
     objective: the step QP's model objective at the answer (``nan`` on fallback).
     shrinking: ``True`` when the step solved the remaining problem (``t + H >= T``).
+    fallback_kind: ``None``, or which fallback answered: ``"policy"`` (cost-to-go policy),
+        ``"plan"`` (the plan's ``x*``) or ``"sqp"`` (a later SQP iteration failed and the
+        last good iterate was kept). Each kind warns once per controller
+        (:class:`~acmpc_lib.errors.FallbackWarning`) and is always counted.
     """
 
     t: int
@@ -86,6 +90,7 @@ class StepResult:
     slack_max: float
     objective: float
     shrinking: bool
+    fallback_kind: str | None = None
 
 
 @dataclass
@@ -113,22 +118,6 @@ class MPCStats:
                 "max_slack": float(np.max(self.slack_max, initial=0.0))}
 
 
-# ---------------------------------------------------------------------- shared cache
-_STRUCTURES: OrderedDict[tuple, StepStructure] = OrderedDict()
-_MAX_STRUCTURES = 4096
-_SIGNATURES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def clear_structure_cache() -> None:
-    """Forget every cached step structure (and the cvxpy problems/solvers built on them)."""
-    _STRUCTURES.clear()
-
-
-def structure_cache_size() -> int:
-    """Number of cached step structures (shared by all controllers)."""
-    return len(_STRUCTURES)
-
-
 def _term_scale(term: Term) -> float:
     return float(np.sqrt(term.weight)) if term.kind is TermKind.COST else float(term.weight)
 
@@ -148,18 +137,15 @@ def problem_signature(problem: KOMOProblem) -> str:
     step (targets, linearizations, nonlinear weights) are not part of it, so e.g. the task
     with another pull-to-table weight shares the cached problems.
     """
-    sig = _SIGNATURES.get(problem)
-    if sig is None:
-        h = hashlib.sha1(f"{problem.T},{problem.k},{problem.n}".encode())
-        for term in problem.terms:
-            f = term.feature
-            h.update(f"|{term.name},{term.kind.value},{f.order},{f.dim},{f.linear}".encode())
-            h.update(np.asarray(term.times, dtype=np.int64).tobytes())
-            jac = _const_jacobian(term, problem.n)
-            if jac is not None:
-                h.update(np.ascontiguousarray(jac).tobytes())
-        sig = _SIGNATURES[problem] = h.hexdigest()
-    return sig
+    h = hashlib.sha1(f"{problem.T},{problem.k},{problem.n}".encode())
+    for term in problem.terms:
+        f = term.feature
+        h.update(f"|{term.name},{term.kind.value},{f.order},{f.dim},{f.linear}".encode())
+        h.update(np.asarray(term.times, dtype=np.int64).tobytes())
+        jac = _const_jacobian(term, problem.n)
+        if jac is not None:
+            h.update(np.ascontiguousarray(jac).tobytes())
+    return h.hexdigest()
 
 
 # ---------------------------------------------------------------------- offline data
@@ -269,6 +255,7 @@ class ACMPC:
             raise ProblemDefinitionError(f"plan.x has shape {plan.x.shape}, expected "
                                          f"({self.T}, {self.n}).", term="plan")
         self._is_setup = False
+        self._warned: set[str] = set()
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
@@ -297,9 +284,61 @@ class ACMPC:
         self._signature = problem_signature(problem)
         self._sqrt_rho = float(np.sqrt(cfg.rho))
         self._tube_J = (self._sqrt_rho * np.eye(self.n))[None]
+        self._structures: dict[tuple, StepStructure] = {}
         self._steps = [self._step_plan(t) for t in range(self.T)]
+        self._build_workspaces()
         self._is_setup = True
         return self
+
+    def _build_workspaces(self) -> None:
+        """One persistent solver workspace per step, built from the plan's own prefix.
+
+        With ``linearization="plan"`` the matrices of step ``t`` never change and the
+        prefix ``z = vec(x_{t-k:t-1})`` enters the step's vectors affinely: the map
+        ``u(z) = u_0 + U z`` is extracted here (``u_0 = u(0)``, column ``i`` of ``U`` is
+        ``u(e_i) - u(0)``), so :meth:`make_step` is one small matrix-vector product and a
+        solver update. Each workspace is built from fixed data, so its answers never
+        depend on what this or any other controller solved before.
+        """
+        k, n, kn = self.k, self.n, self.k * self.n
+        self._cvxpy_steps: dict[tuple, CvxpyStep] = {}
+        self._affine = self.config.linearization == "plan"
+        self._work, self._u0, self._U = [], [], []
+        ext = self._ext_plan
+        for t, sp_ in enumerate(self._steps):
+            prefix = ext[t:t + k]
+            term_values = (sp_.plan_values if sp_.plan_values is not None else
+                           self._linearize(sp_, np.vstack([prefix, self.plan.x[t:t + sp_.L]])))
+            ws = self._workspace(t, sp_.structure, *self._values(sp_, term_values, prefix))
+            self._work.append(ws)
+            if self._affine:
+                u0 = ws.vector(*self._values(sp_, term_values, np.zeros((k, n))))
+                U = np.zeros((len(u0), kn))
+                fin = np.isfinite(u0)  # infinite bounds do not depend on the prefix
+                for i in range(kn):
+                    e = np.zeros(kn)
+                    e[i] = 1.0
+                    U[fin, i] = ws.vector(*self._values(sp_, term_values,
+                                                        e.reshape(k, n)))[fin] - u0[fin]
+                self._u0.append(u0)
+                self._U.append(U)
+
+    def _workspace(self, t: int, structure: StepStructure, values: list[BlockValues],
+                   q_lin: np.ndarray, extra: float):
+        cfg = self.config
+        args = (values, q_lin, extra, self.slack_weight, cfg.slack_quadratic,
+                self._solver_options)
+        if cfg.backend == "cvxpy":
+            step = self._cvxpy_steps.get(structure.key)
+            if step is None:
+                step = self._cvxpy_steps[structure.key] = CvxpyStep(structure,
+                                                                    cfg.extra_cost, t)
+            return CvxpyWorkspace(step, *args)
+        if cfg.backend == "clarabel":
+            return ClarabelWorkspace(structure, *args)
+        if cfg.solver == "daqp":
+            return DaqpWorkspace(structure, *args)
+        return QpsolversWorkspace(structure, *args, solver=cfg.solver)
 
     def reset(self) -> None:
         """Forget the step history and the previous prediction (statistics restart)."""
@@ -355,12 +394,10 @@ class ACMPC:
         if not shrinking and self.cost_to_go.mode == "exact":
             m_sep = self._separator(t + H)[0].shape[0]
         key = (self._signature, L, shrinking, tuple(key_parts), m_sep)
-        structure = _STRUCTURES.get(key)
+        structure = self._structures.get(key)
         if structure is None:
             structure = self._build_structure(key, t, L, shrinking, slices, m_sep)
-            _STRUCTURES[key] = structure
-            if len(_STRUCTURES) > _MAX_STRUCTURES:
-                _STRUCTURES.popitem(last=False)
+            self._structures[key] = structure
         plan_values = None
         if self.config.linearization == "plan":
             plan_values = [BlockValues(self._terms[i].J_plan[idx], self._terms[i].c0_plan[idx])
@@ -488,19 +525,6 @@ class ACMPC:
             ext[k:k + m] = shifted[:m]
         return ext
 
-    def _solve(self, structure: StepStructure, values: list[BlockValues], q_lin: np.ndarray,
-               extra: float) -> RawSolution:
-        cfg = self.config
-        if cfg.backend == "cvxpy":
-            return solve_cvxpy(structure, values, q_lin, extra, self.slack_weight,
-                               cfg.slack_quadratic, self._solver_options,
-                               extra_cost=cfg.extra_cost)
-        parts = structure.assemble(values, q_lin, extra, self.slack_weight,
-                                   cfg.slack_quadratic)
-        if cfg.backend == "clarabel":
-            return solve_clarabel(structure, parts, self._solver_options)
-        return solve_qpsolvers(structure, parts, cfg.solver, self._solver_options)
-
     def step_qp(self, t: int, prefix: np.ndarray,
                 linearization_point: np.ndarray | None = None) -> StepQP:
         """The QP of step ``t`` (as the direct back-ends see it), without solving it.
@@ -531,49 +555,86 @@ class ACMPC:
         """Solve step ``t`` from the measured prefix ``x_{t-k:t-1}`` (``(k, n)``).
 
         Returns a :class:`StepResult` whose ``x`` is ``x_t``. Never raises on a solver
-        failure: the documented fallback answers instead (and is counted).
+        failure (an exception, a non-optimal status or a non-finite answer): the documented
+        fallback answers instead, is counted and warns once per kind
+        (:class:`~acmpc_lib.errors.FallbackWarning`).
         """
         t_start = time.perf_counter()
-        self.setup()
+        if not self._is_setup:
+            self.setup()
         prefix = self._check_step(t, prefix)
         t = int(t)
         if t == 0:
             self._prev = None
         sp_ = self._steps[t]
+        ws = self._work[t]
         cfg = self.config
+        nx = sp_.L * self.n
         lin = None
-        solve_time, iters, status, sol = 0.0, 0, "", None
+        solve_time, iters, status, sol, failed = 0.0, 0, "", None, False
         it = 0
         for it in range(1, cfg.sqp_iterations + 1):  # noqa: B007
-            structure, values, q_lin, extra = self._prepare(t, prefix, lin)
-            raw = self._solve(structure, values, q_lin, extra)
+            if it == 1 and self._affine:
+                raw = ws.solve_vector(self._u0[t] + self._U[t] @ prefix.ravel())
+            else:
+                _, values, q_lin, extra = self._prepare(t, prefix, lin)
+                raw = ws.solve_full(values, q_lin, extra)
             solve_time += raw.solve_time_s
             iters = None if (iters is None or raw.iterations is None) else iters + raw.iterations
             status = raw.status
             if not raw.success:
-                sol = None
+                failed = True
                 break
-            x_new = raw.y[:sp_.L * self.n].reshape(sp_.L, self.n)
+            x_new = raw.y[:nx].reshape(sp_.L, self.n)
             change = np.inf if sol is None else float(np.max(np.abs(x_new - sol[0])))
             sol = (x_new, raw)
             lin = x_new
             if change < cfg.sqp_tolerance:
                 break
+        kind = None
         if sol is not None:
-            pred, raw = sol
-            slack = raw.y[sp_.L * self.n:]
+            pred, good = sol
+            slack = good.y[nx:]
+            if failed:
+                kind = "sqp"
+                status = (f"fallback (last good SQP iterate {it - 1}) after solver status "
+                          f"'{status}' in iteration {it}")
             result = StepResult(t, pred[0].copy(), pred, status, iters, it, solve_time, 0.0,
-                                False, float(np.max(slack, initial=0.0)), raw.objective,
-                                sp_.shrinking)
+                                failed, float(np.max(slack, initial=0.0)), good.objective,
+                                sp_.shrinking, kind)
         else:
             pred, why = self._fallback(t, prefix, sp_.L)
+            kind = "policy" if why == "cost-to-go policy" else "plan"
             result = StepResult(t, pred[0].copy(), pred, f"fallback ({why}) after solver "
                                 f"status '{status}'", iters, it, solve_time, 0.0, True,
-                                0.0, float("nan"), sp_.shrinking)
+                                0.0, float("nan"), sp_.shrinking, kind)
+        if kind is not None:
+            self._warn(kind, t, status)
         self._prev = (t, result.prediction)
         result.step_time_s = time.perf_counter() - t_start
         self._records.append(result)
         return result
+
+    _FALLBACK_TEXT = {
+        "policy": "the solver gave no usable answer; the cost-to-go policy answered",
+        "plan": "the solver gave no usable answer and the cost-to-go policy is unavailable; "
+                "the plan's x*_t answered",
+        "sqp": "a later SQP iteration failed; the last good iterate answered",
+    }
+
+    def _warn(self, kind: str, t: int, status: str) -> None:
+        """Warn once per controller and fallback kind (every fallback is counted)."""
+        if kind in self._warned:
+            return
+        self._warned.add(kind)
+        cfg = self.config
+        warnings.warn(FallbackWarning(
+            f"ACMPC (H={cfg.H}, backend={cfg.backend}"
+            + (f"/{cfg.solver}" if cfg.backend == "qpsolvers" else "")
+            + f") at time step t={t}: {self._FALLBACK_TEXT[kind]} (solver status: {status}). "
+            f"Counted in stats.fallback_count; further '{kind}' fallbacks of this controller "
+            "are counted without another warning.", kind=kind, time_step=t, status=status),
+            stacklevel=3)
 
     def _fallback(self, t: int, prefix: np.ndarray, L: int) -> tuple[np.ndarray, str]:
         """Cost-to-go policy rolled over the horizon; the plan if the policy fails."""

@@ -1,4 +1,4 @@
-"""The QP of one ACMPC step: its structure (cached) and its numbers (per step).
+"""The QP of one ACMPC step: its structure (built once per controller) and its numbers.
 
 At step ``t`` the decision variables are ``x_{t:t+L-1}`` (``L = min(H, T - t)`` slots).
 The *extended* trajectory of the step has ``k + L`` rows: row ``j`` is ``x_{t-k+j}``; rows
@@ -19,8 +19,9 @@ constraint ``A z = b`` are all blocks. Columns of ``J`` that belong to prefix ro
 folded into ``c`` at each step (the prefix is data), so the matrices only see variables.
 
 :class:`StepStructure` holds what does not change from step to step (which rows exist, the
-sparsity patterns); it is cached by a key and shared between controllers of the same problem
-structure. :class:`StepQP` is one step's QP in the standard form
+sparsity patterns); a controller builds one per distinct key at ``setup()`` and owns it
+(immutable after construction; the solver state lives in the controller's per-step
+workspaces, :mod:`acmpc_lib.mpc.backends`). :class:`StepQP` is one step's QP in the standard form
 
     min_y  1/2 y^T P y + q^T y + constant   s.t.  G y <= h,  A y = b,
 
@@ -163,16 +164,14 @@ class StepStructure:
     """Everything about a step QP that does not depend on the numbers.
 
     Built once per structure key (horizon length ``L``, which term is active in which slot,
-    whether the terminal cost-to-go/tube are present) and shared by every controller of
-    the same problem structure. Back-ends attach their own cached objects (the cvxpy
-    problem, the persistent Clarabel solver) in :attr:`backend_cache`.
+    whether the terminal cost-to-go/tube are present) by the controller that uses it; not
+    modified afterwards (solver objects live in the controller's workspaces).
     """
 
     def __init__(self, key: tuple, blocks: list[BlockLayout], *, k: int, n: int, L: int,
                  terminal_rows: np.ndarray | None) -> None:
         self.key, self.blocks, self.k, self.n, self.L = key, blocks, k, n, L
         self.terminal_rows = terminal_rows  # ext rows of z = x_{t+L-k:t+L-1}, or None
-        self.backend_cache: dict = {}
         self.n_x = L * n
         sizes = dict.fromkeys(KINDS, 0)
         self.offsets: list[int] = []

@@ -10,8 +10,8 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from acmpc_lib.errors import ProblemDefinitionError
-from acmpc_lib.mpc import ACMPC, MPCConfig, structure_cache_size
+from acmpc_lib.errors import FallbackWarning, NonConvexTermError, ProblemDefinitionError
+from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 from acmpc_lib.solvers import solve
 from tests.lq_reference import kkt_plan, random_lq_problem
@@ -42,19 +42,16 @@ def test_cvxpy_problem_is_dpp_and_uses_parameters(curve):
     plan, ctg = curve
     ctrl = ACMPC(plan, ctg, MPCConfig(H=4, backend="cvxpy"))
     ctrl.make_step(2, _plan_prefix(plan, 2))
-    problem = ctrl._steps[2].structure.backend_cache["cvxpy"].problem
+    problem = ctrl._work[2].step.problem
     assert problem.is_dpp()
     names = {p.name() for p in problem.parameters()}
     assert any(n.startswith("J") and "pull_to_curve" in n for n in names)  # linearized
     assert not any(n.startswith("J") and "acceleration" in n for n in names)  # constant
 
 
-def test_second_step_does_not_recanonicalise(curve, monkeypatch):
+def test_steps_do_not_recanonicalise(curve, monkeypatch):
     plan, ctg = curve
-    ctrl = ACMPC(plan, ctg, MPCConfig(H=3, backend="cvxpy"))
-    ctrl.make_step(1, _plan_prefix(plan, 1))
-    step = ctrl._steps[2].structure.backend_cache["cvxpy"]
-    param_prog = step.problem._cache.param_prog
+    ctrl = ACMPC(plan, ctg, MPCConfig(H=3, backend="cvxpy")).setup()
     calls = []
     from cvxpy.reductions.dcp2cone import cone_matrix_stuffing as cms
 
@@ -65,24 +62,245 @@ def test_second_step_does_not_recanonicalise(curve, monkeypatch):
         return original(self, problem)
 
     monkeypatch.setattr(cms.ConeMatrixStuffing, "apply", spy)
-    assert ctrl._steps[2].structure is ctrl._steps[1].structure  # same structure key
-    prefix = _plan_prefix(plan, 2) + 0.01
-    r = ctrl.make_step(2, prefix)
-    assert not r.used_fallback
-    assert calls == []  # only the parameter values changed
-    assert step.problem._cache.param_prog is param_prog
+    for t in range(plan.problem.T):
+        r = ctrl.make_step(t, _plan_prefix(plan, t) + 0.01)
+        assert not r.used_fallback
+    assert calls == []  # only numbers changed; cvxpy compiled each structure at setup
 
 
-def test_structures_are_shared_between_controllers(curve):
+def _compiled_vs_problem_solve(plan, ctg, extra_cost, linearization):
+    ctrl = ACMPC(plan, ctg, MPCConfig(H=4, rho=0.5, extra_cost=extra_cost,
+                                      linearization=linearization)).setup()
+    worst = 0.0
+    for t in (0, 3, 7, plan.problem.T - 2):
+        prefix = _plan_prefix(plan, t) + np.array([0.02, -0.03])
+        r = ctrl.make_step(t, prefix)
+        assert not r.used_fallback
+        ws = ctrl._work[t]
+        _, values, q_lin, extra = ctrl._prepare(t, prefix, None)
+        ws.step.set_values(values, q_lin, ctrl.slack_weight, ctrl.config.slack_quadratic)
+        ref = ws.step.solve_reference(extra, ctrl._solver_options)  # cvxpy's public API
+        assert ref.success
+        worst = max(worst, float(np.max(np.abs(r.prediction.ravel() - ref.y[:r.prediction.size]))))
+        assert abs(r.objective - ref.objective) < 1e-9 * max(1.0, abs(ref.objective))
+    return worst
+
+
+@pytest.mark.parametrize("linearization", ["plan", "previous"])
+def test_compiled_cvxpy_path_matches_problem_solve(curve, linearization):
+    """The fast path drives cvxpy's compiled maps; it must equal Problem.solve (1e-9).
+
+    If a cvxpy upgrade changes its internals, this fails loudly instead of drifting.
+    """
     plan, ctg = curve
-    for H in (2, 5):
-        ACMPC(plan, ctg, MPCConfig(H=H, backend="clarabel")).setup()
-    before = structure_cache_size()
-    ctrl = ACMPC(plan, ctg, MPCConfig(H=5, backend="clarabel", rho=3.0)).setup()
-    assert structure_cache_size() == before
-    # the tail of H = 5 (remaining problems of length 1..5) is the tail of any H >= 5
-    other = ACMPC(plan, ctg, MPCConfig(H=7, backend="clarabel")).setup()
-    assert other._steps[-1].structure is ctrl._steps[-1].structure
+    assert _compiled_vs_problem_solve(plan, ctg, None, linearization) < 1e-9
+    term = lambda x: 0.3 * cp.sum_squares(x[:, 1] - 0.2) + 0.1 * cp.norm1(x[:, 0])  # noqa: E731
+    assert _compiled_vs_problem_solve(plan, ctg, term, linearization) < 1e-9
+
+
+def test_compiled_maps_equal_cvxpys_problem_data(curve):
+    """P, q, A, b from the parameter vector equal cvxpy's own apply_parameters."""
+    import scipy.sparse as sps
+
+    plan, ctg = curve
+    ctrl = ACMPC(plan, ctg, MPCConfig(H=4, extra_cost=lambda x: cp.norm1(x[:, 1]))).setup()
+    t = 3
+    prefix = _plan_prefix(plan, t) + 0.05
+    ws = ctrl._work[t]
+    _, values, q_lin, extra = ctrl._prepare(t, prefix, None)
+    u = ws.vector(values, q_lin, extra)
+    maps = ws.maps
+    P, A = maps.matrices(u[:-1])
+    q, b, d = maps.vectors(u[:-1])
+    ws.step.set_values(values, q_lin, ctrl.slack_weight, ctrl.config.slack_quadratic)
+    data, _, inv = ws.step.problem.get_problem_data(cp.CLARABEL)
+    n = maps.n_var
+    P_ref = sps.triu(data["P"]).toarray()
+    P_ours = sps.csc_matrix((P, maps.P_indices, maps.P_indptr), shape=(n, n)).toarray()
+    A_ours = sps.csc_matrix((A, maps.A_indices, maps.A_indptr), shape=(maps.m, n)).toarray()
+    assert np.max(np.abs(P_ours - P_ref)) < 1e-12
+    assert np.max(np.abs(A_ours - data["A"].toarray())) < 1e-12
+    assert np.max(np.abs(q - data["c"])) < 1e-12 and np.max(np.abs(b - data["b"])) < 1e-12
+    assert abs(d - inv[-1]["offset"]) < 1e-12
+
+
+def test_extra_cost_changes_the_step(curve):
+    """A student term pulling x[:, 1] down moves x_t down (and costs objective)."""
+    plan, ctg = curve
+    t = 3
+    prefix = _plan_prefix(plan, t)
+    plain = ACMPC(plan, ctg, MPCConfig(H=4)).make_step(t, prefix)
+    term = ACMPC(plan, ctg, MPCConfig(H=4, extra_cost=lambda x: 5.0 * cp.sum(x[:, 1])))
+    pulled = term.make_step(t, prefix)
+    assert pulled.x[1] < plain.x[1] - 1e-4
+
+
+# ---------------------------------------------------------------------- workspaces
+BACKENDS = [("cvxpy", "clarabel"), ("clarabel", "clarabel"), ("qpsolvers", "daqp"),
+            ("qpsolvers", "piqp")]
+
+
+def _run(plan, ctg, backend, solver, H=4, order=None, noise=0.01, **kw):
+    ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend=backend, solver=solver, rho=0.5, **kw))
+    T, k = plan.problem.T, plan.problem.k
+    rng = np.random.default_rng(7)
+    prefixes = [_plan_prefix(plan, t) + noise * rng.normal(size=(k, plan.problem.n))
+                for t in range(T)]
+    out = {}
+    for t in (range(T) if order is None else order):
+        out[t] = ctrl.make_step(t, prefixes[t]).prediction
+    return out, ctrl
+
+
+@pytest.mark.parametrize("backend, solver", BACKENDS)
+def test_runs_are_bit_identical_whatever_ran_before(curve, backend, solver):
+    """Same run twice, other controllers in between, steps in another order: same bits."""
+    plan, ctg = curve
+    first, _ = _run(plan, ctg, backend, solver)
+    for b, s in BACKENDS:  # other controllers of the same problem structure in between
+        _run(plan, ctg, b, s, noise=0.05)
+        _run(plan, ctg, b, s, H=7)
+    again, ctrl = _run(plan, ctg, backend, solver)
+    backwards, _ = _run(plan, ctg, backend, solver,
+                        order=list(reversed(range(plan.problem.T))))
+    for t, pred in first.items():
+        assert np.array_equal(pred, again[t]), t
+        assert np.array_equal(pred, backwards[t]), t
+    ctrl.reset()  # the same controller, second run
+    for t in range(plan.problem.T):
+        r = ctrl.make_step(t, _plan_prefix(plan, t) + 0.0)
+    again2, _ = _run(plan, ctg, backend, solver)
+    assert all(np.array_equal(first[t], again2[t]) for t in first)
+    assert r.prediction.shape[0] == 1
+
+
+def test_two_controllers_share_no_solver_state(curve):
+    plan, ctg = curve
+    a = ACMPC(plan, ctg, MPCConfig(H=4, backend="clarabel")).setup()
+    b = ACMPC(plan, ctg, MPCConfig(H=4, backend="clarabel")).setup()
+    assert not {id(w.solver) for w in a._work} & {id(w.solver) for w in b._work}
+    assert not {id(s) for s in a._structures.values()} & {id(s) for s in b._structures.values()}
+    import acmpc_lib.mpc.controller as mod
+
+    assert not hasattr(mod, "_STRUCTURES")
+
+
+# ---------------------------------------------------------------------- solver faults
+class _FakeClarabel:
+    """Stands in for a clarabel solver: ``update`` accepted, ``solve`` as scripted."""
+
+    def __init__(self, n, mode):
+        self.n, self.mode = n, mode
+
+    def update(self, **kw):
+        pass
+
+    def solve(self):
+        from types import SimpleNamespace
+
+        if self.mode == "raise":
+            raise RuntimeError("boom inside the solver")
+        return SimpleNamespace(status="Solved", x=[np.nan] * self.n, obj_val=0.0, iterations=3)
+
+
+class _FakeDaqp:
+    def __init__(self, n, mode):
+        self.n, self.mode = n, mode
+
+    def update(self, **kw):
+        pass
+
+    def solve(self):
+        if self.mode == "raise":
+            raise RuntimeError("boom inside the solver")
+        return np.full(self.n, np.nan), 0.0, 1, {"iterations": 2, "lam": np.zeros(1)}
+
+
+def _break_solver(ctrl, t, mode, monkeypatch):
+    ws = ctrl._work[t]
+    if hasattr(ws, "model"):
+        ws.model = _FakeDaqp(ws._ny, mode)
+    elif hasattr(ws, "solver") and not isinstance(ws.solver, str):
+        n = ws.maps.n_var if hasattr(ws, "maps") else ws.structure.n_y
+        ws.solver = _FakeClarabel(n, mode)
+    else:  # any qpsolvers solver
+        import qpsolvers
+
+        def fake(problem, solver=None, **kw):
+            if mode == "raise":
+                raise RuntimeError("boom inside the solver")
+            sol = qpsolvers.Solution(problem)
+            sol.found, sol.x = True, np.full(len(problem.q), np.nan)
+            return sol
+
+        monkeypatch.setattr(qpsolvers, "solve_problem", fake)
+
+
+@pytest.mark.parametrize("backend, solver", BACKENDS)
+@pytest.mark.parametrize("mode", ["nan", "raise"])
+def test_nan_answers_and_solver_exceptions_become_counted_warned_fallbacks(
+        curve, backend, solver, mode, monkeypatch):
+    plan, ctg = curve
+    ctrl = ACMPC(plan, ctg, MPCConfig(H=3, backend=backend, solver=solver)).setup()
+    assert not ctrl.make_step(1, _plan_prefix(plan, 1)).used_fallback
+    for t in (2, 3, 4):
+        _break_solver(ctrl, t, mode, monkeypatch)
+    with pytest.warns(FallbackWarning) as record:
+        rs = [ctrl.make_step(t, _plan_prefix(plan, t)) for t in (2, 3, 4)]
+    assert all(r.used_fallback and r.fallback_kind == "policy" for r in rs)
+    assert all(np.all(np.isfinite(r.x)) for r in rs)
+    assert np.allclose(rs[0].x, ctg.policy(2, _plan_prefix(plan, 2)))
+    assert ctrl.stats.fallback_count == 3 and ctrl.stats.used_fallback.tolist() == [
+        False, True, True, True]
+    fallback_warnings = [w for w in record if issubclass(w.category, FallbackWarning)]
+    assert len(fallback_warnings) == 1  # once per controller and kind
+    text = str(fallback_warnings[0].message)
+    assert "t=2" in text
+    assert ("non-finite" in text) if mode == "nan" else ("RuntimeError" in text)
+    assert fallback_warnings[0].message.kind == "policy"
+
+
+def test_forced_solver_failure_uses_the_counted_policy_fallback(curve):
+    plan, ctg = curve
+    for backend in ("cvxpy", "clarabel"):
+        ctrl = ACMPC(plan, ctg, MPCConfig(H=3, backend=backend,
+                                          solver_options={"max_iter": 1}))
+        prefix = _plan_prefix(plan, 2)
+        with pytest.warns(FallbackWarning, match="MaxIterations"):
+            r = ctrl.make_step(2, prefix)
+        assert r.used_fallback and "fallback" in r.status
+        assert np.allclose(r.x, ctg.policy(2, prefix))
+        ctrl.make_step(3, np.vstack([prefix[1:], r.x[None]]))  # counted, not warned again
+        assert ctrl.stats.fallback_count == 2
+        assert ctrl.stats.used_fallback.tolist() == [True, True]
+
+
+@pytest.mark.parametrize("backend", ["clarabel", "cvxpy"])
+def test_later_sqp_failure_keeps_the_last_good_iterate(curve, backend, monkeypatch):
+    plan, ctg = curve
+    problem = plan.problem
+    prefix = problem.prefix + np.array([[0.0, 0.05], [0.03, 0.08]])
+    cfg = dict(H=problem.T, linearization="previous", backend=backend, tolerance=1e-11)
+    one = ACMPC(plan, ctg, MPCConfig(sqp_iterations=1, **cfg)).make_step(0, prefix)
+    two = ACMPC(plan, ctg, MPCConfig(sqp_iterations=2, **cfg)).make_step(0, prefix)
+    ctrl = ACMPC(plan, ctg, MPCConfig(sqp_iterations=5, **cfg)).setup()
+    ws = ctrl._work[0]
+    real, calls = ws.solve_full, []
+
+    def third_fails(*a):
+        calls.append(1)
+        raw = real(*a)
+        if len(calls) == 3:
+            raw.success, raw.y, raw.status = False, None, "scripted failure"
+        return raw
+
+    monkeypatch.setattr(ws, "solve_full", third_fails)
+    with pytest.warns(FallbackWarning, match="last good iterate"):
+        r = ctrl.make_step(0, prefix)
+    assert r.fallback_kind == "sqp" and r.sqp_iterations == 3 and r.used_fallback
+    assert np.array_equal(r.prediction, two.prediction)  # iterate 2, not thrown away
+    assert not np.allclose(r.prediction, one.prediction, atol=1e-9)
+    assert ctrl.stats.fallback_count == 1
 
 
 # ---------------------------------------------------------------------- back-ends agree
@@ -211,20 +429,6 @@ def test_slack_is_active_when_the_linearized_constraint_cannot_hold(curve):
     assert r.slack_max > 1e-3  # a cheap slack lets the constraint give
 
 
-def test_forced_solver_failure_uses_the_counted_policy_fallback(curve):
-    plan, ctg = curve
-    for backend in ("cvxpy", "clarabel"):
-        ctrl = ACMPC(plan, ctg, MPCConfig(H=3, backend=backend,
-                                          solver_options={"max_iter": 1}))
-        prefix = _plan_prefix(plan, 2)
-        r = ctrl.make_step(2, prefix)
-        assert r.used_fallback and "fallback" in r.status
-        assert np.allclose(r.x, ctg.policy(2, prefix))
-        ctrl.make_step(3, np.vstack([prefix[1:], r.x[None]]))
-        assert ctrl.stats.fallback_count == 2
-        assert ctrl.stats.used_fallback.tolist() == [True, True]
-
-
 def test_stats_record_every_step(curve):
     plan, ctg = curve
     ctrl = ACMPC(plan, ctg, MPCConfig(H=3, backend="clarabel"))
@@ -245,6 +449,13 @@ def test_stats_record_every_step(curve):
     ({"H": 2, "linearization": "random"}, "unknown linearization"),
     ({"H": 2, "sqp_iterations": 0}, "sqp_iterations"),
     ({"H": 2, "backend": "qpsolvers", "solver": "nosuchsolver"}, "not installed"),
+    ({"H": 2, "rho": float("inf")}, "rho must be finite"),
+    ({"H": 2, "rho": float("nan")}, "rho must be >= 0"),
+    ({"H": 2, "slack_weight": float("inf")}, "slack_weight must be positive and finite"),
+    ({"H": 2, "tolerance": float("inf")}, "tolerance must be positive and finite"),
+    ({"H": 2, "solver_options": {"max_iterations": 5}}, r"unknown clarabel option.*max_iter"),
+    ({"H": 2, "backend": "qpsolvers", "solver": "daqp", "solver_options": {"eps": 1}},
+     r"unknown daqp option.*primal_tol"),
 ])
 def test_config_errors(kwargs, words):
     with pytest.raises(ProblemDefinitionError, match=words):
@@ -273,3 +484,26 @@ def test_config_is_a_cvxpy_free_teaching_object():
     cfg = MPCConfig(H=3)
     assert cfg.backend == "cvxpy" and cfg.linearization == "plan"
     assert isinstance(cp.CLARABEL, str)
+
+
+@pytest.mark.parametrize("term, error, words", [
+    (lambda x: cp.sum_squares(x[:, 5]), ProblemDefinitionError, r"shape \(4, 2\).*x\[:, 1\]"),
+    (lambda x: np.nan * cp.sum_squares(x[:, 1]), ProblemDefinitionError, "NaN or inf"),
+    (lambda x: cp.sum_squares(x[:, 1] - np.inf), ProblemDefinitionError, "NaN or inf"),
+    (lambda x: -cp.sum_squares(x), NonConvexTermError, "concave"),
+])
+def test_bad_student_terms_are_explained(curve, term, error, words):
+    plan, ctg = curve
+    with pytest.raises(error, match=words):
+        ACMPC(plan, ctg, MPCConfig(H=4, extra_cost=term)).setup()
+
+
+def test_no_library_warning_in_a_students_step(curve):
+    import warnings
+
+    plan, ctg = curve
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ctrl = ACMPC(plan, ctg, MPCConfig(H=4, extra_cost=lambda x: cp.norm1(x[:, 1])))
+        for t in range(plan.problem.T):
+            ctrl.make_step(t, _plan_prefix(plan, t))
