@@ -1,55 +1,72 @@
-"""Benchmark: one ACMPC step per back-end and QP solver, side by side in one run.
+"""Benchmark: one ACMPC step per back-end, next to the bare solver on the same matrices.
 
 For each horizon ``H`` every path solves the same sequence of QPs: step ``t`` of the
-two-link sliding task (xi = 0.025) from the plan's own prefix ``x*_{t-k:t-1}``.
+two-link sliding task (xi = 0.025) from the plan's own prefix ``x*_{t-k:t-1}``, t = 0..T-1.
 
-* ``cvxpy``: the teaching path (DPP cvxpy problem, Clarabel), whole ``make_step``;
-* ``clarabel``: the direct path (matrices assembled from the cached structure, persistent
-  Clarabel solver updated in place), whole ``make_step``;
-* ``clarabel_bare``: Clarabel alone on prebuilt matrices (set-up + solve, no assembly);
-* for each qpsolvers solver: the ``qpsolvers`` path (whole ``make_step``) and the bare
-  ``qpsolvers.solve_problem`` call on prebuilt matrices in the solver's preferred format.
+* ``fast``: ``backend="qpsolvers", solver="daqp"`` -- the controller's persistent
+  ``daqp.Model`` per step (only the prefix-dependent vectors updated, active set warm
+  started from the plan's), whole ``make_step``; peer ``daqp_bare``: ``daqp.solve`` on the
+  same dense matrices and vectors (a fresh solve, what a user would call);
+* ``cvxpy``: the teaching path (one DPP cvxpy ``Problem`` per structure, its compiled
+  parameter maps driven directly, one persistent Clarabel solver per step), whole
+  ``make_step``; peer ``clarabel_bare_cvxpy``: a fresh Clarabel solve of cvxpy's own
+  compiled matrices (the same QP cvxpy hands to Clarabel);
+* ``clarabel``: the direct path (the 2.5x smaller QP assembled without cvxpy, persistent
+  Clarabel solver), whole ``make_step``; peer ``clarabel_bare``: a fresh Clarabel solve of
+  those matrices;
+* optional ``--solvers osqp,piqp,...``: the generic ``qpsolvers`` path and the bare
+  ``qpsolvers.solve_problem`` call.
 
-Reported: median and p99 step times [ms], ratios path / bare solver, and the agreement
-``max |x_path - x_clarabel|`` over all predicted trajectories. Falls back to the 1D example
-when the task module is not available.
+Reported: medians and p99 [ms], ``ratio_to_bare`` (path / its peer, both measured in this
+run), the solver-call time inside the path, ``max |x_path - x_clarabel|`` over all predicted
+trajectories, the machine and the load average (``os.getloadavg``) before and after.
 
-    python benchmarks/bench_mpc_step.py [--json] [--horizons 1,2,5,10,20,50] [--repeats 3]
+    python benchmarks/bench_mpc_step.py [--json] [--horizons 1,10,50] [--repeats 5]
+    python benchmarks/bench_mpc_step.py --json --out data/benchmarks/mpc_step.json
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import time
 from typing import Any
 
 import clarabel
+import daqp
 import numpy as np
 import qpsolvers
+import scipy.sparse as sp
 
 from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.mpc.backends import DENSE_SOLVERS, default_solver_options, qpsolvers_problem
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 
 HORIZONS = (1, 2, 5, 10, 20, 50)
-SOLVERS = ("daqp", "osqp", "proxqp", "piqp", "clarabel")
 
 
 def task_plan():
-    """The plan and penalised cost-to-go of the sliding task (or the 1D example)."""
-    try:
-        from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
+    """The plan and penalised cost-to-go of the sliding task."""
+    from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
 
-        plan = generate_trajectory(TaskConfig(xi=0.025)).plan
-        name = "two-link sliding task (xi=0.025)"
-    except ImportError:  # pragma: no cover - before the task existed
-        from acmpc_lib.solvers import solve
-        from acmpc_lib.tasks.oned import oned_problem
-
-        plan = solve(oned_problem(T=50), "al")
-        name = "1D example"
+    plan = generate_trajectory(TaskConfig(xi=0.025)).plan
+    name = "two-link sliding task (xi=0.025)"
     return plan, build_cost_to_go(plan.problem, plan, mode="penalised"), name
+
+
+def machine() -> dict[str, Any]:
+    """Where the numbers were taken: CPU, cores, Python, load average now."""
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next(line.split(":", 1)[1].strip() for line in fh
+                       if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform(), "loadavg": list(os.getloadavg())}
 
 
 def _prefixes(plan) -> list[np.ndarray]:
@@ -58,152 +75,204 @@ def _prefixes(plan) -> list[np.ndarray]:
     return [ext[t:t + k] for t in range(plan.problem.T)]
 
 
-def _replay(plan, ctg, config: MPCConfig, repeats: int) -> tuple[list, list[np.ndarray]]:
-    """(wall, CPU) step times [s] (all repeats) and the predictions of the last repeat.
-
-    The CPU time of the thread is reported next to the wall time because on a shared
-    machine the wall time also counts time slices given to other processes.
-    """
-    ctrl = ACMPC(plan, ctg, config).setup()
-    prefixes = _prefixes(plan)
-    for t, p in enumerate(prefixes):  # warm-up: build and cache every structure
+def _replay(ctrl: ACMPC, repeats: int) -> tuple[list, list, list[np.ndarray]]:
+    """Step times, solver-call times [s] (all repeats) and the last repeat's predictions."""
+    prefixes = _prefixes(ctrl.plan)
+    ctrl.setup()
+    for t, p in enumerate(prefixes):  # warm-up (imports, first-touch of memory)
         ctrl.make_step(t, p)
-    times, preds = [], []
+    times, solve, preds = [], [], []
     for _ in range(repeats):
         ctrl.reset()
         preds = []
         for t, p in enumerate(prefixes):
-            c0 = time.thread_time()
             r = ctrl.make_step(t, p)
-            times.append((r.step_time_s, time.thread_time() - c0))
+            times.append(r.step_time_s)
+            solve.append(r.solve_time_s)
             preds.append(r.prediction)
-    return times, preds
+    return times, solve, preds
 
 
-def _bare(plan, ctg, H: int, repeats: int, solver: str | None) -> list[float]:
-    """Times [s] of the bare solver call on prebuilt matrices (``None``: Clarabel direct)."""
-    ctrl = ACMPC(plan, ctg, MPCConfig(H=H)).setup()
-    tol = ctrl.config.tolerance
-    times = []
-    for t, p in enumerate(_prefixes(plan)):
+def _time_calls(calls: list, repeats: int) -> list[float]:
+    for call in calls:
+        call()
+    out = []
+    for _ in range(repeats):
+        for call in calls:
+            t0 = time.perf_counter()
+            call()
+            out.append(time.perf_counter() - t0)
+    return out
+
+
+def _clarabel_call(P, q, A, b, cones, options):
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for key, value in options.items():
+        setattr(settings, key, value)
+    return lambda: clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+
+
+def _bare_daqp(ctrl: ACMPC) -> list:
+    calls = []
+    for t, p in enumerate(_prefixes(ctrl.plan)):
+        ws = ctrl._work[t]
+        u = ctrl._u0[t] + ctrl._U[t] @ p.ravel()
+        sf, su, sl, _ = ws._slices
+        H, A = ws._base
+        args = (H, u[sf].copy(), A, u[su].copy(), u[sl].copy(), ws._sense0.copy())
+        opts = ctrl._solver_options
+        calls.append(lambda args=args, opts=opts: daqp.solve(*args, **opts))
+    return calls
+
+
+def _bare_clarabel_cvxpy(ctrl: ACMPC) -> list:
+    calls = []
+    for t, p in enumerate(_prefixes(ctrl.plan)):
+        ws = ctrl._work[t]
+        maps = ws.maps
+        u = ctrl._u0[t] + ctrl._U[t] @ p.ravel()
+        Pd, Ad = maps.matrices(u[:-1])
+        q, b, _ = maps.vectors(u[:-1])
+        n = maps.n_var
+        P = sp.csc_matrix((Pd, maps.P_indices, maps.P_indptr), shape=(n, n))
+        A = sp.csc_matrix((Ad, maps.A_indices, maps.A_indptr), shape=(maps.m, n))
+        calls.append(_clarabel_call(P, q, A, b, maps.cones, ctrl._solver_options))
+    return calls
+
+
+def _bare_clarabel_direct(ctrl: ACMPC) -> list:
+    calls = []
+    for t, p in enumerate(_prefixes(ctrl.plan)):
         structure, values, q_lin, extra = ctrl._prepare(t, p, None)
         parts = structure.assemble(values, q_lin, extra, ctrl.slack_weight,
                                    ctrl.config.slack_quadratic)
-        if solver is None:
-            s = structure
-            P = s.P_triu.matrix(parts["P_entries"][s._P_upper])
-            K = s.K.matrix(np.concatenate([parts["A_entries"], parts["G_entries"]]))
-            rhs = np.concatenate([parts["b"], parts["h"]])
-            cones = ([clarabel.ZeroConeT(s.m["eq"])] if s.m["eq"] else []) + (
-                [clarabel.NonnegativeConeT(s.m["ineq"] + s.n_slack)] if s.n_slack else [])
-            settings = clarabel.DefaultSettings()
-            settings.verbose = False
-            for key, value in default_solver_options("clarabel", tol).items():
-                setattr(settings, key, value)
-
-            def call(P=P, q=parts["q"], K=K, rhs=rhs, cones=cones, settings=settings):
-                return clarabel.DefaultSolver(P, q, K, rhs, cones, settings).solve()
-        else:
-            problem = qpsolvers_problem(structure, parts, dense=solver in DENSE_SOLVERS)
-            opts = default_solver_options(solver, tol)
-
-            def call(problem=problem, opts=opts):
-                return qpsolvers.solve_problem(problem, solver=solver, **opts)
-        call()
-        for _ in range(repeats):
-            t0, c0 = time.perf_counter(), time.thread_time()
-            call()
-            times.append((time.perf_counter() - t0, time.thread_time() - c0))
-    return times
+        s = structure
+        P = s.P_triu.matrix(parts["P_entries"][s._P_upper])
+        K = s.K.matrix(np.concatenate([parts["A_entries"], parts["G_entries"]]))
+        rhs = np.concatenate([parts["b"], parts["h"]])
+        cones = ([clarabel.ZeroConeT(s.m["eq"])] if s.m["eq"] else []) + (
+            [clarabel.NonnegativeConeT(s.m["ineq"] + s.n_slack)] if s.n_slack else [])
+        calls.append(_clarabel_call(P, parts["q"], K, rhs, cones, ctrl._solver_options))
+    return calls
 
 
-def _stats(times: list) -> dict[str, float]:
-    a = 1e3 * np.asarray(times)  # (steps, 2): wall, CPU
-    return {"median_ms": float(np.median(a[:, 0])), "p99_ms": float(np.percentile(a[:, 0], 99)),
-            "cpu_median_ms": float(np.median(a[:, 1]))}
+def _bare_qpsolvers(ctrl: ACMPC, solver: str) -> list:
+    calls = []
+    opts = default_solver_options(solver, ctrl.config.tolerance)
+    for t, p in enumerate(_prefixes(ctrl.plan)):
+        structure, values, q_lin, extra = ctrl._prepare(t, p, None)
+        parts = structure.assemble(values, q_lin, extra, ctrl.slack_weight,
+                                   ctrl.config.slack_quadratic)
+        problem = qpsolvers_problem(structure, parts, dense=solver in DENSE_SOLVERS)
+        calls.append(lambda problem=problem: qpsolvers.solve_problem(problem, solver=solver,
+                                                                     **opts))
+    return calls
+
+
+def _ms(times) -> dict[str, float]:
+    a = 1e3 * np.asarray(times)
+    return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99))}
 
 
 def _agreement(a: list[np.ndarray], b: list[np.ndarray]) -> float:
     return float(max(np.max(np.abs(x - y)) for x, y in zip(a, b, strict=True)))
 
 
-def run_benchmark(horizons=HORIZONS, repeats: int = 3, solvers=SOLVERS,
+def _path(ctrl: ACMPC, repeats: int, bare_calls: list, ref_pred) -> dict[str, Any]:
+    times, solve, pred = _replay(ctrl, repeats)
+    bare = _ms(_time_calls(bare_calls, repeats))
+    row = {**_ms(times), "solver_call_median_ms": _ms(solve)["median_ms"],
+           "bare_median_ms": bare["median_ms"], "bare_p99_ms": bare["p99_ms"]}
+    row["ratio_to_bare"] = row["median_ms"] / bare["median_ms"]
+    row["fallbacks"] = int(ctrl.stats.fallback_count)
+    row["agreement"] = None if ref_pred is None else _agreement(pred, ref_pred)
+    return row, pred
+
+
+def run_benchmark(horizons=HORIZONS, repeats: int = 5, solvers=(),
                   include_cvxpy: bool = True) -> dict[str, Any]:
     """All measurements as one JSON-able dict (see the module docstring)."""
     plan, ctg, name = task_plan()
     solvers = [s for s in solvers if s in qpsolvers.available_solvers]
     out: dict[str, Any] = {"problem": name, "T": plan.problem.T, "repeats": repeats,
-                           "horizons": {}}
+                           "machine_before": machine(), "horizons": {}}
     for H in horizons:
         row: dict[str, Any] = {}
-        ref_t, ref_pred = _replay(plan, ctg, MPCConfig(H=H, backend="clarabel"), repeats)
-        bare = _stats(_bare(plan, ctg, H, repeats, None))
-        row["clarabel"] = {**_stats(ref_t), "ratio_to_bare": None}
-        row["clarabel_bare"] = bare
-        row["clarabel"]["ratio_to_bare"] = row["clarabel"]["median_ms"] / bare["median_ms"]
+        ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend="clarabel")).setup()
+        row["clarabel"], ref = _path(ctrl, repeats, _bare_clarabel_direct(ctrl), None)
+        ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend="qpsolvers", solver="daqp")).setup()
+        row["fast"], _ = _path(ctrl, repeats, _bare_daqp(ctrl), ref)
         if include_cvxpy:
-            t_cv, p_cv = _replay(plan, ctg, MPCConfig(H=H, backend="cvxpy"), repeats)
-            cv = _stats(t_cv)
-            row["cvxpy"] = {**cv, "ratio_to_bare": cv["median_ms"] / bare["median_ms"],
-                            "agreement": _agreement(p_cv, ref_pred)}
+            t0 = time.perf_counter()
+            ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend="cvxpy")).setup()
+            setup_s = time.perf_counter() - t0
+            row["cvxpy"], _ = _path(ctrl, repeats, _bare_clarabel_cvxpy(ctrl), ref)
+            row["cvxpy"]["setup_s"] = setup_s
+            row["cvxpy"]["ratio_to_clarabel_bare_direct"] = (
+                row["cvxpy"]["median_ms"] / row["clarabel"]["bare_median_ms"])
         row["qpsolvers"] = {}
         for solver in solvers:
-            t_q, p_q = _replay(plan, ctg, MPCConfig(H=H, backend="qpsolvers", solver=solver),
-                               repeats)
-            b = _stats(_bare(plan, ctg, H, repeats, solver))
-            path = _stats(t_q)
-            row["qpsolvers"][solver] = {**path, "bare_median_ms": b["median_ms"],
-                                        "ratio_to_bare": path["median_ms"] / b["median_ms"],
-                                        "agreement": _agreement(p_q, ref_pred)}
-        agreeing = {s: v for s, v in row["qpsolvers"].items() if v["agreement"] < 1e-6}
-        row["fastest_agreeing_solver"] = (min(agreeing, key=lambda s: agreeing[s]["median_ms"])
-                                          if agreeing else None)
+            ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend="qpsolvers", solver=solver)).setup()
+            row["qpsolvers"][solver], _ = _path(ctrl, repeats, _bare_qpsolvers(ctrl, solver),
+                                                ref)
         out["horizons"][str(H)] = row
+    out["machine_after"] = machine()
     return out
 
 
 def quick_step_benchmark(horizons=(1, 10, 50), repeats: int = 1) -> dict[str, Any]:
     """The compact form ``acmpc bench`` prints (medians [ms] per horizon)."""
-    res = run_benchmark(horizons, repeats)
+    res = run_benchmark(horizons, repeats, solvers=("osqp", "piqp", "proxqp"))
     rows = [res["horizons"][str(H)] for H in horizons]
     solvers = sorted(rows[0]["qpsolvers"]) if rows else []
-    fast = [r["fastest_agreeing_solver"] for r in rows]
     return {"H": list(horizons), "cvxpy_ms": [r["cvxpy"]["median_ms"] for r in rows],
-            "clarabel_bare_ms": [r["clarabel_bare"]["median_ms"] for r in rows],
-            "fast_ms": [r["qpsolvers"][f]["median_ms"] if f else None
-                        for r, f in zip(rows, fast, strict=True)],
-            "fast_solver": ",".join(sorted({f for f in fast if f})) or None,
-            "solvers_ms": {s: [r["qpsolvers"][s]["median_ms"] for r in rows] for s in solvers}}
+            "clarabel_bare_ms": [r["clarabel"]["bare_median_ms"] for r in rows],
+            "fast_ms": [r["fast"]["median_ms"] for r in rows],
+            "fast_bare_ms": [r["fast"]["bare_median_ms"] for r in rows],
+            "fast_solver": "daqp",
+            "solvers_ms": {"daqp": [r["fast"]["median_ms"] for r in rows],
+                           **{s: [r["qpsolvers"][s]["median_ms"] for r in rows]
+                              for s in solvers}},
+            "loadavg": res["machine_after"]["loadavg"]}
 
 
 def _print_table(res: dict[str, Any]) -> None:
-    print(f"{res['problem']}, T={res['T']}, medians over {res['repeats']} replay(s) [ms]")
+    mb, ma = res["machine_before"], res["machine_after"]
+    print(f"{res['problem']}, T={res['T']}, medians over {res['repeats']} replay(s) [ms]; "
+          f"{mb['cpu']} ({mb['cores']} cores), load {mb['loadavg'][0]:.2f} -> "
+          f"{ma['loadavg'][0]:.2f}")
+    print(f"{'H':>3} {'path':>9} {'step':>8} {'p99':>8} {'solver':>8} {'bare':>8} "
+          f"{'x bare':>7} {'agree':>8}")
     for H, row in res["horizons"].items():
-        cv = row.get("cvxpy")
-        cl = row["clarabel"]
-        line = (f"H={H:>3}: clarabel-bare {row['clarabel_bare']['median_ms']:.3f}  "
-                f"clarabel {cl['median_ms']:.3f} (x{cl['ratio_to_bare']:.2f})")
-        if cv:
-            line += (f"  cvxpy {cv['median_ms']:.3f} (cpu {cv['cpu_median_ms']:.3f}, "
-                     f"x{cv['ratio_to_bare']:.2f}, agree {cv['agreement']:.1e})")
-        print(line)
+        for key in ("fast", "cvxpy", "clarabel"):
+            if key in row:
+                v = row[key]
+                agree = "-" if v["agreement"] is None else f"{v['agreement']:.1e}"
+                print(f"{H:>3} {key:>9} {v['median_ms']:8.4f} {v['p99_ms']:8.4f} "
+                      f"{v['solver_call_median_ms']:8.4f} {v['bare_median_ms']:8.4f} "
+                      f"{v['ratio_to_bare']:7.2f} {agree:>8}")
         for s, v in row["qpsolvers"].items():
-            print(f"        {s:>8}: path {v['median_ms']:.3f} (cpu {v['cpu_median_ms']:.3f}) "
-                  f"p99 {v['p99_ms']:.3f} bare "
-                  f"{v['bare_median_ms']:.3f} (x{v['ratio_to_bare']:.2f}) agree "
-                  f"{v['agreement']:.1e}")
-        print(f"        fastest agreeing (1e-6): {row['fastest_agreeing_solver']}")
+            print(f"{H:>3} {s:>9} {v['median_ms']:8.4f} {v['p99_ms']:8.4f} "
+                  f"{v['solver_call_median_ms']:8.4f} {v['bare_median_ms']:8.4f} "
+                  f"{v['ratio_to_bare']:7.2f} {v['agreement']:8.1e}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--out", default=None, help="also write the JSON to this file")
     parser.add_argument("--horizons", default=",".join(map(str, HORIZONS)))
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--solvers", default="", help="extra qpsolvers solvers, e.g. osqp,piqp")
     parser.add_argument("--no-cvxpy", action="store_true")
     args = parser.parse_args()
     horizons = [int(h) for h in args.horizons.split(",") if h.strip()]
-    res = run_benchmark(horizons, args.repeats, include_cvxpy=not args.no_cvxpy)
+    solvers = [s for s in args.solvers.split(",") if s.strip()]
+    res = run_benchmark(horizons, args.repeats, solvers, include_cvxpy=not args.no_cvxpy)
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(res, fh, indent=1)
     if args.json:
         print(json.dumps(res))
     else:

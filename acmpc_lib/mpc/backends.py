@@ -18,6 +18,7 @@ counts it as a fallback and warns), never an exception.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -243,6 +244,9 @@ class DaqpWorkspace:
         self._base = (H, A_d)  # the matrices solve_vector assumes (restored after solve_full)
         self._dirty = False
         self._rows = mg + mh
+        ny, m = s.n_y, s.n_y + mg + mh
+        self._slices = (slice(0, ny), slice(ny, ny + m), slice(ny + m, ny + 2 * m),
+                        slice(ny + 2 * m, -1))
         self.warm_sense = self._sense0.copy()
         if flag >= 0:
             _, _, exitflag, info = self.model.solve()
@@ -288,19 +292,22 @@ class DaqpWorkspace:
         iters = int(info["iterations"])
         if exitflag <= 0:
             return _failed(f"daqp exitflag {exitflag}", dt, iters)
-        fval = 0.5 * float(y @ (H @ y)) + float(f @ y)
-        return _checked(y, fval + constant, f"daqp exitflag {exitflag}", iters, dt)
+        objective = float(y @ (0.5 * (H @ y) + f)) + constant
+        if not math.isfinite(objective):  # NaN/inf in y propagates (NaN * 0 is NaN)
+            return _failed(f"non-finite answer (daqp exitflag {exitflag})", dt, iters)
+        return RawSolution(y, objective, "daqp exitflag 1" if exitflag == 1 else
+                           f"daqp exitflag {exitflag}", True, iters, dt)
 
     def solve_vector(self, u: np.ndarray) -> RawSolution:
         t0 = time.perf_counter()
-        ny, m = self._ny, self._ny + self._rows
-        rc = u[ny + 2 * m:-1]
-        mats = {}
+        sf, su, sl, sr = self._slices
+        rc = u[sr]
+        f = u[sf]
         if self._dirty:
-            mats, self._dirty = {"H": self._base[0], "A": self._base[1]}, False
-        self.model.update(f=u[:ny], bupper=u[ny:ny + m], blower=u[ny + m:ny + 2 * m],
-                          sense=self.warm_sense, **mats)
-        return self._solve(self._base[0], u[:ny], float(rc @ rc + u[-1]), t0)
+            self.model.update(H=self._base[0], A=self._base[1])
+            self._dirty = False
+        self.model.update(f=f, bupper=u[su], blower=u[sl], sense=self.warm_sense)
+        return self._solve(self._base[0], f, float(rc @ rc + u[-1]), t0)
 
     def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                    ) -> RawSolution:

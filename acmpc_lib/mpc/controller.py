@@ -255,6 +255,7 @@ class ACMPC:
             raise ProblemDefinitionError(f"plan.x has shape {plan.x.shape}, expected "
                                          f"({self.T}, {self.n}).", term="plan")
         self._is_setup = False
+        self._prefix_shape = (self.k, self.n)
         self._warned: set[str] = set()
         self.reset()
 
@@ -435,6 +436,10 @@ class ACMPC:
 
     # ------------------------------------------------------------------ one step
     def _check_step(self, t: int, prefix: np.ndarray) -> np.ndarray:
+        if (type(t) is int and 0 <= t < self.T and type(prefix) is np.ndarray
+                and prefix.shape == self._prefix_shape and prefix.dtype == np.float64
+                and np.isfinite(prefix).all()):
+            return prefix  # the common case, checked cheaply
         if isinstance(t, bool) or int(t) != t or not 0 <= t < self.T:
             raise ProblemDefinitionError(f"the step must be an integer in [0, {self.T - 1}], "
                                          f"got {t}.", time_step=None, hint="t = 0 .. T-1.")
@@ -600,8 +605,8 @@ class ACMPC:
                 status = (f"fallback (last good SQP iterate {it - 1}) after solver status "
                           f"'{status}' in iteration {it}")
             result = StepResult(t, pred[0].copy(), pred, status, iters, it, solve_time, 0.0,
-                                failed, float(np.max(slack, initial=0.0)), good.objective,
-                                sp_.shrinking, kind)
+                                failed, float(slack.max()) if slack.size else 0.0,
+                                good.objective, sp_.shrinking, kind)
         else:
             pred, why = self._fallback(t, prefix, sp_.L)
             kind = "policy" if why == "cost-to-go policy" else "plan"
