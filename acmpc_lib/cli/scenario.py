@@ -37,6 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controllers", type=str, default=None,
                         help="comma-separated subset of the scenario's controllers")
     parser.add_argument("--jobs", type=int, default=None, help="parallel processes")
+    parser.add_argument("--scheduler", type=str, default=None, metavar="ADDRESS",
+                        help="run the seeds on a Dask cluster (e.g. tcp://host:8786)")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
                              "extension of thesis 6.2) beside 'acmpc'")
@@ -73,7 +75,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         controllers = {c: controllers[c] for c in wanted}
     config = scenario_config(n, **overrides)
     result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
-                          n_jobs=args.jobs)
+                          n_jobs=args.jobs, scheduler=args.scheduler)
     return result.to_json()
 
 

@@ -449,12 +449,15 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
 
 
 def run_scenario(scenario: int, controllers: dict[str, int | None], config: ScenarioConfig,
-                 *, seed: int = 0, seeds: int = 1, n_jobs: int | None = None) -> ScenarioRun:
+                 *, seed: int = 0, seeds: int = 1, n_jobs: int | None = None,
+                 scheduler: Any = None) -> ScenarioRun:
     """Run every controller for seeds ``seed .. seed + seeds - 1``.
 
     ``controllers``: ``{name: horizon or None}``. With ``n_jobs > 1`` (default: one job
     per core when there is more than one run) the runs go to parallel processes
-    (joblib/loky); each process plans once and sets each controller up once.
+    (joblib/loky); each process plans once and sets each controller up once. With
+    ``scheduler`` (a Dask scheduler address or client) the same jobs run on that cluster
+    (:func:`acmpc_lib.studies.sweep.run_jobs`); results are identical either way.
     """
     if int(seeds) < 1:
         raise ProblemDefinitionError(f"need at least one seed, got {seeds}.", term="seeds")
@@ -471,13 +474,10 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
             part = seed_list[c::chunks]
             if part:
                 jobs.append((name, horizon, part))
-    if n_jobs > 1 and len(jobs) > 1:
-        from joblib import Parallel, delayed
+    from acmpc_lib.studies.sweep import run_jobs
 
-        outs = Parallel(n_jobs=n_jobs)(delayed(_run_chunk)(name, h, config, part, scenario)
-                                       for name, h, part in jobs)
-    else:
-        outs = [_run_chunk(name, h, config, part, scenario) for name, h, part in jobs]
+    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario) for name, h, part in jobs],
+                    n_jobs=n_jobs, scheduler=scheduler)
     runs: dict[str, list[ClosedLoopResult]] = {name: [] for name in controllers}
     metrics: dict[str, list[Metrics]] = {name: [] for name in controllers}
     for (name, _, _), (r, m) in zip(jobs, outs, strict=True):

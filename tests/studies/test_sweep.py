@@ -1,0 +1,88 @@
+"""Sweeps on joblib and on a Dask LocalCluster give the local run's results bit for bit."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.studies.sweep import run_jobs, scenario_jobs, scenario_sweep
+
+TIMING = ("max_step_time_s",)
+
+
+def _power(a: float, b: int) -> float:
+    return a ** b
+
+
+def _comparable(rows):
+    return [(r.controller, r.table_offset, r.H, r.seed,
+             {k: v for k, v in r.metrics.items() if k not in TIMING}) for r in rows]
+
+
+def _same_bits(a, b):
+    """Equal, NaN equal to NaN (an undefined metric is NaN in both runs)."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same_bits(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(_same_bits(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and math.isnan(a):
+        return isinstance(b, float) and math.isnan(b)
+    return a == b and type(a) is type(b)
+
+
+@pytest.fixture(scope="module")
+def cluster_client():
+    distributed = pytest.importorskip("distributed")
+    # one in-process worker, reached over TCP on loopback (so an address works too)
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                       protocol="tcp://", host="127.0.0.1",
+                                       dashboard_address=None)
+    client = distributed.Client(cluster)
+    yield client
+    client.close()
+    cluster.close()
+
+
+def test_run_jobs_keeps_order_everywhere(cluster_client):
+    jobs = [(1.5, b) for b in range(6)]
+    expected = [1.5 ** b for b in range(6)]
+    assert run_jobs(_power, jobs, n_jobs=1) == expected
+    assert run_jobs(_power, jobs, n_jobs=2) == expected
+    assert run_jobs(_power, jobs, scheduler=cluster_client) == expected
+    address = cluster_client.scheduler.address
+    assert run_jobs(_power, jobs, scheduler=address) == expected  # by address, new client
+
+
+def test_scenario_sweep_is_identical_locally_on_joblib_and_on_dask(cluster_client):
+    kw = dict(offsets=[0.0, 0.01], seeds=[0, 1], horizons=[3], seeds_per_job=1)
+    local = scenario_sweep(1, n_jobs=1, **kw)
+    assert len(local) == 4 and [r.seed for r in local] == [0, 1, 0, 1]
+    assert local[0].metrics != local[1].metrics  # the seeds differ: a real sweep
+    pool = scenario_sweep(1, n_jobs=2, **kw)
+    dask = scenario_sweep(1, scheduler=cluster_client, **kw)
+    assert _same_bits(_comparable(local), _comparable(pool))
+    assert _same_bits(_comparable(local), _comparable(dask))
+
+
+def test_run_scenario_on_dask_equals_local(cluster_client):
+    from acmpc_lib.studies.scenarios import run_scenario, scenario_config
+
+    cfg = scenario_config(1, H=3)
+    local = run_scenario(1, {"acmpc": 3}, cfg, seeds=2, n_jobs=1)
+    dask = run_scenario(1, {"acmpc": 3}, cfg, seeds=2, n_jobs=2, scheduler=cluster_client)
+    a = [{k: v for k, v in m.as_dict().items() if k not in TIMING} for m in local.metrics["acmpc"]]
+    b = [{k: v for k, v in m.as_dict().items() if k not in TIMING} for m in dask.metrics["acmpc"]]
+    assert _same_bits(a, b)
+
+
+def test_sweep_errors_are_explained():
+    with pytest.raises(ProblemDefinitionError, match="n_jobs must be an integer"):
+        run_jobs(_power, [(1.0, 1)], n_jobs=0)
+    with pytest.raises(ProblemDefinitionError, match="n_jobs must be an integer"):
+        run_jobs(_power, [(1.0, 1)], n_jobs=10 ** 6)
+    with pytest.raises(ProblemDefinitionError, match="at least one offset"):
+        scenario_jobs(1, offsets=[], seeds=[0], horizons=[3])
+    with pytest.raises(ProblemDefinitionError, match="cannot reach the Dask scheduler"):
+        run_jobs(_power, [(1.0, 1)], scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
