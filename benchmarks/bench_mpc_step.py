@@ -31,15 +31,12 @@ import argparse
 import json
 import os
 import platform
-import time
 from typing import Any
 
-import clarabel
-import daqp
 import numpy as np
 import qpsolvers
-import scipy.sparse as sp
 
+from acmpc_lib.bench.step_timing import PATHS, plan_prefixes, step_scaling, time_calls
 from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.mpc.backends import DENSE_SOLVERS, default_solver_options, qpsolvers_problem
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
@@ -69,98 +66,10 @@ def machine() -> dict[str, Any]:
             "platform": platform.platform(), "loadavg": list(os.getloadavg())}
 
 
-def _prefixes(plan) -> list[np.ndarray]:
-    ext = plan.problem.extended(plan.x)
-    k = plan.problem.k
-    return [ext[t:t + k] for t in range(plan.problem.T)]
-
-
-def _replay(ctrl: ACMPC, repeats: int) -> tuple[list, list, list[np.ndarray]]:
-    """Step times, solver-call times [s] (all repeats) and the last repeat's predictions."""
-    prefixes = _prefixes(ctrl.plan)
-    ctrl.setup()
-    for t, p in enumerate(prefixes):  # warm-up (imports, first-touch of memory)
-        ctrl.make_step(t, p)
-    times, solve, preds = [], [], []
-    for _ in range(repeats):
-        ctrl.reset()
-        preds = []
-        for t, p in enumerate(prefixes):
-            r = ctrl.make_step(t, p)
-            times.append(r.step_time_s)
-            solve.append(r.solve_time_s)
-            preds.append(r.prediction)
-    return times, solve, preds
-
-
-def _time_calls(calls: list, repeats: int) -> list[float]:
-    for call in calls:
-        call()
-    out = []
-    for _ in range(repeats):
-        for call in calls:
-            t0 = time.perf_counter()
-            call()
-            out.append(time.perf_counter() - t0)
-    return out
-
-
-def _clarabel_call(P, q, A, b, cones, options):
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    for key, value in options.items():
-        setattr(settings, key, value)
-    return lambda: clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
-
-
-def _bare_daqp(ctrl: ACMPC) -> list:
-    calls = []
-    for t, p in enumerate(_prefixes(ctrl.plan)):
-        ws = ctrl._work[t]
-        u = ctrl._u0[t] + ctrl._U[t] @ p.ravel()
-        sf, su, sl, _ = ws._slices
-        H, A = ws._base
-        args = (H, u[sf].copy(), A, u[su].copy(), u[sl].copy(), ws._sense0.copy())
-        opts = ctrl._solver_options
-        calls.append(lambda args=args, opts=opts: daqp.solve(*args, **opts))
-    return calls
-
-
-def _bare_clarabel_cvxpy(ctrl: ACMPC) -> list:
-    calls = []
-    for t, p in enumerate(_prefixes(ctrl.plan)):
-        ws = ctrl._work[t]
-        maps = ws.maps
-        u = ctrl._u0[t] + ctrl._U[t] @ p.ravel()
-        Pd, Ad = maps.matrices(u[:-1])
-        q, b, _ = maps.vectors(u[:-1])
-        n = maps.n_var
-        P = sp.csc_matrix((Pd, maps.P_indices, maps.P_indptr), shape=(n, n))
-        A = sp.csc_matrix((Ad, maps.A_indices, maps.A_indptr), shape=(maps.m, n))
-        calls.append(_clarabel_call(P, q, A, b, maps.cones, ctrl._solver_options))
-    return calls
-
-
-def _bare_clarabel_direct(ctrl: ACMPC) -> list:
-    calls = []
-    for t, p in enumerate(_prefixes(ctrl.plan)):
-        structure, values, q_lin, extra = ctrl._prepare(t, p, None)
-        parts = structure.assemble(values, q_lin, extra, ctrl.slack_weight,
-                                   ctrl.config.slack_quadratic)
-        s = structure
-        P = s.P_triu.matrix(parts["P_entries"][s._P_upper])
-        K = s.K.matrix(np.concatenate([parts["A_entries"], parts["G_entries"]]))
-        rhs = np.concatenate([parts["b"], parts["h"]])
-        cones = ([clarabel.ZeroConeT(s.m["eq"])] if s.m["eq"] else []) + (
-            [clarabel.NonnegativeConeT(s.m["ineq"] + s.n_slack)] if s.n_slack else [])
-        calls.append(_clarabel_call(P, parts["q"], K, rhs, cones, ctrl._solver_options))
-    return calls
-
-
 def _bare_qpsolvers(ctrl: ACMPC, solver: str) -> list:
     calls = []
     opts = default_solver_options(solver, ctrl.config.tolerance)
-    for t, p in enumerate(_prefixes(ctrl.plan)):
+    for t, p in enumerate(plan_prefixes(ctrl.plan)):
         structure, values, q_lin, extra = ctrl._prepare(t, p, None)
         parts = structure.assemble(values, q_lin, extra, ctrl.slack_weight,
                                    ctrl.config.slack_quadratic)
@@ -170,24 +79,12 @@ def _bare_qpsolvers(ctrl: ACMPC, solver: str) -> list:
     return calls
 
 
-def _ms(times) -> dict[str, float]:
-    a = 1e3 * np.asarray(times)
-    return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99))}
-
-
-def _agreement(a: list[np.ndarray], b: list[np.ndarray]) -> float:
-    return float(max(np.max(np.abs(x - y)) for x, y in zip(a, b, strict=True)))
-
-
-def _path(ctrl: ACMPC, repeats: int, bare_calls: list, ref_pred) -> dict[str, Any]:
-    times, solve, pred = _replay(ctrl, repeats)
-    bare = _ms(_time_calls(bare_calls, repeats))
-    row = {**_ms(times), "solver_call_median_ms": _ms(solve)["median_ms"],
-           "bare_median_ms": bare["median_ms"], "bare_p99_ms": bare["p99_ms"]}
-    row["ratio_to_bare"] = row["median_ms"] / bare["median_ms"]
-    row["fallbacks"] = int(ctrl.stats.fallback_count)
-    row["agreement"] = None if ref_pred is None else _agreement(pred, ref_pred)
-    return row, pred
+def _row(row: dict[str, float]) -> dict[str, Any]:
+    """The benchmark's field names for a :func:`time_path` row."""
+    return {"median_ms": row["step_ms"], "p99_ms": row["p99_ms"],
+            "solver_call_median_ms": row["solver_ms"], "bare_median_ms": row["bare_ms"],
+            "ratio_to_bare": row["ratio_to_bare"], "fallbacks": row["fallbacks"],
+            "setup_s": row["setup_s"], "agreement": row.get("max_diff")}
 
 
 def run_benchmark(horizons=HORIZONS, repeats: int = 5, solvers=(),
@@ -195,27 +92,38 @@ def run_benchmark(horizons=HORIZONS, repeats: int = 5, solvers=(),
     """All measurements as one JSON-able dict (see the module docstring)."""
     plan, ctg, name = task_plan()
     solvers = [s for s in solvers if s in qpsolvers.available_solvers]
+    if not horizons:
+        raise SystemExit("no horizons given")
     out: dict[str, Any] = {"problem": name, "T": plan.problem.T, "repeats": repeats,
                            "machine_before": machine(), "horizons": {}}
+    paths = dict(PATHS) if include_cvxpy else {k: v for k, v in PATHS.items() if k != "cvxpy"}
     for H in horizons:
-        row: dict[str, Any] = {}
-        ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend="clarabel")).setup()
-        row["clarabel"], ref = _path(ctrl, repeats, _bare_clarabel_direct(ctrl), None)
-        ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend="qpsolvers", solver="daqp")).setup()
-        row["fast"], _ = _path(ctrl, repeats, _bare_daqp(ctrl), ref)
-        if include_cvxpy:
-            t0 = time.perf_counter()
-            ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend="cvxpy")).setup()
-            setup_s = time.perf_counter() - t0
-            row["cvxpy"], _ = _path(ctrl, repeats, _bare_clarabel_cvxpy(ctrl), ref)
-            row["cvxpy"]["setup_s"] = setup_s
+        rows = step_scaling(plan, ctg, [H], repeats, paths)[H]
+        row: dict[str, Any] = {label: _row(r) for label, r in rows.items()}
+        row["clarabel"]["agreement"] = None
+        if "cvxpy" in row:
             row["cvxpy"]["ratio_to_clarabel_bare_direct"] = (
                 row["cvxpy"]["median_ms"] / row["clarabel"]["bare_median_ms"])
         row["qpsolvers"] = {}
+        ref = None
         for solver in solvers:
             ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend="qpsolvers", solver=solver)).setup()
-            row["qpsolvers"][solver], _ = _path(ctrl, repeats, _bare_qpsolvers(ctrl, solver),
-                                                ref)
+            times = [ctrl.make_step(t, p).step_time_s for t, p in enumerate(plan_prefixes(plan))
+                     for _ in range(repeats)]
+            bare = time_calls(_bare_qpsolvers(ctrl, solver), repeats)
+            if ref is None:
+                ref_ctrl = ACMPC(plan, ctg, MPCConfig(H=H, backend="clarabel")).setup()
+                ref = [ref_ctrl.make_step(t, p).prediction
+                       for t, p in enumerate(plan_prefixes(plan))]
+            ctrl.reset()
+            preds = [ctrl.make_step(t, p).prediction for t, p in enumerate(plan_prefixes(plan))]
+            med, b_med = 1e3 * float(np.median(times)), 1e3 * float(np.median(bare))
+            row["qpsolvers"][solver] = {
+                "median_ms": med, "p99_ms": 1e3 * float(np.percentile(times, 99)),
+                "solver_call_median_ms": float("nan"), "bare_median_ms": b_med,
+                "ratio_to_bare": med / b_med, "fallbacks": ctrl.stats.fallback_count,
+                "agreement": float(max(np.max(np.abs(a - b)) for a, b in zip(preds, ref,
+                                                                            strict=True)))}
         out["horizons"][str(H)] = row
     out["machine_after"] = machine()
     return out
