@@ -86,3 +86,40 @@ def test_sweep_errors_are_explained():
         scenario_jobs(1, offsets=[], seeds=[0], horizons=[3])
     with pytest.raises(ProblemDefinitionError, match="cannot reach the Dask scheduler"):
         run_jobs(_power, [(1.0, 1)], scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
+
+
+def _without_timing(d):
+    if isinstance(d, dict):
+        return {k: _without_timing(v) for k, v in d.items() if k not in TIMING}
+    return d
+
+
+def test_scenario_repeats_are_bit_identical_in_one_process_and_across_jobs():
+    """Issue 17.5: same scenario twice in one process, --jobs 1 vs --jobs 2: same metrics."""
+    from acmpc_lib.studies.scenarios import run_scenario, scenario_config
+
+    controllers = {"acmpc": 3, "aclqr": 1}
+    cfg = scenario_config(3, H=3)
+    once = run_scenario(3, controllers, cfg, seeds=3, n_jobs=1).to_json()
+    twice = run_scenario(3, controllers, cfg, seeds=3, n_jobs=1).to_json()
+    jobs2 = run_scenario(3, controllers, cfg, seeds=3, n_jobs=2).to_json()
+    assert _same_bits(_without_timing(once), _without_timing(twice))
+    assert _same_bits(_without_timing(once), _without_timing(jobs2))
+
+
+def test_scenario_cli_gives_the_same_json_in_two_processes():
+    import json
+    import os
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-c", "import sys; from acmpc_lib.cli import main; sys.exit(main())",
+           "scenario", "1", "--H", "3", "--seeds", "2",
+           "--controllers", "acmpc", "--json"]
+    env = dict(os.environ)
+    outs = []
+    for jobs in ("1", "2"):
+        res = subprocess.run(cmd + ["--jobs", jobs], capture_output=True, text=True, env=env,
+                             timeout=300, check=True)
+        outs.append(json.loads(res.stdout))
+    assert _same_bits(_without_timing(outs[0]), _without_timing(outs[1]))
