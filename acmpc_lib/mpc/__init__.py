@@ -6,8 +6,9 @@
 
 Modules: :mod:`~acmpc_lib.mpc.cost_to_go` (the quadratic cost-to-go, recursion (4.4)),
 :mod:`~acmpc_lib.mpc.config` (MPCConfig), :mod:`~acmpc_lib.mpc.step_qp` (the QP's
-structure and numbers, StepQP), :mod:`~acmpc_lib.mpc.backends` (cvxpy / Clarabel /
-qpsolvers), :mod:`~acmpc_lib.mpc.controller` (ACMPC, StepResult, MPCStats).
+structure and numbers, StepQP), :mod:`~acmpc_lib.mpc.backends` (one solver workspace per
+controller and step: cvxpy / Clarabel / DAQP / qpsolvers), :mod:`~acmpc_lib.mpc.controller`
+(ACMPC, StepResult, MPCStats).
 """
 
 from acmpc_lib.mpc.config import BACKENDS, LINEARIZATIONS, MPCConfig

@@ -303,10 +303,14 @@ class DaqpWorkspace:
         sf, su, sl, sr = self._slices
         rc = u[sr]
         f = u[sf]
-        if self._dirty:
-            self.model.update(H=self._base[0], A=self._base[1])
-            self._dirty = False
-        self.model.update(f=f, bupper=u[su], blower=u[sl], sense=self.warm_sense)
+        try:
+            if self._dirty:
+                self.model.update(H=self._base[0], A=self._base[1])
+                self._dirty = False
+            self.model.update(f=f, bupper=u[su], blower=u[sl], sense=self.warm_sense)
+        except Exception as exc:  # noqa: BLE001
+            return _failed(f"daqp update raised {type(exc).__name__}: {exc}",
+                           time.perf_counter() - t0)
         return self._solve(self._base[0], f, float(rc @ rc + u[-1]), t0)
 
     def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
@@ -317,8 +321,12 @@ class DaqpWorkspace:
         bu, bl = self._bounds(parts["h"][:self._mg], parts["b"])
         t0 = time.perf_counter()
         self._dirty = True
-        self.model.update(H=H, f=parts["q"], A=A_d, bupper=bu, blower=bl,
-                          sense=self.warm_sense)
+        try:
+            self.model.update(H=H, f=parts["q"], A=A_d, bupper=bu, blower=bl,
+                              sense=self.warm_sense)
+        except Exception as exc:  # noqa: BLE001
+            return _failed(f"daqp update raised {type(exc).__name__}: {exc}",
+                           time.perf_counter() - t0)
         return self._solve(H, parts["q"], parts["constant"], t0)
 
 

@@ -40,12 +40,14 @@ class MPCConfig:
     sqp_tolerance:
         Stop the SQP iterations early when ``max |x_new - x_old|`` falls below this.
     backend:
-        ``"cvxpy"`` (teaching path: a DPP cvxpy problem solved by Clarabel), ``"clarabel"``
-        (the same QP assembled directly as sparse matrices, solved by a persistent Clarabel
-        solver whose data are updated in place) or ``"qpsolvers"`` (the same matrices handed
-        to ``qpsolvers.solve_problem`` with solver ``solver``).
+        ``"cvxpy"`` (teaching path and default: one DPP cvxpy problem per step structure,
+        its compiled parameter maps driven directly, a persistent Clarabel solver per step),
+        ``"clarabel"`` (the same QP assembled directly as sparse matrices, without cvxpy's
+        auxiliary variables, persistent Clarabel solver per step) or ``"qpsolvers"`` (the
+        same matrices for solver ``solver``; ``"daqp"`` is the fast path: a persistent
+        ``daqp.Model`` per step, other solvers go through ``qpsolvers.solve_problem``).
     solver:
-        qpsolvers solver name for ``backend="qpsolvers"`` (e.g. ``"daqp"``, ``"piqp"``).
+        solver name for ``backend="qpsolvers"`` (e.g. ``"daqp"``, ``"piqp"``).
     slack_weight:
         Weight of the exact L1 penalty on the inequality slacks. ``None`` picks
         ``max(1e3, 10 max lambda*)`` from the plan's multipliers (an exact penalty must
@@ -62,7 +64,10 @@ class MPCConfig:
         scalar convex cvxpy expression that is added to every step's objective. A concave or
         non-DCP term raises :class:`~acmpc_lib.errors.NonConvexTermError` with an explanation.
     solver_options:
-        Extra keyword options for the solver (override the defaults above).
+        Extra keyword options for the solver (override the defaults above). For Clarabel
+        (``backend`` ``"cvxpy"``/``"clarabel"``) and DAQP the names are checked here; an
+        unknown one raises :class:`~acmpc_lib.errors.ProblemDefinitionError` listing the
+        valid ones.
     """
 
     H: int
@@ -83,7 +88,8 @@ class MPCConfig:
             if not callable(self.extra_cost):
                 raise ProblemDefinitionError(
                     "extra_cost must be a function x -> cvxpy expression.", term="extra_cost",
-                    hint="e.g. extra_cost=lambda x: 0.1 * cp.sum_squares(x[:, 1]).")
+                    hint="e.g. extra_cost=lambda x: 0.1 * cp.sum_squares(x[:, 0]) "
+                         "(x has shape (L, n)).")
             if self.backend != "cvxpy":
                 raise ProblemDefinitionError(
                     f"a cvxpy extra_cost needs backend='cvxpy', got '{self.backend}'.",

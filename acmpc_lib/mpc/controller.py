@@ -14,10 +14,18 @@ When ``t + H >= T`` the step solves the remaining problem ``x_{t:T-1}`` with the
 constraints and no cost-to-go or tube (shrinking horizon). ``H = 1`` is the approximate
 constrained LQR, ``H = T`` complete replanning, through the same class.
 
-Fallback: if the solver gives no usable answer the controller returns the cost-to-go
-policy ``x_t = -E_t^{-1} (C_t^T z + e_t)`` (``z`` the prefix), rolled forward over the
-horizon for the prediction, and counts it (``stats.fallback_count``). If even the policy is
-unavailable (singular ``E_t``) the plan's ``x*_t`` is returned.
+Workspaces: ``setup()`` builds, per step ``t``, the step's structure and a persistent solver
+(:mod:`acmpc_lib.mpc.backends`) owned by this controller alone, from the plan's own data;
+with ``linearization="plan"`` only the prefix-dependent vectors change per step (an affine
+map of the prefix extracted at set-up). Nothing is shared between controllers or kept at
+module level, so the same run gives the same bits whatever ran before.
+
+Fallback: if the solver gives no usable answer (a non-optimal status, an exception, a NaN or
+inf answer) the controller returns the cost-to-go policy ``x_t = -E_t^{-1} (C_t^T z + e_t)``
+(``z`` the prefix), rolled forward over the horizon for the prediction, and counts it
+(``stats.fallback_count``). If even the policy is unavailable (singular ``E_t``) the plan's
+``x*_t`` is returned. If a later SQP iteration fails, the last good iterate is kept (also
+counted). Each kind warns once per controller with :class:`~acmpc_lib.errors.FallbackWarning`.
 
 The controller knows nothing of robots: it returns configurations ``x_t``; a robot-aware
 wrapper turns them into torques.
@@ -216,9 +224,9 @@ class ACMPC:
     """Approximate constrained MPC built from a plan and its cost-to-go.
 
     Lifecycle (like do-mpc): ``ctrl = ACMPC(plan, ctg, MPCConfig(H=10))``,
-    ``ctrl.setup()`` (precomputes every step's structure and the plan linearizations; also
-    called by the first ``make_step``), then ``ctrl.make_step(t, prefix)`` for
-    ``t = 0 .. T-1``.
+    ``ctrl.setup()`` (precomputes every step's structure, the plan linearizations and one
+    solver workspace per step; also called by the first ``make_step``), then
+    ``ctrl.make_step(t, prefix)`` for ``t = 0 .. T-1``.
 
     Parameters
     ----------
