@@ -83,6 +83,7 @@ def _row(row: dict[str, float]) -> dict[str, Any]:
     """The benchmark's field names for a :func:`time_path` row."""
     return {"median_ms": row["step_ms"], "p99_ms": row["p99_ms"],
             "solver_call_median_ms": row["solver_ms"], "bare_median_ms": row["bare_ms"],
+            "cpu_median_ms": row["cpu_ms"],
             "ratio_to_bare": row["ratio_to_bare"], "fallbacks": row["fallbacks"],
             "setup_s": row["setup_s"], "agreement": row.get("max_diff")}
 
@@ -150,7 +151,7 @@ def _print_table(res: dict[str, Any]) -> None:
     print(f"{res['problem']}, T={res['T']}, medians over {res['repeats']} replay(s) [ms]; "
           f"{mb['cpu']} ({mb['cores']} cores), load {mb['loadavg'][0]:.2f} -> "
           f"{ma['loadavg'][0]:.2f}")
-    print(f"{'H':>3} {'path':>9} {'step':>8} {'p99':>8} {'solver':>8} {'bare':>8} "
+    print(f"{'H':>3} {'path':>9} {'step':>8} {'p99':>8} {'cpu':>8} {'solver':>8} {'bare':>8} "
           f"{'x bare':>7} {'agree':>8}")
     for H, row in res["horizons"].items():
         for key in ("fast", "cvxpy", "clarabel"):
@@ -158,10 +159,11 @@ def _print_table(res: dict[str, Any]) -> None:
                 v = row[key]
                 agree = "-" if v["agreement"] is None else f"{v['agreement']:.1e}"
                 print(f"{H:>3} {key:>9} {v['median_ms']:8.4f} {v['p99_ms']:8.4f} "
-                      f"{v['solver_call_median_ms']:8.4f} {v['bare_median_ms']:8.4f} "
+                      f"{v['cpu_median_ms']:8.4f} {v['solver_call_median_ms']:8.4f} "
+                      f"{v['bare_median_ms']:8.4f} "
                       f"{v['ratio_to_bare']:7.2f} {agree:>8}")
         for s, v in row["qpsolvers"].items():
-            print(f"{H:>3} {s:>9} {v['median_ms']:8.4f} {v['p99_ms']:8.4f} "
+            print(f"{H:>3} {s:>9} {v['median_ms']:8.4f} {v['p99_ms']:8.4f} {'-':>8} "
                   f"{v['solver_call_median_ms']:8.4f} {v['bare_median_ms']:8.4f} "
                   f"{v['ratio_to_bare']:7.2f} {v['agreement']:8.1e}")
 

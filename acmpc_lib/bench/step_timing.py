@@ -126,8 +126,9 @@ def time_path(plan: Plan, cost_to_go: CostToGo, config: MPCConfig, repeats: int 
               ) -> tuple[dict[str, float], list[np.ndarray]]:
     """Median step, solver-call and bare-peer times [ms] of one path; its predictions.
 
-    Returns ``({"step_ms", "p99_ms", "solver_ms", "bare_ms", "ratio_to_bare", "setup_s",
-    "fallbacks"}, predictions of the last replay)``.
+    Returns ``({"step_ms", "p99_ms", "solver_ms", "bare_ms", "ratio_to_bare", "cpu_ms",
+    "setup_s", "fallbacks"}, predictions of the last replay)``; ``cpu_ms`` is the median
+    thread CPU time of a step (less sensitive than wall time to other processes' load).
     """
     t0 = time.perf_counter()
     ctrl = ACMPC(plan, cost_to_go, config).setup()
@@ -135,18 +136,23 @@ def time_path(plan: Plan, cost_to_go: CostToGo, config: MPCConfig, repeats: int 
     prefixes = plan_prefixes(plan)
     for t, p in enumerate(prefixes):  # warm-up
         ctrl.make_step(t, p)
-    steps, solve, preds = [], [], []
+    steps, solve, cpu, preds = [], [], [], []
     for _ in range(repeats):
         ctrl.reset()
-        preds = [ctrl.make_step(t, p) for t, p in enumerate(prefixes)]
-        steps += [r.step_time_s for r in preds]
-        solve += [r.solve_time_s for r in preds]
+        preds = []
+        for t, p in enumerate(prefixes):
+            c0 = time.thread_time()
+            preds.append(ctrl.make_step(t, p))
+            cpu.append(time.thread_time() - c0)
+        steps += [r.step_time_s for r in preds[-len(prefixes):]]
+        solve += [r.solve_time_s for r in preds[-len(prefixes):]]
     fallbacks = ctrl.stats.fallback_count
     bare = time_calls(bare_calls(ctrl), repeats)
     row = {"step_ms": 1e3 * float(np.median(steps)),
            "p99_ms": 1e3 * float(np.percentile(steps, 99)),
            "solver_ms": 1e3 * float(np.median(solve)), "bare_ms": 1e3 * float(np.median(bare)),
-           "setup_s": setup_s, "fallbacks": int(fallbacks)}
+           "cpu_ms": 1e3 * float(np.median(cpu)), "setup_s": setup_s,
+           "fallbacks": int(fallbacks)}
     row["ratio_to_bare"] = row["step_ms"] / row["bare_ms"]
     return row, [r.prediction for r in preds]
 
