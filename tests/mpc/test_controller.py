@@ -166,12 +166,15 @@ def test_runs_are_bit_identical_whatever_ran_before(curve, backend, solver):
     for t, pred in first.items():
         assert np.array_equal(pred, again[t]), t
         assert np.array_equal(pred, backwards[t]), t
-    ctrl.reset()  # the same controller, second run
+    # the same controller reused for another run, then the first run's steps again
     for t in range(plan.problem.T):
-        r = ctrl.make_step(t, _plan_prefix(plan, t) + 0.0)
-    again2, _ = _run(plan, ctg, backend, solver)
-    assert all(np.array_equal(first[t], again2[t]) for t in first)
-    assert r.prediction.shape[0] == 1
+        ctrl.make_step(t, _plan_prefix(plan, t) + 0.03)
+    ctrl.reset()
+    rng = np.random.default_rng(7)
+    k, n = plan.problem.k, plan.problem.n
+    for t in range(plan.problem.T):
+        prefix = _plan_prefix(plan, t) + 0.01 * rng.normal(size=(k, n))
+        assert np.array_equal(ctrl.make_step(t, prefix).prediction, first[t]), t
 
 
 def test_two_controllers_share_no_solver_state(curve):
