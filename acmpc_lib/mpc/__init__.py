@@ -6,8 +6,9 @@
 
 Modules: :mod:`~acmpc_lib.mpc.cost_to_go` (the quadratic cost-to-go, recursion (4.4)),
 :mod:`~acmpc_lib.mpc.config` (MPCConfig), :mod:`~acmpc_lib.mpc.step_qp` (the QP's
-structure and numbers, StepQP), :mod:`~acmpc_lib.mpc.backends` (cvxpy / Clarabel /
-qpsolvers), :mod:`~acmpc_lib.mpc.controller` (ACMPC, StepResult, MPCStats).
+structure and numbers, StepQP), :mod:`~acmpc_lib.mpc.backends` (one solver workspace per
+controller and step: cvxpy / Clarabel / DAQP / qpsolvers), :mod:`~acmpc_lib.mpc.controller`
+(ACMPC, StepResult, MPCStats).
 """
 
 from acmpc_lib.mpc.config import BACKENDS, LINEARIZATIONS, MPCConfig
@@ -15,9 +16,7 @@ from acmpc_lib.mpc.controller import (
     ACMPC,
     MPCStats,
     StepResult,
-    clear_structure_cache,
     problem_signature,
-    structure_cache_size,
 )
 from acmpc_lib.mpc.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.mpc.step_qp import StepQP, StepStructure
@@ -25,6 +24,5 @@ from acmpc_lib.mpc.step_qp import StepQP, StepStructure
 __all__ = [
     "ACMPC", "BACKENDS", "CostToGo", "LINEARIZATIONS", "MPCConfig", "MPCStats", "StepQP",
     "StepResult", "build_cost_to_go",
-    "StepStructure", "clear_structure_cache", "problem_signature",
-    "structure_cache_size",
+    "StepStructure", "problem_signature",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -9,6 +10,7 @@ from typing import Any
 import qpsolvers
 
 from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.mpc.backends import check_solver_options
 
 LINEARIZATIONS = ("plan", "previous")
 BACKENDS = ("cvxpy", "clarabel", "qpsolvers")
@@ -38,12 +40,14 @@ class MPCConfig:
     sqp_tolerance:
         Stop the SQP iterations early when ``max |x_new - x_old|`` falls below this.
     backend:
-        ``"cvxpy"`` (teaching path: a DPP cvxpy problem solved by Clarabel), ``"clarabel"``
-        (the same QP assembled directly as sparse matrices, solved by a persistent Clarabel
-        solver whose data are updated in place) or ``"qpsolvers"`` (the same matrices handed
-        to ``qpsolvers.solve_problem`` with solver ``solver``).
+        ``"cvxpy"`` (teaching path and default: one DPP cvxpy problem per step structure,
+        its compiled parameter maps driven directly, a persistent Clarabel solver per step),
+        ``"clarabel"`` (the same QP assembled directly as sparse matrices, without cvxpy's
+        auxiliary variables, persistent Clarabel solver per step) or ``"qpsolvers"`` (the
+        same matrices for solver ``solver``; ``"daqp"`` is the fast path: a persistent
+        ``daqp.Model`` per step, other solvers go through ``qpsolvers.solve_problem``).
     solver:
-        qpsolvers solver name for ``backend="qpsolvers"`` (e.g. ``"daqp"``, ``"piqp"``).
+        solver name for ``backend="qpsolvers"`` (e.g. ``"daqp"``, ``"piqp"``).
     slack_weight:
         Weight of the exact L1 penalty on the inequality slacks. ``None`` picks
         ``max(1e3, 10 max lambda*)`` from the plan's multipliers (an exact penalty must
@@ -60,7 +64,10 @@ class MPCConfig:
         scalar convex cvxpy expression that is added to every step's objective. A concave or
         non-DCP term raises :class:`~acmpc_lib.errors.NonConvexTermError` with an explanation.
     solver_options:
-        Extra keyword options for the solver (override the defaults above).
+        Extra keyword options for the solver (override the defaults above). For Clarabel
+        (``backend`` ``"cvxpy"``/``"clarabel"``) and DAQP the names are checked here; an
+        unknown one raises :class:`~acmpc_lib.errors.ProblemDefinitionError` listing the
+        valid ones.
     """
 
     H: int
@@ -81,7 +88,8 @@ class MPCConfig:
             if not callable(self.extra_cost):
                 raise ProblemDefinitionError(
                     "extra_cost must be a function x -> cvxpy expression.", term="extra_cost",
-                    hint="e.g. extra_cost=lambda x: 0.1 * cp.sum_squares(x[:, 1]).")
+                    hint="e.g. extra_cost=lambda x: 0.1 * cp.sum_squares(x[:, 0]) "
+                         "(x has shape (L, n)).")
             if self.backend != "cvxpy":
                 raise ProblemDefinitionError(
                     f"a cvxpy extra_cost needs backend='cvxpy', got '{self.backend}'.",
@@ -94,6 +102,11 @@ class MPCConfig:
             raise ProblemDefinitionError(
                 f"the tube weight rho must be >= 0, got {self.rho}.", term="rho",
                 hint="a negative tube weight rewards leaving the plan; use rho >= 0.")
+        if not math.isfinite(self.rho):
+            raise ProblemDefinitionError(
+                f"the tube weight rho must be finite, got {self.rho}.", term="rho",
+                hint="an infinite weight pins x_{t+H-1} to the plan; use a large finite "
+                     "rho (e.g. 1e3) instead.")
         if self.linearization not in LINEARIZATIONS:
             raise ProblemDefinitionError(
                 f"unknown linearization '{self.linearization}'.", term="linearization",
@@ -110,12 +123,26 @@ class MPCConfig:
             raise ProblemDefinitionError(
                 f"qpsolvers solver '{self.solver}' is not installed.", term="solver",
                 hint=f"installed: {sorted(qpsolvers.available_solvers)}.")
-        if self.slack_weight is not None and not self.slack_weight > 0:
+        if self.slack_weight is not None and not 0 < self.slack_weight < math.inf:
             raise ProblemDefinitionError(
-                f"slack_weight must be positive, got {self.slack_weight}.",
-                term="slack_weight", hint="use None for the automatic choice.")
-        if not self.slack_quadratic >= 0:
-            raise ProblemDefinitionError("slack_quadratic must be >= 0.",
-                                         term="slack_quadratic")
-        if not self.tolerance > 0:
-            raise ProblemDefinitionError("tolerance must be positive.", term="tolerance")
+                f"slack_weight must be positive and finite, got {self.slack_weight}.",
+                term="slack_weight", hint="use None for the automatic choice (an infinite "
+                "weight would make the softened constraints hard again).")
+        if not 0 <= self.slack_quadratic < math.inf:
+            raise ProblemDefinitionError(
+                f"slack_quadratic must be >= 0 and finite, got {self.slack_quadratic}.",
+                term="slack_quadratic")
+        if not 0 < self.tolerance < math.inf:
+            raise ProblemDefinitionError(
+                f"tolerance must be positive and finite, got {self.tolerance}.",
+                term="tolerance", hint="e.g. 1e-12 (the default) .. 1e-6.")
+        if not (math.isfinite(self.sqp_tolerance) and self.sqp_tolerance >= 0):
+            raise ProblemDefinitionError(
+                f"sqp_tolerance must be >= 0 and finite, got {self.sqp_tolerance}.",
+                term="sqp_tolerance")
+        if not isinstance(self.solver_options, dict):
+            raise ProblemDefinitionError(
+                f"solver_options must be a dict, got {type(self.solver_options).__name__}.",
+                term="solver_options", hint="e.g. solver_options={'max_iter': 50}.")
+        check_solver_options("clarabel" if self.backend != "qpsolvers" else self.solver,
+                             self.solver_options)
