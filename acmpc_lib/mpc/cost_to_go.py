@@ -9,10 +9,14 @@ Three steps, one function each:
                     + mu g_t^T I_lambda g_t + nu h_t^T h_t                   (augmented, 5.2)
 
    with ``I_lambda = diag([lambda_i > 0 or g_i(x*) >= 0])`` frozen at the plan. The Hessian
-   is Gauss-Newton ``2 Jr^T Jr`` for the sum-of-squares cost plus the exact curvature of the
-   constraints weighted by ``lambda + 2 mu I g`` and ``kappa + 2 nu h`` (analytic where the
-   feature provides it, central differences of the Jacobian otherwise), plus the penalty
-   Gauss-Newton parts ``2 mu Jg^T I Jg + 2 nu Jh^T Jh``.
+   is the exact Hessian of that function at the plan: ``2 Jr^T Jr + 2 sum r_i nabla^2 r_i``
+   for the sum-of-squares cost (the second part is what Gauss-Newton drops; on the sliding
+   task it is the pull-to-table cost's ``2 xi D_c nabla^2 D_c``, which changes the sign of
+   the tail cost's curvature at t = 0), the curvature of the constraints weighted by
+   ``lambda + 2 mu I g`` and ``kappa + 2 nu h`` (analytic where the feature provides it,
+   central differences of the Jacobian otherwise), and the penalty parts
+   ``2 mu Jg^T I Jg + 2 nu Jh^T Jh``. ``cost_second_order=False`` gives the Gauss-Newton
+   variant for comparison.
 
 2. :func:`build_cost_to_go` with ``method="recursion"``: Bellman's principle on the quadratic
    models, backwards from ``V_T = 0`` (4.4), for any order ``k``.
@@ -150,6 +154,12 @@ class CostToGo:
         is the first step of the parametric solution, which also satisfies the equalities
         (``E, C, e`` are then the objective blocks of the one-step problem only).
     method: ``"recursion"`` or ``"dense"``.
+    z_plan: ``(T+1, k n)`` the plan's separators ``z*_t = x*_{t-k:t-1}`` (prefix rows for
+        ``t < k``): the centre every PSD projection is re-centred at (see
+        :meth:`projected`). ``None`` for a cost-to-go built by hand.
+    cost_second_order: whether the stage models include the cost's own curvature
+        ``2 sum r_i nabla^2 r_i`` (``True``, the default of :func:`build_cost_to_go`) or
+        are Gauss-Newton on the cost (``False``).
     """
 
     V: np.ndarray
@@ -171,6 +181,8 @@ class CostToGo:
     K: np.ndarray | None = None
     kff: np.ndarray | None = None
     method: str = "recursion"
+    z_plan: np.ndarray | None = None
+    cost_second_order: bool = True
 
     @property
     def T(self) -> int:
@@ -205,48 +217,94 @@ class CostToGo:
         """Largest eigenvalue of ``V_t`` for ``t = 0 .. T``, shape ``(T+1,)``."""
         return np.array([np.linalg.eigvalsh(V)[-1] for V in self.V])
 
-    def psd_clipped(self) -> tuple[CostToGo, float]:
-        """A copy whose ``V_t`` have their negative eigenvalues set to zero.
+    def projected(self, t: int, center: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """``J_t`` with ``V_t`` projected onto the PSD cone, re-centred at the plan.
 
-        The MPC's terminal cost must be convex. On the sliding task the multiplier-weighted
-        curvature of the table distance leaves the ``V_t`` of the steps before contact
-        slightly indefinite (about ``-2e-4`` beside a largest eigenvalue of 1-5): the fixed
-        Lagrangian is only curved upwards on the tangent space of the active constraints.
-        Clipping changes the terminal cost only along those directions; ``v_t``, ``theta_t``
-        and the policy are kept. Returns ``(cost_to_go, most negative eigenvalue)``.
+        ``V'`` has the negative eigenvalues of ``V_t`` set to zero. Replacing ``V`` alone
+        would move the minimiser of every step QP that uses ``J_t`` away from the plan (the
+        plan would no longer be a KKT point). So the linear and constant parts are changed
+        too, with ``Delta = V' - V``::
+
+            v'     = v - Delta z*
+            theta' = theta + z*^T Delta z*
+
+        which keeps the value ``J_t(z*)`` and the gradient ``2 V z* + 2 v`` at the plan's
+        separator ``z*`` (``center``, default :attr:`z_plan`) unchanged: the projected
+        ``J'_t(z) = J_t(z) + (z - z*)^T Delta (z - z*)`` differs from ``J_t`` only to second
+        order around the plan, and only along the directions of negative curvature.
+
+        Returns ``(V', v', theta', most negative eigenvalue of V_t)``; when ``V_t`` is PSD
+        the triple is ``J_t`` itself and the eigenvalue is ``>= 0`` (or 0 for ``kn = 0``).
+        """
+        V = 0.5 * (self.V[t] + self.V[t].T)
+        lam, Q = np.linalg.eigh(V)
+        worst = float(lam[0]) if lam.size else 0.0
+        if worst >= 0.0:
+            return V, self.v[t].copy(), float(self.theta[t]), worst
+        z = self.z_plan[t] if center is None and self.z_plan is not None else center
+        if z is None:
+            raise ProblemDefinitionError(
+                f"V_t is indefinite (eigenvalue {worst:.3e}) and the cost-to-go has no plan "
+                "separator to re-centre its PSD projection at.", term="cost_to_go",
+                time_step=t, hint="build it with build_cost_to_go (it stores z_plan), or "
+                "pass center=x*_{t-k:t-1}.")
+        z = np.asarray(z, dtype=float).ravel()
+        neg = lam < 0.0
+        delta = -(Q[:, neg] * lam[neg]) @ Q[:, neg].T  # V' - V, PSD
+        V_new = V + delta
+        V_new = 0.5 * (V_new + V_new.T)
+        return V_new, self.v[t] - delta @ z, float(self.theta[t] + z @ delta @ z), worst
+
+    def psd_clipped(self) -> tuple[CostToGo, float]:
+        """A copy whose ``V_t`` are projected onto the PSD cone, re-centred at the plan.
+
+        The MPC's terminal cost must be convex. On the sliding task the fixed Lagrangian's
+        ``V_t`` of some steps before contact is slightly indefinite (the table is a
+        non-convex obstacle in joint space: the optimal tail cost really is curved downwards
+        there). Every indefinite ``V_t`` is replaced by :meth:`projected`, so the plan stays
+        a KKT point of every step QP (the value and gradient of ``J_t`` at the plan's
+        separator are kept); the policy ``K, kff`` is kept. Returns ``(cost_to_go, most
+        negative eigenvalue over t)``.
         """
         V = np.array(self.V, dtype=float, copy=True)
+        v = np.array(self.v, dtype=float, copy=True)
+        theta = np.array(self.theta, dtype=float, copy=True)
         worst = 0.0
         for t in range(V.shape[0]):
-            sym = 0.5 * (V[t] + V[t].T)
-            lam, Q = np.linalg.eigh(sym)
-            if lam.size:
-                worst = min(worst, float(lam[0]))
-            V[t] = (Q * np.maximum(lam, 0.0)) @ Q.T if lam.size and lam[0] < 0 else sym
-        return dataclasses.replace(self, V=V), worst
+            V[t], v[t], theta[t], lam0 = self.projected(t)
+            worst = min(worst, lam0)
+        return dataclasses.replace(self, V=V, v=v, theta=theta), worst
 
     def factor(self, t: int, tol: float = 1e-12, *, project: bool = False) -> QuadraticFactor:
         """``J_t`` as ``||L z + l||^2 + g^T z + const`` (eigen-based, works for PSD-singular V).
 
         Eigenvalues below ``tol * max(1, lambda_max)`` are treated as zero; negative ones
         beyond that tolerance raise :class:`NotPositiveDefiniteError`, unless ``project``:
-        then they are dropped too (``V_t`` projected onto the PSD cone, ``v_t`` kept).
+        then ``J_t`` is first replaced by :meth:`projected` (``V_t`` projected onto the PSD
+        cone and re-centred at the plan, so that the value and gradient at the plan's
+        separator are those of ``J_t``).
         """
         V = 0.5 * (self.V[t] + self.V[t].T)
+        v_t, theta_t = self.v[t], float(self.theta[t])
         lam, Q = np.linalg.eigh(V)
         thr = tol * max(1.0, float(np.max(np.abs(lam), initial=0.0)))
         if not project and lam.size and lam[0] < -thr * 1e3:
             raise NotPositiveDefiniteError(
-                f"V_t has a negative eigenvalue {lam[0]:.3e}; the cost-to-go is not convex.",
-                term="cost_to_go", time_step=t,
-                hint="check the stage models (mode='penalised' adds the penalty curvature).")
+                f"V_t has a negative eigenvalue {lam[0]:.3e}; the cost-to-go is not "
+                "convex.", term="cost_to_go", time_step=t,
+                hint="use factor(t, project=True) (PSD projection re-centred at the "
+                "plan) or check the stage models.")
+        if project and lam.size and lam[0] < 0.0:
+            V, v_t, theta_t, _ = self.projected(t)
+            lam, Q = np.linalg.eigh(V)
         keep = lam > thr
         Qk, lk = Q[:, keep], lam[keep]
         L = np.sqrt(lk)[:, None] * Qk.T
-        proj = Qk.T @ self.v[t]
+        proj = Qk.T @ v_t
         l_vec = proj / np.sqrt(lk)
-        g = 2.0 * (self.v[t] - Qk @ proj)
-        const = float(self.theta[t] - l_vec @ l_vec)
+        g = 2.0 * (v_t - Qk @ proj)
+        const = float(theta_t - l_vec @ l_vec)
         return QuadraticFactor(L, l_vec, g, const)
 
 
@@ -257,7 +315,7 @@ def _needs(problem: KOMOProblem) -> tuple[bool, bool]:
 
 def stage_model(problem: KOMOProblem, plan: Plan, t: int, *, augmented: bool = True,
                 mu: float | None = None, nu: float | None = None,
-                active_tol: float = 1e-9) -> StageModel:
+                active_tol: float = 1e-9, cost_second_order: bool = True) -> StageModel:
     """Taylor model of the per-step fixed (augmented) Lagrangian around the plan.
 
     Parameters
@@ -267,6 +325,8 @@ def stage_model(problem: KOMOProblem, plan: Plan, t: int, *, augmented: bool = T
     augmented: add ``mu g^T I g + nu h^T h`` (5.2); ``mu`` is needed only if there are
         inequalities, ``nu`` only if there are equalities.
     active_tol: ``I_lambda`` is ``lambda_i > active_tol or g_i(x*) >= -active_tol``.
+    cost_second_order: include the cost residuals' curvature ``2 sum r_i nabla^2 r_i``
+        (exact Hessian, default) or drop it (Gauss-Newton ``2 Jr^T Jr`` on the cost).
 
     Returns a :class:`StageModel` on the window ``x_{t-k:t}`` (``(k+1) n`` scalars).
     """
@@ -302,7 +362,7 @@ def stage_model(problem: KOMOProblem, plan: Plan, t: int, *, augmented: bool = T
         value += mu_ * float(Ig @ Ig) + nu_ * float(st.h @ st.h)
         lam_w += 2.0 * mu_ * Ig
         kap_w += 2.0 * nu_ * st.h
-    H += st.curvature(lam_w, kap_w)
+    H += st.curvature(lam_w, kap_w, cost_second_order=cost_second_order)
     H = 0.5 * (H + H.T)
     if not (np.all(np.isfinite(H)) and np.all(np.isfinite(grad)) and np.isfinite(value)):
         raise ProblemDefinitionError(
@@ -352,7 +412,7 @@ def _stage_multipliers(problem: KOMOProblem, vec: np.ndarray, kind: str, t: int,
 # --------------------------------------------------------------------------- cost-to-go
 def build_cost_to_go(problem: KOMOProblem, plan: Plan, *, mode: str = "penalised",
                      mu: float | None = None, nu: float | None = None,
-                     method: str | None = None) -> CostToGo:
+                     method: str | None = None, cost_second_order: bool = True) -> CostToGo:
     """The quadratic cost-to-go ``J_t`` of the plan for ``t = 0 .. T``.
 
     Parameters
@@ -364,6 +424,8 @@ def build_cost_to_go(problem: KOMOProblem, plan: Plan, *, mode: str = "penalised
     mu, nu: penalties; default to ``plan.mu`` / ``plan.nu`` (set by the AL solver).
     method: ``"recursion"`` (4.4, default for penalised/fixed) or ``"dense"`` (parametric
         KKT solve of each remaining problem; the only method for ``"exact"``).
+    cost_second_order: stage models with the cost's exact curvature (default) or
+        Gauss-Newton on the cost (see :func:`stage_model`).
 
     Raises :class:`NotPositiveDefiniteError` naming ``t`` when ``E_t`` (or the remaining
     problem's reduced Hessian) is not positive definite.
@@ -392,22 +454,27 @@ def build_cost_to_go(problem: KOMOProblem, plan: Plan, *, mode: str = "penalised
             raise ProblemDefinitionError(f"{name} = {val}; a penalty must be finite and >= 0.",
                                          term=name, hint=f"use e.g. {name}=1e3.")
     if mode == "penalised":
-        models = [stage_model(problem, plan, t, augmented=True, mu=mu, nu=nu)
-                  for t in range(problem.T)]
+        models = [stage_model(problem, plan, t, augmented=True, mu=mu, nu=nu,
+                              cost_second_order=cost_second_order) for t in range(problem.T)]
         used_mu, used_nu = (mu if has_g else None), (nu if has_h else None)
     elif mode == "fixed":
-        models = [stage_model(problem, plan, t, augmented=False) for t in range(problem.T)]
+        models = [stage_model(problem, plan, t, augmented=False,
+                              cost_second_order=cost_second_order) for t in range(problem.T)]
         used_mu = used_nu = None
     else:
         use_mu = has_g and mu is not None
         models = [stage_model(problem, plan, t, augmented=use_mu, mu=mu if use_mu else None,
-                              nu=0.0 if use_mu else None) for t in range(problem.T)]
+                              nu=0.0 if use_mu else None,
+                              cost_second_order=cost_second_order) for t in range(problem.T)]
         used_mu, used_nu = (mu if use_mu else None), None
     if method == "recursion":
         ctg = _recursion(models, problem.k, problem.n)
     else:
         ctg = _dense(models, problem.k, problem.n, constrained=(mode == "exact"))
     ctg.mode, ctg.mu, ctg.nu = mode, used_mu, used_nu
+    ext = problem.extended(plan.x)
+    ctg.z_plan = np.stack([ext[t:t + problem.k].ravel() for t in range(problem.T + 1)])
+    ctg.cost_second_order = bool(cost_second_order)
     return ctg
 
 

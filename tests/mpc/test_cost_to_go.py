@@ -244,3 +244,128 @@ def test_factor_reproduces_the_cost_to_go_even_when_V_is_singular():
             z = rng.normal(size=4)
             assert abs(f.value(z) - ctg.value(t, z)) < 1e-9 * max(1, abs(ctg.value(t, z)))
     assert ctg.factor(problem.T).L.shape[0] == 0  # V_T = 0 has no square-root rows
+
+
+# --------------------------------------------------------------------------- sliding task
+@pytest.fixture(scope="module")
+def sliding():
+    """The sliding task (5.5) with the pull-to-table cost: V_t is indefinite before contact."""
+    from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
+
+    res = generate_trajectory(TaskConfig(xi=0.1))
+    return res.problem, res.plan, build_cost_to_go(res.problem, res.plan)
+
+
+def _projected_steps(ctg) -> list[int]:
+    return [t for t in range(ctg.T + 1) if ctg.eigvals(t)[0] < 0]
+
+
+def test_recentred_projection_keeps_value_and_gradient_at_the_plan(sliding):
+    """J'_t = J_t + (z - z*)^T (V' - V) (z - z*) with V' the PSD projection of V_t."""
+    _, _, ctg = sliding
+    steps = _projected_steps(ctg)
+    assert steps, "the sliding task must have an indefinite V_t (the table's curvature)"
+    clipped, worst = ctg.psd_clipped()
+    assert worst == pytest.approx(min(ctg.eigvals(t)[0] for t in steps))
+    rng = np.random.default_rng(3)
+    for t in range(ctg.T + 1):
+        z0 = ctg.z_plan[t]
+        lam, Q = np.linalg.eigh(ctg.V[t])
+        delta = (Q * np.maximum(-lam, 0.0)) @ Q.T  # V' - V, computed independently
+        assert np.linalg.eigvalsh(clipped.V[t])[0] >= -1e-12 * max(1.0, abs(lam).max())
+        assert _rel(clipped.V[t], ctg.V[t] + delta) < 1e-12
+        # value and gradient 2 V z + 2 v at the plan's separator are unchanged
+        assert clipped.value(t, z0) == pytest.approx(ctg.value(t, z0), rel=1e-12, abs=1e-14)
+        g_old = 2 * ctg.V[t] @ z0 + 2 * ctg.v[t]
+        g_new = 2 * clipped.V[t] @ z0 + 2 * clipped.v[t]
+        assert np.max(np.abs(g_new - g_old)) < 1e-12 * max(1.0, np.abs(g_old).max())
+        z = z0 + rng.normal(scale=0.1, size=z0.size)
+        dz = z - z0
+        assert clipped.value(t, z) == pytest.approx(ctg.value(t, z) + dz @ delta @ dz,
+                                                    rel=1e-10, abs=1e-13)
+        # factor(project=True) is the same function (also its gradient, by differences)
+        fac = ctg.factor(t, project=True)
+        assert fac.value(z) == pytest.approx(clipped.value(t, z), rel=1e-9, abs=1e-12)
+        g_fac = numerical_derivative(lambda y, f=fac: np.array([f.value(y)]), z0, 1e-5)[0]
+        assert np.max(np.abs(g_fac - g_old)) < 1e-7 * max(1.0, np.abs(g_old).max())
+    # without re-centring (V' with the old v, theta) the gradient at the plan would move
+    t = steps[0]
+    lam, Q = np.linalg.eigh(ctg.V[t])
+    naive_shift = 2 * ((Q * np.maximum(-lam, 0.0)) @ Q.T) @ ctg.z_plan[t]
+    assert np.max(np.abs(naive_shift)) > 1e-6
+    with pytest.raises(NotPositiveDefiniteError):
+        ctg.factor(t)
+
+
+def test_recentred_projection_needs_a_centre(sliding):
+    import dataclasses
+
+    _, _, ctg = sliding
+    bare = dataclasses.replace(ctg, z_plan=None)
+    t = _projected_steps(ctg)[0]
+    with pytest.raises(ProblemDefinitionError, match="re-centre"):
+        bare.factor(t, project=True)
+    V, v, theta, _ = bare.projected(t, center=ctg.z_plan[t])
+    assert np.allclose(V, ctg.psd_clipped()[0].V[t])
+
+
+@pytest.mark.parametrize("H", [1, 2, 3, 5])
+def test_step_qp_gradient_at_the_plan_is_zero_with_the_projected_terminal_cost(sliding, H):
+    """The H-step problem sum_s L_s(window_s) + J'_{t+H}(z_{t+H}) over y = x_{t:t+H-1}:
+    its gradient at the plan vanishes (the plan is a KKT point of the step QP), for every
+    step whose terminal cost J_{t+H} had to be projected."""
+    problem, plan, ctg = sliding
+    k, n, T = problem.k, problem.n, problem.T
+    clipped, _ = ctg.psd_clipped()
+    models = [stage_model(problem, plan, s, mu=plan.mu, nu=plan.nu) for s in range(T)]
+    projected = [tau for tau in _projected_steps(ctg) if tau - H >= 0]
+    assert projected
+    for tau in projected:
+        t = tau - H
+        grads = {}
+        for name, c2g in (("recentred", clipped), ("raw", ctg)):
+            g_ext = np.zeros((T + k) * n)  # gradient over the extended trajectory
+            for s in range(t, tau):
+                g_ext[s * n:(s + k + 1) * n] += models[s].gradient
+            z0 = c2g.z_plan[tau]
+            g_ext[tau * n:(tau + k) * n] += 2 * c2g.V[tau] @ z0 + 2 * c2g.v[tau]
+            grads[name] = g_ext[(t + k) * n:(tau + k) * n]  # the decision variables y
+        scale = max(1.0, float(np.abs(models[t].gradient).max()))
+        assert np.max(np.abs(grads["recentred"])) < 1e-7 * scale, (t, H)
+        assert np.allclose(grads["recentred"], grads["raw"], rtol=0, atol=1e-12 * scale)
+
+
+@pytest.mark.parametrize("t", [0, 3, 6, 12, 30, 45, 49])
+def test_sliding_stage_hessian_is_the_fd_hessian_of_the_fixed_lagrangian(sliding, t):
+    """The stage model's Hessian includes the cost's second-order term 2 xi D_c grad^2 D_c:
+    it matches central differences of the actual fixed augmented Lagrangian, while the
+    Gauss-Newton variant misses the pull-to-table curvature."""
+    problem, plan, _ = sliding
+    exact = stage_model(problem, plan, t, mu=plan.mu, nu=plan.nu)
+    gn = stage_model(problem, plan, t, mu=plan.mu, nu=plan.nu, cost_second_order=False)
+    w0 = exact.center.ravel()
+
+    def lagr(w):
+        return np.array([fixed_lagrangian(problem, plan, t, w, mu=plan.mu, nu=plan.nu)])
+
+    assert lagr(w0)[0] == pytest.approx(exact.value, rel=1e-12, abs=1e-15)
+    grad = numerical_derivative(lagr, w0, 1e-6)[0]
+    assert np.max(np.abs(grad - exact.gradient)) < 1e-7 * max(1.0, np.abs(grad).max())
+    hess = numerical_derivative(lambda w: numerical_derivative(lagr, w, 1e-4)[0], w0, 1e-4)
+    hess = 0.5 * (hess + hess.T)
+    err = np.max(np.abs(exact.hessian - hess))
+    gap = np.max(np.abs(gn.hessian - exact.hessian))
+    assert err < 1e-5 * max(1.0, np.abs(hess).max()), (t, err)
+    # off the table (D_c != 0) the term the test is about is really there; on it, it is 0
+    d_c = float(plan_distance(problem, plan, t))
+    if abs(d_c) > 1e-4:
+        assert gap > 100 * err, (t, gap, err)
+    else:
+        assert gap < 1e-6 * max(1.0, np.abs(hess).max()), (t, gap)
+
+
+def plan_distance(problem, plan, t) -> float:
+    """The pull-to-table residual's D_c at x*_t [m] (its residual is sqrt(xi) D_c)."""
+    st = problem.stage(t, problem.window(plan.x, t))
+    (a, b), = [(a, b) for name, a, b in st.r_rows if name == "pull_to_table"]
+    return float(st.r[a:b][0] / np.sqrt(problem.term("pull_to_table").weight))

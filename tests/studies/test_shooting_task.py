@@ -1,4 +1,5 @@
-"""shooting_study: true table violation, the plan as fixed point, the lower-bound check."""
+"""shooting_task: true table violation, the plan as fixed point of every step, the lower-bound
+check."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 
 from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.studies.shooting_task import (
+    ALL_HORIZONS,
     check_direct_is_lower_bound,
     shoot_task,
     table_penetration,
@@ -71,18 +73,45 @@ def test_bad_arguments_raise_library_errors(plan_result):
         shoot_task(plan_result, [1], start=(1.3, -0.26), direct=plan_result)
 
 
-def test_horizons_beyond_every_projected_cost_to_go_reproduce_the_plan():
-    """Step t uses J_{t+H}; when no J_{t+H} is a PSD-projected one, the plan is a KKT point
-    of every step QP and must be reproduced; shorter horizons may drift."""
-    from acmpc_lib.mpc import ACMPC, MPCConfig
+XIS = (0.0, 0.01, 0.025, 0.1)
+
+
+@pytest.fixture(scope="module")
+def plans():
+    """One direct solution per xi, shared by every (rho, H) of the grid below."""
+    return {xi: generate_trajectory(TaskConfig(xi=xi)) for xi in XIS}
+
+
+@pytest.mark.parametrize("rho", [0.0, 1.0])
+@pytest.mark.parametrize("xi", XIS)
+def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, xi, rho):
+    """The plan is a fixed point of every step QP, also where V_{t+H} is indefinite and had
+    to be projected (re-centred at the plan): shooting with H = 1 .. 50 reproduces the
+    direct optimum (to the interior-point solver's precision)."""
     from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 
-    res = generate_trajectory(TaskConfig(xi=0.1))
+    res = plans[xi]
     ctg = build_cost_to_go(res.problem, res.plan)
-    projected = ACMPC(res.plan, ctg, MPCConfig(H=1)).setup().projected_cost_to_go
-    assert projected, "the test needs an indefinite V_t (the table's negative curvature)"
-    last = max(projected)
-    curve = shoot_task(res, [last, last + 1, last + 5])
-    assert np.all(np.abs(curve.relative_excess[1:]) < 1e-7)
-    assert np.max(np.abs(curve.sweep.results[1].x - res.plan.x)) < 1e-5
-    assert curve.relative_excess[0] > 10 * np.abs(curve.relative_excess[1:]).max()
+    assert any(ctg.eigvals(t)[0] < 0 for t in range(ctg.T)), "needs a projected V_t"
+    curve = shoot_task(res, ALL_HORIZONS, rho=rho)
+    assert list(curve.Hs) == list(range(1, 51))
+    assert np.max(np.abs(curve.relative_excess)) < 1e-6, curve.relative_excess
+    dx = [np.max(np.abs(r.x - res.plan.x)) for r in curve.sweep.results]
+    assert max(dx) < 1e-4, dx
+    assert np.all(curve.feasible()) and not np.any(curve.fallbacks)
+
+
+@pytest.mark.parametrize("rho", [0.0, 1.0])
+def test_active_set_step_reproduces_the_plan_to_its_own_precision(plans, rho):
+    """With an active-set QP solver (exact up to round-off) the plan is reproduced to the
+    precision of the plan itself, for every horizon whose terminal cost was projected."""
+    from acmpc_lib.mpc.cost_to_go import build_cost_to_go
+
+    res = plans[0.0]
+    ctg = build_cost_to_go(res.problem, res.plan)
+    projected = [t for t in range(ctg.T) if ctg.eigvals(t)[0] < 0]
+    Hs = sorted({tau - t for tau in projected for t in (0, 5, 17) if 1 <= tau - t <= 50})
+    curve = shoot_task(res, Hs, rho=rho, backend="qpsolvers", solver="daqp")
+    assert np.max(np.abs(curve.relative_excess)) < 1e-8, curve.relative_excess
+    dx = max(np.max(np.abs(r.x - res.plan.x)) for r in curve.sweep.results)
+    assert dx < 1e-7, dx
