@@ -20,6 +20,10 @@ extracts it and turns it into things a mechanical engineer can read:
    ``A_t = [[0, I, ..], .., [K_t]]`` (:func:`closed_loop_matrices`); the products
    ``Phi(t, s) = A_{t-1} ... A_s`` (:func:`transition_products`) and their largest singular
    values (:func:`error_gains`) tell how much an error at ``s`` can grow until ``t``.
+5. **Curvature of the true tail cost**: :func:`tail_problem` is the remaining problem from a
+   separator, :func:`tail_curvature` re-solves it from separators perturbed along a direction
+   and takes the second difference of its optimal cost: the brute-force twin of
+   ``d^T V_t d`` (where ``V_t`` is indefinite, this shows the negative curvature is real).
 
 Units: positions in rad, torques in N m, time step ``tau`` in s, Cartesian positions in m.
 """
@@ -27,13 +31,16 @@ Units: positions in rad, torques in N m, time step ``tau`` in s, Cartesian posit
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from acmpc_lib.errors import NotPositiveDefiniteError, ProblemDefinitionError
 from acmpc_lib.komo.finite_differences import numerical_derivative
+from acmpc_lib.komo.problem import KOMOProblem
 from acmpc_lib.mpc.cost_to_go import CostToGo
+from acmpc_lib.solvers import solve
+from acmpc_lib.solvers.plan import Plan
 
 StepMap = Callable[[np.ndarray], np.ndarray]
 """``prefix (k, n) -> x_t (n,)``: one controller step at a fixed time step ``t``."""
@@ -146,6 +153,87 @@ def cost_to_go_eigenvalues(ctg: CostToGo) -> np.ndarray:
     """Eigenvalues of the symmetric ``V_t`` for ``t = 0 .. T``, ascending; ``(T+1, k n)``."""
     V = 0.5 * (ctg.V + np.swapaxes(ctg.V, 1, 2))
     return np.linalg.eigvalsh(V)
+
+
+# --------------------------------------------------------------------------- tail cost
+def tail_problem(problem: KOMOProblem, t: int, separator: np.ndarray) -> KOMOProblem:
+    """The remaining problem of steps ``t .. T-1`` from the separator ``z = x_{t-k:t-1}``.
+
+    Every term restricted to its times ``>= t`` and shifted by ``-t``; the separator
+    ``(k, n)`` or ``(k n,)`` [rad] becomes the prefix. Its optimal cost, as a function of
+    the separator, is the true (nonlinear) cost-to-go that ``J_t`` models.
+    """
+    if not 0 <= int(t) < problem.T:
+        raise ProblemDefinitionError(f"t = {t} is outside [0, T-1] = [0, {problem.T - 1}].",
+                                     term="t", time_step=t)
+    t = int(t)
+    z = np.asarray(separator, dtype=float)
+    if z.size != problem.k * problem.n or not np.all(np.isfinite(z)):
+        raise ProblemDefinitionError(
+            f"the separator must be {problem.k * problem.n} finite numbers, got shape "
+            f"{z.shape}.", term="separator", time_step=t, hint="pass x_{t-k:t-1}.")
+    terms = []
+    for term in problem.terms:
+        times = np.asarray(term.times)
+        keep = times >= t
+        if not keep.any():
+            continue
+        target = term.target
+        if target is not None and np.asarray(target).ndim == 2:
+            target = np.asarray(target)[keep]
+        terms.append(replace(term, times=times[keep] - t, target=target))
+    return KOMOProblem(problem.T - t, z.reshape(problem.k, problem.n), terms,
+                       name=f"{problem.name}_tail{t}")
+
+
+@dataclass(frozen=True)
+class TailCurvature:
+    """Second difference of the true tail cost along a separator direction.
+
+    Attributes
+    ----------
+    t: time step; ``direction``: unit ``(k n,)`` direction ``d`` of the separator.
+    eps: perturbation [rad]; ``costs``: ``(3,)`` optimal tail costs at ``z* - eps d``,
+        ``z*``, ``z* + eps d``; ``kkt``: largest KKT residual of the three solves.
+    curvature: ``(P(z*+eps d) + P(z*-eps d) - 2 P(z*)) / (2 eps^2)``, comparable with
+        ``d^T V_t d`` (``V_t`` is half the Hessian of ``J_t``).
+    """
+
+    t: int
+    direction: np.ndarray
+    eps: float
+    costs: np.ndarray
+    kkt: float
+    curvature: float
+
+
+def tail_curvature(problem: KOMOProblem, plan: Plan, t: int, direction: np.ndarray, *,
+                   eps: float = 1e-2, method: str = "sqp", tol: float = 1e-11) -> TailCurvature:
+    """Re-solve the tail problem from the plan's separator moved by ``-eps d, 0, +eps d``.
+
+    Each solve starts from the plan's tail ``x*_{t:T-1}`` (so it stays in the plan's local
+    optimum) and must reach KKT residual ``tol``. The second difference is exact for a
+    quadratic tail cost; its error is ``O(eps^2)`` otherwise.
+    """
+    d = np.asarray(direction, dtype=float).ravel()
+    norm = float(np.linalg.norm(d))
+    if d.size != problem.k * problem.n or not np.isfinite(norm) or norm == 0.0:
+        raise ProblemDefinitionError("the direction must be a non-zero finite separator "
+                                     f"vector of size {problem.k * problem.n}.",
+                                     term="direction", time_step=t)
+    if not (np.isfinite(eps) and eps > 0):
+        raise ProblemDefinitionError(f"eps = {eps}; it must be positive.", term="eps")
+    d = d / norm
+    z0 = problem.extended(plan.x)[t:t + problem.k].ravel()
+    costs, kkt = [], 0.0
+    for s in (-1.0, 0.0, 1.0):
+        sol = solve(tail_problem(problem, t, z0 + s * eps * d), method=method,
+                    x0=plan.x[t:], tol=tol)
+        costs.append(sol.cost)
+        kkt = max(kkt, sol.kkt.max)
+    c = np.array(costs)
+    return TailCurvature(int(t), d, float(eps), c, kkt,
+                         float((c[0] + c[2] - 2.0 * c[1]) / (2.0 * eps ** 2)))
 
 
 # --------------------------------------------------------------------------- impedance

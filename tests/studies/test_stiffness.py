@@ -231,3 +231,47 @@ def test_acmpc_h1_step_gain_equals_cost_to_go_policy_gain_off_the_table():
     t = int(P.sliding_steps[len(P.sliding_steps) // 3])
     fg = feedback_gain(lambda p: np.asarray(mpc.make_step(t, p).x), ext[t:t + 2], t=t)
     assert np.max(np.abs(fg.K - policy_gain(P.cost_to_go, t))) > 1e-2
+
+
+# --------------------------------------------------------------------------- tail cost
+@pytest.fixture(scope="module")
+def sliding_task():
+    from acmpc_lib.mpc.cost_to_go import build_cost_to_go
+    from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
+
+    res = generate_trajectory(TaskConfig(xi=0.025))
+    return res.problem, res.plan, build_cost_to_go(res.problem, res.plan)
+
+
+def test_tail_problem_from_the_plan_separator_is_the_plan_tail(sliding_task):
+    from acmpc_lib.studies.stiffness import tail_problem
+
+    problem, plan, ctg = sliding_task
+    for t in (0, 8, 30):
+        tail = tail_problem(problem, t, ctg.z_plan[t])
+        assert tail.T == problem.T - t
+        assert tail.cost(plan.x[t:]) == pytest.approx(ctg.value(t, ctg.z_plan[t]), rel=1e-9)
+        assert tail.constraint_violation(plan.x[t:]) < 1e-8
+    with pytest.raises(ProblemDefinitionError):
+        tail_problem(problem, problem.T, ctg.z_plan[0])
+
+
+@pytest.mark.parametrize("t", [0, 8, 10])
+def test_tail_curvature_confirms_the_cost_to_go_curvature(sliding_task, t):
+    """Re-solving the true tail problem from perturbed separators gives d^T V_t d along the
+    extreme eigenvector, including the negative curvature before contact (t = 6..10), and
+    the Gauss-Newton model is wrong at t = 0 (it drops the pull-to-table curvature)."""
+    from acmpc_lib.mpc.cost_to_go import build_cost_to_go
+    from acmpc_lib.studies.stiffness import tail_curvature
+
+    problem, plan, ctg = sliding_task
+    lam, Q = np.linalg.eigh(ctg.V[t])
+    tc = tail_curvature(problem, plan, t, Q[:, 0], eps=3e-3)
+    assert tc.kkt < 1e-9
+    assert tc.curvature == pytest.approx(lam[0], rel=5e-3, abs=1e-7)
+    if t > 0:
+        assert lam[0] < 0 and tc.curvature < 0   # the table is a non-convex obstacle
+    else:
+        gn = build_cost_to_go(problem, plan, cost_second_order=False)
+        model_gn = float(Q[:, 0] @ gn.V[t] @ Q[:, 0])
+        assert abs(model_gn - tc.curvature) > 0.5 * abs(tc.curvature)
