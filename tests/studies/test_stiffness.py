@@ -275,3 +275,15 @@ def test_tail_curvature_confirms_the_cost_to_go_curvature(sliding_task, t):
         gn = build_cost_to_go(problem, plan, cost_second_order=False)
         model_gn = float(Q[:, 0] @ gn.V[t] @ Q[:, 0])
         assert abs(model_gn - tc.curvature) > 0.5 * abs(tc.curvature)
+
+
+def test_tail_curvature_rejects_bad_input(sliding_task):
+    from acmpc_lib.studies.stiffness import tail_curvature, tail_problem
+
+    problem, plan, ctg = sliding_task
+    with pytest.raises(ProblemDefinitionError, match="direction"):
+        tail_curvature(problem, plan, 3, np.zeros(4))
+    with pytest.raises(ProblemDefinitionError, match="eps"):
+        tail_curvature(problem, plan, 3, np.ones(4), eps=0.0)
+    with pytest.raises(ProblemDefinitionError, match="separator"):
+        tail_problem(problem, 3, np.array([np.nan, 0.0, 0.0, 0.0]))
