@@ -1,78 +1,151 @@
-"""Exercise checks of chapter 2 (the 1D example, thesis 5.1)."""
+"""Exercise checks of chapter 2 (the Bellman derivation of the cost-to-go, thesis 4.2).
+
+* 2.1 :func:`check_jerk_cost_to_go` - a jerk penalty makes the separator, and ``V_t``, 3n x 3n.
+* 2.2 :func:`check_definite_E` - which ingredient keeps every ``E_t`` positive definite?
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from acmpc_lib.errors import ACMPCError, NotPositiveDefiniteError
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises.answers import AnswerError, parse_choice, parse_number, require_type
+from acmpc_lib.exercises.ch01 import _difference_costs, task_switched_off
 from acmpc_lib.komo import KOMOProblem
-from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.mpc.cost_to_go import CostToGo, build_cost_to_go
-from acmpc_lib.solvers import Plan, solve
-from acmpc_lib.studies.shooting import forward_shoot
-from acmpc_lib.tasks.oned import oned_problem
+from acmpc_lib.solvers import solve
+
+MODES = ("fixed", "penalised", "exact")
+#: 2.2: largest ratio of the eigenvalues of all ``E_t`` (largest over smallest) that counts as
+#: well scaled; beyond it the policy ``-E_t^{-1}(C_t^T z + e_t)`` loses most of its digits.
+MAX_CONDITION = 1e10
+#: 2.2: the smallest penalty that dominates the unit-weight acceleration cost.
+MIN_PENALTY = 1.0
 
 
-def end_eigenvalue(nu: float, T: int = 50) -> float:
-    """Largest eigenvalue of ``V_{T-1}`` of the penalised cost-to-go of the 1D example."""
-    problem = oned_problem(T=T, k=2)
-    ctg = build_cost_to_go(problem, solve(problem, "sqp"), mode="penalised", nu=nu)
-    return float(np.linalg.eigvalsh(ctg.V[T - 1])[-1])
+def check_jerk_cost_to_go(problem: KOMOProblem, ctg: CostToGo) -> ExerciseFeedback:
+    """Exercise 2.1: a jerk penalty (k = 3) makes the separator, and ``V_t``, 3n x 3n.
 
-
-def check_end_eigenvalue(nu: float | None, prediction: float | None) -> ExerciseFeedback:
-    """Exercise 2.1: predict the largest eigenvalue of ``V_{T-1}`` for a penalty ``nu``.
-
-    Solved when ``prediction`` is within 2 % of the computed value.
+    Solved when ``problem`` is the 1D task of order 3 with a jerk cost (and no acceleration
+    cost), ``ctg`` was built for it with curvature (not the flat fixed Lagrangian), every
+    ``V_t`` is ``3n x 3n`` and symmetric PSD, and the recursion agrees with the dense
+    parametric solve of the remaining problems.
     """
-    ex = "2.1 end eigenvalue"
-    if nu is None or not np.isfinite(nu) or nu <= 0:
-        return not_yet(ex, f"nu = {nu} is not a positive penalty.", "set nu_ex to e.g. 1e4.")
-    if prediction is None:
-        return not_yet(ex, "no prediction yet.",
-                       "write down the window model at t = T-1 and eliminate x_{T-1}: which "
-                       "penalty terms still act on the separator, and with which factor?")
-    actual = end_eigenvalue(nu)
-    rel = abs(prediction - actual) / actual
-    if rel <= 0.02:
-        return correct(ex, f"For nu = {nu:g} the largest eigenvalue of V_{{T-1}} is "
-                       f"{actual:.6g} (your prediction {prediction:.6g}). Eliminating x_{{T-1}} "
-                       "leaves about nu/2 on x_{T-2}: half of the two penalties nu(x_{T-1}-1)^2 "
-                       "+ nu(x_{T-1}-x_{T-2})^2 survives the minimisation over x_{T-1}.")
-    hint = ("the value is about nu/2, not nu: x_{T-1} can split the difference between the "
-            "two final penalties." if abs(prediction - 2 * actual) / actual < 0.05 else
-            "it grows linearly in nu; eliminate x_{T-1} from nu(x_{T-1}-1)^2 + "
-            "nu(x_{T-1}-x_{T-2})^2 and look at the coefficient of x_{T-2}^2 (thesis notation "
-            "J = z^T V z + ..., no factor 1/2).")
-    return not_yet(ex, f"your prediction {prediction:.6g} is {100 * rel:.0f} % off the value "
-                   f"for nu = {nu:g}.", hint)
+    ex = "2.1 jerk cost"
+    try:
+        require_type(problem, "problem_ex", KOMOProblem, "oned_problem(...)")
+        require_type(ctg, "ctg_ex", CostToGo, "build_cost_to_go(...)")
+    except AnswerError as err:
+        return err.feedback(ex)
+    off = task_switched_off(problem)
+    if off:
+        return not_yet(ex, off, "change only the order of the smoothness penalty.")
+    if problem.k != 3:
+        return not_yet(ex, f"the problem has order k={problem.k}, so the separator "
+                       f"x_{{t-k:t-1}} holds {problem.k} configurations and V_t is "
+                       f"{problem.k * problem.n}x{problem.k * problem.n}.",
+                       "a jerk is a third difference: how many past configurations does a "
+                       "term need to see it?")
+    if not _difference_costs(problem, 3):
+        names = [t.feature.name for t in problem.terms]
+        return not_yet(ex, f"the cost terms are {names}; none is a jerk.",
+                       "the smoothness cost should be the third difference of the positions.")
+    if _difference_costs(problem, 2):
+        return not_yet(ex, "the acceleration cost is still there next to the jerk.",
+                       "replace the smoothness penalty, do not add a second one.")
+    if ctg.k != problem.k or ctg.V.shape[1:] != (3 * problem.n, 3 * problem.n):
+        return not_yet(ex, f"the cost-to-go has V_t of shape {ctg.V.shape[1:]}, built for "
+                       f"k={ctg.k}.", "rebuild the cost-to-go from the new problem and plan.")
+    if ctg.mode == "fixed":
+        return not_yet(ex, "with mode='fixed' every V_t of this linear-quadratic problem is zero "
+                       "(section 4 of this chapter): the shape is right, but the cost-to-go is "
+                       "a plane and says nothing.", "keep the chapter's penalised cost-to-go.")
+    lam_min = min(float(np.linalg.eigvalsh(V)[0]) for V in ctg.V)
+    if lam_min < -1e-9 * max(1.0, float(np.abs(ctg.V).max())):
+        return not_yet(ex, f"a V_t has a negative eigenvalue ({lam_min:.2e}).",
+                       "a convex problem has a convex cost-to-go; rebuild it from this "
+                       "problem's own plan.")
+    plan = solve(problem, "sqp")
+    dense = build_cost_to_go(problem, plan, mode=ctg.mode, mu=ctg.mu, nu=ctg.nu,
+                             method="dense" if ctg.mode != "exact" else None)
+    err = float(np.max(np.abs(dense.V - ctg.V)) / max(1.0, float(np.abs(dense.V).max())))
+    if err > 1e-6:
+        return not_yet(ex, f"V_t differs from the brute-force cost-to-go by {err:.1e}.",
+                       "build the cost-to-go from the plan of this very problem.")
+    return correct(ex, f"V_t is now {3 * problem.n}x{3 * problem.n}: the future depends on "
+                   "the last three configurations (position, velocity and acceleration at "
+                   "the separator). Largest eigenvalue of V_t at mid-motion "
+                   f"(t = {problem.T // 2}): {np.linalg.eigvalsh(ctg.V[problem.T // 2])[-1]:.4g}.")
 
 
-def check_other_start(problem: KOMOProblem, plan: Plan, ctg: CostToGo, *, H: int,
-                      start: float = -0.5) -> ExerciseFeedback:
-    """Exercise 2.2: shoot from another start at rest and meet that start's direct solution.
+def check_definite_E(problem: KOMOProblem, *, mode: str,
+                     nu: float | None = None) -> ExerciseFeedback:
+    """Exercise 2.2: which ingredient keeps every ``E_t`` positive definite?
 
-    Runs forward shooting (5.3) with horizon ``H`` from ``x_{-2} = x_{-1} = start`` using the
-    cost-to-go ``ctg`` of the nominal ``plan``; solved when the shot trajectory is within
-    ``1e-6`` of the direct solution from that start and satisfies the final constraints.
+    Solves ``problem`` tightly, builds the cost-to-go with ``mode``/``nu`` and reports whether
+    the recursion went through with every ``E_t`` positive definite and well conditioned
+    (condition number below :data:`MAX_CONDITION`); on failure it explains the
+    :class:`NotPositiveDefiniteError`. The 1D task itself (start, target, final equalities)
+    must stay as it is.
     """
-    ex = "2.2 shooting from another start"
-    prefix = np.full((problem.k, problem.n), float(start))
-    direct = solve(problem.with_terms(problem.terms, prefix=prefix), "sqp")
-    shot = forward_shoot(ACMPC(plan, ctg, MPCConfig(H=H, rho=0.0, backend="clarabel",
-                                                    tolerance=1e-12)), prefix)
-    err = float(np.max(np.abs(shot.x - direct.x)))
-    summary = (f"H={H}, mode='{ctg.mode}'" + (f", nu={ctg.nu:g}" if ctg.nu else "")
-               + f": max |x_shoot - x_direct| = {err:.1e}, shooting cost - direct cost = "
-               f"{shot.cost - direct.cost:.1e}, constraint violation "
-               f"{shot.max_constraint_violation:.1e}.")
-    if err < 1e-6 and shot.max_constraint_violation < 1e-6:
-        why = ("the exact cost-to-go is the true optimal cost of the rest of the problem for "
-               "any separator, so Bellman's principle holds exactly from every start."
-               if ctg.mode == "exact" else
-               "a large penalty makes the cost-to-go close to the exact one, so the wrong "
-               "multipliers (those of the nominal start) matter less and less.")
-        return correct(ex, summary + " Why: " + why)
-    return not_yet(ex, summary, "the penalised cost-to-go carries the multipliers kappa* of "
-                   "the nominal start and a finite spring nu; make the cost-to-go exact "
-                   "(mode='exact') or much stiffer (larger nu).")
+    ex = "2.2 positive definite E_t"
+    try:
+        require_type(problem, "problem_e", KOMOProblem, "KOMOProblem(T, prefix, terms)")
+        mode = parse_choice(mode, "mode_ex", MODES)
+        if mode == "penalised":
+            if nu is None:
+                raise AnswerError("mode_ex = 'penalised' needs a penalty nu_ex, but nu_ex is "
+                                  "None.", "set nu_ex to a positive number.")
+            nu = parse_number(nu, "nu_ex", low=0.0, low_open=True,
+                              why="nu is the stiffness of the penalty nu ||h||^2.")
+    except AnswerError as err:
+        return err.feedback(ex)
+    off = task_switched_off(problem)
+    if off:
+        return not_yet(ex, off, "keep the task; change the mode or the cost's time steps.")
+    try:
+        plan = solve(problem, "sqp")
+        ctg = build_cost_to_go(problem, plan, mode=mode, nu=nu if mode == "penalised" else None)
+    except NotPositiveDefiniteError as err:
+        return not_yet(ex, f"the recursion stopped at t={err.time_step}: E_t, the curvature "
+                       "of the one-step problem in x_t, is singular. With the plain fixed "
+                       "Lagrangian a linear constraint adds only a linear term, so nothing "
+                       "but the step's cost can curve the problem in x_t.",
+                       "which ingredient of the cost-to-go, or of the cost, puts curvature "
+                       "on x_t at that step? Section 4 of this chapter names both.")
+    except ACMPCError as err:
+        return not_yet(ex, f"the cost-to-go could not be built: {err}",
+                       "change one ingredient only: the mode (with its penalty) or the time "
+                       "steps of the acceleration cost.")
+    eig = np.array([np.linalg.eigvalsh(E)[[0, -1]] for E in ctg.E])
+    t = int(np.argmin(eig[:, 0]))
+    lam, top = float(eig[t, 0]), float(eig[:, 1].max())
+    if mode == "exact" and lam <= MAX_CONDITION ** -1 * top:
+        return not_yet(ex, f"the exact recursion goes through, but E_t at t={t} has eigenvalue "
+                       f"{lam:.2e}: the hard final equalities fix x_t there instead of curving "
+                       "the one-step problem, so E_t is still singular.",
+                       "the exercise asks for a positive definite E_t: which ingredient adds "
+                       "curvature in x_t?")
+    if lam <= 0:
+        return not_yet(ex, f"E_t has a non-positive eigenvalue ({lam:.2e} at t={t}).",
+                       "the curvature in x_t must come from somewhere: a cost on x_t or a "
+                       "penalty on the constraints that contain it.")
+    worst = top / lam
+    if nu is not None and nu < MIN_PENALTY:
+        return not_yet(ex, f"nu_ex = {nu:g} is weaker than the unit-weight acceleration cost: "
+                       f"E_t at t={t} is only {lam:.2e}, the final equalities are barely "
+                       "enforced, and the cost-to-go no longer stands for the constrained "
+                       "remaining problem.",
+                       "a penalty is meant to dominate the cost it sits next to.")
+    if worst > MAX_CONDITION:
+        return not_yet(ex, f"nu_ex = {nu:g} makes the E_t badly scaled: their eigenvalues span "
+                       f"{lam:.2e} .. {top:.2e} (ratio {worst:.1e}), so the policy "
+                       "-E_t^-1 (C_t^T z + e_t) and V_t lose most of their digits.",
+                       "a stiffer spring is not always better; the thesis's penalty is about "
+                       "1e6.")
+    return correct(ex, f"Every E_t is positive definite (smallest eigenvalue {lam:.3g} at "
+                   f"t={t}, eigenvalue ratio over all t {worst:.1e}). With "
+                   f"mode='{ctg.mode}' the curvature in x_t comes from "
+                   + ("the penalty nu ||h||^2 of the final constraint."
+                      if ctg.mode == "penalised" else "the stage cost."))

@@ -18,6 +18,7 @@ from acmpc_lib.arm.robot import TwoLinkArm
 from acmpc_lib.arm.simulator import simulate
 from acmpc_lib.errors import SolverError
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises.answers import AnswerError, parse_array, parse_number, require_type
 
 TOOL_MASS = 8.4
 """End-effector mass [kg] with the 3 kg tool of exercise 4.1."""
@@ -25,6 +26,8 @@ PRESS_FORCE = 150.0
 """Normal force [N] the EE presses on the table with in exercise 4.1."""
 TABLE_X = 0.3
 """x-position [m] of the EE centre on the table in exercise 4.1."""
+CONTROL_PERIOD = 0.01
+"""The control period [s] of exercise 4.2: one RK4 step per period."""
 
 
 def pose_on_table(arm: TwoLinkArm, x: float, y: float, elbow: int = 1) -> np.ndarray:
@@ -45,18 +48,28 @@ def check_static_torque(arm: TwoLinkArm, u_pred: np.ndarray,
                         table: TableContact | None = None) -> ExerciseFeedback:
     """Exercise 4.1: does ``u_pred`` [N m] hold the tool-carrying arm at rest on the table?"""
     name = "4.1 static torque on the table"
-    table = TableContact() if table is None else table
+    try:
+        require_type(arm, "arm_tool", TwoLinkArm, "TwoLinkArm(ArmParameters(...))")
+        table = TableContact() if table is None else require_type(
+            table, "table", TableContact, "TableContact(...)")
+        u_pred = parse_array(u_pred, "u_pred", (2,), unit=" of torques [N m]")
+    except AnswerError as err:
+        return err.feedback(name)
     if not np.isclose(arm.params.m_ee, TOOL_MASS):
         return not_yet(name, f"the arm's end-effector mass is {arm.params.m_ee} kg.",
                        f"Build the arm with ArmParameters(m_ee={TOOL_MASS}) first.")
-    u_pred = np.asarray(u_pred, dtype=float)
-    if u_pred.shape != (2,) or not np.all(np.isfinite(u_pred)):
-        return not_yet(name, "the prediction must be two finite torques [N m].",
-                       "u_pred = np.array([u1, u2]).")
+    if table != TableContact():
+        return not_yet(name, "the table was changed; the exercise uses the default table.",
+                       "leave the table argument out.")
     q = exercise_41_pose(arm, table)
     log = simulate(arm, q, np.zeros(2), np.tile(u_pred, (20, 1)), contact=table)
     drift = float(np.abs(log.q - q).max())
     force = float(log.contact_force[-1])
+    if drift >= 1e-6 and np.allclose(u_pred, arm.gravity(q), rtol=1e-6, atol=1e-6):
+        return not_yet(name, f"u = {np.round(u_pred, 2)} N m is the torque that holds the arm in "
+                       f"free air; on the table the arm moves by {drift:.2e} rad in 0.2 s.",
+                       "the arm presses on the table with a given force, so the table pushes "
+                       "back: which torque does that reaction force produce at the joints?")
     if drift < 1e-6:
         return correct(name, f"the arm stays put (drift {drift:.1e} rad) pressing with "
                              f"{force:.1f} N; u = {np.round(u_pred, 2)} N m.")
@@ -89,6 +102,23 @@ def check_stiffness_for_step(arm: TwoLinkArm, table: TableContact,
     the stiffness is at least half the largest stable one at that damping ratio.
     """
     name = "4.2 stiffness and step size"
+    try:
+        require_type(arm, "arm", TwoLinkArm, "TwoLinkArm()")
+        require_type(table, "table_42", TableContact, "TableContact(stiffness=..., damping=...)")
+        h = parse_number(h, "h", low=0.0, low_open=True, unit=" [s]")
+        parse_number(table.stiffness, "stiffness", low=0.0, low_open=True, unit=" [N/m]",
+                     why="a table without a spring does not hold the arm up.")
+    except AnswerError as err:
+        return err.feedback(name)
+    if not np.isclose(h, CONTROL_PERIOD):
+        return not_yet(name, f"h = {1e3 * h:g} ms: the exercise is about one RK4 step per "
+                       f"{1e3 * CONTROL_PERIOD:.0f} ms control period; a smaller step makes "
+                       "the question go away instead of answering it.",
+                       "leave h at its default.")
+    if not np.isclose(table.height, TableContact().height):
+        return not_yet(name, f"the table height was moved to {table.height:g} m; the exercise "
+                       "changes only the spring and the damper.",
+                       "keep the default height.")
     q = pose_on_table(arm, TABLE_X, table.height)
     zeta = damping_ratio(arm, q, table)
     if not 0.1 <= zeta <= 1.0:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises.answers import AnswerError, parse_integer, parse_number, require_type
 from acmpc_lib.studies.shooting_task import ShootingCurve, shoot_task
 from acmpc_lib.tasks.sliding import TrajectoryResult
 
@@ -13,6 +14,9 @@ PERTURBED_START = (1.3, -0.26)
 
 #: Horizon of Exercise 6.1 [steps].
 TUBE_HORIZON = 2
+
+#: Tube weight of Exercise 6.2.
+TUBE_RHO = 1.0
 
 #: "Close to the direct cost" in both exercises (relative).
 REL_TOL = 0.01
@@ -31,6 +35,12 @@ def check_tube_term(curve: ShootingCurve) -> ExerciseFeedback:
     The cost is recomputed from the shot trajectory with the task's objective.
     """
     ex = "6.1 tube term"
+    try:
+        require_type(curve, "curve_6_1", ShootingCurve, "shoot_task(...)")
+        parse_number(curve.rho, "rho_exercise", low=0.0,
+                     why="a negative tube weight would reward leaving the plan.")
+    except AnswerError as err:
+        return err.feedback(ex)
     if not np.allclose(curve.start, PERTURBED_START, atol=1e-9):
         return not_yet(ex, f"the shooting starts at {curve.start}, not at the perturbed "
                        f"start {PERTURBED_START}.",
@@ -69,10 +79,16 @@ def check_smallest_horizon(H_choice: int, plan_result: TrajectoryResult, *,
     The check shoots ``H = 1 .. H_choice`` itself (cheap: short horizons are fast).
     """
     ex = "6.2 smallest horizon"
-    if isinstance(H_choice, bool) or int(H_choice) != H_choice or not 1 <= H_choice <= 50:
-        return not_yet(ex, f"H_choice = {H_choice!r} is not a horizon between 1 and 50.",
-                       "set H_choice to an integer number of steps.")
-    H_choice = int(H_choice)
+    try:
+        H_choice = parse_integer(H_choice, "H_choice", low=1, high=50)
+        rho = parse_number(rho, "rho")
+        require_type(plan_result, "base", TrajectoryResult, "generate_trajectory(...)")
+    except AnswerError as err:
+        return err.feedback(ex)
+    if rho != TUBE_RHO:
+        return not_yet(ex, f"rho = {rho:g}: the exercise keeps the tube weight at {TUBE_RHO:g}; "
+                       "changing it answers another question (that of exercise 6.1).",
+                       f"keep rho={TUBE_RHO:g} in the call.")
     curve = shoot_task(plan_result, range(1, H_choice + 1), rho=rho, start=PERTURBED_START,
                        direct=direct)
     rel = np.array([_excess(curve, i) for i in range(len(curve.Hs))])

@@ -10,7 +10,10 @@ Both run scenario 3 with seed 0 (one run each, well under a second).
 
 from __future__ import annotations
 
+import numpy as np
+
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises.answers import AnswerError, parse_integer, parse_number
 
 #: 7.1: the settling time to reach [s] and the largest horizon that still counts as "short".
 TARGET_T_B = 0.15
@@ -30,12 +33,19 @@ def _scenario3(name: str, horizon: int | None, **overrides):
 def check_compliant_horizon(H: int) -> ExerciseFeedback:
     """7.1: is ``H`` a short horizon (``<= 20``) with ``t_b >= 0.15 s`` in scenario 3?"""
     ex = "7.1 compliant horizon"
-    if isinstance(H, bool) or not isinstance(H, int) or H < 1:
-        return not_yet(ex, f"H must be a positive integer, got {H!r}.", "try H = 5.")
+    try:
+        H = parse_integer(H, "H", low=1)
+    except AnswerError as err:
+        return err.feedback(ex)
     if H > MAX_SHORT_HORIZON:
         return not_yet(ex, f"H = {H} is (close to) full replanning.",
                        f"look for a horizon of at most {MAX_SHORT_HORIZON} steps.")
     m = _scenario3(f"acmpc_h{H}", H)
+    if not np.isfinite(m.t_b):
+        return not_yet(ex, f"with H = {H} the arm never comes back to the plan (t_b = inf, task "
+                       f"cost {m.cost:.4f}): compliance that never ends is a lost task.",
+                       "look for a horizon with which the push plays out and the arm still "
+                       "returns.")
     if m.t_b < TARGET_T_B:
         return not_yet(ex, f"with H = {H} the arm is back on the plan after t_b = "
                        f"{m.t_b:.2f} s (eta_c = {m.eta_c:.1f} 1/s): too stiff.",
@@ -52,12 +62,17 @@ def check_soft_pid(omega: float) -> ExerciseFeedback:
     """7.2: does the PID with bandwidth ``omega`` [rad/s] reach ``t_b >= 0.2 s``?"""
     ex = "7.2 soft PID"
     try:
-        omega = float(omega)
-    except (TypeError, ValueError):
-        return not_yet(ex, f"omega must be a number, got {omega!r}.", "try omega = 20.")
-    if not omega > 0:
-        return not_yet(ex, f"omega must be positive, got {omega}.", "try omega = 20.")
+        omega = parse_number(omega, "omega", low=0.0, low_open=True, unit=" [rad/s]",
+                             why="omega is the bandwidth of the PID's error dynamics.")
+    except AnswerError as err:
+        return err.feedback(ex)
     m = _scenario3("pid", None, pid_omega=omega)
+    if not np.isfinite(m.t_b):
+        return not_yet(ex, f"with omega = {omega:g} rad/s the PID never brings the arm back to "
+                       f"the plan (t_b = inf) and the task cost is {m.cost:.4f}: that is not a "
+                       "compliant controller, it is hardly a controller at all.",
+                       "soften the PID until t_b reaches 0.2 s, not until it gives up: raise "
+                       "omega again.")
     if m.t_b < TARGET_PID_T_B:
         return not_yet(ex, f"with omega = {omega:g} rad/s the PID is back after t_b = "
                        f"{m.t_b:.2f} s.", "lower omega: K_p scales with omega^2.")

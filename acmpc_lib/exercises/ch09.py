@@ -14,13 +14,31 @@ student's :class:`~acmpc_lib.controllers.sliding_extension.SlidingExtensionConfi
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
 
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises.answers import AnswerError, describe, parse_number
 
 #: Contact share of the planned sliding phase that counts as "sliding".
 MIN_FRACTION = 0.9
 LOWER_TABLE = -0.03
 HIGHER_TABLE = 0.05
+
+
+def _runs(runs: Any) -> list:
+    """``runs`` as a list of offset runs, or an :class:`AnswerError` naming what it is."""
+    if isinstance(runs, (str, bytes)) or not isinstance(runs, Sequence) or not all(
+            hasattr(r, "sliding_fraction") and hasattr(r, "force_max") for r in runs):
+        raise AnswerError(f"runs is {describe(runs)}, not a list of offset runs.",
+                          "pass what run_offset_study(...) returns.")
+    bad = [r for r in runs if not (np.isfinite(r.sliding_fraction) and np.isfinite(r.force_max))]
+    if bad:
+        raise AnswerError(f"a run (offset {bad[0].offset:+g} m, seed {bad[0].seed}) has a "
+                          "non-finite contact share or force: the simulation failed.",
+                          "re-run the study; if it persists, go back to the default settings.")
+    return list(runs)
 
 
 def _worst(runs: Sequence, offset: float) -> tuple[float, float] | None:
@@ -30,22 +48,46 @@ def _worst(runs: Sequence, offset: float) -> tuple[float, float] | None:
     return min(r.sliding_fraction for r in sel), max(r.force_max for r in sel)
 
 
-def check_lower_table_force(runs: Sequence, force_limit: float) -> ExerciseFeedback:
-    """9.1: slides on the table 3 cm lower, in-phase force below ``force_limit`` [N]?"""
+def check_lower_table_force(runs: Sequence, force_limit: float, *,
+                            extension: Any = None) -> ExerciseFeedback:
+    """9.1: slides on the table 3 cm lower, in-phase force below ``force_limit`` [N]?
+
+    ``extension`` (optional, the :class:`SlidingExtensionConfig` of the runs) lets the check
+    name a target force that is itself above the limit.
+    """
     ex = "9.1 target force"
+    try:
+        runs = _runs(runs)
+        force_limit = parse_number(force_limit, "force_limit", low=0.0, low_open=True,
+                                   unit=" [N]")
+        target = (None if extension is None else
+                  parse_number(getattr(extension, "target_force", None), "target_force",
+                               low=0.0, unit=" [N]"))
+    except AnswerError as err:
+        return err.feedback(ex)
+    if target is not None and target >= force_limit:
+        return not_yet(ex, f"target_force = {target:g} N is itself above the force limit "
+                       f"{force_limit:.0f} N: the extension would press harder than allowed "
+                       "even if it slid perfectly.", "choose a target below the limit.")
     w = _worst(runs, LOWER_TABLE)
     if w is None:
         return not_yet(ex, f"no run of the extension at offset {LOWER_TABLE} m.",
                        f"run run_offset_study([{LOWER_TABLE}], seeds=..., extension=cfg).")
     frac, fmax = w
+    if frac < MIN_FRACTION and fmax >= force_limit:
+        return not_yet(ex, f"the push is too hard: the largest force {fmax:.0f} N exceeds the "
+                       f"limit {force_limit:.0f} N, and the hard impact throws the arm off "
+                       f"the table (contact in only {frac:.0%} of the planned phase in the "
+                       "worst seed).", "lower target_force.")
     if frac < MIN_FRACTION:
         return not_yet(ex, f"in the worst seed the arm touches the table in only {frac:.0%} of "
-                       "the planned sliding phase.", "a weak push lets the arm bounce off "
-                       "after the impact and return late: increase target_force.")
+                       "the planned sliding phase, with forces below the limit "
+                       f"({fmax:.0f} N < {force_limit:.0f} N).", "a weak push lets the arm "
+                       "bounce off after the impact and return late: increase target_force.")
     if fmax >= force_limit:
         return not_yet(ex, f"it slides, but the largest force {fmax:.0f} N exceeds the limit "
-                       f"{force_limit:.0f} N.", "lower target_force (or raise normal_damping "
-                       "a little to brake the impact).")
+                       f"{force_limit:.0f} N.", "lower target_force: the push adds to the "
+                       "impact.")
     return correct(ex, f"contact in {frac:.0%} of the phase (worst seed), largest force "
                    f"{fmax:.0f} N < {force_limit:.0f} N.")
 
@@ -53,6 +95,10 @@ def check_lower_table_force(runs: Sequence, force_limit: float) -> ExerciseFeedb
 def check_reconciliation_mode(runs: Sequence) -> ExerciseFeedback:
     """9.2: does the extension slide on the lower (-3 cm) and the higher (+5 cm) table?"""
     ex = "9.2 projection or adaptation"
+    try:
+        runs = _runs(runs)
+    except AnswerError as err:
+        return err.feedback(ex)
     low, high = _worst(runs, LOWER_TABLE), _worst(runs, HIGHER_TABLE)
     if low is None or high is None:
         return not_yet(ex, f"need runs of the extension at {LOWER_TABLE} and {HIGHER_TABLE} m.",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -10,8 +11,30 @@ import qpsolvers
 
 from acmpc_lib.bench.qp_compare import as_qp_problem, qp_size, solve_clarabel_bare
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises.answers import (
+    AnswerError,
+    describe,
+    parse_integer,
+    parse_mapping,
+    parse_number,
+)
 
 SIZE_KEYS = ("variables", "inequalities", "equalities")
+#: 10.2: the accuracy the exercise asks for (inf-norm distance to Clarabel) [rad].
+OSQP_TOL = 1e-6
+#: 10.2: an iteration budget above this would run for minutes on a slow machine.
+MAX_OSQP_ITER = 1_000_000
+#: 10.2: the OSQP settings a student may pass, with their valid range (low, high, integer).
+OSQP_SETTINGS = {
+    "eps_abs": (0.0, 1.0, False), "eps_rel": (0.0, 1.0, False),
+    "eps_prim_inf": (0.0, 1.0, False), "eps_dual_inf": (0.0, 1.0, False),
+    "max_iter": (1, MAX_OSQP_ITER, True), "rho": (1e-12, 1e12, False),
+    "sigma": (1e-12, 1e12, False), "alpha": (1e-6, 2.0 - 1e-6, False),
+    "time_limit": (0.0, 600.0, False), "polish_refine_iter": (0, 100, True),
+    "adaptive_rho_interval": (0, MAX_OSQP_ITER, True), "scaling": (0, 100, True),
+}
+OSQP_FLAGS = ("polish", "polishing", "adaptive_rho", "warm_starting", "scaled_termination",
+              "check_termination", "verbose")
 
 
 def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
@@ -23,6 +46,12 @@ def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
     ``qpsolvers.Problem``). Solved when every prediction matches.
     """
     ex = "10.1 size of the step QP"
+    if not callable(predict):
+        return not_yet(ex, f"predicted_size is {describe(predict)}, not a function of H.",
+                       "keep the def predicted_size(H): ... and return the sizes from it.")
+    if not isinstance(qps, Mapping) or not qps:
+        return not_yet(ex, "there are no step QPs to compare with.",
+                       "pass the dict of step QPs by horizon built in the chapter.")
     for H in sorted(qps):
         try:
             guess = predict(H)
@@ -32,15 +61,23 @@ def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
         if guess is None:
             return not_yet(ex, "predict(H) returns None (the default).",
                            "count what one step decides: H configurations of n = 2 joint "
-                           "angles, plus one slack per table inequality.")
+                           "angles, plus what the table inequalities need.")
+        if not isinstance(guess, Mapping):
+            return not_yet(ex, f"predict({H}) returns {describe(guess)}, not a dict.",
+                           f"return a dict with the keys {list(SIZE_KEYS)}.")
         missing = [k for k in SIZE_KEYS if k not in guess]
         if missing:
             return not_yet(ex, f"predict({H}) has no entry {missing}.",
                            f"return the keys {list(SIZE_KEYS)}.")
+        try:
+            guess = {k: parse_integer(guess[k], f"predict({H})['{k}']", low=0)
+                     for k in SIZE_KEYS}
+        except AnswerError as err:
+            return err.feedback(ex)
         size = qp_size(as_qp_problem(qps[H]))
         actual = {"variables": size.n, "inequalities": size.m_ineq,
                   "equalities": size.m_eq}
-        wrong = {k: (int(guess[k]), actual[k]) for k in SIZE_KEYS if int(guess[k]) != actual[k]}
+        wrong = {k: (guess[k], actual[k]) for k in SIZE_KEYS if guess[k] != actual[k]}
         if wrong:
             what = ", ".join(f"{k}: you said {g}, the QP has {a}" for k, (g, a) in wrong.items())
             return not_yet(ex, f"at H = {H}: {what}.",
@@ -61,26 +98,81 @@ def check_osqp_accuracy(problem: Any, settings: Mapping[str, Any], *,
     options passed through qpsolvers (``eps_abs``, ``eps_rel``, ``max_iter``, ...).
     """
     ex = "10.2 OSQP accuracy"
+    try:
+        tol = parse_number(tol, "tol", low=0.0, low_open=True)
+        settings = parse_mapping(settings, "osqp_settings")
+        settings = _osqp_settings(settings)
+    except AnswerError as err:
+        return err.feedback(ex)
+    if tol > OSQP_TOL:
+        return not_yet(ex, f"tol = {tol:g}: the exercise asks for agreement to {OSQP_TOL:g}.",
+                       "leave tol out.")
     if "osqp" not in qpsolvers.available_solvers:
         return not_yet(ex, "OSQP is not installed here.", "pip install -r environment.txt.")
     pb = as_qp_problem(problem)
     x_ref, _, _ = solve_clarabel_bare(pb)
-    try:
-        sol = qpsolvers.solve_problem(pb, solver="osqp", **dict(settings))
-    except (TypeError, ValueError) as exc:
-        return not_yet(ex, f"OSQP rejected the settings: {exc}.",
-                       "use OSQP option names such as eps_abs, eps_rel, max_iter.")
-    if not sol.found or sol.x is None:
-        return not_yet(ex, "OSQP did not report a solution with these settings.",
-                       "raise max_iter when you tighten the tolerances.")
-    err = float(np.max(np.abs(sol.x - x_ref)))
-    info = sol.extras.get("info") if isinstance(sol.extras, dict) else None
-    iters = getattr(info, "iter", None)
+    err, iters, fail = _osqp_error(pb, settings, x_ref)
+    if fail:
+        return not_yet(ex, fail, "raise max_iter when you tighten the tolerances.")
     if err > tol:
         return not_yet(ex, f"OSQP's answer is {err:.1e} away from Clarabel's (in rad), more "
                        f"than {tol:g}; it stopped after {iters} iterations.",
                        "OSQP is a first-order method that stops at eps_abs/eps_rel "
                        "(default 1e-3): tighten both and allow more iterations.")
+    polish = [k for k in ("polish", "polishing") if settings.get(k)]
+    if polish:
+        plain = {k: v for k, v in settings.items() if k not in polish}
+        err_plain, iters_plain, _ = _osqp_error(pb, plain, x_ref)
+        if not err_plain <= tol:
+            return not_yet(ex, f"the answer is accurate ({err:.1e}) only because polishing "
+                           f"happened to guess the active set of this QP; OSQP's own "
+                           f"iterations stopped {err_plain:.1e} away after {iters_plain} "
+                           "iterations. On the next QP polishing may fail and OSQP would "
+                           "silently return the loose answer.",
+                           "make OSQP's stopping criteria (eps_abs, eps_rel) ask for the "
+                           "accuracy you need; polishing is a bonus, not a guarantee.")
     return correct(ex, f"OSQP now agrees with Clarabel to {err:.1e} after {iters} iterations. "
                    "First-order methods pay for accuracy in iterations; an interior point "
                    "or active-set solver gets there in a few factorizations.")
+
+
+def _osqp_settings(settings: dict) -> dict:
+    """Validated OSQP settings (names and ranges), as an :class:`AnswerError` otherwise."""
+    out: dict[str, Any] = {}
+    for key, value in settings.items():
+        if key in OSQP_FLAGS:
+            if not isinstance(value, (bool, np.bool_, int)) or value not in (0, 1):
+                raise AnswerError(f"osqp_settings['{key}'] = {describe(value)} is not "
+                                  "True or False.", f"set '{key}' to True or False.")
+            out[key] = bool(value)
+        elif key in OSQP_SETTINGS:
+            low, high, integer = OSQP_SETTINGS[key]
+            parse = parse_integer if integer else parse_number
+            out[key] = parse(value, f"osqp_settings['{key}']", low=low, high=high)
+        else:
+            raise AnswerError(f"'{key}' is not an OSQP setting.",
+                              "the accuracy settings are eps_abs, eps_rel and max_iter "
+                              "(see https://osqp.org/docs/interfaces/solver_settings.html).")
+    if out.get("eps_abs", 1.0) == 0.0 and out.get("eps_rel", 1.0) == 0.0:
+        raise AnswerError("eps_abs = eps_rel = 0 asks for an exact answer, which a first-order "
+                          "method never reaches: OSQP would run until max_iter.",
+                          "ask for a small positive tolerance instead.")
+    return out
+
+
+def _osqp_error(pb: Any, settings: dict, x_ref: np.ndarray) -> tuple[float, Any, str | None]:
+    """OSQP's distance to ``x_ref``, its iterations, and a failure message (or ``None``)."""
+    settings = dict(settings)
+    if "polish" in settings:  # OSQP >= 1 calls it "polishing" and warns about the old name
+        settings["polishing"] = settings.pop("polish")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PendingDeprecationWarning)  # raise_error default
+            sol = qpsolvers.solve_problem(pb, solver="osqp", **settings)
+    except Exception as exc:  # OSQP raises its own exception types with numeric codes
+        return np.inf, None, (f"OSQP refused these settings ({type(exc).__name__}: {exc}); "
+                              "check that every value is in its valid range.")
+    if not sol.found or sol.x is None:
+        return np.inf, None, "OSQP did not report a solution with these settings."
+    info = sol.extras.get("info") if isinstance(sol.extras, dict) else None
+    return float(np.max(np.abs(sol.x - x_ref))), getattr(info, "iter", None), None

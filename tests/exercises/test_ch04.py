@@ -50,3 +50,35 @@ def test_42_stiffness_for_step():
     assert not check_stiffness_for_step(arm, TableContact(stiffness=2e5)).solved
     fb = check_stiffness_for_step(arm, scaled[1])
     assert fb.solved, fb.message
+
+
+def test_41_absurd_and_malformed():
+    arm = TwoLinkArm(ArmParameters(m_ee=TOOL_MASS))
+    q = exercise_41_pose(arm, TableContact())
+    fb = check_static_torque(arm, arm.gravity(q))              # the table carries nothing
+    assert not fb.solved and "free air" in fb.message
+    fb = check_static_torque(arm, np.array([1e4, -1e4]))       # absurd torques
+    assert not fb.solved and "moves by" in fb.message
+    for bad, words in [("1, 2", "string"), (np.zeros(3), "must have 2 entries"),
+                       (np.array([np.nan, 0.0]), "non-finite entry"), (None, "None")]:
+        fb = check_static_torque(arm, bad)
+        assert not fb.solved and words in fb.message, fb.message
+    fb = check_static_torque("arm", np.zeros(2))
+    assert not fb.solved and "TwoLinkArm" in fb.message
+
+
+def test_42_absurd_and_malformed():
+    arm = TwoLinkArm()
+    fb = check_stiffness_for_step(arm, TableContact(), h=0.001)  # the question switched off
+    assert not fb.solved and "control period" in fb.message
+    fb = check_stiffness_for_step(arm, TableContact(stiffness=0.0))
+    assert not fb.solved and "must be > 0" in fb.message
+    fb = check_stiffness_for_step(arm, TableContact(height=-0.9))
+    assert not fb.solved and "height" in fb.message
+    fb = check_stiffness_for_step(arm, TableContact(damping=0.0))
+    assert not fb.solved and "damping ratio is 0.00" in fb.message
+    for bad, words in [("soft", "string"), (np.ones(2), "array"), (np.nan, "nan")]:
+        fb = check_stiffness_for_step(arm, bad)
+        assert not fb.solved and words in fb.message and "TableContact" in fb.message
+    fb = check_stiffness_for_step(arm, TableContact(), h="10 ms")
+    assert not fb.solved and "string" in fb.message

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from acmpc_lib.exercises.ch05 import check_forced_contact, check_sliding_phase
@@ -56,3 +57,45 @@ def test_forced_contact_equality_replacing_inequality_is_solved(reference):
     fb = check_forced_contact(plan, c, WINDOW)
     assert fb.solved, fb.message
     assert plan.cost > reference.plan.cost  # forcing contact can only cost more
+
+
+def test_sliding_phase_absurd_xi_is_rejected():
+    fb = check_sliding_phase(generate_trajectory(TaskConfig(xi=1e6)))
+    assert not fb.solved and "far beyond the useful range" in fb.message
+
+
+def test_sliding_phase_changed_task_is_rejected():
+    fb = check_sliding_phase(generate_trajectory(TaskConfig(xi=0.1, table_height=-0.6)))
+    assert not fb.solved and "table_height" in fb.message
+
+
+def test_sliding_phase_lowered_target_is_rejected(reference):
+    fb = check_sliding_phase(reference, min_time_s=0.1)
+    assert not fb.solved and "at least 0.30 s" in fb.message
+
+
+@pytest.mark.parametrize("bad, words", [("xi=0.1", "string"), (np.zeros(2), "array"),
+                                        (np.nan, "nan")])
+def test_sliding_phase_malformed(bad, words):
+    fb = check_sliding_phase(bad)
+    assert not fb.solved and words in fb.message and "TrajectoryResult" in fb.message
+
+
+def test_forced_contact_wrong_window_and_malformed(reference):
+    c = reference.config
+    fb = check_forced_contact(reference.plan, c, range(15, 16))
+    assert not fb.solved and "s = 15..40" in fb.message
+    fb = check_forced_contact(reference.plan, c, [])
+    assert not fb.solved and "empty" in fb.message
+    fb = check_forced_contact(reference.plan, c, "15..40")
+    assert not fb.solved and "string" in fb.message
+    fb = check_forced_contact(reference.plan, c, np.array([np.nan]))
+    assert not fb.solved and "not a time step" in fb.message
+    fb = check_forced_contact("plan", c, WINDOW)
+    assert not fb.solved and "Plan" in fb.message
+
+
+def test_forced_contact_hint_is_not_the_code_line(reference):
+    fb = check_forced_contact(reference.plan, reference.config, WINDOW)
+    hint = fb.message.split("Hint:")[1]
+    assert "equality(" not in hint and "table_distance_feature(" not in hint

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from acmpc_lib.exercises.ch06 import (
@@ -59,3 +60,16 @@ def test_smallest_horizon_right_too_short_and_too_long(plan_result, direct):
 def test_smallest_horizon_rejects_a_non_horizon(plan_result):
     assert not check_smallest_horizon(0, plan_result).solved
     assert not check_smallest_horizon(2.5, plan_result).solved
+    for bad, words in [("5", "string"), (np.array([3, 4]), "array"), (np.nan, "not a finite"),
+                       (60, "out of range")]:
+        fb = check_smallest_horizon(bad, plan_result)
+        assert not fb.solved and words in fb.message and "H_choice" in fb.message
+    fb = check_smallest_horizon(1, plan_result, rho=0.0)     # the tube switched off
+    assert not fb.solved and "keeps the tube weight" in fb.message
+
+
+@pytest.mark.parametrize("bad, words", [("curve", "string"), (np.zeros(2), "array"),
+                                        (np.nan, "nan")])
+def test_tube_term_malformed(bad, words):
+    fb = check_tube_term(bad)
+    assert not fb.solved and words in fb.message and "ShootingCurve" in fb.message

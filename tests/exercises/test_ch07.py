@@ -1,19 +1,53 @@
-"""Chapter 7 exercise checks: a correct and a typical wrong answer each."""
+"""Chapter 7 exercise checks: the correct answer in every form, wrong, absurd, malformed."""
 
 from __future__ import annotations
+
+import numpy as np
+import pytest
 
 from acmpc_lib.exercises.ch07 import check_compliant_horizon, check_soft_pid
 
 
-def test_compliant_horizon():
-    assert check_compliant_horizon(10).solved
-    for wrong in (1, 2, 50, 0, "5"):
-        fb = check_compliant_horizon(wrong)
-        assert not fb.solved and "Not yet solved" in fb.message
+@pytest.mark.parametrize("H", [10, np.int64(10), 10.0])
+def test_compliant_horizon_accepts_every_form(H):
+    fb = check_compliant_horizon(H)
+    assert fb.solved and "H = 10" in fb.message
 
 
-def test_soft_pid():
-    assert check_soft_pid(10.0).solved
-    for wrong in (2 * 3.14159 * 5, 60.0, -1.0, "x"):
-        fb = check_soft_pid(wrong)
-        assert not fb.solved and "Hint" in fb.message
+def test_compliant_horizon_wrong_and_absurd():
+    fb = check_compliant_horizon(2)                             # the default: too stiff
+    assert not fb.solved and "too stiff" in fb.message
+    fb = check_compliant_horizon(50)                            # full replanning
+    assert not fb.solved and "full replanning" in fb.message
+    fb = check_compliant_horizon(0)
+    assert not fb.solved and "out of range" in fb.message
+    fb = check_compliant_horizon(10.5)
+    assert not fb.solved and "whole number" in fb.message
+
+
+@pytest.mark.parametrize("bad, words", [("5", "string"), (np.array([5, 6]), "array"),
+                                        (np.nan, "not a finite"), (True, "truth value")])
+def test_compliant_horizon_malformed(bad, words):
+    fb = check_compliant_horizon(bad)
+    assert not fb.solved and words in fb.message
+
+
+def test_soft_pid_correct():
+    fb = check_soft_pid(np.float64(10.0))
+    assert fb.solved and "omega = 10 rad/s" in fb.message
+
+
+def test_soft_pid_wrong_and_absurd():
+    fb = check_soft_pid(2 * np.pi * 5)                          # the default PID
+    assert not fb.solved and "lower omega" in fb.message
+    fb = check_soft_pid(0.001)                                  # switched off: never returns
+    assert not fb.solved and "t_b = inf" in fb.message and "raise omega" in fb.message
+    fb = check_soft_pid(-1.0)
+    assert not fb.solved and "must be > 0" in fb.message
+
+
+@pytest.mark.parametrize("bad, words", [("x", "string"), (np.array([10.0, 20.0]), "array"),
+                                        (np.nan, "not a finite")])
+def test_soft_pid_malformed(bad, words):
+    fb = check_soft_pid(bad)
+    assert not fb.solved and words in fb.message and "omega" in fb.message

@@ -26,3 +26,32 @@ def test_soft_start_right_and_wrong():
     assert check_soft_start([_point(5, np.diag([-5e4, 6e4]))]).solved
     assert not check_soft_start([_point(5, np.diag([3.5e4, 4e6]))]).solved  # ACLQR-like
     assert not check_soft_start([_point(6, np.diag([-5e4, 6e4]))]).solved  # wrong step
+
+
+def test_cartesian_stiffness_absurd_and_malformed():
+    J = TwoLinkArm().jacobian(np.array([0.4, 0.9]))
+    K_q = np.array([[3000.0, 200.0], [150.0, 900.0]])
+    Jinv = np.linalg.inv(J)
+    fb = check_cartesian_stiffness(K_q, K_q, J)
+    assert not fb.solved and "still the joint stiffness" in fb.message
+    fb = check_cartesian_stiffness(Jinv @ K_q @ Jinv.T, K_q, J)
+    assert not fb.solved and "wrong sides" in fb.message
+    fb = check_cartesian_stiffness(np.zeros((2, 2)), K_q, J)
+    assert not fb.solved and "does not reproduce" in fb.message
+    fb = check_cartesian_stiffness(np.full((2, 2), np.nan), K_q, J)
+    assert not fb.solved and "non-finite entry" in fb.message and "shape" not in fb.message
+    fb = check_cartesian_stiffness("K", K_q, J)
+    assert not fb.solved and "string" in fb.message
+    fb = check_cartesian_stiffness(np.eye(3), K_q, J)
+    assert not fb.solved and "shape 3x3" in fb.message
+    fb = check_cartesian_stiffness(K_q, K_q, np.zeros((2, 2)))
+    assert not fb.solved and "singular" in fb.message
+
+
+def test_soft_start_malformed():
+    fb = check_soft_start("points")
+    assert not fb.solved and "string" in fb.message
+    fb = check_soft_start([_point(5, np.diag([np.nan, 6e4]))])
+    assert not fb.solved and "not finite" in fb.message
+    fb = check_soft_start([])
+    assert not fb.solved and "no end-effector stiffness" in fb.message

@@ -27,3 +27,39 @@ def test_reconciliation_mode():
     fb = check_reconciliation_mode(adapt)
     assert not fb.solved and "lower table" in fb.message
     assert not check_reconciliation_mode(project[:1]).solved
+
+
+def test_lower_table_force_too_hard_is_told_to_push_less():
+    # a 1e5 N target: a hard impact throws the arm off, far above the limit
+    hard = [_run(-0.03, 0.4, 9e4, s) for s in range(2)]
+    fb = check_lower_table_force(hard, force_limit=10000.0)
+    assert not fb.solved and "too hard" in fb.message and "lower target_force" in fb.message
+    assert "stiffness" not in fb.message and "increase" not in fb.message
+
+
+def test_lower_table_force_target_above_limit():
+    from acmpc_lib.controllers.sliding_extension import SlidingExtensionConfig
+
+    good = [_run(-0.03, 0.96, 2700.0)]
+    fb = check_lower_table_force(good, 5000.0, extension=SlidingExtensionConfig(
+        target_force=1e5))
+    assert not fb.solved and "itself above the force limit" in fb.message
+
+
+def test_lower_table_force_malformed():
+    good = [_run(-0.03, 0.96, 2700.0)]
+    for limit, words in [("1e4", "string"), (np.array([1e4, 2e4]), "array"),
+                         (np.nan, "not a finite")]:
+        fb = check_lower_table_force(good, force_limit=limit)
+        assert not fb.solved and words in fb.message and "force_limit" in fb.message
+    fb = check_lower_table_force("runs", force_limit=1e4)
+    assert not fb.solved and "string" in fb.message
+    fb = check_lower_table_force([_run(-0.03, np.nan, 2700.0)], force_limit=1e4)
+    assert not fb.solved and "non-finite" in fb.message
+    fb = check_lower_table_force([_run(0.05, 0.96, 2700.0)], force_limit=1e4)
+    assert not fb.solved and "no run of the extension at offset -0.03" in fb.message
+
+
+def test_reconciliation_mode_malformed():
+    fb = check_reconciliation_mode(np.zeros(3))
+    assert not fb.solved and "array" in fb.message

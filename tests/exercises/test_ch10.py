@@ -51,3 +51,44 @@ def test_osqp_accuracy_correct_and_wrong(qps):
     assert tight.solved, tight.message
     bad = check_osqp_accuracy(pb, {"no_such_option": 1})
     assert not bad.solved
+
+
+def test_qp_size_accepts_every_integer_form(qps):
+    fb = check_qp_size(lambda H: {"variables": np.int64(3 * H), "inequalities": 2.0 * H,
+                                  "equalities": np.float32(0)}, qps)
+    assert fb.solved, fb.message
+
+
+def test_qp_size_malformed(qps):
+    for guess, words in [({"variables": "3H", "inequalities": 2, "equalities": 0}, "string"),
+                         ({"variables": np.nan, "inequalities": 2, "equalities": 0},
+                          "not a finite"),
+                         ({"variables": 3.5, "inequalities": 2, "equalities": 0},
+                          "whole number"),
+                         ({"variables": -3, "inequalities": 2, "equalities": 0}, "out of range"),
+                         ([3, 2, 0], "not a dict")]:
+        fb = check_qp_size(lambda H, g=guess: g, qps)
+        assert not fb.solved and words in fb.message, fb.message
+    fb = check_qp_size("3H", qps)
+    assert not fb.solved and "not a function" in fb.message
+
+
+def test_osqp_polish_alone_is_not_accuracy():
+    fb = check_osqp_accuracy(_step_like_qp(10), {"polish": True})
+    assert not fb.solved and "polishing" in fb.message and "eps_abs" in fb.message
+
+
+def test_osqp_settings_out_of_range_and_malformed():
+    pb = _step_like_qp(5)
+    for settings, words in [({"eps_abs": -1e-3}, "out of range"),
+                            ({"eps_abs": "1e-9"}, "string"),
+                            ({"eps_abs": np.nan}, "not a finite"),
+                            ({"max_iter": 1e9}, "out of range"),
+                            ({"max_iter": 10.5}, "whole number"),
+                            ({"eps_abs": 0.0, "eps_rel": 0.0}, "never reaches"),
+                            ({"no_such_option": 1}, "not an OSQP setting"),
+                            ("eps_abs=1e-9", "not a dict")]:
+        fb = check_osqp_accuracy(pb, settings)
+        assert not fb.solved and words in fb.message and "OSQPException" not in fb.message
+    fb = check_osqp_accuracy(pb, {"eps_abs": 1e-10, "eps_rel": 1e-10}, tol=1.0)
+    assert not fb.solved and "agreement to 1e-06" in fb.message
