@@ -150,4 +150,5 @@ def check_other_start(problem: KOMOProblem, plan: Plan, ctg: CostToGo, *, H: int
         return correct(ex, summary + " Why: " + why)
     return not_yet(ex, summary, "what makes the penalised cost-to-go differ from the true "
                    "cost of the rest of the problem from another start? Think of the spring nu "
-                   "and of the exact alternative of chapter 2, section 4.")
+                   "and of the exact alternative in Chapter 2 (The cost-to-go from Bellman's "
+                   "principle), section 4.")
