@@ -126,7 +126,8 @@ def check_forced_contact(plan: Plan, config: TaskConfig,
     off = steps[np.abs(height[steps]) > 1e-6]
     if off.size:
         return not_yet(ex, f"the end-effector is off the table at {off.size} steps of the "
-                       f"window (from s = {off[0]}, up to {height[steps].max() * 1e3:.2f} mm above it).",
+                       f"window (from s = {off[0]}, up to {height[steps].max() * 1e3:.2f} mm "
+                       "above it).",
                        "a constraint that holds the end-effector *on* the table is an "
                        "equality on the table-distance feature over the window.")
     outside = np.setdiff1d(np.arange(problem.T), steps)

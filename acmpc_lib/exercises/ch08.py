@@ -51,10 +51,11 @@ def check_cartesian_stiffness(K_x: np.ndarray, K_q: np.ndarray, J: np.ndarray
                        "the transpose belongs to the force-to-torque map.")
     if np.allclose(K_x, J.T @ K_q @ J) or np.allclose(K_x, J @ K_q @ J.T):
         return not_yet(ex, "that maps the other way (it would take a Cartesian stiffness to "
-                       "the joints).", "a displacement dp = J dq; the force f = -K_x dp must "
-                       "give the torque J^T f = -K_q dq, so K_x = J^{-T} K_q J^{-1}.")
+                       "the joints).", "a displacement is dp = J dq and a force f makes the "
+                       "torque J^T f; which K_x turns f = -K_x dp into the torque -K_q dq for "
+                       "every dq?")
     return not_yet(ex, "K_x does not reproduce K_q through the kinematics.",
-                   "check that J^T K_x J equals K_q; use np.linalg.inv(J).")
+                   "virtual work: whatever K_x is, J^T K_x J must give back K_q.")
 
 
 def check_soft_start(points: Sequence) -> ExerciseFeedback:
@@ -82,4 +83,4 @@ def check_soft_start(points: Sequence) -> ExerciseFeedback:
     return not_yet(ex, f"the smallest end-effector stiffness at t = {SOFT_START_STEP} is still "
                    f"{lam[0]:.0f} N/m > 0: the controller pulls back in every direction.",
                    "a longer horizon lets the step see the cost of the whole motion, not only "
-                   "the cost-to-go's pull to the plan; try H = 5, 10, 20.")
+                   "the cost-to-go's pull to the plan.")
