@@ -21,22 +21,25 @@ from acmpc_lib.exercises.ch04 import (
 def test_41_static_torque():
     table = TableContact()
     default = TwoLinkArm()
-    assert not check_static_torque(default, default.gravity(np.zeros(2))).solved
+    fb = check_static_torque(default, default.gravity(np.zeros(2)))
+    assert not fb.solved and "end-effector mass is" in fb.message
     arm = TwoLinkArm(ArmParameters(m_ee=TOOL_MASS))
     q = exercise_41_pose(arm, table)
     # typical wrong answers: gravity alone (the table carries nothing), or J instead of J^T
     assert not check_static_torque(arm, arm.gravity(q)).solved
     wrong = arm.gravity(q) - arm.jacobian(q) @ np.array([0.0, PRESS_FORCE])
-    assert not check_static_torque(arm, wrong).solved
+    fb = check_static_torque(arm, wrong)
+    assert not fb.solved and "moves by" in fb.message
     right = arm.gravity(q) - arm.jacobian(q).T @ np.array([0.0, PRESS_FORCE])
     fb = check_static_torque(arm, right)
-    assert fb.solved, fb.message
+    assert fb.solved and "stays put" in fb.message, fb.message
     assert not check_static_torque(arm, np.array([np.nan, 0.0])).solved
 
 
 def test_42_stiffness_for_step():
     arm = TwoLinkArm()
-    assert not check_stiffness_for_step(arm, TableContact()).solved  # default: too stiff
+    fb = check_stiffness_for_step(arm, TableContact())  # default: too stiff
+    assert not fb.solved and "stable only up to" in fb.message
     q = pose_on_table(arm, 0.3, -0.65)
     zeta = damping_ratio(arm, q, TableContact())
     k_max = max_stable_stiffness(arm, q, zeta, 0.01)
@@ -44,12 +47,15 @@ def test_42_stiffness_for_step():
     scaled = [TableContact(stiffness=f * k_max, damping=TableContact().damping * np.sqrt(
         f * k_max / TableContact().stiffness)) for f in (0.1, 0.8, 1.05)]
     assert stable_step_size(arm, q, scaled[1]) >= 0.01 > stable_step_size(arm, q, scaled[2])
-    assert not check_stiffness_for_step(arm, scaled[0]).solved  # too soft
-    assert not check_stiffness_for_step(arm, scaled[2]).solved  # unstable
+    fb = check_stiffness_for_step(arm, scaled[0])  # too soft
+    assert not fb.solved and "stable but soft" in fb.message
+    fb = check_stiffness_for_step(arm, scaled[2])  # unstable
+    assert not fb.solved and "stable only up to" in fb.message
     # typical wrong answer: lower k tenfold only; the damper is then overdamping (ratio > 1)
-    assert not check_stiffness_for_step(arm, TableContact(stiffness=2e5)).solved
+    fb = check_stiffness_for_step(arm, TableContact(stiffness=2e5))
+    assert not fb.solved and "damping ratio" in fb.message
     fb = check_stiffness_for_step(arm, scaled[1])
-    assert fb.solved, fb.message
+    assert fb.solved and "runs with one 10 ms step" in fb.message, fb.message
 
 
 def test_41_absurd_and_malformed():

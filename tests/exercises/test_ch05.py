@@ -25,11 +25,12 @@ def reference():
 
 def test_sliding_phase_default_xi_is_not_yet_solved():
     fb = check_sliding_phase(generate_trajectory(TaskConfig(xi=0.025)))
-    assert not fb.solved and "Hint" in fb.message
+    assert not fb.solved and "less than 0.30 s" in fb.message
 
 
 def test_sliding_phase_larger_xi_solves_it():
-    assert check_sliding_phase(generate_trajectory(TaskConfig(xi=0.1))).solved
+    fb = check_sliding_phase(generate_trajectory(TaskConfig(xi=0.1)))
+    assert fb.solved and "xi = 0.1 gives a sliding phase" in fb.message
 
 
 def _contact(config):

@@ -30,14 +30,15 @@ def test_tube_term_default_rho_is_not_yet_solved(plan_result, direct):
     curve = shoot_task(plan_result, [TUBE_HORIZON], rho=1.0, start=PERTURBED_START,
                        direct=direct)
     fb = check_tube_term(curve)
-    assert not fb.solved and "Hint" in fb.message
+    assert not fb.solved and "more than the direct optimum" in fb.message
 
 
 def test_tube_term_dropped_solves_it(plan_result, direct):
     curve = shoot_task(plan_result, [TUBE_HORIZON], rho=0.0, start=PERTURBED_START,
                        direct=direct)
     assert abs(curve.relative_excess[0]) <= REL_TOL   # the claim the check relies on
-    assert check_tube_term(curve).solved
+    fb = check_tube_term(curve)
+    assert fb.solved and "within" in fb.message
 
 
 def test_tube_term_from_the_nominal_start_is_not_accepted(plan_result):
@@ -50,7 +51,8 @@ def test_smallest_horizon_right_too_short_and_too_long(plan_result, direct):
                        direct=direct)
     best = sweep.smallest_horizon_within(REL_TOL)
     assert best is not None and best > 1   # H = 1 is not good enough with the tube on
-    assert check_smallest_horizon(best, plan_result, direct=direct).solved
+    fb = check_smallest_horizon(best, plan_result, direct=direct)
+    assert fb.solved and "smallest horizon within 1 %" in fb.message
     short = check_smallest_horizon(best - 1, plan_result, direct=direct)
     assert not short.solved and "more than" in short.message
     long = check_smallest_horizon(best + 1, plan_result, direct=direct)
@@ -58,8 +60,10 @@ def test_smallest_horizon_right_too_short_and_too_long(plan_result, direct):
 
 
 def test_smallest_horizon_rejects_a_non_horizon(plan_result):
-    assert not check_smallest_horizon(0, plan_result).solved
-    assert not check_smallest_horizon(2.5, plan_result).solved
+    fb = check_smallest_horizon(0, plan_result)
+    assert not fb.solved and "out of range" in fb.message
+    fb = check_smallest_horizon(2.5, plan_result)
+    assert not fb.solved and "whole number" in fb.message
     for bad, words in [("5", "string"), (np.array([3, 4]), "array"), (np.nan, "not a finite"),
                        (60, "out of range")]:
         fb = check_smallest_horizon(bad, plan_result)

@@ -11,10 +11,12 @@ def test_cartesian_stiffness_right_and_wrong():
     J = TwoLinkArm().jacobian(np.array([0.4, 0.9]))
     K_q = np.array([[3000.0, 200.0], [150.0, 900.0]])
     Jinv = np.linalg.inv(J)
-    assert check_cartesian_stiffness(Jinv.T @ K_q @ Jinv, K_q, J).solved
+    fb = check_cartesian_stiffness(Jinv.T @ K_q @ Jinv, K_q, J)
+    assert fb.solved and "eigenvalues" in fb.message
     wrong = check_cartesian_stiffness(J.T @ K_q @ J, K_q, J)
     assert not wrong.solved and "other way" in wrong.message
-    assert not check_cartesian_stiffness(K_q, K_q, J).solved  # the notebook's default
+    fb = check_cartesian_stiffness(K_q, K_q, J)  # the notebook's default
+    assert not fb.solved and "still the joint stiffness" in fb.message
 
 
 def _point(t, K_x):
@@ -23,9 +25,12 @@ def _point(t, K_x):
 
 
 def test_soft_start_right_and_wrong():
-    assert check_soft_start([_point(5, np.diag([-5e4, 6e4]))]).solved
-    assert not check_soft_start([_point(5, np.diag([3.5e4, 4e6]))]).solved  # ACLQR-like
-    assert not check_soft_start([_point(6, np.diag([-5e4, 6e4]))]).solved  # wrong step
+    fb = check_soft_start([_point(5, np.diag([-5e4, 6e4]))])
+    assert fb.solved and "-50000 N/m" in fb.message
+    fb = check_soft_start([_point(5, np.diag([3.5e4, 4e6]))])  # ACLQR-like
+    assert not fb.solved and "pulls back in every direction" in fb.message
+    fb = check_soft_start([_point(6, np.diag([-5e4, 6e4]))])  # wrong step
+    assert not fb.solved and "no end-effector stiffness at t = 5" in fb.message
 
 
 def test_cartesian_stiffness_absurd_and_malformed():

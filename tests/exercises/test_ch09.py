@@ -13,20 +13,26 @@ def _run(offset, fraction, fmax, seed=0):
 
 def test_lower_table_force():
     good = [_run(-0.03, 0.96, 2700.0, s) for s in range(3)]
-    assert check_lower_table_force(good, force_limit=10000.0).solved
+    fb = check_lower_table_force(good, force_limit=10000.0)
+    assert fb.solved and "largest force 2700 N" in fb.message
     weak = [_run(-0.03, 0.81, 1800.0), _run(-0.03, 0.96, 1800.0, 1)]  # one seed bounces
     fb = check_lower_table_force(weak, force_limit=10000.0)
     assert not fb.solved and "increase target_force" in fb.message
-    assert not check_lower_table_force(good, force_limit=2000.0).solved  # too hard a push
+    fb = check_lower_table_force(good, force_limit=2000.0)  # too hard a push
+    assert not fb.solved and "exceeds the limit" in fb.message
 
 
 def test_reconciliation_mode():
     project = [_run(-0.03, 0.96, 2700.0), _run(0.05, 1.0, 1700.0)]
-    assert check_reconciliation_mode(project).solved
+    fb = check_reconciliation_mode(project)
+    assert fb.solved and "projecting" in fb.message
     adapt = [_run(-0.03, 0.0, 0.0), _run(0.05, 1.0, 1650.0)]  # the lower table is never found
     fb = check_reconciliation_mode(adapt)
     assert not fb.solved and "lower table" in fb.message
-    assert not check_reconciliation_mode(project[:1]).solved
+    fb = check_reconciliation_mode(project[:1])
+    assert not fb.solved and "need runs of the extension" in fb.message
+    fb = check_reconciliation_mode([_run(-0.03, 0.96, 2700.0), _run(0.05, 0.5, 1700.0)])
+    assert not fb.solved and "higher table" in fb.message
 
 
 def test_lower_table_force_too_hard_is_told_to_push_less():

@@ -33,14 +33,17 @@ def qps():
 def test_qp_size_correct_and_wrong(qps):
     right = check_qp_size(lambda H: {"variables": 3 * H, "inequalities": 2 * H,
                                      "equalities": 0}, qps)
-    assert right.solved, right.message
+    assert right.solved and "matches the QP" in right.message, right.message
     # typical mistake: forgetting the slacks
     wrong = check_qp_size(lambda H: {"variables": 2 * H, "inequalities": H,
                                      "equalities": 0}, qps)
     assert not wrong.solved and "slack" in wrong.message
-    assert not check_qp_size(lambda H: None, qps).solved
-    assert not check_qp_size(lambda H: {"variables": 3 * H}, qps).solved
-    assert not check_qp_size(lambda H: 1 / 0, qps).solved
+    fb = check_qp_size(lambda H: None, qps)
+    assert not fb.solved and "returns None" in fb.message
+    fb = check_qp_size(lambda H: {"variables": 3 * H}, qps)
+    assert not fb.solved and "has no entry" in fb.message
+    fb = check_qp_size(lambda H: 1 / 0, qps)
+    assert not fb.solved and "ZeroDivisionError" in fb.message
 
 
 def test_osqp_accuracy_correct_and_wrong(qps):
@@ -48,9 +51,9 @@ def test_osqp_accuracy_correct_and_wrong(qps):
     default = check_osqp_accuracy(pb, {"eps_abs": 1e-3, "eps_rel": 1e-3})
     assert not default.solved and "Hint" in default.message
     tight = check_osqp_accuracy(pb, {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000})
-    assert tight.solved, tight.message
+    assert tight.solved and "agrees with Clarabel" in tight.message, tight.message
     bad = check_osqp_accuracy(pb, {"no_such_option": 1})
-    assert not bad.solved
+    assert not bad.solved and "not an OSQP setting" in bad.message
 
 
 def test_qp_size_accepts_every_integer_form(qps):
