@@ -77,3 +77,9 @@ def test_smallest_horizon_rejects_a_non_horizon(plan_result):
 def test_tube_term_malformed(bad, words):
     fb = check_tube_term(bad)
     assert not fb.solved and words in fb.message and "ShootingCurve" in fb.message
+
+
+def test_tube_term_without_the_exercise_horizon(plan_result, direct):
+    curve = shoot_task(plan_result, [3], rho=0.0, start=PERTURBED_START, direct=direct)
+    fb = check_tube_term(curve)
+    assert not fb.solved and "no run with H = 2" in fb.message
