@@ -112,8 +112,8 @@ def check_definite_E(problem: KOMOProblem, *, mode: str,
                        "of the one-step problem in x_t, is singular. With the plain fixed "
                        "Lagrangian a linear constraint adds only a linear term, so nothing "
                        "but the step's cost can curve the problem in x_t.",
-                       "which ingredient of the cost-to-go, or of the cost, puts curvature "
-                       "on x_t at that step? Section 4 of this chapter names both.")
+                       "which ingredient of the cost-to-go (section 4 of this chapter), or of "
+                       "the cost itself, puts curvature on x_t at that step?")
     except ACMPCError as err:
         return not_yet(ex, f"the cost-to-go could not be built: {err}",
                        "change one ingredient only: the mode (with its penalty) or the time "
