@@ -1,0 +1,104 @@
+"""Run one notebook in a fresh kernel, in its own folder, with a wall-clock deadline.
+
+Used by the grader (students' notebooks), the course website and ``acmpc figures``.
+Nothing here raises for a failing notebook: the outcome is an :class:`Execution`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import acmpc_lib
+
+
+@dataclass
+class Execution:
+    """Outcome of executing a notebook.
+
+    status: ``"ok"`` (every cell ran, none raised), ``"cell errors"`` (every cell ran, some
+    raised), ``"timeout"`` (the deadline hit cell ``stopped_at``), ``"kernel died"``;
+    error_cells: indices of cells with an error output; detail: one line for humans;
+    seconds: wall time [s]. ``nb`` holds the outputs of every cell that ran.
+    """
+
+    nb: dict
+    status: str
+    detail: str
+    seconds: float
+    error_cells: list[int]
+    stopped_at: int | None = None
+
+
+def library_root() -> Path:
+    """The folder that contains this ``acmpc_lib`` (put on the kernel's ``PYTHONPATH``)."""
+    return Path(acmpc_lib.__file__).resolve().parents[1]
+
+
+def kernel_env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of a course kernel: ours, with this library first on PYTHONPATH."""
+    env = dict(os.environ)
+    path = [str(library_root())] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(path))
+    env.update(extra or {})
+    return env
+
+
+def error_line(output: dict) -> str:
+    """``"ValueError: bad input"`` from an error output."""
+    return f"{output.get('ename', 'Error')}: {output.get('evalue', '')}".strip()
+
+
+def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
+                     env: dict[str, str] | None = None, allow_errors: bool = True,
+                     store_widget_state: bool = False) -> Execution:
+    """Execute ``nb`` (modified in place) with ``workdir`` as the kernel's cwd.
+
+    timeout: the whole notebook's budget [s] (kernel start-up excluded); each cell gets what
+    is left of it. env: the kernel's environment (default :func:`kernel_env`).
+    With ``allow_errors=False`` execution stops at the first raising cell.
+    """
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
+
+    deadline: list[float] = []
+    current: list[int] = [-1]
+
+    def remaining(cell: dict) -> int:
+        if not deadline:
+            deadline.append(time.monotonic() + timeout)
+        current[0] = next((i for i, c in enumerate(nb["cells"]) if c is cell), current[0])
+        return max(1, int(round(deadline[0] - time.monotonic())))
+
+    client = NotebookClient(nb, timeout_func=remaining, allow_errors=allow_errors,
+                            kernel_name="python3", shutdown_kernel="immediate",
+                            store_widget_state=store_widget_state, record_timing=False,
+                            resources={"metadata": {"path": str(workdir)}})
+    start = time.perf_counter()
+    status, detail, stopped = "ok", "every cell ran", None
+    try:
+        client.execute(env=env if env is not None else kernel_env())
+    except CellTimeoutError:
+        status, stopped = "timeout", current[0]
+        detail = f"did not finish within {timeout:g} s (stopped in cell {stopped})"
+    except DeadKernelError:
+        status, stopped = "kernel died", current[0]
+        detail = f"the kernel died in cell {stopped}"
+    except CellExecutionError as exc:  # only with allow_errors=False
+        status, stopped = "cell errors", current[0]
+        text = str(exc).strip().splitlines()
+        detail = f"cell {stopped} raised {text[-1] if text else 'an error'}"
+    except Exception as exc:  # noqa: BLE001 - a student's notebook must never crash us
+        status, stopped = "kernel died", current[0]
+        detail = f"execution failed: {type(exc).__name__}: {exc}".splitlines()[0]
+    seconds = time.perf_counter() - start
+    errors = [i for i, c in enumerate(nb["cells"]) if c["cell_type"] == "code"
+              and any(o.get("output_type") == "error" for o in c.get("outputs", []))]
+    if status == "ok" and errors:
+        first = next(o for o in nb["cells"][errors[0]]["outputs"]
+                     if o.get("output_type") == "error")
+        status = "cell errors"
+        detail = f"{len(errors)} cell(s) raised; first: cell {errors[0]}: {error_line(first)}"
+    return Execution(nb, status, detail, seconds, errors, stopped)

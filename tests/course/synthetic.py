@@ -1,0 +1,53 @@
+"""A tiny synthetic course (one chapter, two cheap exercises) for the grader tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+CHECKS = '''from acmpc_lib.exercises import correct, not_yet
+
+def check_answer(x):
+    if x == 42:
+        return correct("1.1 the answer", "42 it is.")
+    return not_yet("1.1 the answer", f"{x} is not it.", "think of a famous number.")
+
+def check_name(name):
+    if not isinstance(name, str):
+        raise TypeError(f"name must be a string, got {type(name).__name__}")
+    if name == "arm":
+        return correct("1.2 the name", "the arm it is.")
+    return not_yet("1.2 the name", f"{name!r} is not it.", "what slides on the table?")
+'''
+
+EX1 = "# EXERCISE: modify here\nANSWER = {answer}\nfb = check_answer(ANSWER)\nprint(fb)"
+EX2 = "# EXERCISE: modify here\nNAME = {name!r}\ncheck_name(NAME)"
+
+
+def chapter(answer: object = 0, name: object = "", *, ex1_prefix: str = "",
+            drop_check_1: bool = False) -> nbformat.NotebookNode:
+    """The chapter ``01_demo`` as a student may hand it in (answers edited in place)."""
+    intro = "# Chapter 1: a demo\n\nMath: $x^2 + y_t$ and\n\n$$\\int_0^1 t\\,dt$$"
+    cells = [new_markdown_cell(intro),
+             new_code_cell(CHECKS),
+             new_markdown_cell("### Exercise 1.1: the answer\n\nSet `ANSWER`."),
+             new_code_cell(ex1_prefix + EX1.format(answer=answer)),
+             new_markdown_cell("### Exercise 1.2: the name"),
+             new_code_cell(EX2.format(name=name))]
+    if drop_check_1:
+        del cells[3]
+    nb = new_notebook(cells=cells)
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    return nb
+
+
+def write_course(root: Path) -> Path:
+    """A course folder ``root`` with ``notebooks/01_demo.ipynb`` (the hand-out version)."""
+    (root / "notebooks").mkdir(parents=True)
+    (root / "data").mkdir()
+    (root / "data" / "note.txt").write_text("data beside the notebooks\n")
+    nbformat.write(chapter(), root / "notebooks" / "01_demo.ipynb")
+    return root

@@ -1,0 +1,136 @@
+"""The grader on synthetic submissions (solved, unsolved, raising, endless, broken, edited)
+and on one real chapter (its hand-out: nothing solved; its solution: everything solved)."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from acmpc_lib.cli import main
+from acmpc_lib.course.chapters import find_root, load_chapters
+from acmpc_lib.course.grade import MISSING, NOT_YET, SOLVED, grade_file
+from tests.course.synthetic import chapter, write_course
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def graded(tmp_path_factory):
+    """Grade one folder of synthetic submissions through the CLI, once."""
+    tmp = tmp_path_factory.mktemp("grade")
+    course = write_course(tmp / "course")
+    sub = tmp / "submissions"
+    sub.mkdir()
+    nbformat.write(chapter(42, "arm"), sub / "solver_01_demo.ipynb")
+    nbformat.write(chapter(), sub / "idle_01_demo.ipynb")
+    nbformat.write(chapter(42, 7, ex1_prefix="raise RuntimeError('boom')\n"),
+                   sub / "raiser_01_demo.ipynb")
+    nbformat.write(chapter(42, "arm", ex1_prefix="while True:\n    pass\n"),
+                   sub / "looper_01_demo.ipynb")
+    nbformat.write(chapter(42, "arm", drop_check_1=True), sub / "deleter_01_demo.ipynb")
+    (sub / "broken_01_demo.ipynb").write_text("{ this is not json")
+    named = chapter(42, "arm")
+    named.metadata["acmpc"] = {"chapter": "01_demo", "student": "Dana Doe"}
+    nbformat.write(named, sub / "whatever.ipynb")
+    nbformat.write(chapter(), sub / "mystery.ipynb")
+    out = tmp / "gradebook.csv"
+    args = [str(sub), "--out", str(out), "--timeout", "20", "--course", str(course), "--json"]
+    return tmp, out, args
+
+
+@pytest.fixture(scope="module")
+def result(graded):
+    _, _, args = graded
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["grade", *args])
+    assert code == 0
+    return json.loads(buf.getvalue())
+
+
+def by_student(result):
+    return {s["student"]: s for s in result["submissions"]}
+
+
+def test_every_submission_gets_a_status(result):
+    subs = by_student(result)
+    assert set(subs) == {"solver", "idle", "raiser", "looper", "deleter", "broken", "Dana Doe",
+                         "mystery"}
+    assert subs["solver"]["status"] == "ok" and subs["idle"]["status"] == "ok"
+    assert subs["raiser"]["status"] == "cell errors"
+    assert subs["looper"]["status"] == "timeout"
+    assert subs["broken"]["status"] == "not a notebook"
+    assert subs["mystery"]["status"] == "unknown chapter"
+    assert result["summary"]["submissions"] == 8
+
+
+def test_verdicts(result):
+    subs = by_student(result)
+
+    def verdicts(name):
+        return {k: v["verdict"] for k, v in subs[name]["exercises"].items()}
+
+    assert verdicts("solver") == {"1.1": SOLVED, "1.2": SOLVED}
+    assert subs["solver"]["score"] == 2 and subs["solver"]["max_score"] == 2
+    assert verdicts("Dana Doe") == {"1.1": SOLVED, "1.2": SOLVED}
+    assert verdicts("idle") == {"1.1": NOT_YET, "1.2": NOT_YET}
+    assert "Hint: think of a famous number." in subs["idle"]["exercises"]["1.1"]["message"]
+    assert subs["idle"]["score"] == 0
+    # the raising cell is exercise 1.1's; 1.2's check itself raises on a non-string
+    assert verdicts("raiser") == {"1.1": "error", "1.2": "error"}
+    assert "RuntimeError: boom" in subs["raiser"]["exercises"]["1.1"]["message"]
+    assert "TypeError" in subs["raiser"]["exercises"]["1.2"]["message"]
+    assert verdicts("looper") == {"1.1": "error", "1.2": "error"}
+    assert "did not finish within 20 s" in subs["looper"]["exercises"]["1.2"]["message"]
+    assert verdicts("deleter") == {"1.1": MISSING, "1.2": SOLVED}
+    assert verdicts("broken") == {"1.1": "error", "1.2": "error"}
+    assert "not a notebook" in subs["broken"]["exercises"]["1.1"]["message"]
+
+
+def test_gradebook_and_feedback_files(graded, result):
+    tmp, out, _ = graded
+    rows = list(csv.DictReader(out.open()))
+    # one row per student and exercise; the unknown chapter gets one row saying so
+    assert len(rows) == 7 * 2 + 1
+    assert {(r["student"], r["exercise"]) for r in rows if r["verdict"] == SOLVED} == {
+        ("solver", "1.1"), ("solver", "1.2"), ("Dana Doe", "1.1"), ("Dana Doe", "1.2"),
+        ("deleter", "1.2")}
+    assert {r["status"] for r in rows if r["student"] == "looper"} == {"timeout"}
+    fb = Path(result["summary"]["feedback_dir"])
+    assert fb == tmp / "gradebook_feedback"
+    text = (fb / "idle.md").read_text()
+    assert "Exercise 1.1" in text and "Hint: think of a famous number." in text
+    assert (fb / "Dana_Doe.html").read_text().startswith("<!doctype html>")
+
+
+@pytest.mark.parametrize("what", ["no such file", "empty folder", "bad timeout"])
+def test_bad_grader_input_is_one_line_exit_2(what, tmp_path, capsys):
+    course = write_course(tmp_path / "course")
+    (tmp_path / "empty").mkdir()
+    target = str(tmp_path / ("nothing.ipynb" if what == "no such file" else "empty"))
+    timeout = "0" if what == "bad timeout" else "5"
+    code = main(["grade", target, "--course", str(course), "--out", str(tmp_path / "g.csv"),
+                 "--timeout", timeout])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "g.csv").exists()
+
+
+@pytest.mark.parametrize("kind", ["handout", "solution"])
+def test_real_chapter(kind, tmp_path):
+    """Chapter 1 as handed out (nothing solved) and its solution (everything solved)."""
+    chapters = load_chapters(find_root(str(ROOT)), ["01_"])
+    path = (ROOT / "notebooks" / "01_komo_structure.ipynb" if kind == "handout"
+            else ROOT / "notebooks" / "solutions" / "01_komo_structure_solutions.ipynb")
+    r = grade_file(path, chapters, ROOT, timeout=240)
+    assert r.chapter == "01_komo_structure" and r.status == "ok", r.detail
+    verdicts = {k: e.verdict for k, e in r.exercises.items()}
+    assert set(verdicts) == {e.id for e in chapters[0].exercises} and len(verdicts) >= 2
+    expected = SOLVED if kind == "solution" else NOT_YET
+    assert set(verdicts.values()) == {expected}, r.exercises
