@@ -1,0 +1,33 @@
+"""``acmpc handout --out DIR``: write the student hand-out (chapters without outputs or
+solutions, the library, data/, environment.txt, a student README)."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "handout"
+HELP = "write the student hand-out: chapters without solutions, library, data, README"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, help="folder to write (must be empty)")
+    parser.add_argument("--force", action="store_true",
+                        help="replace the folder's contents if it is not empty")
+    parser.add_argument("--course", default=None,
+                        help="course folder with notebooks/ (default: this repository)")
+
+
+def run(args: argparse.Namespace) -> dict:
+    from pathlib import Path
+
+    from acmpc_lib.course.chapters import find_root
+    from acmpc_lib.course.handout import build_handout
+
+    h = build_handout(find_root(args.course), Path(args.out), force=args.force)
+    return {"out_dir": str(h.out.resolve()), "notebooks": h.notebooks, "files": h.files}
+
+
+def format_text(result: dict) -> None:
+    print(f"hand-out with {len(result['notebooks'])} chapters ({result['files']} files) "
+          f"written to {result['out_dir']}")
+    print(f"students run: pip install -r environment.txt && jupyter lab notebooks/")

@@ -1,0 +1,128 @@
+"""The student hand-out: nothing solution-like reaches it, it installs, a chapter runs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from acmpc_lib.cli import main
+from acmpc_lib.course.chapters import SOLUTION_TAGS
+from acmpc_lib.course.execute import execute_notebook, kernel_env
+from acmpc_lib.course.handout import build_handout
+from tests.course.synthetic import write_course
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def handout(tmp_path_factory):
+    out = tmp_path_factory.mktemp("handout") / "class"
+    assert main(["handout", "--out", str(out), "--course", str(ROOT)]) == 0
+    return out
+
+
+def _text_files(folder: Path):
+    for p in folder.rglob("*"):
+        if p.is_file() and p.suffix in {".py", ".ipynb", ".md", ".txt", ".json", ".toml"}:
+            yield p
+
+
+def _solution_lines() -> set[str]:
+    """Lines the solution notebooks have and their chapter does not (the solutions)."""
+    lines = set()
+    for sol in sorted((ROOT / "notebooks" / "solutions").glob("*_solutions.ipynb")):
+        chapter = ROOT / "notebooks" / sol.name.replace("_solutions", "")
+        ch = {ln.strip() for c in nbformat.read(chapter, 4).cells for ln in c.source.splitlines()}
+        for cell in nbformat.read(sol, 4).cells:
+            for ln in cell.source.splitlines():
+                ln = ln.strip()
+                if len(ln) >= 8 and ln not in ch and not ln.startswith("assert"):
+                    lines.add(ln)
+    return lines
+
+
+def test_nothing_solution_like_reaches_the_handout(handout):
+    solved = _solution_lines()
+    assert solved, "the solution notebooks differ from their chapters somewhere"
+    assert not [p for p in handout.rglob("*") if "solution" in p.name.lower()]
+    notebooks = sorted((handout / "notebooks").glob("*.ipynb"))
+    assert [p.name for p in notebooks] == sorted(
+        p.name for p in (ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+    for path in notebooks:
+        nb = nbformat.read(path, 4)
+        nbformat.validate(nb)
+        assert nb.metadata["acmpc"] == {"chapter": path.stem, "student": ""}
+        for cell in nb.cells:
+            assert not set(cell.metadata.get("tags", [])) & SOLUTION_TAGS
+            if cell.cell_type == "code":
+                assert cell.outputs == [] and cell.execution_count is None
+    leaked = {}
+    for p in _text_files(handout):
+        text = {ln.strip() for ln in p.read_text(encoding="utf-8").splitlines()}
+        if p.suffix == ".ipynb":
+            text = {ln.strip() for c in nbformat.read(p, 4).cells for ln in c.source.splitlines()}
+        hits = text & solved
+        if hits:
+            leaked[str(p.relative_to(handout))] = sorted(hits)[:3]
+    assert not leaked
+    readme = (handout / "README.md").read_text()
+    assert "pip install -r environment.txt" in readme and "jupyter lab notebooks/" in readme
+    assert not (handout / "acmpc_lib" / "course").exists()
+
+
+def test_solution_tagged_cells_are_dropped(tmp_path):
+    course = write_course(tmp_path / "course")
+    nb = nbformat.read(course / "notebooks" / "01_demo.ipynb", 4)
+    nb.cells.insert(4, nbformat.v4.new_code_cell("ANSWER = 42  # the solution",
+                                                 metadata={"tags": ["solution"]}))
+    nbformat.write(nb, course / "notebooks" / "01_demo.ipynb")
+    h = build_handout(course, tmp_path / "out")
+    text = (h.out / "notebooks" / "01_demo.ipynb").read_text()
+    assert "the solution" not in text and "check_answer(ANSWER)" in text
+    assert (h.out / "data" / "note.txt").is_file()
+
+
+def test_refuses_a_non_empty_folder_without_force(tmp_path, capsys):
+    course = write_course(tmp_path / "course")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("keep me")
+    assert main(["handout", "--out", str(out), "--course", str(course)]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert (out / "old.txt").read_text() == "keep me"
+    assert main(["handout", "--out", str(out), "--course", str(course), "--force"]) == 0
+    assert not (out / "old.txt").exists() and (out / "notebooks" / "01_demo.ipynb").is_file()
+
+
+def test_handout_installs(handout, tmp_path):
+    """pip resolves the hand-out as the package ``acmpc`` (a dry run: no real install)."""
+    copy = tmp_path / "copy"
+    shutil.copytree(handout, copy)
+    report = tmp_path / "report.json"
+    proc = subprocess.run([sys.executable, "-m", "pip", "install", "--dry-run", "--no-deps",
+                           "--quiet", "--report", str(report), "-e", str(copy)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    installs = json.loads(report.read_text())["install"]
+    assert [i["metadata"]["name"] for i in installs] == ["acmpc"]
+    requirements = (copy / "environment.txt").read_text().splitlines()
+    assert "-e ." in requirements and any(r.startswith("nbclient==") for r in requirements)
+
+
+def test_a_handout_chapter_executes_with_the_handout_library(handout, tmp_path):
+    copy = tmp_path / "class"
+    shutil.copytree(handout, copy)
+    nb = nbformat.read(copy / "notebooks" / "01_komo_structure.ipynb", 4)
+    nb.cells.append(nbformat.v4.new_code_cell("import acmpc_lib; print(acmpc_lib.__file__)"))
+    env = kernel_env({"MPLBACKEND": "Agg"})
+    env["PYTHONPATH"] = str(copy)
+    run = execute_notebook(nb, copy / "notebooks", timeout=240, env=env, allow_errors=False)
+    assert run.status == "ok", run.detail
+    printed = nb.cells[-1].outputs[0]["text"].strip()
+    assert Path(printed).resolve().is_relative_to(copy.resolve())
