@@ -30,4 +30,4 @@ def run(args: argparse.Namespace) -> dict:
 def format_text(result: dict) -> None:
     print(f"hand-out with {len(result['notebooks'])} chapters ({result['files']} files) "
           f"written to {result['out_dir']}")
-    print(f"students run: pip install -r environment.txt && jupyter lab notebooks/")
+    print("students run: pip install -r environment.txt && jupyter lab notebooks/")
