@@ -137,7 +137,8 @@ def _exporter():
 
     return HTMLExporter(template_name="lab", template_file="acmpc_chapter.html.j2",
                         extra_loaders=[jinja2.DictLoader({"acmpc_chapter.html.j2": _TEMPLATE})],
-                        embed_images=False, exclude_anchor_links=False)
+                        embed_images=False, exclude_input_prompt=True,
+                        exclude_output_prompt=True)
 
 
 def strip_external(page: str) -> str:
