@@ -7,6 +7,7 @@ Nothing here raises for a failing notebook: the outcome is an :class:`Execution`
 from __future__ import annotations
 
 import os
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,19 +47,29 @@ def kernel_env(extra: dict[str, str] | None = None) -> dict[str, str]:
     return env
 
 
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+
+
+def plain(text: str) -> str:
+    """``text`` without terminal colour codes."""
+    return _ANSI.sub("", text)
+
+
 def error_line(output: dict) -> str:
     """``"ValueError: bad input"`` from an error output."""
-    return f"{output.get('ename', 'Error')}: {output.get('evalue', '')}".strip()
+    return plain(f"{output.get('ename', 'Error')}: {output.get('evalue', '')}".strip())
 
 
 def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
                      env: dict[str, str] | None = None, allow_errors: bool = True,
-                     store_widget_state: bool = False) -> Execution:
+                     store_widget_state: bool = False, hidden_cells: int = 0) -> Execution:
     """Execute ``nb`` (modified in place) with ``workdir`` as the kernel's cwd.
 
     timeout: the whole notebook's budget [s] (kernel start-up excluded); each cell gets what
     is left of it. env: the kernel's environment (default :func:`kernel_env`).
-    With ``allow_errors=False`` execution stops at the first raising cell.
+    With ``allow_errors=False`` execution stops at the first raising cell. hidden_cells: the
+    number of set-up cells the caller put in front (and removes again): cell numbers in
+    ``detail`` are counted without them.
     """
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
@@ -69,7 +80,8 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
     def remaining(cell: dict) -> int:
         if not deadline:
             deadline.append(time.monotonic() + timeout)
-        current[0] = next((i for i, c in enumerate(nb["cells"]) if c is cell), current[0])
+        current[0] = next((i for i, c in enumerate(nb["cells"]) if c is cell),
+                          current[0] + hidden_cells) - hidden_cells
         return max(1, int(round(deadline[0] - time.monotonic())))
 
     client = NotebookClient(nb, timeout_func=remaining, allow_errors=allow_errors,
@@ -88,16 +100,16 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
         detail = f"the kernel died in cell {stopped}"
     except CellExecutionError as exc:  # only with allow_errors=False
         status, stopped = "cell errors", current[0]
-        text = str(exc).strip().splitlines()
+        text = plain(str(exc)).strip().splitlines()
         detail = f"cell {stopped} raised {text[-1] if text else 'an error'}"
     except Exception as exc:  # noqa: BLE001 - a student's notebook must never crash us
         status, stopped = "kernel died", current[0]
         detail = f"execution failed: {type(exc).__name__}: {exc}".splitlines()[0]
     seconds = time.perf_counter() - start
-    errors = [i for i, c in enumerate(nb["cells"]) if c["cell_type"] == "code"
+    errors = [i - hidden_cells for i, c in enumerate(nb["cells"]) if c["cell_type"] == "code"
               and any(o.get("output_type") == "error" for o in c.get("outputs", []))]
     if status == "ok" and errors:
-        first = next(o for o in nb["cells"][errors[0]]["outputs"]
+        first = next(o for o in nb["cells"][errors[0] + hidden_cells]["outputs"]
                      if o.get("output_type") == "error")
         status = "cell errors"
         detail = f"{len(errors)} cell(s) raised; first: cell {errors[0]}: {error_line(first)}"

@@ -71,11 +71,8 @@ def run_chapter(path: Path, *, timeout: float, nb: dict | None = None,
     nb.cells.insert(0, nbformat.v4.new_code_cell(_SETUP))
     env = kernel_env({"MPLBACKEND": "module://matplotlib_inline.backend_inline"})
     run = execute_notebook(nb, path.parent, timeout=timeout, env=env,
-                           allow_errors=allow_errors, store_widget_state=True)
+                           allow_errors=allow_errors, store_widget_state=True, hidden_cells=1)
     del nb.cells[0]
-    run.error_cells = [i - 1 for i in run.error_cells if i > 0]
-    if run.stopped_at is not None:
-        run.stopped_at -= 1
     inline_widget_outputs(nb)
     return run
 

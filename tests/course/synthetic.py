@@ -51,3 +51,29 @@ def write_course(root: Path) -> Path:
     (root / "data" / "note.txt").write_text("data beside the notebooks\n")
     nbformat.write(chapter(), root / "notebooks" / "01_demo.ipynb")
     return root
+
+
+FIGURES = [
+    "import matplotlib.pyplot as plt\nfig, axes = plt.subplots(1, 2)\n"
+    "fig.suptitle('Scenario 3: joint angles')\naxes[0].set_title('joint 1')\n"
+    "axes[1].set_title('joint 2')\nplt.show()",
+    "fig, ax = plt.subplots()\nax.plot([0, 1])\nax.set_title(f'Contact force, k = {2}')\n"
+    "plt.show()",
+    "fig, ax = plt.subplots()\nax.plot([1, 0])\nplt.show()",
+    "for i in range(2):\n    fig, ax = plt.subplots()\n    ax.set_title('Contact force, k = 2')\n"
+    "    plt.show()",
+    "import ipywidgets as widgets\n\ndef draw(a=3):\n    fig, ax = plt.subplots()\n"
+    "    ax.plot([0, a])\n    ax.set_title(f'slope a = {a}')\n    plt.show()\n\n"
+    "widgets.interact(draw, a=widgets.IntSlider(3, 1, 9));",
+    "from IPython.display import Markdown, display\n"
+    "display(Markdown(f'The slope is $a = {3}$ and $$\\\\sum_i a_i^2$$'))",
+]
+
+
+def figure_chapter() -> nbformat.NotebookNode:
+    """A chapter ``03_plots`` with titled, untitled, duplicate and widget figures."""
+    nb = new_notebook(cells=[new_markdown_cell("# Chapter 3: plots\n\n*Thesis section 5.2.*")]
+                      + [new_code_cell(src) for src in FIGURES])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    return nb
