@@ -15,6 +15,7 @@ from __future__ import annotations
 import html
 import re
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -195,6 +196,9 @@ def build_site(root: Path, out: Path, *, only: list[str] | None = None,
         all_figs += figs
         pages.append(ChapterPage(path.stem, title, f"{path.stem}.html", figs,
                                  [(e.id, e.title) for e in specs], thesis, run.seconds))
+    if stats.failed:
+        warnings.warn(f"{len(stats.failed)} formula(s) could not be converted to MathML and are "
+                      f"shown as LaTeX, e.g. {stats.failed[0][:80]!r}", UserWarning, stacklevel=2)
     write_figures(all_figs, out / "figures", index_title="Figures of the course")
     (out / "figures.html").write_text(_figure_index(pages, titles), encoding="utf-8")
     (out / "index.html").write_text(_landing(pages, titles), encoding="utf-8")
