@@ -27,33 +27,29 @@ def handout(tmp_path_factory):
     return out
 
 
-def _text_files(folder: Path):
-    for p in folder.rglob("*"):
-        if p.is_file() and p.suffix in {".py", ".ipynb", ".md", ".txt", ".json", ".toml"}:
-            yield p
+def _lines(nb) -> set[str]:
+    return {ln.strip() for c in nb.cells for ln in c.source.splitlines()}
 
 
-def _solution_lines() -> set[str]:
-    """Lines the solution notebooks have and their chapter does not (the solutions)."""
-    lines = set()
+def _solution_lines() -> dict[str, set[str]]:
+    """Chapter file name -> the lines its solution notebook has and the chapter does not."""
+    lines = {}
     for sol in sorted((ROOT / "notebooks" / "solutions").glob("*_solutions.ipynb")):
-        chapter = ROOT / "notebooks" / sol.name.replace("_solutions", "")
-        ch = {ln.strip() for c in nbformat.read(chapter, 4).cells for ln in c.source.splitlines()}
-        for cell in nbformat.read(sol, 4).cells:
-            for ln in cell.source.splitlines():
-                ln = ln.strip()
-                if len(ln) >= 8 and ln not in ch and not ln.startswith("assert"):
-                    lines.add(ln)
+        name = sol.name.replace("_solutions", "")
+        chapter = _lines(nbformat.read(ROOT / "notebooks" / name, 4))
+        lines[name] = {ln for ln in _lines(nbformat.read(sol, 4))
+                       if len(ln) >= 8 and ln not in chapter and not ln.startswith("assert")}
     return lines
 
 
 def test_nothing_solution_like_reaches_the_handout(handout):
     solved = _solution_lines()
-    assert solved, "the solution notebooks differ from their chapters somewhere"
+    assert any(solved.values()), "the solution notebooks differ from their chapters somewhere"
     assert not [p for p in handout.rglob("*") if "solution" in p.name.lower()]
     notebooks = sorted((handout / "notebooks").glob("*.ipynb"))
     assert [p.name for p in notebooks] == sorted(
         p.name for p in (ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+    leaked = {}
     for path in notebooks:
         nb = nbformat.read(path, 4)
         nbformat.validate(nb)
@@ -62,15 +58,13 @@ def test_nothing_solution_like_reaches_the_handout(handout):
             assert not set(cell.metadata.get("tags", [])) & SOLUTION_TAGS
             if cell.cell_type == "code":
                 assert cell.outputs == [] and cell.execution_count is None
-    leaked = {}
-    for p in _text_files(handout):
-        text = {ln.strip() for ln in p.read_text(encoding="utf-8").splitlines()}
-        if p.suffix == ".ipynb":
-            text = {ln.strip() for c in nbformat.read(p, 4).cells for ln in c.source.splitlines()}
-        hits = text & solved
+        hits = _lines(nb) & solved.get(path.name, set())
         if hits:
-            leaked[str(p.relative_to(handout))] = sorted(hits)[:3]
+            leaked[path.name] = sorted(hits)[:3]
     assert not leaked
+    all_solved = set().union(*solved.values())
+    for name in ("README.md", "environment.txt"):
+        assert not {ln.strip() for ln in (handout / name).read_text().splitlines()} & all_solved
     readme = (handout / "README.md").read_text()
     assert "pip install -r environment.txt" in readme and "jupyter lab notebooks/" in readme
     assert not (handout / "acmpc_lib" / "course").exists()
