@@ -9,7 +9,10 @@ Open ``DIR/index.html`` in a browser, or serve it: ``python -m http.server -d DI
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
+
+from acmpc_lib.errors import ACMPCError
 
 NAME = "book"
 HELP = "build the course website from the executed chapters (offline, math as MathML)"
@@ -29,8 +32,13 @@ def run(args: argparse.Namespace) -> dict:
     from acmpc_lib.course.book import build_site
     from acmpc_lib.course.chapters import find_root
 
-    site = build_site(find_root(args.course), Path(args.out), only=args.only,
-                      timeout=args.timeout)
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise ACMPCError(f"--timeout must be a positive number of seconds, got {args.timeout}.")
+    try:
+        site = build_site(find_root(args.course), Path(args.out), only=args.only,
+                          timeout=args.timeout)
+    except OSError as exc:
+        raise ACMPCError(f"cannot write the site: {exc}") from None
     return {"out_dir": str(site.out.resolve()), "index": str((site.out / "index.html").resolve()),
             "seconds": round(site.seconds, 2),
             "chapters": [{"chapter": p.stem, "seconds": round(p.seconds, 2),

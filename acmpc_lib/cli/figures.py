@@ -33,6 +33,8 @@ def run(args: argparse.Namespace) -> dict:
     from acmpc_lib.course.chapters import chapter_paths, find_root
     from acmpc_lib.course.figures import collect_figures, run_chapter, write_figures
 
+    if args.timeout <= 0:
+        raise ACMPCError(f"--timeout must be a positive number of seconds, got {args.timeout}.")
     root = Path(args.notebooks).parent if args.notebooks else find_root()
     if args.notebooks and not Path(args.notebooks).is_dir():
         raise ACMPCError(f"{args.notebooks} is not a folder.")
@@ -47,7 +49,10 @@ def run(args: argparse.Namespace) -> dict:
         figs += found
         report.append({"notebook": path.name, "seconds": round(run.seconds, 2),
                        "figures": len(found), "files": [f.name for f in found]})
-    index = write_figures(figs, out)
+    try:
+        index = write_figures(figs, out)
+    except OSError as exc:
+        raise ACMPCError(f"cannot write the figures: {exc}") from None
     return {"out_dir": str(out.resolve()), "index": str(index.resolve()), "notebooks": report,
             "total_seconds": round(sum(r["seconds"] for r in report), 2)}
 

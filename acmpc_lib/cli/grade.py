@@ -11,6 +11,7 @@ Students' code runs with your rights: grade in a throw-away account or container
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -38,8 +39,8 @@ def run(args: argparse.Namespace) -> dict:
     from acmpc_lib.course.chapters import find_root, load_chapters
     from acmpc_lib.course.grade import expand, grade_file, summary, write_feedback, write_gradebook
 
-    if not args.timeout > 0:
-        raise ACMPCError(f"--timeout must be positive, got {args.timeout}.")
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise ACMPCError(f"--timeout must be a positive number of seconds, got {args.timeout}.")
     root = find_root(args.course)
     chapters = load_chapters(root)
     missing = [s for s in args.submissions if not Path(s).exists()]

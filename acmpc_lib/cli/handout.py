@@ -22,8 +22,12 @@ def run(args: argparse.Namespace) -> dict:
 
     from acmpc_lib.course.chapters import find_root
     from acmpc_lib.course.handout import build_handout
+    from acmpc_lib.errors import ACMPCError
 
-    h = build_handout(find_root(args.course), Path(args.out), force=args.force)
+    try:
+        h = build_handout(find_root(args.course), Path(args.out), force=args.force)
+    except OSError as exc:
+        raise ACMPCError(f"cannot write the hand-out: {exc}") from None
     return {"out_dir": str(h.out.resolve()), "notebooks": h.notebooks, "files": h.files}
 
 
