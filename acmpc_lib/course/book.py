@@ -8,6 +8,11 @@ named PNG files (:mod:`acmpc_lib.course.figures`) and linked; an ``interact`` wi
 figure drawn for its default values. The site: ``index.html`` (chapter map, learning
 objectives, exercises, thesis citation), one ``NN_name.html`` per chapter, ``figures.html``
 (every figure with its caption) and ``figures/`` (PNGs and ``index.md``).
+
+Why not Jupyter Book or Sphinx + MyST-NB: Jupyter Book 2 (mystmd) fetches its theme at build
+time; Sphinx + MyST-NB loads MathJax from a CDN (no PyPI package ships MathJax for a local
+``mathjax_path``) and exported one executed chapter about 10x slower than nbconvert here.
+Executing the chapters dominates the build either way.
 """
 
 from __future__ import annotations

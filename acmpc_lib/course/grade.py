@@ -8,6 +8,11 @@ deadline. The kernel's environment has ``ACMPC_GRADING=1``, so every
 exercise's check cell. The chapter notebooks of the course folder (the hand-out) define which
 exercises exist, so a deleted check cell is reported, not silently skipped.
 
+nbgrader and otter-grader were considered: nbgrader needs a course database (sqlalchemy,
+alembic), the notebook server and its own cell metadata; otter-grader pulls pandas, docker
+(python-on-whales) and nbconvert[webpdf] and wants its own question/test format. Both would
+replace the checks the chapters already have; nbclient alone runs them.
+
 Students' code runs with the rights of whoever runs the grader. The timeout and the temporary
 folder limit accidents, not malice: grade in a throw-away account or container.
 """
