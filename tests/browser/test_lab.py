@@ -102,6 +102,16 @@ def test_chapter7_runs_and_a_slider_redraws(browser, lab):
     watch = Watch(context)
     page = watch.attach(context.new_page())
     page.set_default_timeout(60_000)
+    try:
+        _drive(page, base, token)
+    except Exception:
+        page.screenshot(path=str(SHOTS / "lab_ch07_failure.png"))
+        raise
+    assert not watch.errors, watch.errors
+    context.close()
+
+
+def _drive(page, base: str, token: str) -> None:
     page.goto(f"{base}/lab/tree/notebooks/{CHAPTER}?token={token}", wait_until="load")
     page.locator(".jp-Notebook .jp-Cell").first.wait_for()
     _wait_for_idle_kernel(page, 120)
@@ -123,11 +133,7 @@ def test_chapter7_runs_and_a_slider_redraws(browser, lab):
         "now.join() !== before.join(); }", arg=before, timeout=120_000)
     page.locator(".jp-Notebook-ExecutionIndicator[data-status='idle']").first.wait_for()
     page.screenshot(path=str(SHOTS / "lab_ch07_after_slider.png"))
-    errors_in_cells = page.locator(".jp-OutputArea-output[data-mime-type="
-                                   "'application/vnd.jupyter.stderr'] .jp-RenderedText "
-                                   ":text('Traceback')").count()
-    assert errors_in_cells == 0
-    assert page.locator(".jp-RenderedText[data-mime-type='application/vnd.jupyter.error']"
-                        ).count() == 0
-    assert not watch.errors, watch.errors
-    context.close()
+    tracebacks = page.evaluate("""() => Array.from(document.querySelectorAll(
+        '.jp-OutputArea-output')).filter(e => /Traceback|Error:/.test(e.innerText)
+        && e.getAttribute('data-mime-type') === 'application/vnd.jupyter.stderr').length""")
+    assert tracebacks == 0, "a cell raised in JupyterLab"
