@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import re
+import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,7 +92,10 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
     start = time.perf_counter()
     status, detail, stopped = "ok", "every cell ran", None
     try:
-        client.execute(env=env if env is not None else kernel_env())
+        # the kernel process's own stderr (start-up warnings, C-level prints) is not the
+        # notebook's output: that arrives over the kernel protocol
+        client.execute(env=env if env is not None else kernel_env(),
+                       stderr=subprocess.DEVNULL)
     except CellTimeoutError:
         status, stopped = "timeout", current[0]
         detail = f"did not finish within {timeout:g} s (stopped in cell {stopped})"
