@@ -25,7 +25,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from acmpc_lib.course import syllabus
-from acmpc_lib.course.chapters import chapter_paths, exercise_specs, strip_notebook
+from acmpc_lib.course.chapters import (
+    chapter_paths,
+    exercise_specs,
+    learning_objectives,
+    strip_notebook,
+)
 from acmpc_lib.course.figures import Figure, collect_figures, run_chapter, write_figures
 from acmpc_lib.course.mathml import MathStats, render_math, to_mathml
 from acmpc_lib.errors import ACMPCError
@@ -74,6 +79,7 @@ class ChapterPage:
     exercises: list[tuple[str, str]]
     thesis: str
     seconds: float
+    objectives: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -200,7 +206,8 @@ def build_site(root: Path, out: Path, *, only: list[str] | None = None,
             (out / "figures" / f.name).write_bytes(f.png)
         all_figs += figs
         pages.append(ChapterPage(path.stem, title, f"{path.stem}.html", figs,
-                                 [(e.id, e.title) for e in specs], thesis, run.seconds))
+                                 [(e.id, e.title) for e in specs], thesis, run.seconds,
+                                 learning_objectives(nb)))
     if stats.failed:
         warnings.warn(f"{len(stats.failed)} formula(s) could not be converted to MathML and are "
                       f"shown as LaTeX, e.g. {stats.failed[0][:80]!r}", UserWarning, stacklevel=2)
@@ -221,7 +228,7 @@ def _md(text: str) -> str:
 def _landing(pages: list[ChapterPage], titles: list[tuple[str, str]]) -> str:
     rows = []
     for p in pages:
-        obj = syllabus.OBJECTIVES.get(p.stem[:2], [])
+        obj = p.objectives
         objectives = "<ul>" + "".join(f"<li>{_md(o)}</li>" for o in obj) + "</ul>" if obj else ""
         exercises = "<ul>" + "".join(f"<li>Exercise {html.escape(i)}: {_md(t)}</li>"
                                      for i, t in p.exercises) + "</ul>"

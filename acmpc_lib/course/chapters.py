@@ -108,6 +108,24 @@ def exercise_specs(nb: dict) -> tuple[ExerciseSpec, ...]:
     return tuple(specs)
 
 
+_OBJECTIVES_RE = re.compile(r"\*\*(?:After this chapter you can|Learning objectives)"
+                            r"[^*]*\*\*:?\s*\n((?:[ \t]*[*-][ \t].*\n?(?:[ \t]+\S.*\n?)*)+)",
+                            re.IGNORECASE)
+
+
+def learning_objectives(nb: dict) -> list[str]:
+    """The bullet list under "**After this chapter you can**" in the chapter's first markdown
+    cells (each chapter states its own objectives; one bullet, continuation lines joined)."""
+    for cell in nb["cells"][:3]:
+        if cell["cell_type"] != "markdown":
+            continue
+        m = _OBJECTIVES_RE.search(cell["source"] + "\n")
+        if m:
+            items = re.split(r"\n[ \t]*[*-][ \t]", "\n" + m.group(1).strip("\n"))
+            return [" ".join(i.split()).rstrip(";.") for i in items if i.strip()]
+    return []
+
+
 def load_chapters(root: Path, only: list[str] | None = None) -> list[Chapter]:
     """Every chapter of ``root`` with its exercises."""
     import nbformat
