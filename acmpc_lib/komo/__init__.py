@@ -10,11 +10,17 @@ from acmpc_lib.komo.features import (
     position,
     velocity,
 )
-from acmpc_lib.komo.problem import Evaluation, KOMOProblem, RowBlock, StageEvaluation
+from acmpc_lib.komo.problem import (
+    BandedEvaluation,
+    Evaluation,
+    KOMOProblem,
+    RowBlock,
+    StageEvaluation,
+)
 from acmpc_lib.komo.terms import Term, TermKind, cost, equality, inequality
 
 __all__ = [
-    "AffineFeature", "Difference", "Evaluation", "Feature", "KOMOProblem", "PointFeature",
+    "AffineFeature", "BandedEvaluation", "Difference", "Evaluation", "Feature", "KOMOProblem", "PointFeature",
     "RowBlock", "StageEvaluation", "Term", "TermKind", "acceleration", "cost", "equality",
     "inequality", "jerk", "position", "velocity",
 ]

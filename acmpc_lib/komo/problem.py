@@ -9,6 +9,7 @@ banded, and the Gauss-Newton Hessian ``2 J^T J`` has block half-bandwidth ``k``
 
     problem = KOMOProblem(T, prefix, [cost(...), inequality(...), equality(...)])
     ev = problem.evaluate(x)        # residuals, g, h and their sparse Jacobians
+    bev = problem.evaluate_banded(x)  # the same with dense blocks, banded products
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ import scipy.sparse as sp
 
 from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.komo.terms import Term, TermKind
+
+
+_KINDS = tuple(TermKind)
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,106 @@ class Evaluation:
     def gauss_newton_hessian(self) -> sp.csr_matrix:
         """``2 Jr^T Jr``, shape ``(T n, T n)``, banded."""
         return (2.0 * (self.Jr.T @ self.Jr)).tocsr()
+
+
+@dataclass
+class BandedEvaluation:
+    """Values and dense per-term Jacobian blocks at one trajectory (no scipy.sparse).
+
+    The solvers' inner loops use this instead of :class:`Evaluation`: every product they
+    need (``J^T v``, ``J^T W J`` and the curvature, in upper banded storage
+    ``ab (u+1, T n)`` with ``u = (k+1) n - 1``) is accumulated from the blocks of each term
+    by one ``np.bincount`` over indices fixed by the problem's structure.
+
+    Attributes
+    ----------
+    x: ``(T, n)`` trajectory.
+    r, g, h: stacked cost residuals, inequalities, equalities (as in :class:`Evaluation`).
+    blocks: ``{kind: [J (m_term, d, (kt+1) n) per term]}`` or ``None`` (values only).
+    """
+
+    x: np.ndarray
+    r: np.ndarray
+    g: np.ndarray
+    h: np.ndarray
+    blocks: dict[TermKind, list[np.ndarray]] | None
+    X: np.ndarray
+    _problem: KOMOProblem
+
+    @property
+    def cost(self) -> float:
+        """The objective ``r @ r``."""
+        return float(self.r @ self.r)
+
+    def jt(self, vectors: dict[TermKind, np.ndarray], *, absolute: bool = False) -> np.ndarray:
+        """``sum_kind J_kind^T v_kind``, shape ``(T n,)``; ``absolute`` uses ``|J|``."""
+        return self.jt_parts(list(vectors.values()), list(vectors), absolute=absolute).sum(0)
+
+    def jt_parts(self, vectors: list[np.ndarray], kinds: list[TermKind], *,
+                 absolute: bool = False) -> np.ndarray:
+        """``J_kind^T v`` for each ``(v, kind)`` pair, stacked ``(len(vectors), T n)``."""
+        p = self._problem
+        N = p.num_vars
+        parts, idx = [], []
+        for i, (v, kind) in enumerate(zip(vectors, kinds, strict=True)):
+            if v is None or not len(v):
+                continue
+            for lay, J in zip(p._layouts[kind], self.blocks[kind], strict=True):
+                vi = v[lay.row0:lay.row0 + lay.rows].reshape(J.shape[0], 1, J.shape[1])
+                Jv = np.matmul(vi, np.abs(J) if absolute else J)
+                parts.append(Jv.ravel()[lay.grad_sel])
+                idx.append(lay.grad_idx + i * N if i else lay.grad_idx)
+        if not parts:
+            return np.zeros((len(vectors), N))
+        return np.bincount(np.concatenate(idx), np.concatenate(parts),
+                           minlength=len(vectors) * N).reshape(len(vectors), N)
+
+    def band(self, gram: dict[TermKind, np.ndarray],
+             curvature: dict[TermKind, np.ndarray] | None = None) -> np.ndarray:
+        """Upper banded ``sum_kind J^T diag(w) J + sum_kind sum_i c_i nabla^2 phi_i``.
+
+        ``gram``: per-row weights ``w`` of each kind; ``curvature``: per-row weights ``c``
+        of each kind (affine terms are skipped). Returns ``ab (u+1, T n)``.
+        """
+        p = self._problem
+        N, u = p.num_vars, p.bandwidth
+        parts, idx = [], []
+        for kind, w in gram.items():
+            if w is None or not len(w):
+                continue
+            for lay, J in zip(p._layouts[kind], self.blocks[kind], strict=True):
+                wi = w[lay.row0:lay.row0 + lay.rows].reshape(J.shape[0], J.shape[1])
+                if not np.any(wi):
+                    continue
+                B = np.matmul(J.transpose(0, 2, 1), J * wi[:, :, None])
+                parts.append(B.ravel()[lay.band_sel])
+                idx.append(lay.band_idx)
+        for kind, c in (curvature or {}).items():
+            if c is None or not len(c):
+                continue
+            for lay in p._layouts[kind]:
+                f = lay.term.feature
+                if f.linear:
+                    continue
+                ci = lay.scale * c[lay.row0:lay.row0 + lay.rows].reshape(-1, f.dim)
+                if not np.any(ci):
+                    continue
+                B = f.hessian(self.X[lay.ext_index], ci)
+                parts.append(np.asarray(B).ravel()[lay.band_sel])
+                idx.append(lay.band_idx)
+        if not parts:
+            return np.zeros((u + 1, N))
+        flat = np.bincount(np.concatenate(idx), np.concatenate(parts), minlength=(u + 1) * N)
+        return flat.reshape(u + 1, N)
+
+    def jacobian(self, kind: TermKind) -> sp.csr_matrix:
+        """The stacked sparse Jacobian of one kind (for callers that need a matrix)."""
+        p = self._problem
+        data = [J.ravel()[lay.mask] for lay, J in zip(p._layouts[kind], self.blocks[kind],
+                                                      strict=True)]
+        order, indices, indptr = p._csr[kind]
+        flat = np.concatenate(data) if data else np.zeros(0)
+        return sp.csr_matrix((flat[order], indices, indptr), shape=(p.sizes[kind], p.num_vars))
 
 
 @dataclass
@@ -125,6 +229,21 @@ class _TermLayout:
         self.scale = np.sqrt(term.weight) if term.kind is TermKind.COST else term.weight
         self.blocks = [RowBlock(term.name, int(t), row0 + i * d, row0 + (i + 1) * d)
                        for i, t in enumerate(self.times)]
+        # banded structure (upper storage ab[u + i - j, j] of a (T n, T n) symmetric matrix):
+        # window column a of time t sits at variable column wcol[t, a] (< 0: prefix). Window
+        # columns increase with a, so the upper triangle a <= b of a window block lands in
+        # the upper band; its half-bandwidth is at most (kt+1) n - 1 <= (k+1) n - 1.
+        N, u, W = problem.num_vars, (k + 1) * n - 1, (kt + 1) * n
+        wcol = col[:, 0, :]  # (m, W)
+        gsel = (wcol >= 0).ravel()
+        self.grad_sel, self.grad_idx = np.nonzero(gsel)[0], wcol.ravel()[gsel]
+        a, b = np.triu_indices(W)
+        ca, cb = wcol[:, a], wcol[:, b]  # (m, p)
+        ok = (ca >= 0) & (cb >= 0)
+        flat = (np.arange(m)[:, None] * (W * W) + a * W + b)[ok]
+        self.band_sel = flat
+        self.const_jac: np.ndarray | None = None  # filled on first use for affine features
+        self.band_idx = ((u + ca - cb) * N + cb)[ok]
 
 
 class KOMOProblem:
@@ -225,6 +344,11 @@ class KOMOProblem:
         return self.T * self.n
 
     @property
+    def bandwidth(self) -> int:
+        """Scalar half-bandwidth ``(k+1) n - 1`` of every Hessian of the problem."""
+        return (self.k + 1) * self.n - 1
+
+    @property
     def num_ineq(self) -> int:
         return self.sizes[TermKind.INEQ]
 
@@ -308,6 +432,37 @@ class KOMOProblem:
         g, Jg = self._evaluate_kind(X, TermKind.INEQ, jacobians)
         h, Jh = self._evaluate_kind(X, TermKind.EQ, jacobians)
         return Evaluation(X[self.k:], r, Jr, g, Jg, h, Jh)
+
+    def evaluate_banded(self, x: np.ndarray, *, jacobians: bool = True,
+                        check: bool = True) -> BandedEvaluation:
+        """Values (and dense Jacobian blocks) at ``x (T, n)``; see :class:`BandedEvaluation`.
+
+        ``check=False`` skips the shape/finiteness check of ``x`` (for solver iterates that
+        are finite by construction).
+        """
+        x = self.check_trajectory(x) if check else x
+        X = np.concatenate([self.prefix, x])
+        vals: dict[TermKind, np.ndarray] = {}
+        blocks: dict[TermKind, list[np.ndarray]] | None = {} if jacobians else None
+        for kind in _KINDS:
+            v = np.empty(self.sizes[kind])
+            Js = []
+            for lay in self._layouts[kind]:
+                xs = X[lay.ext_index]
+                f = lay.term.feature
+                v[lay.row0:lay.row0 + lay.rows] = (lay.scale * (f.value(xs) - lay.targets)).ravel()
+                if jacobians:
+                    if f.linear:  # affine: the Jacobian is a constant of the problem
+                        if lay.const_jac is None:
+                            lay.const_jac = lay.scale * f.jacobian(xs)
+                        Js.append(lay.const_jac)
+                    else:
+                        Js.append(lay.scale * f.jacobian(xs))
+            vals[kind] = v
+            if jacobians:
+                blocks[kind] = Js
+        return BandedEvaluation(X[self.k:], vals[TermKind.COST], vals[TermKind.INEQ],
+                                vals[TermKind.EQ], blocks, X, self)
 
     def cost(self, x: np.ndarray) -> float:
         """The objective ``sum_t f_t(x_{t-k:t})`` at ``x``."""

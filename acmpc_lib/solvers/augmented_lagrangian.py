@@ -8,25 +8,38 @@ problem minimises the augmented Lagrangian (no factor 1/2, like the cost)::
 
 which is the thesis's (5.2) summed over all time steps; it is continuously differentiable.
 
-Inner loop (Newton/Gauss-Newton on the band): the Hessian model is
+Inner loop (Newton on the band): the Hessian model is
 ``2 Jr^T Jr + 2 mu Jg_I^T Jg_I + 2 nu Jh^T Jh + C + eps I`` with ``C`` the curvature of
 ``2 r^T nabla^2 r + lambda_hat^T nabla^2 g + kappa_hat^T nabla^2 h`` at the effective
-multipliers ``lambda_hat = I (lambda + 2 mu g)``, ``kappa_hat = kappa + 2 nu h``. It is
-factorised with a banded Cholesky (half-bandwidth ``(k+1) n - 1``); if that fails, ``C`` is
-dropped (pure Gauss-Newton, always PSD) and ``eps`` grows tenfold until it succeeds. A
-backtracking Armijo line search on ``A`` gives the step. The inner loop ends when
-``||grad A||_inf <= inner_tol`` or no further decrease is possible in floating point.
+multipliers ``lambda_hat = I (lambda + 2 mu g)``, ``kappa_hat = kappa + 2 nu h``. Everything
+is accumulated from dense per-term Jacobian blocks straight into upper banded storage
+(:class:`~acmpc_lib.komo.problem.BandedEvaluation`, half-bandwidth ``(k+1) n - 1``) and
+factorised with :func:`scipy.linalg.cholesky_banded`; no sparse matrix is built in the loop.
+If the factorisation fails, ``C`` is dropped (pure Gauss-Newton, always PSD) and ``eps``
+grows tenfold until it succeeds. A backtracking Armijo line search on ``A`` gives the step.
+When the predicted decrease ``-grad A^T d`` is below the floating-point resolution of ``A``
+itself (``1e-12 |A|``), function values cannot rank the trial points, so the full Newton
+step is taken and kept only if it lowers ``||grad A||``: without this the inner loop stalls
+at ``||grad A|| ~ sqrt(eps |A| mu)``, which is what made the iteration counts grow with
+``T`` and the penalties. The inner loop ends when ``||grad A||`` is below ``omega`` times
+the gradient scale plus the noise of its computation (see
+:func:`~acmpc_lib.solvers.plan.kkt_residuals`).
 
 Outer loop (the documented schedule):
 
 * multipliers: ``lambda <- max(lambda + 2 mu g, 0)``, ``kappa <- kappa + 2 nu h``;
 * penalties: ``mu`` (``nu``) is multiplied by ``growth`` when the inequality (equality)
-  violation did not shrink below ``shrink`` times its value after the previous outer
-  iteration, and is never raised above ``penalty_max``.
+  violation is above ``tol`` and did not shrink below ``shrink`` times its value after the
+  previous outer iteration; it is never raised above ``penalty_max``. (Raising a penalty
+  when the constraints already hold to ``tol`` only worsens the conditioning.)
+* inner accuracy: ``omega`` starts at ``1e-2`` and follows the outer progress,
+  ``omega <- max(tol / 2, min(omega, 0.1 * max scaled KKT residual))``, so early inner
+  problems (whose multipliers are still wrong) are not solved to full accuracy.
 
-The solve stops when all four KKT residuals are ``<= tol``. The final ``mu``, ``nu`` are
-returned in the :class:`~acmpc_lib.solvers.plan.Plan`: the fixed augmented Lagrangian of the
-cost-to-go (5.2) reuses them.
+The solve stops when the scaled KKT residuals (:attr:`KKTResiduals.scaled`) are all
+``<= tol``. The final ``mu``, ``nu`` are returned in the
+:class:`~acmpc_lib.solvers.plan.Plan`: the fixed augmented Lagrangian of the cost-to-go
+(5.2) reuses them.
 """
 
 from __future__ import annotations
@@ -35,18 +48,16 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from acmpc_lib.errors import InfeasibleProblemError, SolverError
-from acmpc_lib.komo import Evaluation, KOMOProblem
-from acmpc_lib.solvers.banded import (
-    banded_solve,
-    cholesky_upper_banded,
-    gram_upper_banded,
-    to_upper_banded,
-)
+from acmpc_lib.komo import BandedEvaluation, Evaluation, KOMOProblem, TermKind
+from acmpc_lib.solvers.banded import banded_solve, cholesky_upper_banded
 from acmpc_lib.solvers.plan import Plan, kkt_residuals
 from acmpc_lib.solvers.sqp import diagnose_infeasibility, initial_guess
+
+COST, INEQ, EQ = TermKind.COST, TermKind.INEQ, TermKind.EQ
+#: inner accuracy follows the outer progress: omega <- min(omega, factor * scaled KKT)
+_OMEGA_FACTOR = 0.1
 
 
 @dataclass(frozen=True)
@@ -58,47 +69,52 @@ class ALState:
     mu: float
     nu: float
 
-    def value(self, ev: Evaluation) -> float:
-        """``A(x)`` at an evaluation."""
-        active = (self.lam > 0) | (ev.g >= 0)
-        g = ev.g[active]
-        return float(ev.cost + self.lam[active] @ g + self.mu * g @ g
+    def active(self, ev: BandedEvaluation) -> np.ndarray:
+        """The set ``I``: ``lambda_i + 2 mu g_i > 0``."""
+        return self.lam + 2.0 * self.mu * ev.g > 0
+
+    def value(self, ev: BandedEvaluation) -> float:
+        """``A(x)`` at an evaluation (module docstring)."""
+        p = np.maximum(self.lam + 2.0 * self.mu * ev.g, 0.0)
+        return float(ev.cost + (p @ p - self.lam @ self.lam) / (4.0 * self.mu)
                      + self.kappa @ ev.h + self.nu * ev.h @ ev.h)
 
-    def effective_multipliers(self, ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
-        """``lambda_hat = I (lambda + 2 mu g)`` and ``kappa_hat = kappa + 2 nu h``."""
-        active = (self.lam > 0) | (ev.g >= 0)
-        lam_hat = np.where(active, self.lam + 2.0 * self.mu * ev.g, 0.0)
+    def effective_multipliers(self, ev: BandedEvaluation) -> tuple[np.ndarray, np.ndarray]:
+        """``lambda_hat = max(lambda + 2 mu g, 0)`` and ``kappa_hat = kappa + 2 nu h``."""
+        lam_hat = np.maximum(self.lam + 2.0 * self.mu * ev.g, 0.0)
         return lam_hat, self.kappa + 2.0 * self.nu * ev.h
 
-    def gradient(self, ev: Evaluation) -> np.ndarray:
-        """``grad A`` flattened, ``(T n,)``."""
+    def gradient(self, ev: BandedEvaluation) -> tuple[np.ndarray, float]:
+        """``grad A`` flattened ``(T n,)`` and its scale ``max ||part||_inf`` of its parts."""
         lam_hat, kappa_hat = self.effective_multipliers(ev)
-        return ev.cost_gradient + ev.Jg.T @ lam_hat + ev.Jh.T @ kappa_hat
+        parts = ev.jt_parts([2.0 * ev.r, lam_hat, kappa_hat], [COST, INEQ, EQ])
+        return parts.sum(0), float(np.abs(parts).max())
 
-    def gauss_newton(self, ev: Evaluation, u: int) -> np.ndarray:
-        """``2 Jr^T Jr + 2 mu Jg_I^T Jg_I + 2 nu Jh^T Jh``, upper banded ``(u+1, T n)``."""
-        active = (self.lam > 0) | (ev.g >= 0)
-        w = np.concatenate([np.full(ev.r.size, 2.0), np.full(int(active.sum()), 2.0 * self.mu),
-                            np.full(ev.h.size, 2.0 * self.nu)])
-        J = sp.vstack([ev.Jr, ev.Jg[np.nonzero(active)[0]], ev.Jh]).tocsr()
-        return gram_upper_banded(J, w, u)
+    def hessian(self, ev: BandedEvaluation, curvature: bool) -> np.ndarray:
+        """Upper banded Newton matrix (Gauss-Newton part, plus ``C`` with ``curvature``)."""
+        w = {COST: np.full(ev.r.size, 2.0),
+             INEQ: np.where(self.active(ev), 2.0 * self.mu, 0.0),
+             EQ: np.full(ev.h.size, 2.0 * self.nu)}
+        if not curvature:
+            return ev.band(w)
+        lam_hat, kappa_hat = self.effective_multipliers(ev)
+        return ev.band(w, {COST: 2.0 * ev.r, INEQ: lam_hat, EQ: kappa_hat})
 
 
-def _newton_direction(problem: KOMOProblem, state: ALState, ev: Evaluation,
+def _newton_direction(problem: KOMOProblem, state: ALState, ev: BandedEvaluation,
                       grad: np.ndarray, eps: float, use_curvature: bool):
     """Solve the banded Newton system; returns ``(dx, eps_used, curvature_used)``."""
-    u = (problem.k + 1) * problem.n - 1
-    H = state.gauss_newton(ev, u)
-    scale = 1.0 + float(np.max(np.abs(H[u]), initial=0.0))
+    u = problem.bandwidth
     if use_curvature:
-        lam_hat, kappa_hat = state.effective_multipliers(ev)
-        C = problem.curvature(ev.x, lam_hat, kappa_hat, cost_second_order=True)
-        factor = cholesky_upper_banded(H + to_upper_banded(C, u), eps * scale)
+        H = state.hessian(ev, True)
+        scale = 1.0 + float(np.max(np.abs(H[u]), initial=0.0))
+        factor = cholesky_upper_banded(H, eps * scale)
         if factor is not None:
             d = -banded_solve(factor, grad)
             if grad @ d < 0:
                 return d, eps, True
+    H = state.hessian(ev, False)
+    scale = 1.0 + float(np.max(np.abs(H[u]), initial=0.0))
     shift = eps
     while shift < 1e6:
         factor = cholesky_upper_banded(H, shift * scale)
@@ -109,31 +125,50 @@ def _newton_direction(problem: KOMOProblem, state: ALState, ev: Evaluation,
                       hint="check the problem for NaN-producing features or huge weights.")
 
 
-def _inner(problem: KOMOProblem, state: ALState, x: np.ndarray, inner_tol: float,
-           max_inner: int, eps: float, curvature: bool) -> tuple[np.ndarray, Evaluation, int]:
-    ev = problem.evaluate(x)
+def _noise(ev: BandedEvaluation, state: ALState) -> float:
+    """Floating-point noise of ``grad A`` (as in :func:`kkt_residuals`)."""
+    lam_hat, kappa_hat = state.effective_multipliers(ev)
+    return kkt_residuals(ev._problem, ev.x, lam_hat, kappa_hat, ev).noise
+
+
+def _inner(problem: KOMOProblem, state: ALState, x: np.ndarray, omega: float,
+           max_inner: int, eps: float, curvature: bool
+           ) -> tuple[np.ndarray, BandedEvaluation, int]:
+    """Minimise ``A`` from ``x`` until ``||grad A|| <= omega * scale + noise``."""
+    ev = problem.evaluate_banded(x, check=False)
+    grad, scale = state.gradient(ev)
+    noise = _noise(ev, state)
     steps = 0
     for steps in range(1, max_inner + 1):  # noqa: B007
-        grad = state.gradient(ev)
-        if np.max(np.abs(grad), initial=0.0) <= inner_tol:
+        gnorm = float(np.max(np.abs(grad), initial=0.0))
+        if gnorm <= omega * scale + noise:
             return x, ev, steps - 1
         d, _, _ = _newton_direction(problem, state, ev, grad, eps, curvature)
         d = d.reshape(x.shape)
         A0 = state.value(ev)
         slope = float(grad @ d.ravel())
+        if -slope <= 1e-12 * max(abs(A0), 1e-300):
+            # below the resolution of A: rank the full step by the gradient norm instead
+            trial = problem.evaluate_banded(x + d, check=False)
+            g_new, s_new = state.gradient(trial)
+            if np.max(np.abs(g_new), initial=0.0) >= gnorm:
+                return x, ev, steps  # no progress left at floating-point resolution
+            x, ev, grad, scale = x + d, trial, g_new, s_new
+            continue
         alpha = 1.0
-        while True:
-            trial = problem.evaluate(x + alpha * d, jacobians=False)
-            A = state.value(trial)
-            if A <= A0 + 1e-4 * alpha * slope:
+        while True:  # the full step is tried with Jacobians: it is usually accepted
+            trial = problem.evaluate_banded(x + alpha * d, jacobians=alpha == 1.0, check=False)
+            if state.value(trial) <= A0 + 1e-4 * alpha * slope:
                 break
             alpha *= 0.5
             if alpha < 1e-10:
                 return x, ev, steps  # no decrease left at floating-point resolution
         x_new = x + alpha * d
+        ev = trial if trial.blocks is not None else problem.evaluate_banded(x_new, check=False)
         if np.max(np.abs(x_new - x)) <= 1e-15 * (1.0 + np.max(np.abs(x))):
-            return x_new, problem.evaluate(x_new), steps
-        x, ev = x_new, problem.evaluate(x_new)
+            return x_new, ev, steps
+        x = x_new
+        grad, scale = state.gradient(ev)
     return x, ev, steps
 
 
@@ -148,7 +183,8 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
     ----------
     problem: the KOMO problem (4.2).
     x0: ``(T, n)`` initial guess; default: the last prefix row held constant.
-    tol: bound on every KKT residual.
+    tol: bound on every scaled KKT residual (:attr:`KKTResiduals.scaled`), in
+        ``[1e-14, 1e-2]``.
     mu0, nu0: initial inequality / equality penalties.
     growth, shrink, penalty_max: the penalty schedule (module docstring).
     max_outer, max_inner: iteration limits of the multiplier loop and of each inner solve.
@@ -164,34 +200,39 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
         raise SolverError(f"bad penalty schedule mu0={mu0}, nu0={nu0}, growth={growth}, "
                           f"shrink={shrink}.",
                           hint="use mu0, nu0 > 0, growth >= 1 and 0 < shrink <= 1.")
+    if not (np.isfinite(tol) and 1e-14 <= tol <= 1e-2):
+        raise SolverError(f"tol={tol} is outside [1e-14, 1e-2].",
+                          hint="the scaled KKT tolerance is relative: 1e-9 is a good value.")
     start = time.perf_counter()
     x = initial_guess(problem, x0)
     state = ALState(np.zeros(problem.num_ineq), np.zeros(problem.num_eq), float(mu0), float(nu0))
-    ev = problem.evaluate(x)
+    ev = problem.evaluate_banded(x, jacobians=False)
     viol_g = float(np.max(ev.g, initial=0.0))
     viol_h = float(np.max(np.abs(ev.h), initial=0.0))
     log: list[dict] = []
     converged = False
     outer = 0
+    omega = max(0.5 * tol, 1e-2)
     for outer in range(1, max_outer + 1):
-        inner_tol = 0.1 * tol
-        x, ev, steps = _inner(problem, state, x, inner_tol, max_inner, eps, curvature)
+        x, ev, steps = _inner(problem, state, x, omega, max_inner, eps, curvature)
         lam = np.maximum(state.lam + 2.0 * state.mu * ev.g, 0.0)
         kappa = state.kappa + 2.0 * state.nu * ev.h
         kkt = kkt_residuals(problem, x, lam, kappa, ev)
         log.append({"iter": outer, "inner_steps": steps, "cost": ev.cost, "mu": state.mu,
-                    "nu": state.nu, **kkt.as_dict()})
+                    "nu": state.nu, "omega": omega, **kkt.as_dict(),
+                    "scaled_max": kkt.scaled_max})
         if verbose:
             print(f"al {outer:3d} inner {steps:2d} cost {ev.cost:.10e} kkt {kkt.max:.2e} "
-                  f"mu {state.mu:.1e} nu {state.nu:.1e}")
-        if kkt.max <= tol:
+                  f"scaled {kkt.scaled_max:.2e} mu {state.mu:.1e} nu {state.nu:.1e}")
+        if kkt.scaled_max <= tol:
             state = ALState(lam, kappa, state.mu, state.nu)
             converged = True
             break
+        omega = max(0.5 * tol, min(omega, _OMEGA_FACTOR * kkt.scaled_max))
         new_g = float(np.max(ev.g, initial=0.0))
         new_h = float(np.max(np.abs(ev.h), initial=0.0))
-        mu = state.mu * growth if new_g > shrink * viol_g else state.mu
-        nu = state.nu * growth if new_h > shrink * viol_h else state.nu
+        mu = state.mu * growth if new_g > max(shrink * viol_g, tol) else state.mu
+        nu = state.nu * growth if new_h > max(shrink * viol_h, tol) else state.nu
         viol_g, viol_h = new_g, new_h
         state = ALState(lam, kappa, min(mu, penalty_max), min(nu, penalty_max))
         if (state.mu >= penalty_max or state.nu >= penalty_max) and outer > 10 \
@@ -206,7 +247,9 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
                           hint="raise max_outer, loosen tol, or try method='sqp'.")
     return Plan(problem=problem, x=x, lam=state.lam, kappa=state.kappa, cost=ev.cost, kkt=kkt,
                 method="al", iterations=outer, log=log, mu=state.mu, nu=state.nu,
-                solve_time_s=time.perf_counter() - start, info={"converged": converged})
+                solve_time_s=time.perf_counter() - start,
+                info={"converged": converged,
+                      "inner_steps": int(sum(e["inner_steps"] for e in log))})
 
 
 def _stalled(log: list[dict], window: int = 5) -> bool:
@@ -216,9 +259,10 @@ def _stalled(log: list[dict], window: int = 5) -> bool:
     return log[-1]["primal"] > 0.5 * log[-1 - window]["primal"]
 
 
-def _infeasible(problem: KOMOProblem, ev: Evaluation, primal: float) -> InfeasibleProblemError:
+def _infeasible(problem: KOMOProblem, ev: Evaluation | BandedEvaluation,
+                primal: float) -> InfeasibleProblemError:
     """Name the conflicting terms via the linearised constraints, else a generic error."""
-    err = diagnose_infeasibility(problem, ev)
+    err = diagnose_infeasibility(problem, problem.evaluate(ev.x))
     if err.term is not None:
         return err
     return InfeasibleProblemError(
