@@ -23,7 +23,6 @@ import scipy.sparse as sp
 from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.komo.terms import Term, TermKind
 
-
 _KINDS = tuple(TermKind)
 
 
@@ -162,6 +161,36 @@ class BandedEvaluation:
         flat = np.bincount(np.concatenate(idx), np.concatenate(parts), minlength=(u + 1) * N)
         return flat.reshape(u + 1, N)
 
+    def stage_curvature(self, curvature: dict[TermKind, np.ndarray]) -> np.ndarray:
+        """Per-stage curvature blocks ``C_t``, ``(T, (k+1)n, (k+1)n)`` on the windows ``x_{t-k:t}``.
+
+        ``C_t = sum_i c_i nabla^2 phi_i`` over the rows of all terms at ``t`` (weights ``c``
+        per kind, as in :meth:`band`); a term of order ``kt < k`` fills the lower-right block.
+        """
+        p = self._problem
+        W = (p.k + 1) * p.n
+        C = np.zeros((p.T, W, W))
+        for kind, c in curvature.items():
+            if c is None or not len(c):
+                continue
+            for lay in p._layouts[kind]:
+                f = lay.term.feature
+                if f.linear:
+                    continue
+                ci = lay.scale * c[lay.row0:lay.row0 + lay.rows].reshape(-1, f.dim)
+                if np.any(ci):
+                    C[lay.times, lay.stage_off:, lay.stage_off:] += f.hessian(
+                        self.X[lay.ext_index], ci)
+        return C
+
+    def stage_band(self, blocks: np.ndarray) -> np.ndarray:
+        """Upper banded ``sum_t`` of per-stage blocks ``(T, (k+1)n, (k+1)n)`` (prefix dropped)."""
+        p = self._problem
+        N, u = p.num_vars, p.bandwidth
+        flat = np.bincount(p._stage_band_idx, blocks.ravel()[p._stage_band_sel],
+                           minlength=(u + 1) * N)
+        return flat.reshape(u + 1, N)
+
     def jacobian(self, kind: TermKind) -> sp.csr_matrix:
         """The stacked sparse Jacobian of one kind (for callers that need a matrix)."""
         p = self._problem
@@ -243,6 +272,7 @@ class _TermLayout:
         flat = (np.arange(m)[:, None] * (W * W) + a * W + b)[ok]
         self.band_sel = flat
         self.const_jac: np.ndarray | None = None  # filled on first use for affine features
+        self.stage_off = (k - kt) * n  # where this term's window sits in the stage window
         self.band_idx = ((u + ca - cb) * N + cb)[ok]
 
 
@@ -314,6 +344,14 @@ class KOMOProblem:
             indptr = np.zeros(sizes[kind] + 1, dtype=np.int64)
             np.add.at(indptr, rows + 1, 1)
             self._csr[kind] = (order, cols[order].astype(np.int64), np.cumsum(indptr))
+        # stage windows x_{t-k:t} of every t, for per-stage (k+1)n blocks in band storage
+        W, N, u = (self.k + 1) * self.n, self.num_vars, self.bandwidth
+        steps = np.arange(self.T)[:, None] + np.arange(-self.k, 1)[None, :]
+        wcol = (steps[:, :, None] * self.n + np.arange(self.n)).reshape(self.T, W)
+        a, b = np.triu_indices(W)
+        ok = (wcol[:, a] >= 0) & (wcol[:, b] >= 0)
+        self._stage_band_sel = (np.arange(self.T)[:, None] * (W * W) + a * W + b)[ok]
+        self._stage_band_idx = ((u + wcol[:, a] - wcol[:, b]) * N + wcol[:, b])[ok]
         self._terms_at: list[list[Term]] = [[] for _ in range(self.T)]
         for term in self.terms:
             for t in term.times:

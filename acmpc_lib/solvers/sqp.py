@@ -1,4 +1,4 @@
-"""Sequential quadratic programming for KOMO problems, QPs in cvxpy + Clarabel (thesis 4.2).
+"""Sequential quadratic programming for KOMO problems, QPs solved by Clarabel (thesis 4.2).
 
 One iteration at the current ``(x, lambda, kappa)``:
 
@@ -37,8 +37,15 @@ One iteration at the current ``(x, lambda, kappa)``:
    ``sigma`` only grows: whenever it is below ``1.1 max|multipliers|`` it is set to twice that.
    Multipliers move with the step: ``lambda <- lambda + alpha (lambda_QP - lambda)``.
 
-The loop stops when all four KKT residuals of :func:`~acmpc_lib.solvers.plan.kkt_residuals`
-are ``<= tol``. An infeasible QP raises :class:`~acmpc_lib.errors.InfeasibleProblemError`
+The QP has the same sparsity in every iteration (banded ``P``, the stacked constraint
+Jacobian ``[Jg; Jh]``), so one ``clarabel.DefaultSolver`` is built on the first iteration
+of a solve and only its data are ``update``d afterwards; ``P`` is filled from the banded
+Hessian storage and ``A`` from the per-term Jacobian blocks
+(:class:`~acmpc_lib.komo.problem.BandedEvaluation`), no cvxpy problem and no
+``scipy.sparse`` product in the loop. (cvxpy is only used by the infeasibility diagnosis.)
+
+The loop stops when all four scaled KKT residuals of
+:func:`~acmpc_lib.solvers.plan.kkt_residuals` (:attr:`KKTResiduals.scaled`) are ``<= tol``. An infeasible QP raises :class:`~acmpc_lib.errors.InfeasibleProblemError`
 naming the constraint terms whose removal makes the linearised constraints feasible.
 """
 
@@ -47,19 +54,21 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 
+import clarabel
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
 from acmpc_lib.errors import InfeasibleProblemError, SolverError
-from acmpc_lib.komo import Evaluation, KOMOProblem, TermKind
-from acmpc_lib.solvers.banded import banded_cholesky, factor_matrix
-from acmpc_lib.solvers.curvature import StageCurvature
+from acmpc_lib.komo import BandedEvaluation, Evaluation, KOMOProblem, TermKind
+from acmpc_lib.solvers.banded import cholesky_upper_banded
 from acmpc_lib.solvers.plan import Plan, kkt_residuals
+
+COST, INEQ, EQ = TermKind.COST, TermKind.INEQ, TermKind.EQ
 
 #: Clarabel settings for the QP subproblems: tight enough for KKT residuals of 1e-9.
 CLARABEL_SETTINGS = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12,
-                     "tol_ktratio": 1e-10, "max_iter": 200}
+                     "tol_ktratio": 1e-10, "max_iter": 200, "iterative_refinement_enable": False}
 
 _INFEASIBLE = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE}
 _SOLVED = {cp.OPTIMAL, cp.OPTIMAL_INACCURATE}
@@ -72,7 +81,7 @@ def initial_guess(problem: KOMOProblem, x0: np.ndarray | None) -> np.ndarray:
     return problem.check_trajectory(x0).copy()
 
 
-def _violation_l1(ev: Evaluation) -> float:
+def _violation_l1(ev: Evaluation | BandedEvaluation) -> float:
     return float(np.sum(np.maximum(ev.g, 0.0)) + np.sum(np.abs(ev.h)))
 
 
@@ -153,51 +162,135 @@ def diagnose_infeasibility(problem: KOMOProblem, ev: Evaluation) -> InfeasiblePr
              "constraint try another initial guess).")
 
 
-def _solve_step(problem: KOMOProblem, ev: Evaluation, F, delta: float, U, lam: np.ndarray,
-                kappa: np.ndarray, it: int):
+class _ClarabelQP:
+    """The SQP's QP with a fixed sparsity, solved by one persistent Clarabel solver.
+
+    ``P`` (upper triangle, CSC) holds every entry of the band ``(k+1) n - 1``; ``A`` is
+    ``[Jg; Jh]`` with the structural pattern of the problem. Built per :func:`solve_sqp`
+    call (never shared between solves).
+    """
+
+    def __init__(self, problem: KOMOProblem) -> None:
+        self.problem = problem
+        N, u = problem.num_vars, problem.bandwidth
+        k_idx, j_idx = np.nonzero(np.arange(u + 1)[:, None] >= u - np.arange(N)[None, :])
+        order = np.lexsort((k_idx, j_idx))  # column-major, rows ascending inside a column
+        self._p_flat = (k_idx * N + j_idx)[order]
+        rows = j_idx[order] - (u - k_idx[order])
+        self._P_pattern = sp.csc_matrix((np.ones(rows.size), rows, np.searchsorted(
+            j_idx[order], np.arange(N + 1))), shape=(N, N))
+        self._diag = np.searchsorted(self._p_flat, u * N + np.arange(N))  # diagonal entries
+        # A = [Jg; Jh]: CSR pattern of the problem, then the permutation to CSC
+        mg, mh = problem.num_ineq, problem.num_eq
+        og, ig, pg = problem._csr[TermKind.INEQ]
+        oh, ih, ph = problem._csr[TermKind.EQ]
+        nnz_g = ig.size
+        csr = sp.csr_matrix((np.arange(1, nnz_g + ih.size + 1, dtype=float),
+                             np.concatenate([ig, ih]), np.concatenate([pg, ph[1:] + nnz_g])),
+                            shape=(mg + mh, N))
+        csc = csr.tocsc()
+        csc.sort_indices()
+        self._a_perm = csc.data.astype(np.int64) - 1
+        self._A_pattern = csc
+        self._csr_order = (og, oh)
+        self.cones = [c for c in (clarabel.NonnegativeConeT(mg) if mg else None,
+                                  clarabel.ZeroConeT(mh) if mh else None) if c is not None]
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        for key, value in CLARABEL_SETTINGS.items():
+            setattr(settings, key, value)
+        self.settings = settings
+        self.solver = None
+
+    def p_data(self, ab: np.ndarray, shift: float) -> np.ndarray:
+        """CSC data of ``P`` from upper banded ``ab`` plus ``shift`` on the diagonal."""
+        data = ab.ravel()[self._p_flat]
+        data[self._diag] += shift
+        return data
+
+    def a_data(self, ev: BandedEvaluation) -> np.ndarray:
+        """CSC data of ``[Jg; Jh]`` from the per-term blocks."""
+        p = self.problem
+        parts = []
+        for kind, order in zip((TermKind.INEQ, TermKind.EQ), self._csr_order, strict=True):
+            data = [J.ravel()[lay.mask] for lay, J in zip(p._layouts[kind], ev.blocks[kind],
+                                                          strict=True)]
+            if data:
+                parts.append(np.concatenate(data)[order])
+        flat = np.concatenate(parts) if parts else np.zeros(0)
+        return flat[self._a_perm]
+
+    def solve(self, P: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray):
+        """Solve; returns ``(x, z, status)`` (``z`` the duals of ``A x + s = b``)."""
+        if self.solver is None:
+            Pm = self._P_pattern.copy()
+            Pm.data = P.copy()
+            Am = self._A_pattern.copy()
+            Am.data = A.copy()
+            self.solver = clarabel.DefaultSolver(Pm, q, Am, b, self.cones, self.settings)
+        else:
+            self.solver.update(P=P, q=q, A=A, b=b)
+        sol = self.solver.solve()
+        return np.asarray(sol.x, float), np.asarray(sol.z, float), str(sol.status)
+
+
+_QP_OK = {"Solved", "AlmostSolved"}
+_QP_INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
+
+
+def _solve_step(problem: KOMOProblem, qp: _ClarabelQP, ev: BandedEvaluation, P: np.ndarray,
+                q: np.ndarray, A: np.ndarray, lam: np.ndarray, kappa: np.ndarray, it: int):
     """Solve one QP subproblem; returns ``(dx, lambda_QP, kappa_QP, status)``."""
-    prob, dx_var, ineq, eq = _qp(ev, F, delta, U=U)
-    status = _solve_cvxpy(prob)
-    if status in _INFEASIBLE:
-        raise diagnose_infeasibility(problem, ev)
-    if status not in _SOLVED:
+    b = -np.concatenate([ev.g, ev.h])
+    dx, z, status = qp.solve(P, q, A, b)
+    if status in _QP_INFEASIBLE:
+        raise diagnose_infeasibility(problem, problem.evaluate(ev.x))
+    if status not in _QP_OK or not (np.all(np.isfinite(dx)) and np.all(np.isfinite(z))):
         raise SolverError(f"the QP subproblem of SQP iteration {it} ended with status "
                           f"'{status}'.", hint="check the problem scaling; try solve_al.")
-    dx = np.asarray(dx_var.value)
-    lam_qp = np.maximum(np.asarray(ineq.dual_value), 0.0) if ineq is not None else lam
-    kappa_qp = np.asarray(eq.dual_value) if eq is not None else kappa
+    mg = problem.num_ineq
+    lam_qp = np.maximum(z[:mg], 0.0) if mg else lam
+    kappa_qp = z[mg:] if problem.num_eq else kappa
     return dx, lam_qp, kappa_qp, status
 
 
-def _hessian_model(problem: KOMOProblem, ev: Evaluation, curvature: StageCurvature | None,
+def _hessian_model(problem: KOMOProblem, ev: BandedEvaluation, curvature: bool,
                    lam: np.ndarray, kappa: np.ndarray, delta: float, mode: str):
-    """``(U, F, name, A)`` of the QP's quadratic model (see the module docstring).
-
-    ``A`` is the boolean mask of inequalities assumed active by the convexification (or
-    ``None`` when no assumption was made).
+    """``(ab, q, name, A)``: the QP's banded Hessian model, its linear term, its name and the
+    mask of inequalities assumed active by the convexification (``None`` when none was).
     """
-    if curvature is None or curvature.empty:
-        return None, None, "gauss-newton", None
+    u = problem.bandwidth
+    grad = ev.jt({COST: 2.0 * ev.r})
+    gn = {COST: np.full(ev.r.size, 2.0)}
+    if not curvature:
+        return ev.band(gn), grad, "gauss-newton", None
+    weights = {COST: 2.0 * ev.r, INEQ: lam, EQ: kappa}
     if mode == "auto":
-        C = problem.curvature(ev.x, lam, kappa, cost_second_order=True)
-        H = ev.gauss_newton_hessian() + C
-        grad = ev.cost_gradient
-        factor = banded_cholesky(H, delta)
-        if factor is not None:
-            return (factor_matrix(factor), grad), None, "exact", None
+        H = ev.band(gn, weights)
+        if cholesky_upper_banded(H, delta) is not None:
+            return H, grad, "exact", None
         active = (lam > 1e-8 * float(np.max(lam, initial=0.0))) | (ev.g >= 0)
-        Ja = sp.vstack([ev.Jg[np.nonzero(active)[0]], ev.Jh]).tocsr()
-        ca = np.concatenate([ev.g[active], ev.h])
-        if Ja.shape[0]:
-            JtJ = (Ja.T @ Ja).tocsr()
-            rho0 = 1e-3 * (1.0 + float(np.max(np.abs(H.diagonal()))))
+        if active.any() or problem.num_eq:
+            JtJ = ev.band({INEQ: active.astype(float), EQ: np.ones(ev.h.size)})
+            ca = ev.jt({INEQ: np.where(active, ev.g, 0.0), EQ: ev.h})
+            rho0 = 1e-3 * (1.0 + float(np.max(np.abs(H[u]))))
             for j in range(9):
                 rho = rho0 * 10.0**j
-                factor = banded_cholesky(H + 2.0 * rho * JtJ, delta)
-                if factor is not None:
-                    q = grad + 2.0 * rho * (Ja.T @ ca)
-                    return (factor_matrix(factor), q), None, f"exact+rho={rho:.1e}", active
-    return None, curvature.factor(ev.x, lam, kappa), "clipped", None
+                Hr = H + 2.0 * rho * JtJ
+                if cholesky_upper_banded(Hr, delta) is not None:
+                    return Hr, grad + 2.0 * rho * ca, f"exact+rho={rho:.1e}", active
+    return _clipped(problem, ev, weights), grad, "clipped", None
+
+
+def _clipped(problem: KOMOProblem, ev: BandedEvaluation, weights) -> np.ndarray:
+    """Gauss-Newton plus the stage-wise positive part of the curvature, banded."""
+    C = ev.stage_curvature(weights)
+    C = 0.5 * (C + C.transpose(0, 2, 1))
+    evals, evecs = np.linalg.eigh(C)
+    top = max(float(np.max(np.abs(evals), initial=0.0)), 1e-300)
+    evals = np.where(evals > 1e-12 * top, evals, 0.0)
+    Cp = np.matmul(evecs * evals[:, None, :], evecs.transpose(0, 2, 1))
+    return ev.band({COST: np.full(ev.r.size, 2.0)}) + ev.stage_band(Cp)
 
 
 def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float = 1e-9,
@@ -209,7 +302,8 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
     ----------
     problem: the KOMO problem (4.2).
     x0: ``(T, n)`` initial guess; default: the last prefix row held constant.
-    tol: bound on every KKT residual (stationarity, primal, dual, complementarity).
+    tol: bound on every scaled KKT residual (stationarity, primal, dual, complementarity;
+        :attr:`KKTResiduals.scaled`), in ``[1e-14, 1e-2]``.
     max_iter: maximal number of SQP iterations.
     delta: proximal (Levenberg) weight in the QP objective.
     hessian: ``"auto"`` (exact Lagrangian Hessian when positive definite, else clipped),
@@ -223,6 +317,9 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
     InfeasibleProblemError: a QP subproblem is infeasible (conflicting terms are named).
     SolverError: Clarabel failed or the iteration did not converge (with ``strict``).
     """
+    if not (np.isfinite(tol) and 1e-14 <= tol <= 1e-2):
+        raise SolverError(f"tol={tol} is outside [1e-14, 1e-2].",
+                          hint="the scaled KKT tolerance is relative: 1e-9 is a good value.")
     start = time.perf_counter()
     x = initial_guess(problem, x0)
     lam = np.zeros(problem.num_ineq)
@@ -230,39 +327,48 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
     if hessian not in ("auto", "clipped", "gauss-newton"):
         raise SolverError(f"unknown hessian mode '{hessian}'.",
                           hint="use 'auto', 'clipped' or 'gauss-newton'.")
-    curvature = StageCurvature(problem) if hessian != "gauss-newton" else None
+    use_curvature = hessian != "gauss-newton" and any(
+        not t.feature.linear for t in problem.terms)
+    qp = _ClarabelQP(problem)
     sigma = 1.0
-    ev = problem.evaluate(x)
+    ev = problem.evaluate_banded(x)
     log: list[dict] = []
     converged = False
     it = 0
     for it in range(max_iter + 1):
         kkt = kkt_residuals(problem, x, lam, kappa, ev)
-        entry = {"iter": it, "cost": ev.cost, **kkt.as_dict()}
+        entry = {"iter": it, "cost": ev.cost, **kkt.as_dict(), "scaled_max": kkt.scaled_max}
         log.append(entry)
         if verbose:
-            print(f"sqp {it:3d} cost {ev.cost:.10e} kkt {kkt.max:.2e}")
-        if kkt.max <= tol:
+            print(f"sqp {it:3d} cost {ev.cost:.10e} kkt {kkt.max:.2e} "
+                  f"scaled {kkt.scaled_max:.2e}")
+        if kkt.scaled_max <= tol:
             converged = True
             break
         if it == max_iter:
             break
-        U, F, model, active = _hessian_model(problem, ev, curvature, lam, kappa, delta, hessian)
-        dx, lam_qp, kappa_qp, status = _solve_step(problem, ev, F, delta, U, lam, kappa, it)
+        H, q, model, active = _hessian_model(problem, ev, use_curvature, lam, kappa, delta,
+                                             hessian)
+        A = qp.a_data(ev)
+        dx, lam_qp, kappa_qp, status = _solve_step(problem, qp, ev, qp.p_data(H, delta), q,
+                                                   A, lam, kappa, it)
         if active is not None and np.any(lam_qp[active] <= 1e-10 * np.max(lam_qp)):
-            F, model = curvature.factor(ev.x, lam, kappa), "clipped"
-            dx, lam_qp, kappa_qp, status = _solve_step(problem, ev, F, delta, None, lam,
-                                                       kappa, it)
+            H = _clipped(problem, ev, {COST: 2.0 * ev.r, INEQ: lam, EQ: kappa})
+            model = "clipped"
+            dx, lam_qp, kappa_qp, status = _solve_step(
+                problem, qp, ev, qp.p_data(H, delta), ev.jt({COST: 2.0 * ev.r}), A, lam,
+                kappa, it)
         dx = dx.reshape(x.shape)
         biggest = float(np.max(np.abs(np.concatenate([lam_qp, kappa_qp])), initial=0.0))
         if sigma < 1.1 * biggest:
             sigma = 2.0 * biggest
         viol = _violation_l1(ev)
         phi0 = ev.cost + sigma * viol
-        D = float(ev.cost_gradient @ dx.ravel()) - sigma * viol
+        D = float(ev.jt({COST: 2.0 * ev.r}) @ dx.ravel()) - sigma * viol
         alpha = 1.0
-        while True:
-            trial = problem.evaluate(x + alpha * dx, jacobians=False)
+        while True:  # the full step is evaluated with Jacobians: it is usually accepted
+            trial = problem.evaluate_banded(x + alpha * dx, jacobians=alpha == 1.0,
+                                            check=False)
             phi = trial.cost + sigma * _violation_l1(trial)
             if phi <= phi0 + 1e-4 * alpha * min(D, 0.0) + 1e-14 * (1.0 + abs(phi0)):
                 break
@@ -273,7 +379,7 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
         x = x + alpha * dx
         lam = lam + alpha * (lam_qp - lam)
         kappa = kappa + alpha * (kappa_qp - kappa)
-        ev = problem.evaluate(x)
+        ev = trial if trial.blocks is not None else problem.evaluate_banded(x, check=False)
         entry.update(alpha=alpha, sigma=sigma, qp_status=status, hessian=model,
                      step_inf=float(np.max(np.abs(dx))))
     kkt = kkt_residuals(problem, x, lam, kappa, ev)
