@@ -191,6 +191,14 @@ class BandedEvaluation:
                            minlength=(u + 1) * N)
         return flat.reshape(u + 1, N)
 
+    def dense_jacobian(self, kind: TermKind) -> np.ndarray:
+        """The stacked Jacobian of one kind as a dense ``(m_kind, T n)`` array (few rows)."""
+        p = self._problem
+        out = np.zeros((p.sizes[kind], p.num_vars))
+        for lay, J in zip(p._layouts[kind], self.blocks[kind], strict=True):
+            out[lay.jac_rows, lay.jac_cols] = J.ravel()[lay.mask]
+        return out
+
     def jacobian(self, kind: TermKind) -> sp.csr_matrix:
         """The stacked sparse Jacobian of one kind (for callers that need a matrix)."""
         p = self._problem

@@ -15,8 +15,10 @@ multipliers ``lambda_hat = I (lambda + 2 mu g)``, ``kappa_hat = kappa + 2 nu h``
 is accumulated from dense per-term Jacobian blocks straight into upper banded storage
 (:class:`~acmpc_lib.komo.problem.BandedEvaluation`, half-bandwidth ``(k+1) n - 1``) and
 factorised with :func:`scipy.linalg.cholesky_banded`; no sparse matrix is built in the loop.
-If the factorisation fails, ``C`` is dropped (pure Gauss-Newton, always PSD) and ``eps``
-grows tenfold until it succeeds. A backtracking Armijo line search on ``A`` gives the step.
+It is factorised undamped first (a fixed damping would exceed the smallest
+eigenvalues of long-horizon problems, ~ (pi/T)^4, and stall their slow modes), then with
+the relative damping ``eps``; if that fails, ``C`` is dropped (pure Gauss-Newton, always
+PSD) and ``eps`` grows tenfold until it succeeds. A backtracking Armijo line search on ``A`` gives the step.
 When the predicted decrease ``-grad A^T d`` is below the floating-point resolution of ``A``
 itself (``1e-12 |A|``), function values cannot rank the trial points, so the full Newton
 step is taken and kept only if it lowers ``||grad A||``: without this the inner loop stalls
@@ -105,16 +107,24 @@ def _newton_direction(problem: KOMOProblem, state: ALState, ev: BandedEvaluation
                       grad: np.ndarray, eps: float, use_curvature: bool):
     """Solve the banded Newton system; returns ``(dx, eps_used, curvature_used)``."""
     u = problem.bandwidth
+    # no damping first: a fixed shift eps * (1 + max diag) exceeds the smallest eigenvalues
+    # of long-horizon problems ((pi/T)^4) and would stall the slow modes
     if use_curvature:
         H = state.hessian(ev, True)
         scale = 1.0 + float(np.max(np.abs(H[u]), initial=0.0))
-        factor = cholesky_upper_banded(H, eps * scale)
-        if factor is not None:
-            d = -banded_solve(factor, grad)
-            if grad @ d < 0:
-                return d, eps, True
+        for shift in (0.0, eps * scale):
+            factor = cholesky_upper_banded(H, shift)
+            if factor is not None:
+                d = -banded_solve(factor, grad)
+                if grad @ d < 0:
+                    return d, shift / scale, True
     H = state.hessian(ev, False)
     scale = 1.0 + float(np.max(np.abs(H[u]), initial=0.0))
+    factor = cholesky_upper_banded(H, 0.0)
+    if factor is not None:
+        d = -banded_solve(factor, grad)
+        if grad @ d < 0:
+            return d, 0.0, False
     shift = eps
     while shift < 1e6:
         factor = cholesky_upper_banded(H, shift * scale)
@@ -132,21 +142,29 @@ def _noise(ev: BandedEvaluation, state: ALState) -> float:
 
 
 def _inner(problem: KOMOProblem, state: ALState, x: np.ndarray, omega: float,
-           max_inner: int, eps: float, curvature: bool
+           max_inner: int, eps: float, curvature: bool, newton_check: bool = False
            ) -> tuple[np.ndarray, BandedEvaluation, int]:
-    """Minimise ``A`` from ``x`` until ``||grad A|| <= omega * scale + noise``."""
+    """Minimise ``A`` from ``x`` until ``||grad A|| <= omega * scale + noise``.
+
+    With ``newton_check`` the Newton decrement ``-grad A^T d`` must also be at most
+    ``omega |A|``: on an ill-conditioned problem a gradient at its noise floor can still
+    hide a large step in the slow modes (the 1D example at T = 3000).
+    """
     ev = problem.evaluate_banded(x, check=False)
     grad, scale = state.gradient(ev)
     noise = _noise(ev, state)
     steps = 0
     for steps in range(1, max_inner + 1):  # noqa: B007
         gnorm = float(np.max(np.abs(grad), initial=0.0))
-        if gnorm <= omega * scale + noise:
+        small = gnorm <= omega * scale + noise
+        if small and not newton_check:
             return x, ev, steps - 1
         d, _, _ = _newton_direction(problem, state, ev, grad, eps, curvature)
         d = d.reshape(x.shape)
         A0 = state.value(ev)
         slope = float(grad @ d.ravel())
+        if small and -slope <= omega * max(abs(A0), 1e-300):
+            return x, ev, steps - 1
         if -slope <= 1e-12 * max(abs(A0), 1e-300):
             # below the resolution of A: rank the full step by the gradient norm instead
             trial = problem.evaluate_banded(x + d, check=False)
@@ -213,8 +231,9 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
     converged = False
     outer = 0
     omega = max(0.5 * tol, 1e-2)
+    final = False  # the last phase also checks the Newton decrement (see _inner)
     for outer in range(1, max_outer + 1):
-        x, ev, steps = _inner(problem, state, x, omega, max_inner, eps, curvature)
+        x, ev, steps = _inner(problem, state, x, omega, max_inner, eps, curvature, final)
         lam = np.maximum(state.lam + 2.0 * state.mu * ev.g, 0.0)
         kappa = state.kappa + 2.0 * state.nu * ev.h
         kkt = kkt_residuals(problem, x, lam, kappa, ev)
@@ -225,9 +244,12 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
             print(f"al {outer:3d} inner {steps:2d} cost {ev.cost:.10e} kkt {kkt.max:.2e} "
                   f"scaled {kkt.scaled_max:.2e} mu {state.mu:.1e} nu {state.nu:.1e}")
         if kkt.scaled_max <= tol:
-            state = ALState(lam, kappa, state.mu, state.nu)
-            converged = True
-            break
+            if final or _decrement_small(problem, ALState(lam, kappa, state.mu, state.nu), x,
+                                         tol, eps, curvature):
+                state = ALState(lam, kappa, state.mu, state.nu)
+                converged = True
+                break
+            final = True
         omega = max(0.5 * tol, min(omega, _OMEGA_FACTOR * kkt.scaled_max))
         new_g = float(np.max(ev.g, initial=0.0))
         new_h = float(np.max(np.abs(ev.h), initial=0.0))
@@ -250,6 +272,15 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
                 solve_time_s=time.perf_counter() - start,
                 info={"converged": converged,
                       "inner_steps": int(sum(e["inner_steps"] for e in log))})
+
+
+def _decrement_small(problem: KOMOProblem, state: ALState, x: np.ndarray, tol: float,
+                     eps: float, curvature: bool) -> bool:
+    """The Newton decrement of ``A`` at ``x`` is at most ``tol |A|`` (relative)."""
+    ev = problem.evaluate_banded(x, check=False)
+    grad, _ = state.gradient(ev)
+    d, _, _ = _newton_direction(problem, state, ev, grad, eps, curvature)
+    return -float(grad @ d) <= tol * max(abs(state.value(ev)), 1e-300)
 
 
 def _stalled(log: list[dict], window: int = 5) -> bool:

@@ -43,6 +43,8 @@ of a solve and only its data are ``update``d afterwards; ``P`` is filled from th
 Hessian storage and ``A`` from the per-term Jacobian blocks
 (:class:`~acmpc_lib.komo.problem.BandedEvaluation`), no cvxpy problem and no
 ``scipy.sparse`` product in the loop. (cvxpy is only used by the infeasibility diagnosis.)
+A QP with equalities only (a few rows) is solved exactly by a banded Cholesky factor and
+its Schur complement instead (:func:`_equality_qp`).
 
 The loop stops when all four scaled KKT residuals of
 :func:`~acmpc_lib.solvers.plan.kkt_residuals` (:attr:`KKTResiduals.scaled`) are ``<= tol``. An infeasible QP raises :class:`~acmpc_lib.errors.InfeasibleProblemError`
@@ -61,14 +63,14 @@ import scipy.sparse as sp
 
 from acmpc_lib.errors import InfeasibleProblemError, SolverError
 from acmpc_lib.komo import BandedEvaluation, Evaluation, KOMOProblem, TermKind
-from acmpc_lib.solvers.banded import cholesky_upper_banded
+from acmpc_lib.solvers.banded import banded_solve, cholesky_upper_banded
 from acmpc_lib.solvers.plan import Plan, kkt_residuals
 
 COST, INEQ, EQ = TermKind.COST, TermKind.INEQ, TermKind.EQ
 
 #: Clarabel settings for the QP subproblems: tight enough for KKT residuals of 1e-9.
-CLARABEL_SETTINGS = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12,
-                     "tol_ktratio": 1e-10, "max_iter": 200, "iterative_refinement_enable": False}
+CLARABEL_SETTINGS = {"tol_gap_abs": 1e-20, "tol_gap_rel": 1e-12, "tol_feas": 1e-12,
+                     "tol_ktratio": 1e-10, "max_iter": 200}
 
 _INFEASIBLE = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE}
 _SOLVED = {cp.OPTIMAL, cp.OPTIMAL_INACCURATE}
@@ -238,6 +240,33 @@ _QP_OK = {"Solved", "AlmostSolved"}
 _QP_INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
 
 
+#: equality-only QPs with at most this many rows are solved by the banded Schur complement
+MAX_SCHUR_ROWS = 64
+
+
+def _equality_qp(ev: BandedEvaluation, H: np.ndarray, shift: float, q: np.ndarray):
+    """``min q^T dx + 1/2 dx^T (H + shift I) dx  s.t.  Jh dx = -h`` by the banded Schur
+    complement; ``None`` if ``H + shift I`` is not positive definite.
+
+    ``dx = -P^-1 (q + Jh^T kappa)`` with ``(Jh P^-1 Jh^T) kappa = h - Jh P^-1 q``. Exact
+    (no interior-point tolerance), so it stays accurate when ``P`` is ill-conditioned, as
+    the 1D example is for long horizons (smallest eigenvalue ~ (pi/T)^4).
+    """
+    factor = cholesky_upper_banded(H, shift)
+    if factor is None:
+        return None
+    Jh = ev.dense_jacobian(EQ)
+    if not Jh.shape[0]:
+        return -banded_solve(factor, q), np.zeros(0)
+    Z = banded_solve(factor, np.column_stack([q, Jh.T]))
+    S = Jh @ Z[:, 1:]
+    try:
+        kappa = np.linalg.solve(S, ev.h - Jh @ Z[:, 0])
+    except np.linalg.LinAlgError:
+        return None
+    return -(Z[:, 0] + Z[:, 1:] @ kappa), kappa
+
+
 def _solve_step(problem: KOMOProblem, qp: _ClarabelQP, ev: BandedEvaluation, P: np.ndarray,
                 q: np.ndarray, A: np.ndarray, lam: np.ndarray, kappa: np.ndarray, it: int):
     """Solve one QP subproblem; returns ``(dx, lambda_QP, kappa_QP, status)``."""
@@ -267,7 +296,7 @@ def _hessian_model(problem: KOMOProblem, ev: BandedEvaluation, curvature: bool,
     weights = {COST: 2.0 * ev.r, INEQ: lam, EQ: kappa}
     if mode == "auto":
         H = ev.band(gn, weights)
-        if cholesky_upper_banded(H, delta) is not None:
+        if cholesky_upper_banded(H, 0.0) is not None:
             return H, grad, "exact", None
         active = (lam > 1e-8 * float(np.max(lam, initial=0.0))) | (ev.g >= 0)
         if active.any() or problem.num_eq:
@@ -350,8 +379,19 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
         H, q, model, active = _hessian_model(problem, ev, use_curvature, lam, kappa, delta,
                                              hessian)
         A = qp.a_data(ev)
-        dx, lam_qp, kappa_qp, status = _solve_step(problem, qp, ev, qp.p_data(H, delta), q,
-                                                   A, lam, kappa, it)
+        # the proximal term only where the model needs it: on an ill-conditioned but
+        # positive definite model (e.g. long horizons, smallest eigenvalue ~ (pi/T)^4) a
+        # fixed delta would shorten every step in the slow modes and stall the iteration
+        shift = 0.0 if model != "clipped" and cholesky_upper_banded(H, 0.0) is not None \
+            else delta
+        exact = None
+        if problem.num_ineq == 0 and problem.num_eq <= MAX_SCHUR_ROWS:
+            exact = _equality_qp(ev, H, shift, q)
+        if exact is not None:
+            (dx, kappa_qp), lam_qp, status = exact, lam, "schur"
+        else:
+            dx, lam_qp, kappa_qp, status = _solve_step(problem, qp, ev, qp.p_data(H, shift),
+                                                       q, A, lam, kappa, it)
         if active is not None and np.any(lam_qp[active] <= 1e-10 * np.max(lam_qp)):
             H = _clipped(problem, ev, {COST: 2.0 * ev.r, INEQ: lam, EQ: kappa})
             model = "clipped"
