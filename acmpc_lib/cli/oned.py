@@ -12,6 +12,20 @@ from acmpc_lib.studies.shooting import forward_shoot
 from acmpc_lib.tasks.oned import oned_problem
 
 DEFAULT_NU = 1e3  # penalty of the penalised cost-to-go when the plan carries none (SQP)
+TOL_RANGE = (1e-14, 1e-2)  # scaled KKT tolerance: below 1e-14 is under float resolution
+
+
+def _tol(text: str) -> float:
+    """``--tol``: a finite number in :data:`TOL_RANGE` (scaled KKT residual)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--tol must be a number, got '{text}'") from None
+    lo, hi = TOL_RANGE
+    if not (lo <= value <= hi):  # also rejects nan and inf
+        raise argparse.ArgumentTypeError(
+            f"--tol must be in [{lo:g}, {hi:g}] (a scaled KKT residual), got {text}")
+    return value
 
 NAME = "oned"
 HELP = "solve the 1D example (5.1): rest-to-rest motion minimising squared differences"
@@ -24,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", choices=sorted(METHODS), default="sqp",
                         help="offline solver: sqp (cvxpy+Clarabel) or al (augmented Lagrangian)")
     parser.add_argument("--target", type=float, default=1.0, help="final position x*_{T-1}")
-    parser.add_argument("--tol", type=float, default=1e-9, help="KKT tolerance")
+    parser.add_argument("--tol", type=_tol, default=1e-9,
+                        help="scaled KKT tolerance in [1e-14, 1e-2] (default 1e-9)")
     parser.add_argument("--cost-to-go", dest="cost_to_go", default="penalised",
                         choices=("penalised", "exact"),
                         help="cost-to-go: fixed augmented Lagrangian (penalty nu) or exact "
@@ -51,6 +66,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "x": plan.x[:, 0],
         "kkt_residual": plan.kkt.max,
         "kkt": plan.kkt.as_dict(),
+        "kkt_scaled": plan.kkt.scaled,
+        "converged": bool(plan.info.get("converged", False)),
         "kappa": {name: plan.multipliers(name).ravel() for name in
                   ("final_position", "final_velocity")},
         "iterations": plan.iterations,

@@ -33,6 +33,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "x": plan.x,
         "lambda_table": contact.multiplier,
         "kkt_residual": plan.kkt.max,
+        "kkt_scaled_residual": plan.kkt.scaled_max,
+        "converged": bool(plan.info.get("converged", False)),
         "active_steps": contact.active_steps,
         "first_contact_step": contact.first_contact_step,
         "sliding_steps": contact.sliding_steps,

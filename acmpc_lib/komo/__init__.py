@@ -20,7 +20,7 @@ from acmpc_lib.komo.problem import (
 from acmpc_lib.komo.terms import Term, TermKind, cost, equality, inequality
 
 __all__ = [
-    "AffineFeature", "BandedEvaluation", "Difference", "Evaluation", "Feature", "KOMOProblem", "PointFeature",
-    "RowBlock", "StageEvaluation", "Term", "TermKind", "acceleration", "cost", "equality",
-    "inequality", "jerk", "position", "velocity",
+    "AffineFeature", "BandedEvaluation", "Difference", "Evaluation", "Feature", "KOMOProblem",
+    "PointFeature", "RowBlock", "StageEvaluation", "Term", "TermKind", "acceleration", "cost",
+    "equality", "inequality", "jerk", "position", "velocity",
 ]

@@ -18,7 +18,8 @@ factorised with :func:`scipy.linalg.cholesky_banded`; no sparse matrix is built 
 It is factorised undamped first (a fixed damping would exceed the smallest
 eigenvalues of long-horizon problems, ~ (pi/T)^4, and stall their slow modes), then with
 the relative damping ``eps``; if that fails, ``C`` is dropped (pure Gauss-Newton, always
-PSD) and ``eps`` grows tenfold until it succeeds. A backtracking Armijo line search on ``A`` gives the step.
+PSD) and ``eps`` grows tenfold until it succeeds. A backtracking Armijo line search on
+``A`` gives the step.
 When the predicted decrease ``-grad A^T d`` is below the floating-point resolution of ``A``
 itself (``1e-12 |A|``), function values cannot rank the trial points, so the full Newton
 step is taken and kept only if it lowers ``||grad A||``: without this the inner loop stalls

@@ -47,8 +47,9 @@ A QP with equalities only (a few rows) is solved exactly by a banded Cholesky fa
 its Schur complement instead (:func:`_equality_qp`).
 
 The loop stops when all four scaled KKT residuals of
-:func:`~acmpc_lib.solvers.plan.kkt_residuals` (:attr:`KKTResiduals.scaled`) are ``<= tol``. An infeasible QP raises :class:`~acmpc_lib.errors.InfeasibleProblemError`
-naming the constraint terms whose removal makes the linearised constraints feasible.
+:func:`~acmpc_lib.solvers.plan.kkt_residuals` (:attr:`KKTResiduals.scaled`) are ``<= tol``.
+An infeasible QP raises :class:`~acmpc_lib.errors.InfeasibleProblemError` naming the
+constraint terms whose removal makes the linearised constraints feasible.
 """
 
 from __future__ import annotations
@@ -181,7 +182,7 @@ class _ClarabelQP:
         rows = j_idx[order] - (u - k_idx[order])
         self._P_pattern = sp.csc_matrix((np.ones(rows.size), rows, np.searchsorted(
             j_idx[order], np.arange(N + 1))), shape=(N, N))
-        self._diag = np.searchsorted(self._p_flat, u * N + np.arange(N))  # diagonal entries
+        self._diag = np.nonzero(k_idx[order] == u)[0]  # the diagonal entries, by column
         # A = [Jg; Jh]: CSR pattern of the problem, then the permutation to CSC
         mg, mh = problem.num_ineq, problem.num_eq
         og, ig, pg = problem._csr[TermKind.INEQ]

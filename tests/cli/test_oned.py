@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from acmpc_lib.cli import main
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
@@ -42,3 +43,21 @@ def test_shooting_cost_equals_direct_cost_for_the_lq_example(capsys):
         assert out["H"] == int(H)
         assert abs(out["shooting_cost"] - out["direct_cost"]) < 1e-9 * out["direct_cost"]
         assert out["shooting_constraint_violation"] < 1e-9
+
+
+def test_tol_outside_its_range_is_one_line_and_exit_2(capsys):
+    for bad in ("inf", "nan", "1e9", "0", "abc", "-1"):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["oned", "--json", "--tol", bad])
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--tol" in err[0] and "Traceback" not in err[0]
+
+
+def test_long_horizon_reaches_the_closed_form(capsys):
+    out = _run(capsys, "--T", "1000", "--H", "1")
+    closed = 12.0 / (999 * 1000 * 1001)
+    assert out["converged"] is True
+    assert abs(out["cost"] - closed) <= 1e-6 * closed
+    # forward shooting cannot beat the direct optimum (chapter 2)
+    assert out["shooting_cost"] >= out["direct_cost"] * (1 - 1e-9)

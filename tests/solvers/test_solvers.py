@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from acmpc_lib.errors import ACMPCError, SolverError
 from acmpc_lib.komo import (
     KOMOProblem,
     PointFeature,
@@ -137,3 +138,49 @@ def test_sqp_converges_quadratically_at_the_end(disk_plans):
     assert models[-1].startswith("exact")
     res = [e["stationarity"] for e in sqp.log]
     assert res[-1] < 1e-3 * res[-2] or res[-1] < 1e-12
+
+
+@pytest.mark.parametrize("method", ["sqp", "al"])
+@pytest.mark.parametrize("T", [30, 300, 1000, 3000])
+def test_oned_reaches_the_closed_form(method, T):
+    """Rest-to-rest with an acceleration penalty: the optimum is 12 / ((T-1) T (T+1)).
+
+    The cost falls like T^-3 (4.4e-10 at T = 3000), so only a scaled convergence test
+    reaches it; an absolute 1e-9 on the gradient stopped far above it (issue 17.2).
+    """
+    plan = solve(oned_problem(T=T), method)
+    closed = 12.0 / ((T - 1) * T * (T + 1))
+    assert plan.info["converged"] and plan.kkt.scaled_max <= 1e-9
+    assert plan.cost == pytest.approx(closed, rel=1e-6)
+
+
+def test_scaled_convergence_does_not_depend_on_the_cost_unit():
+    """Multiplying every cost weight by 1e-4 changes the unit, not the optimum (AL)."""
+    p = _disk_problem()
+    c = 1e-4
+    small = p.with_terms([t if t.kind.value != "cost" else
+                          cost(t.name, t.feature, t.times, weight=c * t.weight)
+                          for t in p.terms])
+    x0 = straight_line_guess(p, [2.0, 0.0])
+    ref, tiny = solve(p, "al", x0), solve(small, "al", x0)
+    assert tiny.info["converged"] and tiny.kkt.scaled_max <= 1e-9
+    np.testing.assert_allclose(tiny.x, ref.x, atol=1e-6)
+    assert tiny.cost == pytest.approx(c * ref.cost, rel=1e-7)
+    np.testing.assert_allclose(tiny.lam, c * ref.lam, atol=1e-5 * c * ref.lam.max())
+
+
+@pytest.mark.parametrize("method,limit", [("sqp", {"max_iter": 2}), ("al", {"max_outer": 3})])
+def test_unconverged_result_is_never_reported_converged(method, limit):
+    p = _disk_problem()
+    x0 = straight_line_guess(p, [2.0, 0.0])
+    with pytest.raises(ACMPCError):  # did not reach tol (or cannot reduce the violation)
+        solve(p, method, x0, **limit)
+    plan = solve(p, method, x0, strict=False, **limit)
+    assert plan.info["converged"] is False and plan.kkt.scaled_max > 1e-9
+
+
+@pytest.mark.parametrize("method", ["sqp", "al"])
+@pytest.mark.parametrize("tol", [0.0, 1e-16, 1.0, float("inf"), float("nan")])
+def test_tolerance_outside_its_range_is_rejected(method, tol):
+    with pytest.raises(SolverError, match="tol"):
+        solve(oned_problem(T=10), method, tol=tol)
