@@ -39,8 +39,9 @@ Outer loop (the documented schedule):
   ``omega <- max(tol / 2, min(omega, 0.1 * max scaled KKT residual))``, so early inner
   problems (whose multipliers are still wrong) are not solved to full accuracy.
 
-The solve stops when the scaled KKT residuals (:attr:`KKTResiduals.scaled`) are all
-``<= tol``. The final ``mu``, ``nu`` are returned in the
+The solve gives up early when three inner solves in a row run out of steps without halving
+the scaled KKT residual. It stops when the scaled KKT residuals
+(:attr:`KKTResiduals.scaled`) are all ``<= tol``. The final ``mu``, ``nu`` are returned in the
 :class:`~acmpc_lib.solvers.plan.Plan`: the fixed augmented Lagrangian of the cost-to-go
 (5.2) reuses them.
 """
@@ -251,6 +252,8 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
                 converged = True
                 break
             final = True
+        if _hopeless(log, max_inner):
+            break  # reported as not converged below (a SolverError with strict)
         omega = max(0.5 * tol, min(omega, _OMEGA_FACTOR * kkt.scaled_max))
         new_g = float(np.max(ev.g, initial=0.0))
         new_h = float(np.max(np.abs(ev.h), initial=0.0))
@@ -265,9 +268,12 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
     if not converged and strict:
         if kkt.primal > 1e-4:
             raise _infeasible(problem, ev, kkt.primal)
-        raise SolverError(f"the augmented Lagrangian did not reach tol={tol:g} in {max_outer} "
-                          f"outer iterations (KKT residuals {kkt.as_dict()}).",
-                          hint="raise max_outer, loosen tol, or try method='sqp'.")
+        why = (f"stalled after {outer} outer iterations" if outer < max_outer
+               else f"in {max_outer} outer iterations")
+        raise SolverError(f"the augmented Lagrangian did not reach tol={tol:g} {why} "
+                          f"(KKT residuals {kkt.as_dict()}).",
+                          hint="try another initial guess, raise max_inner/max_outer, loosen "
+                               "tol, or try method='sqp'.")
     return Plan(problem=problem, x=x, lam=state.lam, kappa=state.kappa, cost=ev.cost, kkt=kkt,
                 method="al", iterations=outer, log=log, mu=state.mu, nu=state.nu,
                 solve_time_s=time.perf_counter() - start,
@@ -282,6 +288,17 @@ def _decrement_small(problem: KOMOProblem, state: ALState, x: np.ndarray, tol: f
     grad, _ = state.gradient(ev)
     d, _, _ = _newton_direction(problem, state, ev, grad, eps, curvature)
     return -float(grad @ d) <= tol * max(abs(state.value(ev)), 1e-300)
+
+
+def _hopeless(log: list[dict], max_inner: int, window: int = 3) -> bool:
+    """The last ``window`` inner solves all ran out of steps and the scaled KKT residual did
+    not halve over them: the iteration is not converging (e.g. a start that winds the arm
+    around a long horizon); stop instead of grinding through ``max_outer`` outer loops."""
+    if len(log) <= window:
+        return False
+    last = log[-window:]
+    return (all(e["inner_steps"] >= max_inner for e in last)
+            and last[-1]["scaled_max"] > 0.5 * log[-1 - window]["scaled_max"])
 
 
 def _stalled(log: list[dict], window: int = 5) -> bool:
