@@ -1,22 +1,39 @@
 """Benchmark 1: the offline solve of task (5.5), our SQP and AL next to CasADi+IPOPT and rai KOMO.
 
-    python benchmarks/bench_ocp.py                 # table
+    python benchmarks/bench_ocp.py                 # table: T = 50 in detail, then T = 50, 100, 200
     python benchmarks/bench_ocp.py --json          # one JSON object
-    python benchmarks/bench_ocp.py --xi 0.025 --repeats 11 --guess elbow_down
+    python benchmarks/bench_ocp.py --xi 0.025 --repeats 11 --guess elbow_down --T 50 100 200
 
 Peers come from ``pip install -r benchmarks/requirements.txt`` (rai also needs the Debian
 package ``liblapack3``); a missing one is skipped with a note. See ``acmpc_lib.bench.ocp``
-for what is timed and how the same problem is posed for every solver.
+for what is timed and how the same problem is posed for every solver. The scaling table
+times all solvers interleaved (one solve of each per round) and prints each median and its
+ratio to IPOPT measured in the same run, next to the load average of the machine.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 
-from acmpc_lib.bench.ocp import COST_TOLERANCE_REL, TIME_RATIO_TARGET, compare_ocp
+from acmpc_lib.bench.ocp import (
+    COST_TOLERANCE_REL,
+    SCALING_T,
+    SCALING_TARGETS,
+    TIME_RATIO_TARGET,
+    compare_ocp,
+    ocp_scaling,
+)
 from acmpc_lib.cli import to_jsonable
+
+
+def machine(repeats: int) -> dict:
+    """Python, CPU, cores, the 1/5/15-minute load average (the machine is shared)."""
+    return {"python": platform.python_version(), "cpu": platform.processor(),
+            "cores": os.cpu_count(), "load_average": list(os.getloadavg()),
+            "repeats": repeats}
 
 
 def main() -> None:
@@ -24,17 +41,21 @@ def main() -> None:
     parser.add_argument("--xi", type=float, default=0.025)
     parser.add_argument("--repeats", type=int, default=11)
     parser.add_argument("--guess", default="straight_line")
+    parser.add_argument("--T", type=int, nargs="+", default=list(SCALING_T))
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    load_before = os.getloadavg()
     cmp = compare_ocp(args.xi, guess=args.guess, repeats=args.repeats)
+    scaling = ocp_scaling(tuple(args.T), xi=args.xi, guess=args.guess, repeats=args.repeats)
     out = cmp.as_dict()
-    out["machine"] = {"python": platform.python_version(), "cpu": platform.processor(),
-                      "repeats": args.repeats}
+    out["ocp_scaling"] = scaling
+    out["machine"] = machine(args.repeats)
+    out["machine"]["load_average_before"] = list(load_before)
     if args.json:
         print(json.dumps(to_jsonable(out)))
         return
     fast = cmp.fastest_peer
-    print(f"task (5.5), xi = {args.xi}, initial guess '{args.guess}', "
+    print(f"task (5.5), xi = {args.xi}, T = 50, initial guess '{args.guess}', "
           f"median of {args.repeats} solves")
     print(f"{'solver':8s} {'cost':>20s} {'violation':>10s} {'time [ms]':>10s} "
           f"{'/ fastest peer':>15s} {'iters':>6s}  status")
@@ -54,6 +75,39 @@ def main() -> None:
               f"{'met' if out['time_ok'] else 'NOT met'})")
     for name, note in out["notes"].items():
         print(f"  {name}: {note}")
+    print()
+    print(f"scaling with T (interleaved, median of {args.repeats}; ratio = time / IPOPT's "
+          "in the same run)")
+    print(f"{'T':>5s} {'sqp [ms]':>10s} {'al [ms]':>10s} {'ipopt [ms]':>11s} "
+          f"{'komo [ms]':>10s} {'sqp/ip':>7s} {'al/ip':>7s} {'its sqp/al/ip':>14s} "
+          f"{'KKT sqp':>8s} {'KKT al':>8s}  target")
+
+    def ms(v):
+        return "n/a" if v is None else f"{1e3 * v:.1f}"
+
+    def rx(v):
+        return "n/a" if v is None else f"{v:.2f}"
+
+    def e(v):
+        return "n/a" if v is None else f"{v:.0e}"
+
+    for i, T in enumerate(scaling["T"]):
+        its = "/".join(str(scaling["iterations"][n][i]) for n in ("sqp", "al", "ipopt"))
+        ratios = [scaling["ratio_to_ipopt"][n][i] for n in ("sqp", "al")]
+        best = min((r for r in ratios if r is not None), default=None)
+        target = SCALING_TARGETS.get(T)
+        verdict = "" if target is None or best is None else \
+            f"<= {target:g}: {'met' if best <= target else 'NOT met'} ({best:.2f})"
+        print(f"{T:5d} {ms(scaling['sqp_s'][i]):>10s} {ms(scaling['al_s'][i]):>10s} "
+              f"{ms(scaling['ipopt_s'][i]):>11s} {ms(scaling['komo_s'][i]):>10s} "
+              f"{rx(ratios[0]):>7s} {rx(ratios[1]):>7s} {its:>14s} "
+              f"{e(scaling['kkt_scaled']['sqp'][i]):>8s} {e(scaling['kkt_scaled']['al'][i]):>8s}"
+              f"  {verdict}")
+    for name, why in {**scaling["skipped"], **scaling["notes"]}.items():
+        print(f"  {name}: {why}")
+    la = out["machine"]["load_average"]
+    print(f"load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} on {os.cpu_count()} cores "
+          "(shared machine: compare ratios, not absolute times)")
 
 
 if __name__ == "__main__":

@@ -9,16 +9,24 @@ The acceptance criteria of issue 8 are computed, not asserted:
 
 * ``cost_gap_rel``: ``(our best cost - best peer cost) / best peer cost`` (must be ``<= 1e-6``);
 * ``time_ratio``: ``our faster method's time / fastest peer's time`` (target ``<= 3``).
+
+:func:`ocp_scaling` repeats the comparison for several horizons ``T`` (issue 16.3: at
+``T = 50`` the faster of SQP/AL at most 1.5x IPOPT, at ``T = 200`` at most 3x). Its solvers
+are timed *interleaved* (one solve of each in turn, ``repeats`` rounds), so a burst of load
+on the shared machine hits all of them alike and the ratios stay meaningful.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from acmpc_lib.bench import ocp_peers
 from acmpc_lib.bench.ocp_peers import (
+    IpoptTableOCP,
     PeerResult,
     TableOCPSpec,
     solve_with_ipopt,
@@ -33,6 +41,11 @@ OURS = ("sqp", "al")
 PEERS = ("ipopt", "komo")
 COST_TOLERANCE_REL = 1e-6
 TIME_RATIO_TARGET = 3.0
+#: horizons of :func:`ocp_scaling` and the targets of issue 16.3 (faster of ours / IPOPT)
+SCALING_T = (50, 100, 200)
+SCALING_TARGETS = {50: 1.5, 200: 3.0}
+#: a solver whose warm-up solve takes longer is timed once (rai KOMO at T = 200 takes ~8 s)
+SLOW_SOLVE_S = 2.0
 
 
 @dataclass
@@ -136,12 +149,13 @@ def _ours(name: str, problem, x_init: np.ndarray, repeats: int) -> PeerResult:
 
 
 def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int = 5,
-                peers: tuple[str, ...] = PEERS, ours: tuple[str, ...] = OURS) -> OCPComparison:
+                peers: tuple[str, ...] = PEERS, ours: tuple[str, ...] = OURS,
+                T: int = 50) -> OCPComparison:
     """Solve task (5.5) at ``xi`` with ours and the peers from one guess; see module doc.
 
-    ``guess`` is a key of :func:`acmpc_lib.tasks.sliding.initial_guesses`.
+    ``guess`` is a key of :func:`acmpc_lib.tasks.sliding.initial_guesses`; ``T`` the horizon.
     """
-    config = TaskConfig(xi=xi)
+    config = TaskConfig(xi=xi, T=T)
     guesses = initial_guesses(config)
     if guess not in guesses:
         raise ProblemDefinitionError(f"unknown initial guess '{guess}'.", term="guess",
@@ -159,4 +173,112 @@ def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int
     runners = {"ipopt": solve_with_ipopt, "komo": solve_with_rai_komo}
     for name in peers:
         out.results[name] = runners[name](spec, x_init, yardstick, repeats=repeats)
+    return out
+
+
+def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
+                guess: str = "straight_line", repeats: int = 5,
+                peers: tuple[str, ...] = PEERS) -> dict[str, Any]:
+    """Median solve times of SQP, AL, IPOPT and rai KOMO on task (5.5) for each ``T``.
+
+    Returns the ``"ocp_scaling"`` object of ``acmpc bench --json``::
+
+        {"T": [...], "sqp_s": [...], "al_s": [...], "ipopt_s": [...], "komo_s": [...],
+         "ratio_to_ipopt": {"sqp": [...], "al": [...]}, "iterations": {name: [...]},
+         "kkt_scaled": {"sqp": [...], "al": [...]}, "costs": {name: [...]},
+         "targets": {"50": 1.5, "200": 3.0}, "repeats": int, "skipped": {name: why},
+         "notes": {name@T: what}}
+
+    ``null`` marks a peer that is not installed (or not asked for) and a solver that
+    failed. Every solver starts from the same guess; each round times one solve of each,
+    one after the other (interleaved). IPOPT's NLP is built once per ``T`` (not timed),
+    rai's KOMO is built inside each timed solve (it has no separate re-solve), as in
+    :func:`compare_ocp`.
+    """
+    if repeats < 1:
+        raise ProblemDefinitionError(f"repeats must be >= 1, got {repeats}.", term="repeats")
+    names = (*OURS, *PEERS)
+    out: dict[str, Any] = {"T": [int(T) for T in Ts], **{f"{n}_s": [] for n in names},
+                           "ratio_to_ipopt": {n: [] for n in OURS},
+                           "iterations": {n: [] for n in names},
+                           "kkt_scaled": {n: [] for n in OURS},
+                           "costs": {n: [] for n in names},
+                           "targets": {str(k): v for k, v in SCALING_TARGETS.items()},
+                           "repeats": int(repeats), "skipped": {}, "notes": {}}
+    available = {}
+    for name in PEERS:
+        ok, note = (ocp_peers.peer_available(name) if name in peers
+                    else (False, "skipped: not asked for"))
+        available[name] = ok
+        if not ok:
+            out["skipped"][name] = note
+    for T in Ts:
+        config = TaskConfig(xi=xi, T=int(T))
+        guesses = initial_guesses(config)
+        if guess not in guesses:
+            raise ProblemDefinitionError(f"unknown initial guess '{guess}'.", term="guess",
+                                         hint=f"use one of {sorted(guesses)}.")
+        x_init = guesses[guess]
+        problem = table_task(config)
+        spec = TableOCPSpec.from_task(config)
+        runners: dict[str, Any] = {
+            n: (lambda n=n, p=problem, x=x_init: solve(p, method=n, x0=x)) for n in OURS}
+        if available["ipopt"]:
+            nlp = IpoptTableOCP(spec)
+            runners["ipopt"] = lambda nlp=nlp, x=x_init: nlp.solve(x)
+        if available["komo"]:
+            from acmpc_lib.bench.ocp_peers import _in_temp_dir, _solve_rai
+
+            def komo(spec=spec, x=x_init):
+                with _in_temp_dir():
+                    return _solve_rai(spec, x, 1e-4, 1e-8)
+            runners["komo"] = komo
+        samples: dict[str, list[float]] = {n: [] for n in runners}
+        results: dict[str, Any] = {}
+        failed: set[str] = set()
+        once: set[str] = set()
+        for name, fn in runners.items():  # warm-up (and the answer we score)
+            try:
+                t0 = time.perf_counter()
+                results[name] = fn()
+                warm = time.perf_counter() - t0
+            except ACMPCError as exc:
+                failed.add(name)
+                out["skipped"][f"{name}@T={T}"] = f"failed: {exc}"
+                continue
+            if warm > SLOW_SOLVE_S and repeats > 1:  # keep the quick bench quick
+                once.add(name)
+                samples[name].append(warm)
+                out["notes"][f"{name}@T={T}"] = (f"timed once ({warm:.1f} s > "
+                                                 f"{SLOW_SOLVE_S:g} s, no warm-up)")
+        for _ in range(repeats):
+            for name, fn in runners.items():
+                if name in failed or name in once:
+                    continue
+                t0 = time.perf_counter()
+                fn()
+                samples[name].append(time.perf_counter() - t0)
+        for name in names:
+            ok = name in runners and name not in failed
+            out[f"{name}_s"].append(float(np.median(samples[name])) if ok else None)
+            if not ok:
+                out["iterations"][name].append(None)
+                out["costs"][name].append(None)
+                if name in OURS:
+                    out["kkt_scaled"][name].append(None)
+                continue
+            res = results[name]
+            if name in OURS:
+                out["iterations"][name].append(int(res.iterations))
+                out["costs"][name].append(float(res.cost))
+                out["kkt_scaled"][name].append(float(res.kkt.scaled_max))
+            else:
+                x, iters = res[0], res[1]
+                out["iterations"][name].append(int(iters))
+                out["costs"][name].append(float(problem.cost(x)))
+        ip = out["ipopt_s"][-1]
+        for name in OURS:
+            t = out[f"{name}_s"][-1]
+            out["ratio_to_ipopt"][name].append(None if t is None or ip is None
+                                               else ratio(t, ip))
     return out

@@ -8,6 +8,9 @@ Layout of the JSON object (times are medians; ``null`` for anything that did not
 the reason under ``"skipped"``)::
 
     {"ocp": {"sqp_s", "al_s", "ipopt_s", "komo_s", "costs": {...}, ...},
+     "ocp_scaling": {"T": [50, 100, 200], "sqp_s": [...], "al_s": [...], "ipopt_s": [...],
+                     "komo_s": [...], "ratio_to_ipopt": {...}, "iterations": {...},
+                     "kkt_scaled": {...}, ...},   # null entries: peer not installed
      "step": {"H": [...], "cvxpy_ms": [...], "clarabel_bare_ms": [...], "fast_ms": [...],
               "fast_solver": str, "solvers_ms": {NAME: [...]}},
      "sweep_s": float,                      # shooting sweep H = 1..50 at one xi
@@ -95,6 +98,15 @@ def _ocp(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any]:
     return out
 
 
+def _ocp_scaling(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any]:
+    from acmpc_lib.bench.ocp import PEERS, ocp_scaling
+
+    out = ocp_scaling(xi=args.xi, repeats=args.repeats, peers=() if args.no_peers else PEERS)
+    for name, why in out["skipped"].items():
+        skipped[f"ocp_scaling.{name}"] = "skipped: --no-peers" if args.no_peers else why
+    return out
+
+
 def _step(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any] | None:
     horizons = [int(h) for h in str(args.horizons).split(",") if h.strip()]
     mod = load_benchmark("bench_mpc_step")
@@ -162,10 +174,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     """Run the selected sections; see the module docstring for the layout."""
     sections = set(args.only or SECTIONS)
     skipped: dict[str, str] = {}
-    result: dict[str, Any] = {"ocp": None, "step": None, "sweep_s": None,
+    result: dict[str, Any] = {"ocp": None, "ocp_scaling": None, "step": None, "sweep_s": None,
                               "closed_loop_realtime_factor": None}
     if "ocp" in sections:
         result["ocp"] = _ocp(args, skipped)
+        result["ocp_scaling"] = _ocp_scaling(args, skipped)
     if "step" in sections:
         result["step"] = _step(args, skipped)
     if "sweep" in sections:
@@ -191,6 +204,18 @@ def format_text(result: dict[str, Any]) -> None:
         if ocp.get("time_ratio") is not None:
             print(f"  our faster / fastest peer ({ocp['fastest_peer']}): "
                   f"{ocp['time_ratio']:.2f} x; cost gap {ocp['cost_gap_rel']:+.1e} relative")
+    scaling = result.get("ocp_scaling")
+    if scaling:
+        print("offline solve vs T [ms] (interleaved medians; ratio to IPOPT):")
+        for i, T in enumerate(scaling["T"]):
+            row = []
+            for name in ("sqp", "al", "ipopt", "komo"):
+                t = scaling[f"{name}_s"][i]
+                row.append(f"{name} " + ("n/a" if t is None else f"{1e3 * t:.1f}"))
+            ratios = [scaling["ratio_to_ipopt"][n][i] for n in ("sqp", "al")]
+            best = min((r for r in ratios if r is not None), default=None)
+            print(f"  T {T:4d}: " + ", ".join(row)
+                  + ("" if best is None else f"; faster of ours / IPOPT {best:.2f} x"))
     step = result.get("step")
     if step:
         print("one ACMPC step [ms]:")

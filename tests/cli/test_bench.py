@@ -32,6 +32,22 @@ def _check_ocp(ocp: dict) -> None:
         assert isinstance(ocp["costs"][name], float)
 
 
+def _check_scaling(scaling: dict, peers_present: bool) -> None:
+    """The ``ocp_scaling`` object: one entry per T for every solver, null for a missing peer."""
+    assert scaling["T"] == [50, 100, 200]
+    for name in ("sqp", "al", "ipopt", "komo"):
+        assert len(scaling[f"{name}_s"]) == 3
+    for name in ("sqp", "al"):
+        assert all(isinstance(t, float) and t > 0 for t in scaling[f"{name}_s"])
+        assert all(k <= 1e-8 for k in scaling["kkt_scaled"][name])
+    for name in ("ipopt", "komo"):
+        if peers_present:
+            assert all(t > 0 for t in scaling[f"{name}_s"])
+        else:
+            assert scaling[f"{name}_s"] == [None, None, None]
+            assert scaling["ratio_to_ipopt"]["sqp"] == [None, None, None]
+
+
 def test_bench_json_with_peers_missing(capsys, monkeypatch):
     """A missing peer gives null and a clear 'skipped: <package> not installed' note."""
     def missing(name: str) -> tuple[bool, str]:
@@ -39,13 +55,16 @@ def test_bench_json_with_peers_missing(capsys, monkeypatch):
 
     monkeypatch.setattr(ocp_peers, "peer_available", missing)
     out = _run(capsys, "--only", "ocp", "--repeats", "1")
-    assert {"ocp", "step", "sweep_s", "closed_loop_realtime_factor", "skipped"} <= set(out)
+    assert {"ocp", "ocp_scaling", "step", "sweep_s", "closed_loop_realtime_factor",
+            "skipped"} <= set(out)
     ocp = out["ocp"]
     _check_ocp(ocp)
     assert ocp["ipopt_s"] is None and ocp["komo_s"] is None
     assert ocp["costs"]["ipopt"] is None and ocp["time_ratio"] is None
     assert out["skipped"]["ocp.ipopt"] == "skipped: casadi not installed"
     assert out["skipped"]["ocp.komo"] == "skipped: robotic not installed"
+    _check_scaling(out["ocp_scaling"], peers_present=False)
+    assert out["skipped"]["ocp_scaling.ipopt"] == "skipped: casadi not installed"
     # sections not asked for stay null
     assert out["step"] is None and out["sweep_s"] is None
 
@@ -64,6 +83,11 @@ def test_bench_json_with_installed_peers(capsys):
     assert isinstance(ocp["time_ratio"], float)
     assert ocp["cost_ok"] is True
     assert not any(k.startswith("ocp.") for k in out["skipped"])
+    _check_scaling(out["ocp_scaling"], peers_present=True)
+    scaling = out["ocp_scaling"]
+    for i in range(3):  # the same optimum at every T
+        assert scaling["costs"]["ipopt"][i] == pytest.approx(scaling["costs"]["al"][i],
+                                                             rel=1e-6)
 
 
 def test_bench_text_output_names_skipped_sections(capsys, monkeypatch):
