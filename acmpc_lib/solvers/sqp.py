@@ -286,19 +286,21 @@ def _solve_step(problem: KOMOProblem, qp: _ClarabelQP, ev: BandedEvaluation, P: 
 
 def _hessian_model(problem: KOMOProblem, ev: BandedEvaluation, curvature: bool,
                    lam: np.ndarray, kappa: np.ndarray, delta: float, mode: str):
-    """``(ab, q, name, A)``: the QP's banded Hessian model, its linear term, its name and the
-    mask of inequalities assumed active by the convexification (``None`` when none was).
+    """``(ab, q, name, A, pd)``: the QP's banded Hessian model, its linear term, its name,
+    the mask of inequalities assumed active by the convexification (``None`` when none was)
+    and whether ``ab`` is positive definite without the proximal term.
     """
     u = problem.bandwidth
     grad = ev.jt({COST: 2.0 * ev.r})
     gn = {COST: np.full(ev.r.size, 2.0)}
     if not curvature:
-        return ev.band(gn), grad, "gauss-newton", None
+        H = ev.band(gn)
+        return H, grad, "gauss-newton", None, cholesky_upper_banded(H, 0.0) is not None
     weights = {COST: 2.0 * ev.r, INEQ: lam, EQ: kappa}
     if mode == "auto":
         H = ev.band(gn, weights)
         if cholesky_upper_banded(H, 0.0) is not None:
-            return H, grad, "exact", None
+            return H, grad, "exact", None, True
         active = (lam > 1e-8 * float(np.max(lam, initial=0.0))) | (ev.g >= 0)
         if active.any() or problem.num_eq:
             JtJ = ev.band({INEQ: active.astype(float), EQ: np.ones(ev.h.size)})
@@ -308,8 +310,9 @@ def _hessian_model(problem: KOMOProblem, ev: BandedEvaluation, curvature: bool,
                 rho = rho0 * 10.0**j
                 Hr = H + 2.0 * rho * JtJ
                 if cholesky_upper_banded(Hr, delta) is not None:
-                    return Hr, grad + 2.0 * rho * ca, f"exact+rho={rho:.1e}", active
-    return _clipped(problem, ev, weights), grad, "clipped", None
+                    pd = cholesky_upper_banded(Hr, 0.0) is not None
+                    return Hr, grad + 2.0 * rho * ca, f"exact+rho={rho:.1e}", active, pd
+    return _clipped(problem, ev, weights), grad, "clipped", None, False
 
 
 def _clipped(problem: KOMOProblem, ev: BandedEvaluation, weights) -> np.ndarray:
@@ -377,14 +380,14 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
             break
         if it == max_iter:
             break
-        H, q, model, active = _hessian_model(problem, ev, use_curvature, lam, kappa, delta,
-                                             hessian)
+        H, q, model, active, pd = _hessian_model(problem, ev, use_curvature, lam, kappa,
+                                                 delta, hessian)
         A = qp.a_data(ev)
         # the proximal term only where the model needs it: on an ill-conditioned but
         # positive definite model (e.g. long horizons, smallest eigenvalue ~ (pi/T)^4) a
         # fixed delta would shorten every step in the slow modes and stall the iteration
-        shift = 0.0 if model != "clipped" and cholesky_upper_banded(H, 0.0) is not None \
-            else delta
+        shift = 0.0 if pd else delta
+        grad_f = q if active is None else ev.jt({COST: 2.0 * ev.r})
         exact = None
         if problem.num_ineq == 0 and problem.num_eq <= MAX_SCHUR_ROWS:
             exact = _equality_qp(ev, H, shift, q)
@@ -397,15 +400,14 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
             H = _clipped(problem, ev, {COST: 2.0 * ev.r, INEQ: lam, EQ: kappa})
             model = "clipped"
             dx, lam_qp, kappa_qp, status = _solve_step(
-                problem, qp, ev, qp.p_data(H, delta), ev.jt({COST: 2.0 * ev.r}), A, lam,
-                kappa, it)
+                problem, qp, ev, qp.p_data(H, delta), grad_f, A, lam, kappa, it)
         dx = dx.reshape(x.shape)
         biggest = float(np.max(np.abs(np.concatenate([lam_qp, kappa_qp])), initial=0.0))
         if sigma < 1.1 * biggest:
             sigma = 2.0 * biggest
         viol = _violation_l1(ev)
         phi0 = ev.cost + sigma * viol
-        D = float(ev.jt({COST: 2.0 * ev.r}) @ dx.ravel()) - sigma * viol
+        D = float(grad_f @ dx.ravel()) - sigma * viol
         alpha = 1.0
         while True:  # the full step is evaluated with Jacobians: it is usually accepted
             trial = problem.evaluate_banded(x + alpha * dx, jacobians=alpha == 1.0,

@@ -72,7 +72,7 @@ def test_clarabel_qp_equals_the_cvxpy_qp(point):
     m = problem.num_ineq
     for xi in (x, x + 0.02 * rng.normal(size=x.shape)):
         bev, ev = problem.evaluate_banded(xi), problem.evaluate(xi)
-        H, q, _, _ = _hessian_model(problem, bev, True, lam, kappa, 1e-8, "clipped")
+        H, q, *_ = _hessian_model(problem, bev, True, lam, kappa, 1e-8, "clipped")
         dx, z, status = qp.solve(qp.p_data(H, 1e-6), q, qp.a_data(bev),
                                  -np.concatenate([bev.g, bev.h]))
         assert status == "Solved"
@@ -104,7 +104,7 @@ def test_schur_equality_qp_equals_clarabel():
     problem = oned_problem(T=30)
     x = np.linspace(0.0, 0.5, 30)[:, None]
     bev = problem.evaluate_banded(x)
-    H, q, _, _ = _hessian_model(problem, bev, False, np.zeros(0), np.zeros(2), 0.0, "auto")
+    H, q, *_ = _hessian_model(problem, bev, False, np.zeros(0), np.zeros(2), 0.0, "auto")
     dx, kappa = _equality_qp(bev, H, 0.0, q)
     qp = _ClarabelQP(problem)
     dx_ref, z, status = qp.solve(qp.p_data(H, 0.0), q, qp.a_data(bev), -bev.h)
