@@ -140,8 +140,16 @@ class BandedEvaluation:
                 wi = w[lay.row0:lay.row0 + lay.rows].reshape(J.shape[0], J.shape[1])
                 if not np.any(wi):
                     continue
-                B = np.matmul(J.transpose(0, 2, 1), J * wi[:, :, None])
-                parts.append(B.ravel()[lay.band_sel])
+                w0 = wi.flat[0]
+                if J is lay.const_jac and np.all(wi == w0):
+                    # affine term with one weight: w0 times its (cached) unit Gram
+                    if lay.unit_gram is None:
+                        lay.unit_gram = np.matmul(J.transpose(0, 2, 1), J).ravel()[
+                            lay.band_sel]
+                    parts.append(w0 * lay.unit_gram)
+                else:
+                    B = np.matmul(J.transpose(0, 2, 1), J * wi[:, :, None])
+                    parts.append(B.ravel()[lay.band_sel])
                 idx.append(lay.band_idx)
         for kind, c in (curvature or {}).items():
             if c is None or not len(c):
@@ -280,6 +288,7 @@ class _TermLayout:
         flat = (np.arange(m)[:, None] * (W * W) + a * W + b)[ok]
         self.band_sel = flat
         self.const_jac: np.ndarray | None = None  # filled on first use for affine features
+        self.unit_gram: np.ndarray | None = None  # J^T J of an affine term, band entries
         self.stage_off = (k - kt) * n  # where this term's window sits in the stage window
         self.band_idx = ((u + ca - cb) * N + cb)[ok]
 

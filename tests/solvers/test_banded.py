@@ -47,6 +47,11 @@ def test_banded_products_equal_the_sparse_ones(point):
          + problem.curvature(x, lam, kappa, cost_second_order=True))
     ab = bev.band({COST: w, INEQ: lam}, {COST: 2 * bev.r, INEQ: lam, EQ: kappa})
     np.testing.assert_allclose(ab, to_upper_banded(sp.csr_matrix(H), u), atol=1e-13)
+    # uniform weights on affine terms take the cached unit-Gram path: still the same product
+    for c in (2.0, 3.5):
+        ab = bev.band({COST: np.full(problem.num_residuals, c), EQ: np.full(problem.num_eq, c)})
+        ref = c * (ev.Jr.T @ ev.Jr + ev.Jh.T @ ev.Jh)
+        np.testing.assert_allclose(ab, to_upper_banded(sp.csr_matrix(ref), u), atol=1e-13)
     # the per-stage blocks sum to the same curvature
     C = bev.stage_curvature({COST: 2 * bev.r, INEQ: lam, EQ: kappa})
     np.testing.assert_allclose(bev.stage_band(C), to_upper_banded(sp.csr_matrix(
