@@ -7,6 +7,13 @@ problem minimises the augmented Lagrangian (no factor 1/2, like the cost)::
     I = { i : lambda_i > 0  or  g_i(x) >= 0 },
 
 which is the thesis's (5.2) summed over all time steps; it is continuously differentiable.
+When the outer loop is feasible to ``tol`` for three iterations without halving its scaled
+KKT residual, the inner problems switch to the Powell-Hestenes-Rockafellar set
+``I = { i : lambda_i + 2 mu g_i > 0 }`` (``A`` then has ``sum (max(lambda + 2 mu g, 0)^2 -
+lambda^2) / (4 mu)`` for the inequalities): weakly active inequalities (tiny ``lambda > 0``
+with ``lambda + 2 mu g < 0``, the long sliding contact of task (5.5) at T = 200) otherwise
+keep ``grad A`` away from ``grad L`` and cost one outer iteration per few percent of
+residual. At a KKT point both sets give the same multipliers.
 
 Inner loop (Newton on the band): the Hessian model is
 ``2 Jr^T Jr + 2 mu Jg_I^T Jg_I + 2 nu Jh^T Jh + C + eps I`` with ``C`` the curvature of
@@ -35,9 +42,9 @@ Outer loop (the documented schedule):
   violation is above ``tol`` and did not shrink below ``shrink`` times its value after the
   previous outer iteration; it is never raised above ``penalty_max``. (Raising a penalty
   when the constraints already hold to ``tol`` only worsens the conditioning.)
-* inner accuracy: ``omega`` starts at ``1e-2`` and follows the outer progress,
-  ``omega <- max(tol / 2, min(omega, 0.1 * max scaled KKT residual))``, so early inner
-  problems (whose multipliers are still wrong) are not solved to full accuracy.
+* inner accuracy: ``omega = 1e-2`` for the first inner problem (its multipliers are zero
+  anyway), then ``tol / 2`` (see ``_OMEGA_FACTOR``); the last phase also checks the
+  Newton decrement (``_inner``).
 
 The solve gives up early when three inner solves in a row run out of steps without halving
 the scaled KKT residual. It stops when the scaled KKT residuals
@@ -60,8 +67,11 @@ from acmpc_lib.solvers.plan import Plan, kkt_residuals
 from acmpc_lib.solvers.sqp import diagnose_infeasibility, initial_guess
 
 COST, INEQ, EQ = TermKind.COST, TermKind.INEQ, TermKind.EQ
-#: inner accuracy follows the outer progress: omega <- min(omega, factor * scaled KKT)
-_OMEGA_FACTOR = 0.1
+#: inner accuracy after the first outer iteration: omega <- max(tol / 2, factor * scaled KKT).
+#: 0 (solve every later inner problem to tol / 2) keeps the penalty path, hence the final
+#: mu, nu the cost-to-go reuses, those of the earlier exact-inner solver on task (5.5);
+#: 0.1 saves a third of the Newton steps at T = 50 but ends with mu ten times larger.
+_OMEGA_FACTOR = 0.0
 
 
 @dataclass(frozen=True)
@@ -72,20 +82,28 @@ class ALState:
     kappa: np.ndarray
     mu: float
     nu: float
+    form: str = "komo"
 
     def active(self, ev: BandedEvaluation) -> np.ndarray:
-        """The set ``I``: ``lambda_i + 2 mu g_i > 0``."""
-        return self.lam + 2.0 * self.mu * ev.g > 0
+        """The set ``I``: ``lambda_i > 0 or g_i >= 0`` (KOMO) / ``lambda_i + 2 mu g_i > 0``."""
+        if self.form == "phr":
+            return self.lam + 2.0 * self.mu * ev.g > 0
+        return (self.lam > 0) | (ev.g >= 0)
 
     def value(self, ev: BandedEvaluation) -> float:
         """``A(x)`` at an evaluation (module docstring)."""
-        p = np.maximum(self.lam + 2.0 * self.mu * ev.g, 0.0)
-        return float(ev.cost + (p @ p - self.lam @ self.lam) / (4.0 * self.mu)
-                     + self.kappa @ ev.h + self.nu * ev.h @ ev.h)
+        if self.form == "phr":
+            p = np.maximum(self.lam + 2.0 * self.mu * ev.g, 0.0)
+            ineq = (p @ p - self.lam @ self.lam) / (4.0 * self.mu)
+        else:
+            a = self.active(ev)
+            g = ev.g[a]
+            ineq = self.lam[a] @ g + self.mu * g @ g
+        return float(ev.cost + ineq + self.kappa @ ev.h + self.nu * ev.h @ ev.h)
 
     def effective_multipliers(self, ev: BandedEvaluation) -> tuple[np.ndarray, np.ndarray]:
-        """``lambda_hat = max(lambda + 2 mu g, 0)`` and ``kappa_hat = kappa + 2 nu h``."""
-        lam_hat = np.maximum(self.lam + 2.0 * self.mu * ev.g, 0.0)
+        """``lambda_hat = I (lambda + 2 mu g)`` and ``kappa_hat = kappa + 2 nu h``."""
+        lam_hat = np.where(self.active(ev), self.lam + 2.0 * self.mu * ev.g, 0.0)
         return lam_hat, self.kappa + 2.0 * self.nu * ev.h
 
     def gradient(self, ev: BandedEvaluation) -> tuple[np.ndarray, float]:
@@ -240,15 +258,16 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
         kappa = state.kappa + 2.0 * state.nu * ev.h
         kkt = kkt_residuals(problem, x, lam, kappa, ev)
         log.append({"iter": outer, "inner_steps": steps, "cost": ev.cost, "mu": state.mu,
-                    "nu": state.nu, "omega": omega, **kkt.as_dict(),
+                    "nu": state.nu, "omega": omega, "form": state.form, **kkt.as_dict(),
                     "scaled_max": kkt.scaled_max})
         if verbose:
             print(f"al {outer:3d} inner {steps:2d} cost {ev.cost:.10e} kkt {kkt.max:.2e} "
                   f"scaled {kkt.scaled_max:.2e} mu {state.mu:.1e} nu {state.nu:.1e}")
         if kkt.scaled_max <= tol:
-            if final or _decrement_small(problem, ALState(lam, kappa, state.mu, state.nu), x,
+            if final or _decrement_small(problem, ALState(lam, kappa, state.mu, state.nu,
+                                                          state.form), x,
                                          tol, eps, curvature):
-                state = ALState(lam, kappa, state.mu, state.nu)
+                state = ALState(lam, kappa, state.mu, state.nu, state.form)
                 converged = True
                 break
             final = True
@@ -260,7 +279,8 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
         mu = state.mu * growth if new_g > max(shrink * viol_g, tol) else state.mu
         nu = state.nu * growth if new_h > max(shrink * viol_h, tol) else state.nu
         viol_g, viol_h = new_g, new_h
-        state = ALState(lam, kappa, min(mu, penalty_max), min(nu, penalty_max))
+        form = "phr" if state.form == "phr" or _weak_tail(log, tol) else "komo"
+        state = ALState(lam, kappa, min(mu, penalty_max), min(nu, penalty_max), form)
         if (state.mu >= penalty_max or state.nu >= penalty_max) and outer > 10 \
                 and kkt.primal > 1e3 * max(tol, 1e-6) and _stalled(log):
             raise _infeasible(problem, ev, kkt.primal)
@@ -288,6 +308,17 @@ def _decrement_small(problem: KOMOProblem, state: ALState, x: np.ndarray, tol: f
     grad, _ = state.gradient(ev)
     d, _, _ = _newton_direction(problem, state, ev, grad, eps, curvature)
     return -float(grad @ d) <= tol * max(abs(state.value(ev)), 1e-300)
+
+
+def _weak_tail(log: list[dict], tol: float, window: int = 3) -> bool:
+    """Feasible to ``tol`` for ``window`` outer iterations while the scaled residual did not
+    halve: weakly active inequalities (``lambda > 0`` tiny, ``lambda + 2 mu g < 0``) whose
+    KOMO-set rows pull ``grad A`` away from ``grad L``; the PHR set ends that tail."""
+    if len(log) <= window:
+        return False
+    last = log[-window:]
+    return (all(e["primal"] <= tol for e in last)
+            and last[-1]["scaled_max"] > 0.5 * log[-1 - window]["scaled_max"])
 
 
 def _hopeless(log: list[dict], max_inner: int, window: int = 3) -> bool:
