@@ -47,10 +47,10 @@ Outer loop (the documented schedule):
   Newton decrement (``_inner``).
 
 The solve gives up early when three inner solves in a row run out of steps without halving
-the scaled KKT residual. It stops when the scaled KKT residuals
-(:attr:`KKTResiduals.scaled`) are all ``<= tol``. The final ``mu``, ``nu`` are returned in the
-:class:`~acmpc_lib.solvers.plan.Plan`: the fixed augmented Lagrangian of the cost-to-go
-(5.2) reuses them.
+the scaled KKT residual, or when eight outer iterations bring no new best residual. It
+stops when the scaled KKT residuals (:attr:`KKTResiduals.scaled`) are all ``<= tol``.
+The final ``mu``, ``nu`` are returned in the :class:`~acmpc_lib.solvers.plan.Plan`: the
+fixed augmented Lagrangian of the cost-to-go (5.2) reuses them.
 """
 
 from __future__ import annotations
@@ -186,12 +186,16 @@ def _inner(problem: KOMOProblem, state: ALState, x: np.ndarray, omega: float,
         if small and -slope <= omega * max(abs(A0), 1e-300):
             return x, ev, steps - 1
         if -slope <= 1e-12 * max(abs(A0), 1e-300):
-            # below the resolution of A: rank the full step by the gradient norm instead
-            trial = problem.evaluate_banded(x + d, check=False)
-            g_new, s_new = state.gradient(trial)
-            if np.max(np.abs(g_new), initial=0.0) >= gnorm:
+            # below the resolution of A: rank the steps by the gradient norm instead (full
+            # step first, halved a few times: near a kink of max(., 0) it can overshoot)
+            for alpha in 0.5 ** np.arange(6):
+                trial = problem.evaluate_banded(x + alpha * d, check=False)
+                g_new, s_new = state.gradient(trial)
+                if np.max(np.abs(g_new), initial=0.0) < gnorm:
+                    break
+            else:
                 return x, ev, steps  # no progress left at floating-point resolution
-            x, ev, grad, scale = x + d, trial, g_new, s_new
+            x, ev, grad, scale = x + alpha * d, trial, g_new, s_new
             continue
         alpha = 1.0
         while True:  # the full step is tried with Jacobians: it is usually accepted
@@ -271,7 +275,7 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
                 converged = True
                 break
             final = True
-        if _hopeless(log, max_inner):
+        if _hopeless(log, max_inner) or _no_progress(log):
             break  # reported as not converged below (a SolverError with strict)
         omega = max(0.5 * tol, min(omega, _OMEGA_FACTOR * kkt.scaled_max))
         new_g = float(np.max(ev.g, initial=0.0))
@@ -319,6 +323,15 @@ def _weak_tail(log: list[dict], tol: float, window: int = 3) -> bool:
     last = log[-window:]
     return (all(e["primal"] <= tol for e in last)
             and last[-1]["scaled_max"] > 0.5 * log[-1 - window]["scaled_max"])
+
+
+def _no_progress(log: list[dict], window: int = 8) -> bool:
+    """The best scaled KKT residual of the last ``window`` outer iterations is no better
+    than the best one before them (the iteration is going nowhere)."""
+    if len(log) <= window:
+        return False
+    best_before = min(e["scaled_max"] for e in log[:-window])
+    return min(e["scaled_max"] for e in log[-window:]) >= best_before
 
 
 def _hopeless(log: list[dict], max_inner: int, window: int = 3) -> bool:
