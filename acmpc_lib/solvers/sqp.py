@@ -425,7 +425,8 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
         ev = trial if trial.blocks is not None else problem.evaluate_banded(x, check=False)
         entry.update(alpha=alpha, sigma=sigma, qp_status=status, hessian=model,
                      step_inf=float(np.max(np.abs(dx))))
-    kkt = kkt_residuals(problem, x, lam, kappa, ev)
+    if not converged:  # the loop's last residuals belong to (x, lam, kappa) when converged
+        kkt = kkt_residuals(problem, x, lam, kappa, ev)
     if not converged and strict:
         raise SolverError(f"SQP did not reach tol={tol:g} in {max_iter} iterations "
                           f"(KKT residuals {kkt.as_dict()}).",
