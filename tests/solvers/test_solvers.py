@@ -184,3 +184,20 @@ def test_unconverged_result_is_never_reported_converged(method, limit):
 def test_tolerance_outside_its_range_is_rejected(method, tol):
     with pytest.raises(SolverError, match="tol"):
         solve(oned_problem(T=10), method, tol=tol)
+
+
+def test_long_horizon_sliding_task_sqp_and_al_agree():
+    """T = 200: a long, weakly active sliding contact (multipliers ~1e-8). Both methods
+    converge on the scaled criterion to the same plan (two methods, one optimum)."""
+    from acmpc_lib.tasks.sliding import TaskConfig, initial_guesses, table_task
+
+    config = TaskConfig(T=200)
+    problem = table_task(config)
+    x0 = initial_guesses(config)["straight_line"]
+    sqp, al = solve(problem, "sqp", x0), solve(problem, "al", x0)
+    for plan in (sqp, al):
+        assert plan.info["converged"] and plan.kkt.scaled_max <= 1e-9
+    assert al.cost == pytest.approx(sqp.cost, rel=1e-8)
+    np.testing.assert_allclose(al.x, sqp.x, atol=1e-5)
+    np.testing.assert_allclose(al.multipliers("table"), sqp.multipliers("table"), atol=1e-6)
+    np.testing.assert_allclose(al.kappa, sqp.kappa, rtol=1e-5, atol=1e-9)
