@@ -7,13 +7,14 @@ problem minimises the augmented Lagrangian (no factor 1/2, like the cost)::
     I = { i : lambda_i > 0  or  g_i(x) >= 0 },
 
 which is the thesis's (5.2) summed over all time steps; it is continuously differentiable.
-When the outer loop is feasible to ``tol`` for three iterations without halving its scaled
-KKT residual, the inner problems switch to the Powell-Hestenes-Rockafellar set
-``I = { i : lambda_i + 2 mu g_i > 0 }`` (``A`` then has ``sum (max(lambda + 2 mu g, 0)^2 -
-lambda^2) / (4 mu)`` for the inequalities): weakly active inequalities (tiny ``lambda > 0``
-with ``lambda + 2 mu g < 0``, the long sliding contact of task (5.5) at T = 200) otherwise
-keep ``grad A`` away from ``grad L`` and cost one outer iteration per few percent of
-residual. At a KKT point both sets give the same multipliers.
+When the outer loop goes three iterations without halving its scaled KKT residual while
+it is feasible to ``tol`` or its penalties stay the same, the inner problems switch to the
+Powell-Hestenes-Rockafellar set ``I = { i : lambda_i + 2 mu g_i > 0 }``, with
+``sum (max(lambda + 2 mu g, 0)^2 - lambda^2) / (4 mu)`` for the inequalities in ``A``:
+weakly active inequalities (tiny ``lambda > 0`` with ``lambda + 2 mu g < 0``, the long
+sliding contact of task (5.5) at T = 200) otherwise keep ``grad A`` away from ``grad L``
+and cost one outer iteration per few percent of residual. At a KKT point both sets give
+the same multipliers.
 
 Inner loop (Newton on the band): the Hessian model is
 ``2 Jr^T Jr + 2 mu Jg_I^T Jg_I + 2 nu Jh^T Jh + C + eps I`` with ``C`` the curvature of
@@ -315,14 +316,17 @@ def _decrement_small(problem: KOMOProblem, state: ALState, x: np.ndarray, tol: f
 
 
 def _weak_tail(log: list[dict], tol: float, window: int = 3) -> bool:
-    """Feasible to ``tol`` for ``window`` outer iterations while the scaled residual did not
-    halve: weakly active inequalities (``lambda > 0`` tiny, ``lambda + 2 mu g < 0``) whose
-    KOMO-set rows pull ``grad A`` away from ``grad L``; the PHR set ends that tail."""
+    """The scaled residual did not halve over ``window`` outer iterations although the
+    constraints already hold to ``tol`` or the penalties stayed the same: weakly active
+    inequalities (``lambda > 0`` tiny, ``lambda + 2 mu g < 0``) whose KOMO-set rows pull
+    ``grad A`` away from ``grad L``; the PHR set ends that tail."""
     if len(log) <= window:
         return False
     last = log[-window:]
-    return (all(e["primal"] <= tol for e in last)
-            and last[-1]["scaled_max"] > 0.5 * log[-1 - window]["scaled_max"])
+    if last[-1]["scaled_max"] <= 0.5 * log[-1 - window]["scaled_max"]:
+        return False
+    same_penalties = all(e["mu"] == last[0]["mu"] and e["nu"] == last[0]["nu"] for e in last)
+    return same_penalties or all(e["primal"] <= tol for e in last)
 
 
 def _no_progress(log: list[dict], window: int = 8) -> bool:
