@@ -9,6 +9,7 @@ banded, and the Gauss-Newton Hessian ``2 J^T J`` has block half-bandwidth ``k``
 
     problem = KOMOProblem(T, prefix, [cost(...), inequality(...), equality(...)])
     ev = problem.evaluate(x)        # residuals, g, h and their sparse Jacobians
+    bev = problem.evaluate_banded(x)  # the same with dense blocks, banded products
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ import scipy.sparse as sp
 
 from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.komo.terms import Term, TermKind
+
+_KINDS = tuple(TermKind)
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,152 @@ class Evaluation:
     def gauss_newton_hessian(self) -> sp.csr_matrix:
         """``2 Jr^T Jr``, shape ``(T n, T n)``, banded."""
         return (2.0 * (self.Jr.T @ self.Jr)).tocsr()
+
+
+@dataclass
+class BandedEvaluation:
+    """Values and dense per-term Jacobian blocks at one trajectory (no scipy.sparse).
+
+    The solvers' inner loops use this instead of :class:`Evaluation`: every product they
+    need (``J^T v``, ``J^T W J`` and the curvature, in upper banded storage
+    ``ab (u+1, T n)`` with ``u = (k+1) n - 1``) is accumulated from the blocks of each term
+    by one ``np.bincount`` over indices fixed by the problem's structure.
+
+    Attributes
+    ----------
+    x: ``(T, n)`` trajectory.
+    r, g, h: stacked cost residuals, inequalities, equalities (as in :class:`Evaluation`).
+    blocks: ``{kind: [J (m_term, d, (kt+1) n) per term]}`` or ``None`` (values only).
+    """
+
+    x: np.ndarray
+    r: np.ndarray
+    g: np.ndarray
+    h: np.ndarray
+    blocks: dict[TermKind, list[np.ndarray]] | None
+    X: np.ndarray
+    _problem: KOMOProblem
+
+    @property
+    def cost(self) -> float:
+        """The objective ``r @ r``."""
+        return float(self.r @ self.r)
+
+    def jt(self, vectors: dict[TermKind, np.ndarray], *, absolute: bool = False) -> np.ndarray:
+        """``sum_kind J_kind^T v_kind``, shape ``(T n,)``; ``absolute`` uses ``|J|``."""
+        return self.jt_parts(list(vectors.values()), list(vectors), absolute=absolute).sum(0)
+
+    def jt_parts(self, vectors: list[np.ndarray], kinds: list[TermKind], *,
+                 absolute: bool = False) -> np.ndarray:
+        """``J_kind^T v`` for each ``(v, kind)`` pair, stacked ``(len(vectors), T n)``."""
+        p = self._problem
+        N = p.num_vars
+        parts, idx = [], []
+        for i, (v, kind) in enumerate(zip(vectors, kinds, strict=True)):
+            if v is None or not len(v):
+                continue
+            for lay, J in zip(p._layouts[kind], self.blocks[kind], strict=True):
+                vi = v[lay.row0:lay.row0 + lay.rows].reshape(J.shape[0], 1, J.shape[1])
+                Jv = np.matmul(vi, np.abs(J) if absolute else J)
+                parts.append(Jv.ravel()[lay.grad_sel])
+                idx.append(lay.grad_idx + i * N if i else lay.grad_idx)
+        if not parts:
+            return np.zeros((len(vectors), N))
+        return np.bincount(np.concatenate(idx), np.concatenate(parts),
+                           minlength=len(vectors) * N).reshape(len(vectors), N)
+
+    def band(self, gram: dict[TermKind, np.ndarray],
+             curvature: dict[TermKind, np.ndarray] | None = None) -> np.ndarray:
+        """Upper banded ``sum_kind J^T diag(w) J + sum_kind sum_i c_i nabla^2 phi_i``.
+
+        ``gram``: per-row weights ``w`` of each kind; ``curvature``: per-row weights ``c``
+        of each kind (affine terms are skipped). Returns ``ab (u+1, T n)``.
+        """
+        p = self._problem
+        N, u = p.num_vars, p.bandwidth
+        parts, idx = [], []
+        for kind, w in gram.items():
+            if w is None or not len(w):
+                continue
+            for lay, J in zip(p._layouts[kind], self.blocks[kind], strict=True):
+                wi = w[lay.row0:lay.row0 + lay.rows].reshape(J.shape[0], J.shape[1])
+                if not np.any(wi):
+                    continue
+                w0 = wi.flat[0]
+                if J is lay.const_jac and np.all(wi == w0):
+                    # affine term with one weight: w0 times its (cached) unit Gram
+                    if lay.unit_gram is None:
+                        lay.unit_gram = np.matmul(J.transpose(0, 2, 1), J).ravel()[
+                            lay.band_sel]
+                    parts.append(w0 * lay.unit_gram)
+                else:
+                    B = np.matmul(J.transpose(0, 2, 1), J * wi[:, :, None])
+                    parts.append(B.ravel()[lay.band_sel])
+                idx.append(lay.band_idx)
+        for kind, c in (curvature or {}).items():
+            if c is None or not len(c):
+                continue
+            for lay in p._layouts[kind]:
+                f = lay.term.feature
+                if f.linear:
+                    continue
+                ci = lay.scale * c[lay.row0:lay.row0 + lay.rows].reshape(-1, f.dim)
+                if not np.any(ci):
+                    continue
+                B = f.hessian(self.X[lay.ext_index], ci)
+                parts.append(np.asarray(B).ravel()[lay.band_sel])
+                idx.append(lay.band_idx)
+        if not parts:
+            return np.zeros((u + 1, N))
+        flat = np.bincount(np.concatenate(idx), np.concatenate(parts), minlength=(u + 1) * N)
+        return flat.reshape(u + 1, N)
+
+    def stage_curvature(self, curvature: dict[TermKind, np.ndarray]) -> np.ndarray:
+        """Per-stage curvature blocks ``C_t``, ``(T, (k+1)n, (k+1)n)`` on the windows ``x_{t-k:t}``.
+
+        ``C_t = sum_i c_i nabla^2 phi_i`` over the rows of all terms at ``t`` (weights ``c``
+        per kind, as in :meth:`band`); a term of order ``kt < k`` fills the lower-right block.
+        """
+        p = self._problem
+        W = (p.k + 1) * p.n
+        C = np.zeros((p.T, W, W))
+        for kind, c in curvature.items():
+            if c is None or not len(c):
+                continue
+            for lay in p._layouts[kind]:
+                f = lay.term.feature
+                if f.linear:
+                    continue
+                ci = lay.scale * c[lay.row0:lay.row0 + lay.rows].reshape(-1, f.dim)
+                if np.any(ci):
+                    C[lay.times, lay.stage_off:, lay.stage_off:] += f.hessian(
+                        self.X[lay.ext_index], ci)
+        return C
+
+    def stage_band(self, blocks: np.ndarray) -> np.ndarray:
+        """Upper banded ``sum_t`` of per-stage blocks ``(T, (k+1)n, (k+1)n)`` (prefix dropped)."""
+        p = self._problem
+        N, u = p.num_vars, p.bandwidth
+        flat = np.bincount(p._stage_band_idx, blocks.ravel()[p._stage_band_sel],
+                           minlength=(u + 1) * N)
+        return flat.reshape(u + 1, N)
+
+    def dense_jacobian(self, kind: TermKind) -> np.ndarray:
+        """The stacked Jacobian of one kind as a dense ``(m_kind, T n)`` array (few rows)."""
+        p = self._problem
+        out = np.zeros((p.sizes[kind], p.num_vars))
+        for lay, J in zip(p._layouts[kind], self.blocks[kind], strict=True):
+            out[lay.jac_rows, lay.jac_cols] = J.ravel()[lay.mask]
+        return out
+
+    def jacobian(self, kind: TermKind) -> sp.csr_matrix:
+        """The stacked sparse Jacobian of one kind (for callers that need a matrix)."""
+        p = self._problem
+        data = [J.ravel()[lay.mask] for lay, J in zip(p._layouts[kind], self.blocks[kind],
+                                                      strict=True)]
+        order, indices, indptr = p._csr[kind]
+        flat = np.concatenate(data) if data else np.zeros(0)
+        return sp.csr_matrix((flat[order], indices, indptr), shape=(p.sizes[kind], p.num_vars))
 
 
 @dataclass
@@ -125,6 +274,23 @@ class _TermLayout:
         self.scale = np.sqrt(term.weight) if term.kind is TermKind.COST else term.weight
         self.blocks = [RowBlock(term.name, int(t), row0 + i * d, row0 + (i + 1) * d)
                        for i, t in enumerate(self.times)]
+        # banded structure (upper storage ab[u + i - j, j] of a (T n, T n) symmetric matrix):
+        # window column a of time t sits at variable column wcol[t, a] (< 0: prefix). Window
+        # columns increase with a, so the upper triangle a <= b of a window block lands in
+        # the upper band; its half-bandwidth is at most (kt+1) n - 1 <= (k+1) n - 1.
+        N, u, W = problem.num_vars, (k + 1) * n - 1, (kt + 1) * n
+        wcol = col[:, 0, :]  # (m, W)
+        gsel = (wcol >= 0).ravel()
+        self.grad_sel, self.grad_idx = np.nonzero(gsel)[0], wcol.ravel()[gsel]
+        a, b = np.triu_indices(W)
+        ca, cb = wcol[:, a], wcol[:, b]  # (m, p)
+        ok = (ca >= 0) & (cb >= 0)
+        flat = (np.arange(m)[:, None] * (W * W) + a * W + b)[ok]
+        self.band_sel = flat
+        self.const_jac: np.ndarray | None = None  # filled on first use for affine features
+        self.unit_gram: np.ndarray | None = None  # J^T J of an affine term, band entries
+        self.stage_off = (k - kt) * n  # where this term's window sits in the stage window
+        self.band_idx = ((u + ca - cb) * N + cb)[ok]
 
 
 class KOMOProblem:
@@ -195,6 +361,14 @@ class KOMOProblem:
             indptr = np.zeros(sizes[kind] + 1, dtype=np.int64)
             np.add.at(indptr, rows + 1, 1)
             self._csr[kind] = (order, cols[order].astype(np.int64), np.cumsum(indptr))
+        # stage windows x_{t-k:t} of every t, for per-stage (k+1)n blocks in band storage
+        W, N, u = (self.k + 1) * self.n, self.num_vars, self.bandwidth
+        steps = np.arange(self.T)[:, None] + np.arange(-self.k, 1)[None, :]
+        wcol = (steps[:, :, None] * self.n + np.arange(self.n)).reshape(self.T, W)
+        a, b = np.triu_indices(W)
+        ok = (wcol[:, a] >= 0) & (wcol[:, b] >= 0)
+        self._stage_band_sel = (np.arange(self.T)[:, None] * (W * W) + a * W + b)[ok]
+        self._stage_band_idx = ((u + wcol[:, a] - wcol[:, b]) * N + wcol[:, b])[ok]
         self._terms_at: list[list[Term]] = [[] for _ in range(self.T)]
         for term in self.terms:
             for t in term.times:
@@ -223,6 +397,11 @@ class KOMOProblem:
     def num_vars(self) -> int:
         """``T * n``."""
         return self.T * self.n
+
+    @property
+    def bandwidth(self) -> int:
+        """Scalar half-bandwidth ``(k+1) n - 1`` of every Hessian of the problem."""
+        return (self.k + 1) * self.n - 1
 
     @property
     def num_ineq(self) -> int:
@@ -308,6 +487,37 @@ class KOMOProblem:
         g, Jg = self._evaluate_kind(X, TermKind.INEQ, jacobians)
         h, Jh = self._evaluate_kind(X, TermKind.EQ, jacobians)
         return Evaluation(X[self.k:], r, Jr, g, Jg, h, Jh)
+
+    def evaluate_banded(self, x: np.ndarray, *, jacobians: bool = True,
+                        check: bool = True) -> BandedEvaluation:
+        """Values (and dense Jacobian blocks) at ``x (T, n)``; see :class:`BandedEvaluation`.
+
+        ``check=False`` skips the shape/finiteness check of ``x`` (for solver iterates that
+        are finite by construction).
+        """
+        x = self.check_trajectory(x) if check else x
+        X = np.concatenate([self.prefix, x])
+        vals: dict[TermKind, np.ndarray] = {}
+        blocks: dict[TermKind, list[np.ndarray]] | None = {} if jacobians else None
+        for kind in _KINDS:
+            v = np.empty(self.sizes[kind])
+            Js = []
+            for lay in self._layouts[kind]:
+                xs = X[lay.ext_index]
+                f = lay.term.feature
+                v[lay.row0:lay.row0 + lay.rows] = (lay.scale * (f.value(xs) - lay.targets)).ravel()
+                if jacobians:
+                    if f.linear:  # affine: the Jacobian is a constant of the problem
+                        if lay.const_jac is None:
+                            lay.const_jac = lay.scale * f.jacobian(xs)
+                        Js.append(lay.const_jac)
+                    else:
+                        Js.append(lay.scale * f.jacobian(xs))
+            vals[kind] = v
+            if jacobians:
+                blocks[kind] = Js
+        return BandedEvaluation(X[self.k:], vals[TermKind.COST], vals[TermKind.INEQ],
+                                vals[TermKind.EQ], blocks, X, self)
 
     def cost(self, x: np.ndarray) -> float:
         """The objective ``sum_t f_t(x_{t-k:t})`` at ``x``."""
