@@ -6,13 +6,16 @@ Knows nothing of optimisation; every later stage may import it.
 * :mod:`~acmpc_lib.arm.lagrange`: the sympy derivation the numpy model is tested against.
 * :mod:`~acmpc_lib.arm.contact`: the table as a spring-damper (:class:`TableContact`).
 * :mod:`~acmpc_lib.arm.transcription`: positions <-> torques, measured state -> prefix.
+* :mod:`~acmpc_lib.arm.seam`: :class:`ZeroOrderHoldSeam`, the controller's picture of the
+  simulator's zero-order hold (prefix from measured positions, Newton torque that samples x_t).
 * :mod:`~acmpc_lib.arm.simulator`: RK4 with zero-order-hold torques, noise, disturbances.
 * :mod:`~acmpc_lib.arm.animation`: drawings and animations (imports matplotlib).
 """
 
 from acmpc_lib.arm.contact import TableContact
 from acmpc_lib.arm.robot import ArmParameters, TwoLinkArm
+from acmpc_lib.arm.seam import SeamFallbackWarning, ZeroOrderHoldSeam
 from acmpc_lib.arm.simulator import ForceDisturbance, SimulationLog, Simulator, simulate
 
-__all__ = ["ArmParameters", "ForceDisturbance", "SimulationLog", "Simulator", "TableContact",
-           "TwoLinkArm", "simulate"]
+__all__ = ["ArmParameters", "ForceDisturbance", "SeamFallbackWarning", "SimulationLog",
+           "Simulator", "TableContact", "TwoLinkArm", "ZeroOrderHoldSeam", "simulate"]

@@ -1,12 +1,17 @@
 """The robot-aware adapter around :class:`acmpc_lib.mpc.ACMPC`.
 
 ``ACMPC`` works in positions only: given the prefix ``x_{t-2}, x_{t-1}`` it returns the next
-position ``x_t``. The adapter turns the measured state into that prefix and the answer into
-a joint torque, both through :mod:`acmpc_lib.arm.transcription` (3.1.1):
+position ``x_t``. The adapter turns the measurement into that prefix and the answer into a
+joint torque, both through one object, the seam
+:class:`acmpc_lib.arm.seam.ZeroOrderHoldSeam` (the controller's discrete picture of the
+simulator's zero-order hold)::
 
-    prefix = prefix_from_state(q, dq, tau)                 # x_{t-1} = q, x_{t-2} = q - tau dq
+    prefix = seam.prefix(t, q, dq)          # measured positions at steps t-1 and t
     x_t    = acmpc.make_step(t, prefix).x
-    u      = torque_for_next_position(arm, q, dq, x_t, tau)
+    u      = seam.torque(q, dq, x_t)        # noise-free next sampled position is x_t
+
+With neither noise nor disturbance the closed loop is then the plan (the plan is a fixed
+point of the ACMPC step, and the seam realises it exactly at every control instant).
 
 The horizon ``H`` names the classic special cases: ``H = 1`` is the approximate constrained
 LQR (ACLQR), ``H >= T`` is full replanning (the QP then always covers the remaining task).
@@ -18,6 +23,7 @@ import time
 
 import numpy as np
 
+from acmpc_lib.arm.seam import ZeroOrderHoldSeam
 from acmpc_lib.controllers.base import StepStats
 
 
@@ -27,16 +33,20 @@ class ACMPCController:
     Parameters
     ----------
     mpc: an :class:`acmpc_lib.mpc.ACMPC` (its ``setup()`` is called by :meth:`setup`).
-    arm: the :class:`~acmpc_lib.arm.robot.TwoLinkArm` model used for the inverse dynamics.
+    arm: the :class:`~acmpc_lib.arm.robot.TwoLinkArm` model of the controller.
     tau: control period [s].
     name: label in results (e.g. ``"acmpc_h10"``).
+    seam: the :class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam` (default: ``arm``, ``tau``,
+        no table; pass the controller's nominal table for exact contact steps).
     """
 
-    def __init__(self, mpc, arm, tau: float, *, name: str = "acmpc") -> None:
+    def __init__(self, mpc, arm, tau: float, *, name: str = "acmpc",
+                 seam: ZeroOrderHoldSeam | None = None) -> None:
         self.mpc = mpc
         self.arm = arm
         self.tau = float(tau)
         self.name = name
+        self.seam = ZeroOrderHoldSeam(arm, None, tau=self.tau) if seam is None else seam
         self._stats = StepStats(status="not run")
         self._ready = False
 
@@ -45,27 +55,27 @@ class ACMPCController:
         return self._stats
 
     def setup(self) -> None:
-        """Build the MPC's parametrised QPs (once)."""
+        """Build the MPC's parametrised QPs and the seam's workspace (once)."""
         if not self._ready:
             self.mpc.setup()
+            self.seam.setup()
             self._ready = True
 
     def reset(self) -> None:
-        """Forget warm starts of a previous run."""
+        """Forget warm starts and the previous measured position of a previous run."""
         self.setup()
         self.mpc.reset()
+        self.seam.reset()
         self._stats = StepStats(status="not run")
 
     def make_step(self, t: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Torque ``(n,)`` [N m] that drives the measured state towards the MPC's ``x_t``."""
-        from acmpc_lib.arm.transcription import prefix_from_state, torque_for_next_position
-
+        """Torque ``(n,)`` [N m] whose zero-order hold samples the MPC's ``x_t`` next."""
         start = time.perf_counter()
         q = np.asarray(q, float)
         dq = np.asarray(dq, float)
-        step = self.mpc.make_step(t, prefix_from_state(q, dq, self.tau))
+        step = self.mpc.make_step(t, self.seam.prefix(t, q, dq))
         x_t = np.asarray(step.x, float)
-        u = np.asarray(torque_for_next_position(self.arm, q, dq, x_t, self.tau), float)
+        u = np.asarray(self.seam.torque(q, dq, x_t), float)
         self._stats = StepStats(status=str(step.status),
                                 solve_time_s=time.perf_counter() - start,
                                 fallback=bool(step.used_fallback), x_next=x_t)

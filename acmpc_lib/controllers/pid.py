@@ -1,34 +1,41 @@
-"""The joint-space PID baseline of thesis 5.2.4 (scenario 3).
+"""PID baselines of thesis 5.2.4 around the plan: a plain joint PID and a computed-torque one.
 
-The PID stabilises the error between the plan and the measured state, joint by joint, on
-top of the plan's own feed-forward torque:
+Both stabilise the error between the plan and the measured state on top of the plan's own
+feed-forward torque ("a PID stabilizing the error between the planned trajectory and the
+current state", thesis 5.2.4):
 
-    u_t = u*_t + K_p e_t + K_d de_t + K_i sum_{s<=t} e_s tau,
-    e_t = x*_{t-1} - q(t tau),   de_t = (x*_t - x*_{t-2}) / (2 tau) - dq(t tau),
+    u_t = u*_t + K_p(t) e_t + K_d(t) de_t + K_i(t) sum_{s<=t} e_s tau,
+    e_t = x*_{t-1} - q(t tau),   de_t = v*_t - dq(t tau),
 
-where ``x*_{t-1}`` is where the plan is at time ``t tau`` (``x*_{-1}``, ``x*_{-2}`` are the
-plan's prefix), the central difference is the velocity of the smooth curve through the
-planned points (the backward difference lags by ``tau/2``: with the plan's accelerations of
-a few hundred rad/s^2 that bias alone would make the derivative term hold the arm 0.03-0.1
-rad off the plan), and ``u*_t`` is the
-torque that moves the *plan* from ``x*_{t-2}, x*_{t-1}`` to ``x*_t`` in one period (3.1.1).
-Without noise and disturbance and with an exact model, ``e = 0`` and the PID reproduces the
-plan exactly; every deviation is pulled back to the plan whatever the task would prefer.
+where ``x*_{t-1}`` is where the plan is at time ``t tau`` (``x*_{-1}`` is the plan's prefix).
+The feed-forward ``u*_t`` and the reference velocity ``v*_t`` come from the seam
+(:meth:`acmpc_lib.arm.seam.ZeroOrderHoldSeam.trajectory`): the torques whose zero-order hold
+makes the noise-free nominal simulator sample the plan exactly, and the velocities it has
+at the instants. So without noise and disturbance ``e = de = 0`` and either PID reproduces
+the plan; every deviation is pulled back to the plan whatever the task would prefer.
 
-Gains. The two joints are strongly coupled (at the stretched start the elbow alone
-behaves like an inertia of only 0.3 kg m^2 because the shoulder swings with it), so diagonal
-gains tuned per joint are easily unstable. The gains are therefore matrices scheduled with
-the *plan's* mass matrix ``M_t = M(x*_{t-1})``:
+The gains are error dynamics ``e'' + 2 zeta omega e' + omega^2 e = 0`` through an inertia
+matrix ``M_t`` (:meth:`PIDGains.matrices`: ``K_p = omega^2 M_t``, ``K_d = 2 zeta omega M_t``,
+``K_i = omega^2 M_t / T_i``). The two variants differ only in ``M_t``:
 
-    K_p = omega^2 M_t,   K_d = 2 zeta omega M_t,   K_i = omega^2 M_t / T_i,
+* ``schedule="diagonal"`` -- **the plain joint PID** (controller ``"pid"``): constant
+  *diagonal* gains, each joint tuned for the inertia it shows when the other joint swings
+  freely, ``1 / (M^{-1})_ii`` at the start pose ``x*_{-1}`` (1.7 and 0.31 kg m^2). The
+  coupling is left to the feedback. Tuning with ``M_ii`` instead (12.5 and 2.3 kg m^2) is
+  unstable at the default ``omega``: ``M^{-1} diag(M_ii)`` has an eigenvalue of 14 at the
+  stretched start, so one error mode rings at ``omega sqrt(14)``, and ``117 rad/s x 10 ms``
+  is beyond what the zero-order hold tolerates. With ``1/(M^{-1})_ii`` the eigenvalues are
+  1.93 and 0.07 (one mode stiffer, one much softer than ``omega``).
+* ``schedule="computed_torque"`` -- **a computed-torque tracker** (controller ``"pid_ct"``):
+  ``M_t = M(x*_{t-1})``, the full mass matrix along the plan, so that to first order every
+  joint-space error obeys the same decoupled dynamics. This is not a plain PID: it uses the
+  arm's model in the feedback as well as in the feed-forward (``K_p`` is about
+  ``[[12339, 4872], [4872, 2232]] N m/rad`` at the start for the default ``omega``).
 
-so that, to first order, every joint-space error obeys the same decoupled dynamics
-``e'' + 2 zeta omega e' + omega^2 e = 0`` (plus the integral). The default
-``omega = 2 pi 5 Hz = 31.4 rad/s``, ``zeta = 1`` and ``T_i = 1 s`` bring an error back
-within about ``4.7 / omega = 0.15 s``, several times faster than the 0.5 s task: the PID is a
-*stiff* spring (``K_p`` is about 12 kN m/rad at the shoulder) towards the planned positions,
-whatever the task would prefer. ``omega tau = 0.31`` keeps the 10 ms zero-order hold well
-inside its stability margin (the discrete loop's spectral radius is about 0.9).
+The default ``omega = 2 pi 5 Hz = 31.4 rad/s``, ``zeta = 1`` and ``T_i = 1 s`` bring an error
+back within about ``4.7 / omega = 0.15 s``, several times faster than the 0.5 s task: a
+*stiff* spring towards the planned positions. ``omega tau = 0.31`` keeps the 10 ms zero-order
+hold inside its stability margin.
 """
 
 from __future__ import annotations
@@ -72,7 +79,7 @@ class PIDGains:
 
 
 class PIDController:
-    """Joint-space PID around the plan with the plan's feed-forward torque.
+    """Joint-space PID around the plan with the plan's feed-forward torque (module docstring).
 
     Parameters
     ----------
@@ -80,7 +87,8 @@ class PIDController:
         ``t = 0 .. T`` (row ``t`` is ``x*_{t-1}``) [rad].
     reference_velocity: ``(T + 1, n)`` planned velocities there [rad/s].
     feedforward: ``(T, n)`` the plan's torques ``u*_t`` [N m].
-    inertia: ``(T, n, n)`` the gain schedule ``M(x*_{t-1})`` [kg m^2].
+    inertia: ``(T, n, n)`` the gain schedule ``M_t`` [kg m^2] (constant diagonal for the
+        plain PID, ``M(x*_{t-1})`` for the computed-torque tracker).
     gains: :class:`PIDGains`.
     tau: control period [s].
     name: label in results.
@@ -113,24 +121,37 @@ class PIDController:
 
     @classmethod
     def from_plan(cls, arm, plan_x: np.ndarray, prefix: np.ndarray, tau: float,
-                  gains: PIDGains | None = None, *, name: str = "pid") -> PIDController:
-        """Reference, velocity and feed-forward from a planned trajectory.
+                  gains: PIDGains | None = None, *, name: str = "pid",
+                  schedule: str = "diagonal", seam=None) -> PIDController:
+        """Reference, velocity, feed-forward and gain schedule from a planned trajectory.
 
-        ``plan_x``: ``(T, n)`` plan ``x*_{0:T-1}``; ``prefix``: ``(2, n)`` ``x*_{-2}, x*_{-1}``.
-        ``arm`` supplies the inverse dynamics (through :mod:`acmpc_lib.arm.transcription`) and
-        the mass matrices of the gain schedule; ``gains`` default: :class:`PIDGains` ().
+        ``plan_x``: ``(T, n)`` plan ``x*_{0:T-1}``; ``prefix``: ``(2, n)`` ``x*_{-2}, x*_{-1}``
+        (the arm starts there at rest). ``seam``: the
+        :class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam` that realises the plan (default: the
+        arm without table; pass the nominal table for exact contact steps). ``schedule``:
+        ``"diagonal"`` (plain PID) or ``"computed_torque"`` (module docstring). ``gains``
+        default: :class:`PIDGains` ().
         """
-        from acmpc_lib.arm.transcription import trajectory_torques
+        from acmpc_lib.arm.seam import ZeroOrderHoldSeam
 
-        ext = np.vstack([np.asarray(prefix, float), np.asarray(plan_x, float)])
-        reference = ext[1:]  # x*_{t-1}, t = 0 .. T
-        # central differences: the plan's velocity at x*_{t-1}; the last instant (only a
-        # reference for plots) falls back to the backward difference
-        velocity = np.empty_like(reference)
-        velocity[:-1] = (ext[2:] - ext[:-2]) / (2 * tau)
-        velocity[-1] = (ext[-1] - ext[-2]) / tau
-        ff = trajectory_torques(arm, prefix, plan_x, tau)
-        inertia = arm.mass_matrix(reference[:-1])
+        if schedule not in ("diagonal", "computed_torque"):
+            raise ProblemDefinitionError(
+                f"unknown gain schedule {schedule!r}.", term="pid",
+                hint="use 'diagonal' (plain PID) or 'computed_torque'.")
+        prefix = np.asarray(prefix, float)
+        plan_x = np.asarray(plan_x, float)
+        if seam is None:
+            seam = ZeroOrderHoldSeam(arm, None, tau=tau)
+        seam.setup()
+        ff, reference, velocity = seam.trajectory(prefix[-1], np.zeros(prefix.shape[1]),
+                                                  plan_x)
+        # the reference is the plan itself (the seam hits it to its tolerance)
+        reference = np.vstack([prefix[-1:], plan_x])
+        if schedule == "computed_torque":
+            inertia = arm.mass_matrix(reference[:-1])
+        else:
+            m0 = np.diag(1.0 / np.diag(np.linalg.inv(arm.mass_matrix(prefix[-1]))))
+            inertia = np.repeat(m0[None], len(plan_x), axis=0)
         return cls(reference, velocity, ff, inertia, PIDGains() if gains is None else gains,
                    tau, name=name)
 

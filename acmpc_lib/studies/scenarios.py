@@ -168,9 +168,13 @@ def _fine_log(simulator) -> dict[str, np.ndarray]:
 
 
 # --------------------------------------------------------------------------- scenarios
-#: Controllers of scenario 3 (Table 5.1) and their horizons (``None``: the PID).
+#: The PIDs (:mod:`acmpc_lib.controllers.pid`) and their gain schedules: ``pid`` the plain
+#: joint PID of thesis 5.2.4, ``pid_ct`` the computed-torque tracker.
+PID_SCHEDULES: dict[str, str] = {"pid": "diagonal", "pid_ct": "computed_torque"}
+#: Controllers of scenario 3 (Table 5.1) and their horizons (``None``: a PID).
 SCENARIO3_CONTROLLERS: dict[str, int | None] = {
-    "replanning": 50, "acmpc_h10": 10, "acmpc_h2": 2, "aclqr": 1, "pid": None}
+    "replanning": 50, "acmpc_h10": 10, "acmpc_h2": 2, "aclqr": 1, "pid": None,
+    "pid_ct": None}
 #: Horizons of scenario 2 (Fig 5.7).
 SCENARIO2_HORIZONS: tuple[int, ...] = (1, 2, 5, 10, 20, 50)
 
@@ -290,18 +294,21 @@ def psd_cost_to_go(ctg):
 
 def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
                     horizon: int | None = None) -> Controller:
-    """Build the controller called ``name`` (``pid``, ``acmpc``, ``acmpc_h<H>``,
-    ``aclqr``, ``replanning``) for a planned task; ``horizon`` overrides the name's ``H``.
+    """Build the controller called ``name`` (``pid``, ``pid_ct``, ``acmpc``, ``acmpc_h<H>``,
+    ``aclqr``, ``replanning``, ``acmpc_extended``) for a planned task; ``horizon``
+    overrides the name's ``H``. Every controller sees the plant through
+    :func:`make_seam`.
     """
     arm = planned.task.config.arm
     tau = planned.task.config.tau
     plan = planned.plan
-    if name == "pid":
+    if name in PID_SCHEDULES:
         from acmpc_lib.controllers.pid import PIDController, PIDGains
 
         gains = PIDGains(omega=config.pid_omega)
-        ctrl: Controller = PIDController.from_plan(arm, plan.x, plan.problem.prefix, tau,
-                                                   gains, name=name)
+        ctrl: Controller = PIDController.from_plan(
+            arm, plan.x, plan.problem.prefix, tau, gains, name=name,
+            schedule=PID_SCHEDULES[name], seam=make_seam(planned, config))
     elif name == "acmpc_extended":  # ACMPC + the sliding extension (thesis 6.2)
         from acmpc_lib.controllers.sliding_extension import SlidingExtension
 
@@ -316,9 +323,20 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         mpc = ACMPC(plan, planned.cost_to_go,
                     MPCConfig(H=min(H, plan.problem.T), rho=config.rho,
                               backend=config.backend))
-        ctrl = ACMPCController(mpc, arm, tau, name=name)
+        ctrl = ACMPCController(mpc, arm, tau, name=name, seam=make_seam(planned, config))
     ctrl.setup()
     return ctrl
+
+
+def make_seam(planned: PlannedTask, config: ScenarioConfig):
+    """The controllers' :class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam`: the planned arm and
+    the *nominal* table (the controller does not know the simulator's moved table)."""
+    from acmpc_lib.arm.contact import TableContact
+    from acmpc_lib.arm.seam import ZeroOrderHoldSeam
+
+    c = planned.task.config
+    return ZeroOrderHoldSeam(c.arm, TableContact(height=c.table_height,
+                                                 clamp=config.clamp_contact), tau=c.tau)
 
 
 def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
@@ -332,7 +350,7 @@ def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
         return int(name[7:])
     raise ProblemDefinitionError(
         f"unknown controller '{name}'.", term="controller",
-        hint="use pid, acmpc, acmpc_h<H>, aclqr or replanning.")
+        hint="use pid, pid_ct, acmpc, acmpc_h<H>, aclqr or replanning.")
 
 
 def make_simulator(planned: PlannedTask, config: ScenarioConfig, seed: int):
@@ -510,7 +528,7 @@ def scenario_controllers(scenario: int, horizons: list[int] | None = None
         return {f"acmpc_h{h}": h for h in (horizons or SCENARIO2_HORIZONS)}
     if scenario == 3:
         if horizons:
-            return {**{f"acmpc_h{h}": h for h in horizons}, "pid": None}
+            return {**{f"acmpc_h{h}": h for h in horizons}, "pid": None, "pid_ct": None}
         return dict(SCENARIO3_CONTROLLERS)
     return {"acmpc": (horizons[0] if horizons else None)}
 

@@ -81,15 +81,19 @@ def test_task_cost_of_the_plan_itself_is_the_plan_cost(planned):
 
 def test_pid_tracks_the_plan_far_better_than_its_own_feedforward(planned):
     plan, arm = planned.plan, planned.task.config.arm
-    cfg = scenario_config(1, noise_sigma=0.0)
     pid = PIDController.from_plan(arm, plan.x, plan.problem.prefix, 0.01)
     open_loop = PIDController.from_plan(arm, plan.x, plan.problem.prefix, 0.01,
                                         PIDGains(omega=1e-6, integral_time=1e9))
     errs = {}
     for ctrl in (pid, open_loop):
-        res = run_closed_loop(ctrl, _free_sim(planned), plan.x, plan.problem.prefix)
-        errs[ctrl] = error_to_plan(res, cfg.tolerance_space, arm)
-    assert errs[pid].max() < 0.1 * errs[open_loop].max()
+        # without noise the feed-forward alone replays the plan (the seam realises it) ...
+        quiet = run_closed_loop(ctrl, _free_sim(planned), plan.x, plan.problem.prefix)
+        assert error_to_plan(quiet, "joint", arm).max() < 1e-6
+        # ... with torque noise only the feedback keeps the arm on it
+        res = run_closed_loop(ctrl, _free_sim(planned, noise_sigma=25.0, seed=1), plan.x,
+                              plan.problem.prefix)
+        errs[ctrl] = error_to_plan(res, "joint", arm)
+    assert errs[pid].max() < 0.3 * errs[open_loop].max()
     assert errs[pid][-1] < 0.02  # rad, at the end of the task
 
 
@@ -103,6 +107,31 @@ def test_pid_stiffer_gains_track_tighter(planned):
         res = run_closed_loop(pid, sim, plan.x, plan.problem.prefix)
         worst.append(error_to_plan(res, "joint", arm).max())
     assert worst[0] > worst[1] > worst[2]
+
+
+@pytest.mark.parametrize("name", ["aclqr", "acmpc_h2", "acmpc_h5", "acmpc_h10", "replanning",
+                                  "pid", "pid_ct"])
+def test_noise_free_undisturbed_closed_loop_is_the_plan(planned, name):
+    # issue 13.1: noise 0, no push, nominal table -> cost within 0.1 % of the plan's and the
+    # arm within 5e-3 rad of the plan at every control instant
+    cfg = scenario_config(1, noise_sigma=0.0)
+    run = run_scenario(1, {name: None}, cfg, seed=0, n_jobs=1)
+    res, m = run.runs[name][0], run.metrics[name][0]
+    assert m.cost == pytest.approx(planned.plan.cost, rel=1e-3)
+    assert np.abs(res.q - res.plan_at_instants).max() <= 5e-3
+    assert m.fallbacks == 0
+
+
+def test_pid_schedules_differ_only_in_the_gains(planned):
+    from acmpc_lib.studies.scenarios import make_controller
+
+    cfg = scenario_config(1)
+    plain, ct = make_controller("pid", planned, cfg), make_controller("pid_ct", planned, cfg)
+    np.testing.assert_allclose(plain.feedforward, ct.feedforward)
+    # plain: one constant diagonal matrix; computed torque: the full M along the plan
+    assert np.allclose(plain.inertia, plain.inertia[0]) and plain.inertia[0, 0, 1] == 0
+    arm = planned.task.config.arm
+    np.testing.assert_allclose(ct.inertia, arm.mass_matrix(ct.reference[:-1]))
 
 
 def test_psd_cost_to_go_clips_only_negative_directions(planned):

@@ -1,0 +1,146 @@
+"""The seam (ZeroOrderHoldSeam) against the simulator itself."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from acmpc_lib.arm.contact import TableContact
+from acmpc_lib.arm.robot import TwoLinkArm
+from acmpc_lib.arm.seam import SeamFallbackWarning, ZeroOrderHoldSeam
+from acmpc_lib.arm.simulator import Simulator, simulate
+from acmpc_lib.errors import ProblemDefinitionError
+
+ARM = TwoLinkArm()
+TAU = 0.01
+TABLE = TableContact(height=-0.65)
+
+
+def _seam(contact=TABLE, **kw) -> ZeroOrderHoldSeam:
+    seam = ZeroOrderHoldSeam(ARM, contact, tau=TAU, **kw)
+    seam.reset()
+    return seam
+
+
+def _one_period(q, dq, u, contact=TABLE):
+    """An independent simulator instance: hold u for one period, no noise."""
+    sim = Simulator(ARM, contact, tau=TAU, substeps=10, noise_sigma=0.0)
+    sim.reset(q, dq)
+    return sim.make_step(u)
+
+
+def _contact_state() -> tuple[np.ndarray, np.ndarray]:
+    """A pose 2 mm inside the table, the EE moving sideways (sliding)."""
+    q2 = 1.2
+    # q1 such that the EE centre is at y = -0.652 (solve numerically)
+    from scipy.optimize import brentq
+
+    q1 = brentq(lambda a: ARM.forward_kinematics(np.array([a, q2]))[1] + 0.652, -1.6, 0.0)
+    return np.array([q1, q2]), np.array([-4.0, 2.0])
+
+
+@pytest.mark.parametrize("case", ["free", "contact", "fast"])
+def test_torque_makes_the_simulator_sample_the_commanded_position(case):
+    if case == "contact":
+        q, dq = _contact_state()
+        assert ARM.forward_kinematics(q)[1] < TABLE.height
+    elif case == "fast":
+        q, dq = np.array([0.4, 0.9]), np.array([-8.0, 5.0])
+    else:
+        q, dq = np.array([np.pi / 2, 0.0]), np.zeros(2)
+    x_next = q + TAU * dq + np.array([0.03, -0.02])
+    seam = _seam()
+    u = seam.torque(q, dq, x_next)
+    q1, _ = _one_period(q, dq, u)
+    np.testing.assert_allclose(q1, x_next, rtol=0, atol=1e-9)
+    assert seam.last.converged and seam.fallbacks == 0
+    # the thesis rule (inverse dynamics at the start) misses by far more
+    from acmpc_lib.arm.transcription import torque_for_next_position
+
+    q_thesis, _ = _one_period(q, dq, torque_for_next_position(ARM, q, dq, x_next, TAU))
+    assert np.abs(q_thesis - x_next).max() > 1e3 * np.abs(q1 - x_next).max()
+
+
+def test_jacobian_against_central_differences_and_the_double_integrator():
+    q, dq, u = np.array([0.4, 0.9]), np.array([-2.0, 1.0]), np.array([50.0, -20.0])
+    seam = _seam(contact=None)
+    J = seam.jacobian(q, dq, u)
+    Jc = np.empty((2, 2))
+    for j in range(2):
+        du = np.zeros(2)
+        du[j] = 5.0
+        Jc[:, j] = (seam.step(q, dq, u + du)[0] - seam.step(q, dq, u - du)[0]) / 10.0
+    np.testing.assert_allclose(J, Jc, rtol=1e-5, atol=1e-12)
+    # to leading order in tau, holding u for tau moves the position by tau^2/2 M^-1 u
+    approx = 0.5 * TAU**2 * np.linalg.inv(ARM.mass_matrix(q))
+    np.testing.assert_allclose(J, approx, rtol=0.1, atol=0.05 * np.abs(approx).max())
+
+
+def test_prefix_is_built_from_the_last_two_measured_positions():
+    seam = _seam()
+    q0 = np.array([1.5, 0.1])
+    np.testing.assert_array_equal(seam.prefix(0, q0, np.zeros(2)), [q0, q0])  # rest prefix
+    q1, dq1 = np.array([1.4, 0.15]), np.array([-20.0, 3.0])
+    np.testing.assert_array_equal(seam.prefix(1, q1, dq1), [q0, q1])  # velocity not used
+    q2 = np.array([1.3, 0.2])
+    np.testing.assert_array_equal(seam.prefix(2, q2, dq1), [q1, q2])
+    # a gap in the steps (or a reset) falls back to the backward difference of the state
+    np.testing.assert_allclose(seam.prefix(5, q2, dq1), [q2 - TAU * dq1, q2])
+    seam.reset()
+    np.testing.assert_allclose(seam.prefix(6, q2, dq1), [q2 - TAU * dq1, q2])
+    with pytest.raises(ProblemDefinitionError):
+        seam.prefix(7, np.array([np.nan, 0.0]), dq1)
+
+
+def test_trajectory_torques_replay_the_positions_open_loop_in_contact():
+    # a short dip into the table and along it
+    q0 = np.array([0.3, 1.0])
+    steps = np.linspace(0.0, 1.0, 12)[1:, None]
+    x = q0 + steps * np.array([-0.5, 0.4])
+    seam = _seam()
+    u, qs, dqs = seam.trajectory(q0, np.zeros(2), x)
+    log = simulate(ARM, q0, np.zeros(2), u, contact=TABLE, tau=TAU)
+    np.testing.assert_allclose(log.q[1:], x, rtol=0, atol=seam.jump_tol)
+    np.testing.assert_allclose(log.q, qs, atol=1e-12)
+    np.testing.assert_allclose(log.dq, dqs, atol=1e-9)
+    assert seam.fallbacks == 0
+
+
+def test_exact_positions_leave_an_alternating_torque_mode():
+    # gravity off, far from the table: nearly a double integrator, whose sampled positions
+    # fix only the mean of consecutive torques, x_t - 2 x_{t-1} + x_{t-2} = tau^2 (u_t +
+    # u_{t-1}) / (2 M). A constant acceleration a from rest therefore takes u = 2 M a, ~0,
+    # 2 M a, ... instead of M a every period.
+    arm = TwoLinkArm(type(ARM.params)(g=0.0))
+    seam = ZeroOrderHoldSeam(arm, None, tau=TAU).setup()
+    q0, a = np.array([0.3, 1.0]), np.array([1.0, -1.0])
+    k = np.arange(1, 7)[:, None]
+    x = q0 + 0.5 * a * (k * TAU) ** 2  # constant acceleration from rest, at the instants
+    u, _, _ = seam.trajectory(q0, np.zeros(2), x)
+    ma = arm.mass_matrix(q0) @ a
+    np.testing.assert_allclose(u, np.repeat(ma[None], 6, 0), rtol=2e-2, atol=2e-2)
+    # the KOMO plan from the rest prefix x_{-2} = x_{-1} asks x_0 - q0 = a tau^2 instead
+    x2 = q0 + a * TAU**2 * (k * (k + 1) / 2)  # second differences a tau^2 from the start
+    u2, _, _ = seam.trajectory(q0, np.zeros(2), x2)
+    assert np.allclose(u2[0], 2 * ma, rtol=2e-2)
+    assert np.allclose(u2[1], 0 * ma, atol=0.05 * np.abs(ma).max())
+    assert np.allclose(u2[2], 2 * ma, rtol=3e-2)
+
+
+def test_fallback_is_counted_and_warned():
+    seam = _seam(max_iter=1, tol=1e-15, jump_tol=1e-15)
+    q, dq = np.array([0.4, 0.9]), np.array([-8.0, 5.0])
+    with pytest.warns(SeamFallbackWarning, match="Newton stopped"):
+        seam.torque(q, dq, q + np.array([0.2, -0.3]))
+    assert seam.fallbacks == 1
+    seam.reset()
+    assert seam.fallbacks == 0 and seam.discontinuities == 0
+    with pytest.raises(ProblemDefinitionError):
+        ZeroOrderHoldSeam(ARM, tol=0.0)
+    with pytest.raises(ProblemDefinitionError):
+        seam.torque(q, dq, np.array([np.inf, 0.0]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _seam().torque(q, dq, q + TAU * dq)  # the default converges silently
