@@ -1,11 +1,14 @@
 """``acmpc scenario N``: run closed-loop scenario 1-4 (thesis 5.2.4) and print its metrics.
 
     acmpc scenario 3 --json --seeds 4
-    {"scenario": 3, "params": {...}, "controllers": {"replanning": {"cost": ..., ...}, ...}}
+    {"scenario": 3, "plan_cost": 0.0308, "params": {...},
+     "controllers": {"replanning": {"cost": ..., "max_plan_error_rad": ..., ...}, ...}}
 
 Controllers: scenario 1 and 4 ``acmpc``; scenario 2 ``acmpc_h1 .. acmpc_h50``; scenario 3
-``replanning``, ``acmpc_h10``, ``acmpc_h2``, ``aclqr``, ``pid``. With ``--seeds K > 1`` every
-metric is ``{"mean", "std"}`` over the seeds ``S .. S+K-1``.
+``replanning``, ``acmpc_h10``, ``acmpc_h2``, ``aclqr``, ``pid`` (the plain joint PID) and
+``pid_ct`` (the computed-torque tracker). With ``--seeds K > 1`` every metric is
+``{"mean", "std"}`` over the seeds ``S .. S+K-1``. ``plan_cost`` is the cost (5.5) of the
+plan every controller executes; ``--noise-sigma 0`` shows how close each gets to it.
 """
 
 from __future__ import annotations
@@ -36,6 +39,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where t_b measures the distance to the plan (default joint)")
     parser.add_argument("--controllers", type=str, default=None,
                         help="comma-separated subset of the scenario's controllers")
+    parser.add_argument("--noise-sigma", type=float, default=25.0, metavar="S",
+                        help="std of the torque noise per joint and period [N m] "
+                             "(default 25, the thesis's; 0 = noise-free)")
+    parser.add_argument("--pid-omega", type=float, default=None, metavar="W",
+                        help="natural frequency of the PIDs' error dynamics [rad/s] "
+                             "(default 2 pi 5 = 31.4)")
     parser.add_argument("--jobs", type=int, default=None, help="parallel processes")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
@@ -48,7 +57,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     n = args.number
     overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,
                                  "tolerance_space": args.space,
-                                 "table_offset": args.table_offset}
+                                 "table_offset": args.table_offset,
+                                 "noise_sigma": args.noise_sigma, "pid_omega": args.pid_omega}
+    if not (args.noise_sigma >= 0 and args.noise_sigma < float("inf")):
+        raise ProblemDefinitionError(f"--noise-sigma must be a finite number >= 0, got "
+                                     f"{args.noise_sigma}.", term="noise_sigma",
+                                     hint="e.g. --noise-sigma 0 (noise-free) or 25.")
+    if args.pid_omega is not None and not (0 < args.pid_omega < float("inf")):
+        raise ProblemDefinitionError(f"--pid-omega must be a finite number > 0, got "
+                                     f"{args.pid_omega}.", term="pid_omega",
+                                     hint="e.g. --pid-omega 31.4 (rad/s).")
     horizons = args.H
     if n in (1, 4) and horizons:
         if len(horizons) != 1:
@@ -79,9 +97,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def format_text(result: dict[str, Any]) -> None:
     """A small table: one line per controller."""
-    print(f"scenario {result['scenario']}  (seeds {result['params']['seeds']})")
-    keys = ["cost", "eta_c", "t_b", "first_contact_time", "sliding_fraction",
-            "contact_force_mean", "contact_force_max", "fallbacks", "max_step_time_s"]
+    print(f"scenario {result['scenario']}  (seeds {result['params']['seeds']}, "
+          f"plan cost {result['plan_cost']:.6g})")
+    keys = ["cost", "max_plan_error_rad", "eta_c", "t_b", "first_contact_time",
+            "sliding_fraction", "contact_force_mean", "contact_force_max", "fallbacks",
+            "max_step_time_s"]
     print("controller".ljust(12) + "".join(k[:12].rjust(14) for k in keys))
     for name, metrics in result["controllers"].items():
         cells = []

@@ -26,6 +26,9 @@ Definitions
   ``[s tau, (s+1) tau]``.
 * **sliding fraction**: fraction of the planned sliding steps at whose end (the instant
   ``(s+1) tau`` where ``x_s`` is reached) the end-effector is in contact (gap < 0).
+* **max plan error** (``max_plan_error_rad``): the largest joint error to the plan over the
+  run, ``max_i max_j |q_j(i tau) - x*_{i-1, j}|`` over the control instants [rad] (0 when the
+  closed loop reproduces its plan).
 * **contact force mean / max**: over the simulation samples in the planned sliding phase at
   which the end-effector is in contact (mean *while in contact*, so short contacts give a
   large mean, as in the thesis's numbers) [N]; ``0`` when there is no contact.
@@ -53,6 +56,7 @@ class Metrics:
     contact_force_max: float
     fallbacks: int
     max_step_time_s: float
+    max_plan_error_rad: float = 0.0
 
     def as_dict(self) -> dict[str, float]:
         """Plain dict (the CLI's per-controller object)."""
@@ -60,6 +64,17 @@ class Metrics:
 
 
 METRIC_NAMES: tuple[str, ...] = tuple(Metrics.__dataclass_fields__)
+
+
+def max_plan_error(q_instants: np.ndarray, plan_instants: np.ndarray) -> float:
+    """Largest joint error [rad] between measured and planned positions, ``(N, n)`` each."""
+    q_instants = np.asarray(q_instants, float)
+    plan_instants = np.asarray(plan_instants, float)
+    if q_instants.shape != plan_instants.shape:
+        raise ProblemDefinitionError(
+            f"measured {q_instants.shape} and plan {plan_instants.shape} differ in shape.",
+            term="max_plan_error", hint="pass both at the control instants (T+1, n).")
+    return float(np.max(np.abs(q_instants - plan_instants)))
 
 
 def tracking_error(output: np.ndarray, reference: np.ndarray) -> np.ndarray:

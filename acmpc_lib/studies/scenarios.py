@@ -27,6 +27,7 @@ from acmpc_lib.studies.metrics import (
     compliance,
     contact_stats,
     first_contact_time,
+    max_plan_error,
     settling_time,
     tracking_error,
 )
@@ -384,7 +385,8 @@ def evaluate(result: ClosedLoopResult, planned: PlannedTask,
         first_contact_time=first_contact_time(result.times_fine, result.gap_fine),
         sliding_fraction=cs.sliding_fraction, contact_force_mean=cs.force_mean,
         contact_force_max=cs.force_max, fallbacks=int(np.sum(result.fallback)),
-        max_step_time_s=float(np.max(result.step_time_s)))
+        max_step_time_s=float(np.max(result.step_time_s)),
+        max_plan_error_rad=max_plan_error(result.q, result.plan_at_instants))
 
 
 def error_to_plan(result: ClosedLoopResult, space: str, arm) -> np.ndarray:
@@ -420,13 +422,14 @@ class ScenarioRun:
         return {name: summarize(ms) for name, ms in self.metrics.items()}
 
     def to_json(self) -> dict[str, Any]:
-        """The CLI object ``{"scenario", "params", "controllers"}``."""
+        """The CLI object ``{"scenario", "plan_cost", "params", "controllers"}``."""
         params = self.config.as_dict()
         params["seeds"] = self.seeds
         params["sliding_steps"] = [int(self.planned.sliding_steps[0]),
                                    int(self.planned.sliding_steps[-1])] \
             if self.planned.sliding_steps.size else []
-        return {"scenario": self.scenario, "params": params, "controllers": self.summary()}
+        return {"scenario": self.scenario, "plan_cost": float(self.planned.plan.cost),
+                "params": params, "controllers": self.summary()}
 
 
 def summarize(metrics: list[Metrics]) -> dict[str, Any]:

@@ -163,7 +163,7 @@ def test_parallel_runs_match_sequential_ones(planned):
 def test_cli_json_shape_one_and_several_seeds(capsys):
     assert main(["scenario", "3", "--json", "--controllers", "pid,aclqr", "--jobs", "1"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"scenario", "params", "controllers"}
+    assert set(out) == {"scenario", "plan_cost", "params", "controllers"}
     assert out["scenario"] == 3 and set(out["controllers"]) == {"pid", "aclqr"}
     assert set(out["controllers"]["pid"]) == set(METRIC_NAMES)
     assert main(["scenario", "3", "--json", "--controllers", "pid", "--seeds", "2",
@@ -171,6 +171,37 @@ def test_cli_json_shape_one_and_several_seeds(capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["params"]["seeds"] == [0, 1]
     assert set(out["controllers"]["pid"]["eta_c"]) == {"mean", "std"}
+
+
+def test_cli_noise_sigma_pid_omega_plan_cost_and_plan_error(capsys, planned):
+    assert main(["scenario", "3", "--json", "--controllers", "pid,aclqr", "--jobs", "1",
+                 "--noise-sigma", "0"]) == 0
+    quiet = json.loads(capsys.readouterr().out)
+    assert quiet["params"]["noise_sigma"] == 0.0
+    assert quiet["plan_cost"] == pytest.approx(planned.plan.cost, rel=1e-12)
+    # the push moves every controller off its plan, the PID least far
+    errs = {k: v["max_plan_error_rad"] for k, v in quiet["controllers"].items()}
+    assert all(e > 0.01 for e in errs.values())
+    assert main(["scenario", "1", "--json", "--jobs", "1", "--noise-sigma", "0"]) == 0
+    nominal = json.loads(capsys.readouterr().out)["controllers"]["acmpc"]
+    assert nominal["max_plan_error_rad"] < 5e-3
+    assert nominal["cost"] == pytest.approx(planned.plan.cost, rel=1e-3)
+    # default noise: 25 N m, and it moves the arm off the plan
+    assert main(["scenario", "1", "--json", "--jobs", "1"]) == 0
+    noisy = json.loads(capsys.readouterr().out)
+    assert noisy["params"]["noise_sigma"] == 25.0
+    assert noisy["controllers"]["acmpc"]["max_plan_error_rad"] > 10 * nominal[
+        "max_plan_error_rad"]
+    # a softer PID lets the push carry the arm further from the plan
+    assert main(["scenario", "3", "--json", "--controllers", "pid", "--jobs", "1",
+                 "--noise-sigma", "0", "--pid-omega", "15"]) == 0
+    soft = json.loads(capsys.readouterr().out)
+    assert soft["params"]["pid_omega"] == 15.0
+    assert soft["controllers"]["pid"]["max_plan_error_rad"] > errs["pid"]
+    for bad in (["--noise-sigma", "-1"], ["--noise-sigma", "nan"], ["--pid-omega", "0"]):
+        assert main(["scenario", "1", "--json", *bad]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and "must be" in err
 
 
 def test_cli_rejects_unknown_controllers(capsys):
