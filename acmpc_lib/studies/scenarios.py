@@ -55,7 +55,10 @@ class ClosedLoopResult:
     status: ``T`` solver statuses; fallback: ``(T,)`` bool.
     x_next: ``(T, n)`` positions the controller aimed for (NaN when it does not say).
     plan_ee: ``(T+1, 2)`` the plan's end-effector centre at the instants [m].
-    plan_u: ``(T, n)`` the plan's torques ``u*_t`` [N m] (inverse dynamics of the plan).
+    plan_u: ``(T, n)`` the plan's torques ``u*_t`` [N m]: by default the smooth "centred"
+        inverse dynamics of the plan; the scenarios store the seam's torques instead (those
+        that make the noise-free nominal simulator sample the plan exactly,
+        :func:`plan_torques`).
     info: anything else (seed, scenario parameters).
     """
 
@@ -102,7 +105,8 @@ class ClosedLoopResult:
 def run_closed_loop(controller: Controller, simulator, plan_x: np.ndarray,
                     plan_prefix: np.ndarray, *, q0: np.ndarray | None = None,
                     dq0: np.ndarray | None = None,
-                    info: dict[str, Any] | None = None) -> ClosedLoopResult:
+                    info: dict[str, Any] | None = None,
+                    plan_u: np.ndarray | None = None) -> ClosedLoopResult:
     """Run ``controller`` on ``simulator`` for the ``T = len(plan_x)`` control steps.
 
     Parameters
@@ -114,6 +118,7 @@ def run_closed_loop(controller: Controller, simulator, plan_x: np.ndarray,
     plan_x: ``(T, n)`` plan; plan_prefix: ``(k, n)`` its prefix [rad].
     q0, dq0: ``(n,)`` initial state of the simulator; default: the plan's start at rest.
     info: stored in the result.
+    plan_u: ``(T, n)`` the plan's torques to store (default: centred inverse dynamics).
     """
     plan_x = np.asarray(plan_x, float)
     plan_prefix = np.asarray(plan_prefix, float)
@@ -149,7 +154,8 @@ def run_closed_loop(controller: Controller, simulator, plan_x: np.ndarray,
         q[t + 1], dq[t + 1] = simulator.make_step(u[t])
     fine = _fine_log(simulator)
     plan_inst = np.vstack([plan_prefix[-1:], plan_x])
-    plan_u = trajectory_torques(arm, plan_prefix, plan_x, tau)
+    plan_u = (trajectory_torques(arm, plan_prefix, plan_x, tau) if plan_u is None
+              else np.asarray(plan_u, float))
     return ClosedLoopResult(
         controller=controller.name, tau=tau, times=np.arange(T + 1) * tau, q=q, dq=dq, u=u,
         plan_x=plan_x, plan_prefix=plan_prefix, ee=arm.forward_kinematics(q),
@@ -340,6 +346,14 @@ def make_seam(planned: PlannedTask, config: ScenarioConfig):
                                                  clamp=config.clamp_contact), tau=c.tau)
 
 
+def plan_torques(planned: PlannedTask, config: ScenarioConfig) -> np.ndarray:
+    """``(T, n)`` torques [N m] whose zero-order hold makes the noise-free nominal simulator
+    sample the plan exactly (:meth:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam.trajectory`)."""
+    seam = make_seam(planned, config).setup()
+    prefix = planned.problem.prefix
+    return seam.trajectory(prefix[-1], np.zeros(prefix.shape[1]), planned.plan.x)[0]
+
+
 def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
     if name == "acmpc":
         return config.H
@@ -460,10 +474,11 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
     ctrl = make_controller(name, planned, config, horizon)
     runs, metrics = [], []
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
+    u_plan = plan_torques(planned, config)
     for seed in seeds:
         sim = make_simulator(planned, config, seed)
         res = run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix, q0=q0,
-                              info={"seed": seed, "scenario": scenario})
+                              info={"seed": seed, "scenario": scenario}, plan_u=u_plan)
         runs.append(res)
         metrics.append(evaluate(res, planned, config))
     return runs, metrics

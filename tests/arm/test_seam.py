@@ -102,7 +102,7 @@ def test_trajectory_torques_replay_the_positions_open_loop_in_contact():
     seam = _seam()
     u, qs, dqs = seam.trajectory(q0, np.zeros(2), x)
     log = simulate(ARM, q0, np.zeros(2), u, contact=TABLE, tau=TAU)
-    np.testing.assert_allclose(log.q[1:], x, rtol=0, atol=seam.jump_tol)
+    np.testing.assert_allclose(log.q[1:], x, rtol=0, atol=1e-4)
     np.testing.assert_allclose(log.q, qs, atol=1e-12)
     np.testing.assert_allclose(log.dq, dqs, atol=1e-9)
     assert seam.fallbacks == 0
