@@ -26,7 +26,8 @@ controller's one picture of that hold. It answers three questions:
    damper force ``-d dD/dt`` jumps from 0 on contact; a jump of ``d |dD/dt|`` of a few kN
    in one RK4 stage moves the next position by 1e-4 to 1e-3 rad, and at a hard impact
    several stages of several substeps cross), so the map is a staircase and an exact root
-   may not exist: when Newton stalls below ``jump_tol`` (default 5e-3 rad) the best
+   may not exist: when Newton stalls below ``jump_tol`` (default 1e-2 rad; measured up to
+   7e-3 rad when plain ACMPC hits a table 2-4 cm higher than its model, chapter 9) the best
    iterate is used and counted in :attr:`discontinuities` (expected, not warned); anything
    worse is counted in :attr:`fallbacks` and warned with :class:`SeamFallbackWarning`.
 
@@ -122,7 +123,7 @@ class ZeroOrderHoldSeam:
     tol: float = 1e-10
     max_iter: int = 10
     fd_step: float = 0.1
-    jump_tol: float = 5e-3
+    jump_tol: float = 1e-2
     fallbacks: int = 0
     discontinuities: int = 0
     last: SeamSolve | None = None
@@ -138,7 +139,7 @@ class ZeroOrderHoldSeam:
             raise ProblemDefinitionError(
                 f"need tol > 0, max_iter >= 1, fd_step > 0, jump_tol >= tol; got {self.tol}, "
                 f"{self.max_iter}, {self.fd_step}, {self.jump_tol}.", term="seam",
-                hint="defaults: 1e-10 rad, 10, 0.1 N m, 5e-3 rad.")
+                hint="defaults: 1e-10 rad, 10, 0.1 N m, 1e-2 rad.")
 
     # ------------------------------------------------------------------ lifecycle
     def setup(self) -> ZeroOrderHoldSeam:

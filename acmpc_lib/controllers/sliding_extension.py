@@ -83,12 +83,12 @@ class SlidingExtensionConfig:
         (``m_eff`` = 9-22 kg along the normal, :func:`acmpc_lib.arm.contact.effective_mass`),
         i.e. ``D_n < ~1800 N s/m``.
 
-    Defaults (1000 N, 800 N s/m, 2 lead steps) come from a sweep over ``F_target`` in
-    {300, 600, 1000} N, ``D_n`` in {800, 1500} N s/m and 0/2/4 lead steps on the grid of
-    table offsets -0.03..0.05 m with three noise seeds (notebook 09): the smallest force
-    that kept the end-effector in contact for >= 90 % of the planned sliding phase at every
-    offset and seed; a weak push (300 N) lets the arm bounce off after the impact, a stiff
-    damper (1500) slows the approach to a lower table.
+    Defaults (1500 N, 800 N s/m, 2 lead steps): on the closed loop with the seam
+    (:class:`acmpc_lib.arm.seam.ZeroOrderHoldSeam`), a sweep over ``F_target`` in
+    {1000, 1500, 2000} N, ``D_n`` in {800, 1200, 1500} N s/m and 2/4 lead steps on table
+    offsets -0.01, 0.02, 0.04 m with three noise seeds gave the smallest force that kept the
+    end-effector in contact for >= 90 % of the planned sliding phase (1000 N bounced off
+    higher tables: 81-89 %); notebook 09 checks the whole grid -0.03..0.05 m.
     lead_steps: the window starts this many control steps before the first planned contact.
     fade_steps: after the window the shift of the measurement decays to 0 over these steps.
     contact_threshold: [N] force above which ``contact_sensor`` counts as contact (mode
@@ -96,7 +96,7 @@ class SlidingExtensionConfig:
     """
 
     mode: str = "project"
-    target_force: float = 1000.0
+    target_force: float = 1500.0
     normal_damping: float = 800.0
     lead_steps: int = 2
     fade_steps: int = 3
