@@ -40,7 +40,12 @@ task's end points), the largest joint error after 0.5 s is 0.17 rad with "thesis
 with "constant_acceleration" (whose torque second differences are 7x larger) and 0.007 rad
 with "centred". So :func:`trajectory_torques` uses "centred"; the one-step
 :func:`torque_for_next_position` uses "centred" when it is given the position after next and
-the thesis formula otherwise (the MPC's feedback corrects the lag).
+the thesis formula otherwise.
+
+The closed-loop controllers use neither rule: they see the simulator through
+:class:`acmpc_lib.arm.seam.ZeroOrderHoldSeam` (prefix from the last two measured positions,
+Newton torque on the simulator's own one-step map), which samples the commanded positions
+exactly; the rules here remain for whole plans, plots and the chapter 4 comparison.
 """
 
 from __future__ import annotations

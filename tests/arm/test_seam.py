@@ -144,3 +144,34 @@ def test_fallback_is_counted_and_warned():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         _seam().torque(q, dq, q + TAU * dq)  # the default converges silently
+
+
+def test_the_one_step_map_jumps_at_an_impact_and_the_seam_counts_it():
+    # falling onto the table at 1 m/s from 4 mm above: along a line of torques the next height
+    # jumps where an RK4 stage crosses the surface (the damper force switches on)
+    seam = _seam()
+    q = _pose_above_table(0.004)
+    dq = np.linalg.solve(ARM.jacobian(q), np.array([0.0, -1.0]))
+    line = ARM.gravity(q)[None] + np.linspace(-2000, 2000, 801)[:, None] * np.array([1.0, 0.4])
+    y = np.array([ARM.forward_kinematics(seam.step(q, dq, u)[0])[1] for u in line])
+    dy = np.abs(np.diff(y))
+    assert (dy > 20 * np.median(dy)).sum() >= 1
+    # aiming into such a gap: the seam stops at the jump, below jump_tol, silently counted
+    hits = 0
+    for target_y in np.linspace(y.min(), y.max(), 25)[1:-1]:
+        x_next = seam.step(q, dq, line[np.argmin(np.abs(y - target_y))])[0]
+        x_next = x_next + np.array([0.0, 1e-5])
+        u = seam.torque(q, dq, x_next)
+        assert np.abs(seam.step(q, dq, u)[0] - x_next).max() <= seam.jump_tol
+        hits += 1
+    assert hits and seam.fallbacks == 0
+    assert seam.discontinuities >= 1
+
+
+def _pose_above_table(height: float) -> np.ndarray:
+    from scipy.optimize import brentq
+
+    q2 = 1.0
+    q1 = brentq(lambda a: ARM.forward_kinematics(np.array([a, q2]))[1] - (TABLE.height + height),
+                -1.6, 0.0)
+    return np.array([q1, q2])
