@@ -27,6 +27,7 @@ from acmpc_lib.studies.metrics import (
     compliance,
     contact_stats,
     first_contact_time,
+    max_plan_error,
     settling_time,
     tracking_error,
 )
@@ -54,7 +55,10 @@ class ClosedLoopResult:
     status: ``T`` solver statuses; fallback: ``(T,)`` bool.
     x_next: ``(T, n)`` positions the controller aimed for (NaN when it does not say).
     plan_ee: ``(T+1, 2)`` the plan's end-effector centre at the instants [m].
-    plan_u: ``(T, n)`` the plan's torques ``u*_t`` [N m] (inverse dynamics of the plan).
+    plan_u: ``(T, n)`` the plan's torques ``u*_t`` [N m]: by default the smooth "centred"
+        inverse dynamics of the plan; the scenarios store the seam's torques instead (those
+        that make the noise-free nominal simulator sample the plan exactly,
+        :func:`plan_torques`).
     info: anything else (seed, scenario parameters).
     """
 
@@ -101,7 +105,8 @@ class ClosedLoopResult:
 def run_closed_loop(controller: Controller, simulator, plan_x: np.ndarray,
                     plan_prefix: np.ndarray, *, q0: np.ndarray | None = None,
                     dq0: np.ndarray | None = None,
-                    info: dict[str, Any] | None = None) -> ClosedLoopResult:
+                    info: dict[str, Any] | None = None,
+                    plan_u: np.ndarray | None = None) -> ClosedLoopResult:
     """Run ``controller`` on ``simulator`` for the ``T = len(plan_x)`` control steps.
 
     Parameters
@@ -113,6 +118,7 @@ def run_closed_loop(controller: Controller, simulator, plan_x: np.ndarray,
     plan_x: ``(T, n)`` plan; plan_prefix: ``(k, n)`` its prefix [rad].
     q0, dq0: ``(n,)`` initial state of the simulator; default: the plan's start at rest.
     info: stored in the result.
+    plan_u: ``(T, n)`` the plan's torques to store (default: centred inverse dynamics).
     """
     plan_x = np.asarray(plan_x, float)
     plan_prefix = np.asarray(plan_prefix, float)
@@ -148,7 +154,8 @@ def run_closed_loop(controller: Controller, simulator, plan_x: np.ndarray,
         q[t + 1], dq[t + 1] = simulator.make_step(u[t])
     fine = _fine_log(simulator)
     plan_inst = np.vstack([plan_prefix[-1:], plan_x])
-    plan_u = trajectory_torques(arm, plan_prefix, plan_x, tau)
+    plan_u = (trajectory_torques(arm, plan_prefix, plan_x, tau) if plan_u is None
+              else np.asarray(plan_u, float))
     return ClosedLoopResult(
         controller=controller.name, tau=tau, times=np.arange(T + 1) * tau, q=q, dq=dq, u=u,
         plan_x=plan_x, plan_prefix=plan_prefix, ee=arm.forward_kinematics(q),
@@ -168,9 +175,13 @@ def _fine_log(simulator) -> dict[str, np.ndarray]:
 
 
 # --------------------------------------------------------------------------- scenarios
-#: Controllers of scenario 3 (Table 5.1) and their horizons (``None``: the PID).
+#: The PIDs (:mod:`acmpc_lib.controllers.pid`) and their gain schedules: ``pid`` the plain
+#: joint PID of thesis 5.2.4, ``pid_ct`` the computed-torque tracker.
+PID_SCHEDULES: dict[str, str] = {"pid": "diagonal", "pid_ct": "computed_torque"}
+#: Controllers of scenario 3 (Table 5.1) and their horizons (``None``: a PID).
 SCENARIO3_CONTROLLERS: dict[str, int | None] = {
-    "replanning": 50, "acmpc_h10": 10, "acmpc_h2": 2, "aclqr": 1, "pid": None}
+    "replanning": 50, "acmpc_h10": 10, "acmpc_h2": 2, "aclqr": 1, "pid": None,
+    "pid_ct": None}
 #: Horizons of scenario 2 (Fig 5.7).
 SCENARIO2_HORIZONS: tuple[int, ...] = (1, 2, 5, 10, 20, 50)
 
@@ -290,18 +301,21 @@ def psd_cost_to_go(ctg):
 
 def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
                     horizon: int | None = None) -> Controller:
-    """Build the controller called ``name`` (``pid``, ``acmpc``, ``acmpc_h<H>``,
-    ``aclqr``, ``replanning``) for a planned task; ``horizon`` overrides the name's ``H``.
+    """Build the controller called ``name`` (``pid``, ``pid_ct``, ``acmpc``, ``acmpc_h<H>``,
+    ``aclqr``, ``replanning``, ``acmpc_extended``) for a planned task; ``horizon``
+    overrides the name's ``H``. Every controller sees the plant through
+    :func:`make_seam`.
     """
     arm = planned.task.config.arm
     tau = planned.task.config.tau
     plan = planned.plan
-    if name == "pid":
+    if name in PID_SCHEDULES:
         from acmpc_lib.controllers.pid import PIDController, PIDGains
 
         gains = PIDGains(omega=config.pid_omega)
-        ctrl: Controller = PIDController.from_plan(arm, plan.x, plan.problem.prefix, tau,
-                                                   gains, name=name)
+        ctrl: Controller = PIDController.from_plan(
+            arm, plan.x, plan.problem.prefix, tau, gains, name=name,
+            schedule=PID_SCHEDULES[name], seam=make_seam(planned, config))
     elif name == "acmpc_extended":  # ACMPC + the sliding extension (thesis 6.2)
         from acmpc_lib.controllers.sliding_extension import SlidingExtension
 
@@ -316,9 +330,28 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         mpc = ACMPC(plan, planned.cost_to_go,
                     MPCConfig(H=min(H, plan.problem.T), rho=config.rho,
                               backend=config.backend))
-        ctrl = ACMPCController(mpc, arm, tau, name=name)
+        ctrl = ACMPCController(mpc, arm, tau, name=name, seam=make_seam(planned, config))
     ctrl.setup()
     return ctrl
+
+
+def make_seam(planned: PlannedTask, config: ScenarioConfig):
+    """The controllers' :class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam`: the planned arm and
+    the *nominal* table (the controller does not know the simulator's moved table)."""
+    from acmpc_lib.arm.contact import TableContact
+    from acmpc_lib.arm.seam import ZeroOrderHoldSeam
+
+    c = planned.task.config
+    return ZeroOrderHoldSeam(c.arm, TableContact(height=c.table_height,
+                                                 clamp=config.clamp_contact), tau=c.tau)
+
+
+def plan_torques(planned: PlannedTask, config: ScenarioConfig) -> np.ndarray:
+    """``(T, n)`` torques [N m] whose zero-order hold makes the noise-free nominal simulator
+    sample the plan exactly (:meth:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam.trajectory`)."""
+    seam = make_seam(planned, config).setup()
+    prefix = planned.problem.prefix
+    return seam.trajectory(prefix[-1], np.zeros(prefix.shape[1]), planned.plan.x)[0]
 
 
 def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
@@ -332,7 +365,7 @@ def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
         return int(name[7:])
     raise ProblemDefinitionError(
         f"unknown controller '{name}'.", term="controller",
-        hint="use pid, acmpc, acmpc_h<H>, aclqr or replanning.")
+        hint="use pid, pid_ct, acmpc, acmpc_h<H>, aclqr or replanning.")
 
 
 def make_simulator(planned: PlannedTask, config: ScenarioConfig, seed: int):
@@ -366,7 +399,8 @@ def evaluate(result: ClosedLoopResult, planned: PlannedTask,
         first_contact_time=first_contact_time(result.times_fine, result.gap_fine),
         sliding_fraction=cs.sliding_fraction, contact_force_mean=cs.force_mean,
         contact_force_max=cs.force_max, fallbacks=int(np.sum(result.fallback)),
-        max_step_time_s=float(np.max(result.step_time_s)))
+        max_step_time_s=float(np.max(result.step_time_s)),
+        max_plan_error_rad=max_plan_error(result.q, result.plan_at_instants))
 
 
 def error_to_plan(result: ClosedLoopResult, space: str, arm) -> np.ndarray:
@@ -402,13 +436,14 @@ class ScenarioRun:
         return {name: summarize(ms) for name, ms in self.metrics.items()}
 
     def to_json(self) -> dict[str, Any]:
-        """The CLI object ``{"scenario", "params", "controllers"}``."""
+        """The CLI object ``{"scenario", "plan_cost", "params", "controllers"}``."""
         params = self.config.as_dict()
         params["seeds"] = self.seeds
         params["sliding_steps"] = [int(self.planned.sliding_steps[0]),
                                    int(self.planned.sliding_steps[-1])] \
             if self.planned.sliding_steps.size else []
-        return {"scenario": self.scenario, "params": params, "controllers": self.summary()}
+        return {"scenario": self.scenario, "plan_cost": float(self.planned.plan.cost),
+                "params": params, "controllers": self.summary()}
 
 
 def summarize(metrics: list[Metrics]) -> dict[str, Any]:
@@ -439,10 +474,11 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
     ctrl = make_controller(name, planned, config, horizon)
     runs, metrics = [], []
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
+    u_plan = plan_torques(planned, config)
     for seed in seeds:
         sim = make_simulator(planned, config, seed)
         res = run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix, q0=q0,
-                              info={"seed": seed, "scenario": scenario})
+                              info={"seed": seed, "scenario": scenario}, plan_u=u_plan)
         runs.append(res)
         metrics.append(evaluate(res, planned, config))
     return runs, metrics
@@ -510,7 +546,7 @@ def scenario_controllers(scenario: int, horizons: list[int] | None = None
         return {f"acmpc_h{h}": h for h in (horizons or SCENARIO2_HORIZONS)}
     if scenario == 3:
         if horizons:
-            return {**{f"acmpc_h{h}": h for h in horizons}, "pid": None}
+            return {**{f"acmpc_h{h}": h for h in horizons}, "pid": None, "pid_ct": None}
         return dict(SCENARIO3_CONTROLLERS)
     return {"acmpc": (horizons[0] if horizons else None)}
 
