@@ -66,3 +66,7 @@ class NotPositiveDefiniteError(ACMPCError):
 
 class NonConvexTermError(ACMPCError):
     """A user-written cvxpy term breaks the disciplined convex (DCP/DPP) rules."""
+
+
+class FallbackWarning(UserWarning):
+    """A controller answered a step with its documented fallback (the step is counted)."""

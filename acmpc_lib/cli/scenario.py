@@ -43,7 +43,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from acmpc_lib.studies.scenarios import run_scenario, scenario_config, scenario_controllers
+    from acmpc_lib.studies.scenarios import (
+        is_horizon_controller,
+        run_scenario,
+        scenario_config,
+        scenario_controllers,
+    )
 
     n = args.number
     overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,
@@ -65,12 +70,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         controllers["acmpc_extended"] = controllers.get("acmpc")
     if args.controllers:
         wanted = [c.strip() for c in args.controllers.split(",") if c.strip()]
-        unknown = [c for c in wanted if c not in controllers]
+        unknown = [c for c in wanted if c not in controllers and not is_horizon_controller(c)]
         if unknown:
             raise ProblemDefinitionError(
                 f"scenario {n} has no controller {unknown}.", term="controllers",
-                hint=f"choose from {sorted(controllers)}.")
-        controllers = {c: controllers[c] for c in wanted}
+                hint=f"choose from {sorted(controllers)} or acmpc_h<H>, acmpc_exact_h<H>, "
+                     "nmpc_h<H>.")
+        controllers = {c: controllers.get(c) for c in wanted}
     config = scenario_config(n, **overrides)
     result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
                           n_jobs=args.jobs)

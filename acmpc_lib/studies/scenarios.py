@@ -291,7 +291,8 @@ def psd_cost_to_go(ctg):
 def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
                     horizon: int | None = None) -> Controller:
     """Build the controller called ``name`` (``pid``, ``acmpc``, ``acmpc_h<H>``,
-    ``aclqr``, ``replanning``) for a planned task; ``horizon`` overrides the name's ``H``.
+    ``acmpc_exact_h<H>``, ``nmpc_h<H>``, ``aclqr``, ``replanning``) for a planned task;
+    ``horizon`` overrides the name's ``H``.
     """
     arm = planned.task.config.arm
     tau = planned.task.config.tau
@@ -313,9 +314,19 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         from acmpc_lib.controllers.acmpc_controller import ACMPCController
         from acmpc_lib.mpc import ACMPC, MPCConfig
 
-        mpc = ACMPC(plan, planned.cost_to_go,
-                    MPCConfig(H=min(H, plan.problem.T), rho=config.rho,
-                              backend=config.backend))
+        mpc_config = MPCConfig(H=min(H, plan.problem.T), rho=config.rho,
+                               backend=config.backend)
+        if name.startswith("nmpc_h"):  # nonlinear MPC, same step problem (chapter 11)
+            from acmpc_lib.mpc.nmpc import NMPC, sliding_symbolic
+
+            mpc = NMPC(plan, planned.cost_to_go, mpc_config,
+                       symbolic=sliding_symbolic(planned.task.config))
+        elif name.startswith("acmpc_exact_h"):  # equality-constrained cost-to-go
+            from acmpc_lib.mpc.cost_to_go import build_cost_to_go
+
+            mpc = ACMPC(plan, build_cost_to_go(plan.problem, plan, mode="exact"), mpc_config)
+        else:
+            mpc = ACMPC(plan, planned.cost_to_go, mpc_config)
         ctrl = ACMPCController(mpc, arm, tau, name=name)
     ctrl.setup()
     return ctrl
@@ -328,11 +339,21 @@ def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
         return 1
     if name == "replanning":
         return T
-    if name.startswith("acmpc_h") and name[7:].isdigit():
-        return int(name[7:])
+    for prefix in HORIZON_PREFIXES:
+        if name.startswith(prefix) and name[len(prefix):].isdigit():
+            return int(name[len(prefix):])
     raise ProblemDefinitionError(
         f"unknown controller '{name}'.", term="controller",
-        hint="use pid, acmpc, acmpc_h<H>, aclqr or replanning.")
+        hint="use pid, acmpc, acmpc_h<H>, acmpc_exact_h<H>, nmpc_h<H>, aclqr or replanning.")
+
+
+#: Controller names ``<prefix><H>``: ACMPC, ACMPC with the exact cost-to-go, nonlinear MPC.
+HORIZON_PREFIXES = ("acmpc_h", "acmpc_exact_h", "nmpc_h")
+
+
+def is_horizon_controller(name: str) -> bool:
+    """``True`` for ``acmpc_h<H>``, ``acmpc_exact_h<H>`` and ``nmpc_h<H>`` (any scenario)."""
+    return any(name.startswith(p) and name[len(p):].isdigit() for p in HORIZON_PREFIXES)
 
 
 def make_simulator(planned: PlannedTask, config: ScenarioConfig, seed: int):
