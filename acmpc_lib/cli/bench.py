@@ -12,6 +12,7 @@ the reason under ``"skipped"``)::
               "fast_solver": str, "solvers_ms": {NAME: [...]}},
      "sweep_s": float,                      # shooting sweep H = 1..50 at one xi
      "closed_loop_realtime_factor": float,  # scenario 1, H = 10: 0.5 s / wall time
+     "nmpc_step_ms": {"H": [...], "median": [...], "p99": [...], "acmpc_median": [...]},
      "skipped": {what: why}, "machine": {...}}
 
 The peers (CasADi + IPOPT, rai KOMO) are optional: ``pip install -r
@@ -35,7 +36,7 @@ from typing import Any
 NAME = "bench"
 HELP = "quick benchmarks: offline solve vs IPOPT/KOMO, one MPC step per QP solver, sweep, loop"
 
-SECTIONS = ("ocp", "step", "sweep", "closed_loop")
+SECTIONS = ("ocp", "step", "sweep", "closed_loop", "nmpc")
 QUICK_HORIZONS = (1, 2, 5, 10, 20, 50)
 QUICK_SWEEP_HMAX = 50
 
@@ -158,12 +159,20 @@ def _closed_loop(args: argparse.Namespace, skipped: dict[str, str]) -> float | N
         return None
 
 
+def _nmpc(args: argparse.Namespace) -> dict[str, Any]:
+    """NMPC (CasADi + IPOPT) step times beside ACMPC's, see acmpc_lib.bench.nmpc_timing."""
+    from acmpc_lib.bench.nmpc_timing import nmpc_step_timing
+
+    horizons = [int(h) for h in str(args.horizons).split(",") if h.strip()]
+    return nmpc_step_timing(horizons, xi=args.xi).as_dict()
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Run the selected sections; see the module docstring for the layout."""
     sections = set(args.only or SECTIONS)
     skipped: dict[str, str] = {}
     result: dict[str, Any] = {"ocp": None, "step": None, "sweep_s": None,
-                              "closed_loop_realtime_factor": None}
+                              "closed_loop_realtime_factor": None, "nmpc_step_ms": None}
     if "ocp" in sections:
         result["ocp"] = _ocp(args, skipped)
     if "step" in sections:
@@ -172,6 +181,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         result["sweep_s"] = _sweep(args, skipped)
     if "closed_loop" in sections:
         result["closed_loop_realtime_factor"] = _closed_loop(args, skipped)
+    if "nmpc" in sections:
+        result["nmpc_step_ms"] = _nmpc(args)
     result["skipped"] = skipped
     result["machine"] = _machine()
     return result
@@ -205,5 +216,11 @@ def format_text(result: dict[str, Any]) -> None:
         print(f"shooting sweep: {result['sweep_s']:.2f} s")
     if result.get("closed_loop_realtime_factor") is not None:
         print(f"closed loop: {result['closed_loop_realtime_factor']:.2f} x real time")
+    nm = result.get("nmpc_step_ms")
+    if nm:
+        print("one NMPC step (CasADi + IPOPT) vs ACMPC (Clarabel) [ms, median]:")
+        print("  H        " + " ".join(f"{h:>7d}" for h in nm["H"]))
+        print("  nmpc     " + " ".join(f"{v:7.2f}" for v in nm["median"]))
+        print("  acmpc    " + " ".join(f"{v:7.2f}" for v in nm["acmpc_median"]))
     for what, why in result.get("skipped", {}).items():
         print(f"{what}: {why}")
