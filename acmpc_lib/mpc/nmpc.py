@@ -26,11 +26,15 @@ QPs: the horizon length ``L``, which term sits in which slot, terminal or not), 
 prefix, the term targets, the terminal factor, the tube target and the separator as
 parameters; :meth:`NMPC.make_step` only sets parameters and solves. The initial guess is the
 previous step's prediction shifted by one step (the plan fills the new last slot), the plan
-itself at ``t = 0`` or after a gap.
+itself at ``t = 0`` or after a gap; slacks start at the smallest feasible values. Only the
+primal point is warm-started (IPOPT's multipliers start afresh), which is why the barrier
+parameter starts small (:attr:`NMPCOptions.mu_init`).
 
-Caps and fallback. IPOPT stops after :attr:`NMPCOptions.max_iter` iterations or
-:attr:`NMPCOptions.max_wall_time_s` seconds. If it does not report success (``Solve_Succeeded``
-or ``Solved_To_Acceptable_Level``) or returns non-finite numbers, the step is answered by the
+Caps and fallback. IPOPT stops after :attr:`NMPCOptions.max_iter` iterations (default 100)
+or :attr:`NMPCOptions.max_wall_time_s` seconds (default 1 s; set it to the control period,
+0.01 s, to enforce real time and count the steps that miss it). If it does not report
+success (``Solve_Succeeded`` or ``Solved_To_Acceptable_Level``) or returns non-finite
+numbers, the step is answered by the
 ACMPC step (the QP of the parent class), counted in ``stats.fallback_count`` and warned with
 :class:`~acmpc_lib.errors.FallbackWarning`.
 
