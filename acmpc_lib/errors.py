@@ -66,3 +66,9 @@ class NotPositiveDefiniteError(ACMPCError):
 
 class NonConvexTermError(ACMPCError):
     """A user-written cvxpy term breaks the disciplined convex (DCP/DPP) rules."""
+
+
+class SimulationDivergedError(SolverError):
+    """The arm simulation left its physical bounds or became non-finite (raised by
+    :class:`acmpc_lib.arm.simulator.Simulator` inside the RK4 substeps, naming ``t``, the
+    state and the likely cause: torque size, contact or step size)."""

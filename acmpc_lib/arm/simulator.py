@@ -27,13 +27,22 @@ What the log holds (:class:`SimulationLog`):
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from acmpc_lib.arm.contact import TableContact
 from acmpc_lib.arm.robot import TwoLinkArm
-from acmpc_lib.errors import ProblemDefinitionError, SolverError
+from acmpc_lib.errors import ProblemDefinitionError, SimulationDivergedError
+
+DQ_MAX = 1000.0
+"""Physical bound on each joint speed [rad/s] checked after every RK4 substep."""
+DQ_REASON = ("about 160 revolutions per second, two orders of magnitude above the plans' "
+             "joint speeds of ~10 rad/s")
+PENETRATION_MAX = 0.1
+"""Physical bound on the EE's depth inside the table [m] (the EE radius; 200 kN at the
+default stiffness, thirty times the thesis's contact forces), checked after every substep."""
 
 
 @dataclass(frozen=True)
@@ -132,9 +141,15 @@ class Simulator:
         if not (np.isfinite(tau) and tau > 0):
             raise ProblemDefinitionError(f"tau = {tau!r} must be positive.", term="Simulator",
                                          hint="The thesis uses tau = 0.01 s.")
-        if int(substeps) != substeps or substeps < 1:
+        if (not isinstance(substeps, numbers.Integral) or isinstance(substeps, bool)
+                or substeps < 1):
             raise ProblemDefinitionError(f"substeps = {substeps!r} must be a positive integer.",
                                          term="Simulator", hint="The thesis uses 10.")
+        if seed is not None and (not isinstance(seed, numbers.Integral)
+                                 or isinstance(seed, bool) or seed < 0):
+            raise ProblemDefinitionError(
+                f"seed = {seed!r} must be None or an integer >= 0.", term="Simulator",
+                hint="e.g. seed=0; runs with the same seed repeat exactly.")
         if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
             raise ProblemDefinitionError(f"noise_sigma = {noise_sigma!r} must be >= 0.",
                                          term="Simulator", hint="The thesis uses 25 N m.")
@@ -143,11 +158,12 @@ class Simulator:
         self.tau = float(tau)
         self.substeps = int(substeps)
         self.noise_sigma = float(noise_sigma)
-        self.seed = seed
+        self.seed = None if seed is None else int(seed)
         self.disturbance = disturbance
         self.record_substeps = record_substeps
         self._ready = False
         self._state: list[float] | None = None
+        self._last_contact: tuple[float, float, float] | None = None  # (t, q1, q2)
 
     # ------------------------------------------------------------------ lifecycle
     def setup(self) -> Simulator:
@@ -168,7 +184,18 @@ class Simulator:
         if q0.shape != (2,) or dq0.shape != (2,) or not np.all(np.isfinite([*q0, *dq0])):
             raise ProblemDefinitionError("q0 and dq0 must be finite arrays of shape (2,).",
                                          term="Simulator.reset", hint="e.g. q0=[pi/2, 0].")
+        if np.max(np.abs(dq0)) > DQ_MAX:
+            raise ProblemDefinitionError(
+                f"dq0 = {dq0.tolist()} rad/s exceeds the bound {DQ_MAX:g} rad/s ({DQ_REASON}).",
+                term="Simulator.reset", hint="start from a physical joint speed.")
+        depth = self._depth(float(q0[0]), float(q0[1]))
+        if depth > PENETRATION_MAX:
+            raise ProblemDefinitionError(
+                f"q0 = {q0.tolist()} puts the end-effector {depth:.3g} m inside the table "
+                f"(bound {PENETRATION_MAX:g} m).", term="Simulator.reset",
+                hint="start above the table or lower TableContact.height.")
         self._rng = np.random.default_rng(self.seed)
+        self._last_contact: tuple[float, float, float] | None = None
         self._t = 0.0
         self._state = [float(q0[0]), float(q0[1]), float(dq0[0]), float(dq0[1])]
         self._rows: list[list[float]] = []
@@ -195,6 +222,65 @@ class Simulator:
             raise ProblemDefinitionError("the simulator has no state yet.", term="Simulator",
                                          hint="Call sim.reset(q0, dq0) before make_step(u).")
         return self._state
+
+    def _depth(self, q1: float, q2: float) -> float:
+        """How deep the EE centre is inside the table [m] (<= 0: above it; -inf: no table)."""
+        if self._table is None:
+            return -math.inf
+        l1, l2 = self._c[5], self._c[6]
+        return self._table[0] + l1 * math.cos(q1) + l2 * math.cos(q1 + q2)
+
+    def _diverged(self, t: float, step: int, sub: int, good: list[float], bad: list[float],
+                  u1: float, u2: float, h: float) -> SimulationDivergedError:
+        """The divergence error: what left its bound, the state, and the likely cause."""
+        d1, d2 = bad[2], bad[3]
+        if not all(math.isfinite(v) for v in bad):
+            what = "the state became non-finite"
+        elif max(abs(d1), abs(d2)) > DQ_MAX:
+            what = (f"a joint speed reached {max(abs(d1), abs(d2)):.3g} rad/s (bound "
+                    f"{DQ_MAX:g} rad/s)")
+        else:
+            what = (f"the end-effector is {self._depth(bad[0], bad[1]):.3g} m inside the "
+                    f"table (bound {PENETRATION_MAX:g} m)")
+        q1, q2, g1, g2 = good
+        state = (f"last finite state q = ({q1:.4g}, {q2:.4g}) rad, dq = ({g1:.4g}, {g2:.4g}) "
+                 f"rad/s, applied torque ({u1:.3g}, {u2:.3g}) N m")
+        # velocity the held torque alone adds in one control period
+        A, B, C = self._c[0], self._c[1], self._c[2]
+        c2 = math.cos(q2)
+        m11, m12, m22 = A + B + 2.0 * C * c2, B + C * c2, B
+        det = m11 * m22 - m12 * m12
+        kick = self.tau * max(abs(m22 * u1 - m12 * u2), abs(m11 * u2 - m12 * u1)) / det
+        # touched the table within the last five control periods?
+        recent = self._last_contact is not None and t - self._last_contact[0] <= 5 * self.tau
+        in_contact = recent or (all(math.isfinite(v) for v in bad[:2])
+                                and self._depth(bad[0], bad[1]) > 0)
+        if kick > 0.1 * DQ_MAX:
+            cause = (f"torque size: holding ({u1:.3g}, {u2:.3g}) N m for tau = {self.tau:g} s "
+                     f"alone adds ~{kick:.3g} rad/s")
+            hint = ("limit the controller's torque (the planned torques of the sliding task "
+                    "add at most ~5 rad/s per period).")
+        elif in_contact:
+            from acmpc_lib.arm.contact import stable_step_size
+
+            pose = self._last_contact[1:] if recent else (q1, q2)
+            h_max = stable_step_size(self.arm, np.array(pose), self.contact)
+            if h > h_max:
+                cause = (f"step size: the RK4 step h = {h:.3g} s is above the stable step "
+                         f"{h_max:.3g} s of the table contact at this pose")
+                hint = ("increase substeps or lower TableContact.stiffness "
+                        "(see contact.stable_step_size).")
+            else:
+                cause = (f"contact: the arm is driven into the table (stiffness "
+                         f"{self._table[1]:g} N/m) although h = {h:.3g} s is stable")
+                hint = "check the table height against the motion, or the torque pushing down."
+        else:
+            cause = f"step size: h = tau / substeps = {h:.3g} s is too large for this motion"
+            hint = "increase substeps."
+        return SimulationDivergedError(
+            f"the simulation diverged at t = {t:.6g} s (RK4 substep {sub} of "
+            f"{self.substeps}): {what}; {state}. Likely cause: {cause}.",
+            term="Simulator", time_step=step, hint=hint)
 
     # ------------------------------------------------------------------ physics (hot path)
     def _contact(self, q1: float, q2: float, d1: float, d2: float) -> tuple[float, float]:
@@ -276,16 +362,26 @@ class Simulator:
         u1, u2 = float(u[0]) + float(n1), float(u[1]) + float(n2)
         h = self.tau / self.substeps
         step = len(self._inputs)
+        fine: list[list[float]] = []
         for i in range(self.substeps):
-            s = self._rk4(self._t + i * h, s, h, u1, u2)
+            t_i = self._t + i * h
+            try:
+                new = self._rk4(t_i, s, h, u1, u2)
+            except (ValueError, OverflowError, ZeroDivisionError):  # cos(inf), overflow
+                new = [math.nan] * 4
+            # physical bounds after every substep (NaN fails every comparison)
+            if not (abs(new[2]) <= DQ_MAX and abs(new[3]) <= DQ_MAX
+                    and math.isfinite(new[0]) and math.isfinite(new[1])):
+                raise self._diverged(t_i + h, step, i + 1, s, new, u1, u2, h)
+            depth = self._depth(new[0], new[1])
+            if depth > 0.0:
+                if depth > PENETRATION_MAX:
+                    raise self._diverged(t_i + h, step, i + 1, s, new, u1, u2, h)
+                self._last_contact = (t_i + h, new[0], new[1])
+            s = new
             if self.record_substeps:
-                self._fine.append(self._record(step * self.tau + (i + 1) * h, s))
-        if not all(math.isfinite(v) for v in s):
-            raise SolverError(
-                "the simulation diverged (non-finite state).", term="Simulator",
-                time_step=step,
-                hint="The RK4 step is too large for the contact stiffness: increase substeps "
-                     "or lower TableContact.stiffness (see contact.stable_step_size).")
+                fine.append(self._record(step * self.tau + (i + 1) * h, s))
+        self._fine.extend(fine)
         self._state = s
         self._t = (step + 1) * self.tau
         self._inputs.append((float(u[0]), float(u[1]), float(n1), float(n2)))

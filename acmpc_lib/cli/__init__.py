@@ -5,11 +5,16 @@ Each subcommand lives in its own module of this package and defines::
     NAME = "oned"                       # the subcommand
     HELP = "one line of help"
     def add_arguments(parser): ...      # its own flags (``--json`` is added for you)
+    def validate(args): ...             # optional: checks across options, before any work
     def run(args) -> dict: ...          # does the work, returns a JSON-able dict
 
 Modules are discovered automatically. With ``--json`` the command prints exactly one JSON
-object on stdout; without it a short human-readable summary. Any
-:class:`~acmpc_lib.errors.ACMPCError` becomes one line on stderr and exit code 2.
+object on stdout; without it a short human-readable summary. Every option is checked while
+parsing (the shared ``type=`` functions of :mod:`acmpc_lib.cli.validation`), then by the
+module's ``validate``, before any work starts. Any :class:`~acmpc_lib.errors.ACMPCError`
+becomes one line on stderr and exit code 2. A result number that is NaN or inf is an error,
+never a silent ``null``; the only ``null`` numbers are undefined metrics, which carry a
+``<name>_reason`` beside them. Anything else that escapes (a bug) is one line and exit 1.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import importlib
 import json
 import math
 import pkgutil
+import re
 import sys
 from typing import Any
 
@@ -27,24 +33,31 @@ import numpy as np
 from acmpc_lib.errors import ACMPCError
 
 
-def to_jsonable(obj: Any) -> Any:
+def to_jsonable(obj: Any, path: str = "") -> Any:
     """Convert numpy arrays/scalars (and nested containers) to plain JSON types.
 
-    Non-finite floats become ``null`` so the output is strict JSON.
+    A non-finite float raises :class:`~acmpc_lib.errors.ACMPCError` naming where it is
+    (strict JSON has no NaN/inf, and a silent ``null`` would hide a failure); a metric with
+    no finite value must be turned into ``None`` plus a ``<name>_reason`` before.
     """
     if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
+        return {str(k): to_jsonable(v, f"{path}.{k}" if path else str(k))
+                for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [to_jsonable(v) for v in obj]
+        return [to_jsonable(v, f"{path}[{i}]") for i, v in enumerate(obj)]
     if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
+        return to_jsonable(obj.tolist(), path)
     if isinstance(obj, np.bool_ | bool):
         return bool(obj)
     if isinstance(obj, np.integer):
         return int(obj)
     if isinstance(obj, np.floating | float):
         v = float(obj)
-        return v if math.isfinite(v) else None
+        if not math.isfinite(v):
+            raise ACMPCError(f"the result has a non-finite number ({v}) at '{path}'.",
+                             hint="the computation diverged or was given extreme input; "
+                             "please report it if the input was reasonable.")
+        return v
     return obj
 
 
@@ -61,7 +74,12 @@ def _commands() -> dict[str, Any]:
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
-        sys.stderr.write(f"acmpc: error: {message}\n")
+        # "argument --T: the value must be >= 2" -> "argument --T: T must be >= 2"
+        m = re.match(r"argument (-{1,2}([\w-]+))[^:]*: the value ", message)
+        if m:
+            message = (f"argument {m.group(1)}: {m.group(2).replace('-', ' ')} "
+                       f"{message[m.end():]}")
+        sys.stderr.write(f"acmpc: error: {_one_line(message)}\n")
         raise SystemExit(2)
 
 
@@ -86,17 +104,35 @@ def _print_text(result: dict[str, Any]) -> None:
         print(f"{key}: {value}")
 
 
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the process exit code."""
-    args = build_parser().parse_args(argv)
+    """Entry point; returns the process exit code (0 ok, 2 bad input or a library error,
+    1 an unexpected internal error, 130 interrupted). Errors are one line on stderr."""
     try:
-        result = args._module.run(args)
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # bad arguments (one line already printed) or --help
+        return exc.code if isinstance(exc.code, int) else 2
+    try:
+        validate = getattr(args._module, "validate", None)
+        if validate is not None:
+            validate(args)
+        result = to_jsonable(args._module.run(args))
     except ACMPCError as exc:
-        sys.stderr.write(f"acmpc {args.command}: error: {exc}\n")
+        sys.stderr.write(f"acmpc {args.command}: error: {_one_line(exc)}\n")
         return 2
     except KeyboardInterrupt:
         return 130
-    result = to_jsonable(result)
+    except MemoryError:
+        sys.stderr.write(f"acmpc {args.command}: error: out of memory (a resource cap is "
+                         "missing for this input; please report it)\n")
+        return 1
+    except Exception as exc:  # a bug: still one line, but not the "bad input" exit code
+        sys.stderr.write(f"acmpc {args.command}: internal error: {type(exc).__name__}: "
+                         f"{_one_line(exc)} (a bug; please report it with the command)\n")
+        return 1
     if args.json:
         sys.stdout.write(json.dumps(result) + "\n")
     elif hasattr(args._module, "format_text"):

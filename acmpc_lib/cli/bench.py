@@ -32,6 +32,16 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from acmpc_lib.cli.validation import (
+    REPEATS_MAX,
+    REPEATS_REASON,
+    check_horizons,
+    csv_list,
+    horizon_type,
+    positive_int,
+    xi_type,
+)
+
 NAME = "bench"
 HELP = "quick benchmarks: offline solve vs IPOPT/KOMO, one MPC step per QP solver, sweep, loop"
 
@@ -43,14 +53,17 @@ QUICK_SWEEP_HMAX = 50
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", choices=SECTIONS, action="append",
                         help="run only this section (repeatable); default: all")
-    parser.add_argument("--repeats", type=int, default=3,
+    parser.add_argument("--repeats", type=positive_int(REPEATS_MAX, reason=REPEATS_REASON),
+                        default=3,
                         help="timed repeats per figure (median reported); default 3")
-    parser.add_argument("--step-repeats", type=int, default=1,
+    parser.add_argument("--step-repeats", type=positive_int(REPEATS_MAX, reason=REPEATS_REASON),
+                        default=1,
                         help="replays of the whole task per horizon in the step timing "
                              "(each replay is T = 50 steps); default 1")
-    parser.add_argument("--xi", type=float, default=0.025,
+    parser.add_argument("--xi", type=xi_type(), default=0.025,
                         help="pull-to-table weight of the offline task; default 0.025")
-    parser.add_argument("--horizons", default=",".join(map(str, QUICK_HORIZONS)),
+    parser.add_argument("--horizons", type=csv_list(horizon_type(), what="horizon"),
+                        default=list(QUICK_HORIZONS),
                         help="MPC horizons of the step timing, comma separated")
     parser.add_argument("--no-peers", action="store_true",
                         help="skip CasADi+IPOPT and rai KOMO even when installed")
@@ -95,8 +108,15 @@ def _ocp(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any]:
     return out
 
 
+def validate(args: argparse.Namespace) -> None:
+    """The step-timing horizons lie within the task (same rule as every subcommand)."""
+    from acmpc_lib.tasks.sliding import TaskConfig
+
+    check_horizons(args.horizons, TaskConfig().T, option="--horizons")
+
+
 def _step(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any] | None:
-    horizons = [int(h) for h in str(args.horizons).split(",") if h.strip()]
+    horizons = list(args.horizons)
     mod = load_benchmark("bench_mpc_step")
     fn = getattr(mod, "quick_step_benchmark", None) if mod is not None else None
     if fn is None:

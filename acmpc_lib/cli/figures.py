@@ -14,6 +14,7 @@ import os
 import time
 from pathlib import Path
 
+from acmpc_lib.cli.validation import check_existing_dir, check_writable_dir, nonempty, positive_int
 from acmpc_lib.errors import ACMPCError
 
 NAME = "figures"
@@ -21,12 +22,15 @@ HELP = "run every chapter notebook headless and write its figures to a folder"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="figures", help="output folder (default: figures/)")
+    parser.add_argument("--out", default="figures",
+                        help="output folder (default: figures/); checked writable first")
     parser.add_argument("--notebooks", default=None,
                         help="folder with the chapter notebooks (default: ./notebooks)")
-    parser.add_argument("--only", nargs="*", default=None,
+    parser.add_argument("--only", nargs="+", type=nonempty, default=None,
                         help="chapter numbers or name fragments to run, e.g. --only 01 04")
-    parser.add_argument("--timeout", type=int, default=600, help="per-cell timeout [s]")
+    parser.add_argument("--timeout", type=positive_int(3600, reason="no chapter cell needs "
+                                                       "more than a minute"),
+                        default=600, help="per-cell timeout [s], 1..3600")
 
 
 def _notebook_dir(arg: str | None) -> Path:
@@ -38,19 +42,33 @@ def _notebook_dir(arg: str | None) -> Path:
     return Path(__file__).resolve().parents[2] / "notebooks"
 
 
-def run(args: argparse.Namespace) -> dict:
-    import nbformat
-    from nbclient import NotebookClient
-    from nbclient.exceptions import CellExecutionError
-
+def _paths(args: argparse.Namespace) -> list[Path]:
+    if args.notebooks is not None:
+        check_existing_dir(args.notebooks, "--notebooks")
     nb_dir = _notebook_dir(args.notebooks)
     paths = sorted(nb_dir.glob("[0-9][0-9]_*.ipynb"))
     if args.only:
         paths = [p for p in paths if any(o in p.name for o in args.only)]
     if not paths:
-        raise ACMPCError(f"no chapter notebooks found in {nb_dir}.",
+        raise ACMPCError(f"no chapter notebooks found in {nb_dir}"
+                         f"{' matching ' + str(args.only) if args.only else ''}.",
                          hint="run from the repository root or pass --notebooks DIR.")
-    out = Path(args.out)
+    return paths
+
+
+def validate(args: argparse.Namespace) -> None:
+    """Notebooks exist and the output folder is writable, before any notebook runs."""
+    _paths(args)
+    check_writable_dir(args.out, "--out")
+
+
+def run(args: argparse.Namespace) -> dict:
+    import nbformat
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError
+
+    paths = _paths(args)
+    out = check_writable_dir(args.out, "--out")
     # the inline backend renders PNGs in a headless kernel (Agg would show nothing)
     os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
     report = []

@@ -5,6 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from acmpc_lib.cli.validation import (
+    bounded_float,
+    check_horizons,
+    finite_float,
+    horizon_type,
+    positive_int,
+)
 from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 from acmpc_lib.solvers import METHODS, solve
@@ -12,28 +19,47 @@ from acmpc_lib.studies.shooting import forward_shoot
 from acmpc_lib.tasks.oned import oned_problem
 
 DEFAULT_NU = 1e3  # penalty of the penalised cost-to-go when the plan carries none (SQP)
+T_MAX = 10_000  # T = 10000 takes ~8 s and ~170 MB; 1e9 would need terabytes
+NU_MAX = 1e8  # beyond, nu ||A||^2 swamps the unit cost Hessian in double precision
+TOL_RANGE = (1e-14, 1e-3)  # below: under double-precision round-off; above: not an optimum
 
 NAME = "oned"
 HELP = "solve the 1D example (5.1): rest-to-rest motion minimising squared differences"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--T", type=int, default=50, help="number of time steps (default 50)")
+    parser.add_argument("--T", type=positive_int(T_MAX, lo=2, reason="T = 10000 takes ~8 s "
+                                                 "and ~170 MB; the cost of the solve grows with T"),
+                        default=50, help=f"number of time steps, 2..{T_MAX} (default 50)")
     parser.add_argument("--k", type=int, default=2, choices=(1, 2, 3),
                         help="penalised difference: 1 velocity, 2 acceleration, 3 jerk")
     parser.add_argument("--method", choices=sorted(METHODS), default="sqp",
                         help="offline solver: sqp (cvxpy+Clarabel) or al (augmented Lagrangian)")
-    parser.add_argument("--target", type=float, default=1.0, help="final position x*_{T-1}")
-    parser.add_argument("--tol", type=float, default=1e-9, help="KKT tolerance")
+    parser.add_argument("--target", type=bounded_float(1e3, "the cost grows with target^2; "
+                                                        "the example is scale-free"),
+                        default=1.0, help="final position x*_{T-1}, |target| <= 1000")
+    parser.add_argument("--tol", type=finite_float(*TOL_RANGE, reason="KKT tolerances "
+                                                   "between 1e-14 and 1e-3"),
+                        default=1e-9, help="KKT tolerance")
     parser.add_argument("--cost-to-go", dest="cost_to_go", default="penalised",
                         choices=("penalised", "exact"),
                         help="cost-to-go: fixed augmented Lagrangian (penalty nu) or exact "
                         "(equalities kept as constraints)")
-    parser.add_argument("--H", type=int, default=5,
-                        help="horizon of the forward shooting (5.3) (default 5; 1 = thesis)")
-    parser.add_argument("--nu", type=float, default=None,
+    parser.add_argument("--H", type=horizon_type(), default=None,
+                        help="horizon of the forward shooting (5.3), 1..T (default min(5, T); "
+                        "1 = thesis)")
+    parser.add_argument("--nu", type=finite_float(0.0, NU_MAX, lo_open=True,
+                                                  reason="a larger penalty swamps the cost "
+                                                  "in double precision"), default=None,
                         help="equality penalty of the penalised cost-to-go (default: the AL "
                         f"plan's final nu, or {DEFAULT_NU:g} for an SQP plan)")
+
+
+def validate(args: argparse.Namespace) -> None:
+    """The forward-shooting horizon cannot exceed the task (same rule in every subcommand)."""
+    if args.H is None:
+        args.H = min(5, args.T)
+    check_horizons(args.H, args.T)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -41,7 +67,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     plan = solve(problem, args.method, tol=args.tol)
     nu = args.nu if args.nu is not None else (plan.nu if plan.nu is not None else DEFAULT_NU)
     ctg = build_cost_to_go(problem, plan, mode=args.cost_to_go, nu=nu)
-    shot = forward_shoot(ACMPC(plan, ctg, MPCConfig(H=args.H, rho=0.0, backend="clarabel",
+    H = args.H if args.H is not None else min(5, problem.T)
+    shot = forward_shoot(ACMPC(plan, ctg, MPCConfig(H=H, rho=0.0, backend="clarabel",
                                                     tolerance=1e-12)))
     return {
         "T": problem.T,
@@ -58,7 +85,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "nu": plan.nu,
         "solve_time_s": plan.solve_time_s,
         "direct_cost": plan.cost,
-        "H": args.H,
+        "H": H,
         "shooting_cost": shot.cost,
         "shooting_constraint_violation": shot.max_constraint_violation,
         "shooting_max_deviation": float(abs(shot.x - plan.x).max()),

@@ -5,37 +5,67 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+import numpy as np
+
+from acmpc_lib.arm.transcription import trajectory_torques
+from acmpc_lib.cli.validation import (
+    HEIGHT_MAX,
+    HEIGHT_REASON,
+    finite_float,
+    positive_int,
+    tau_type,
+    xi_type,
+)
 from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
 
 NAME = "plan"
 HELP = "solve the two-link sliding task (5.5) for a pull-to-table weight xi (multistart)"
 
+T_MAX = 200  # the multistart solve grows steeply with T: T = 200 ~10 s, T = 500 ~35 s
+T_REASON = "the multistart solve grows steeply with T: T = 200 takes ~10 s, T = 500 ~35 s"
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--xi", type=float, default=0.025,
+    parser.add_argument("--xi", type=xi_type(), default=0.025,
                         help="pull-to-table weight xi (default 0.025)")
-    parser.add_argument("--T", type=int, default=50, help="number of time steps (default 50)")
-    parser.add_argument("--tau", type=float, default=0.01, help="time step [s] (default 0.01)")
-    parser.add_argument("--table-height", type=float, default=-0.65,
+    parser.add_argument("--T", type=positive_int(T_MAX, lo=3, reason=T_REASON), default=50,
+                        help=f"number of time steps, 3..{T_MAX} (default 50)")
+    parser.add_argument("--tau", type=tau_type(), default=0.01,
+                        help="time step [s] (default 0.01): sets the times and the plan's "
+                        "torques u (the positions x do not depend on it)")
+    parser.add_argument("--table-height", type=finite_float(-HEIGHT_MAX, HEIGHT_MAX,
+                                                            reason=HEIGHT_REASON),
+                        default=-0.65,
                         help="table height for the end-effector centre [m] (default -0.65)")
     parser.add_argument("--method", choices=("al", "sqp"), default="al",
                         help="offline solver (default al)")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Solve and return the plan: x (T x 2) [rad], lambda_table (T), contact, KKT residual."""
+    """Solve and return the plan: x (T x 2) [rad], its torques u (T x 2) [N m] at the time
+    step tau, lambda_table (T), contact, KKT residual."""
     config = TaskConfig(xi=args.xi, T=args.T, tau=args.tau, table_height=args.table_height)
     result = generate_trajectory(config, method=args.method)
     plan, contact = result.plan, result.contact
+    u = trajectory_torques(config.arm, plan.problem.prefix, plan.x, config.tau)
+    no_contact = ({"first_contact_step_reason": "the plan never touches the table"}
+                  if contact.first_contact_step is None else {})
     return {
         "xi": config.xi,
+        "T": config.T,
+        "tau": config.tau,
         "cost": plan.cost,
         "x": plan.x,
+        "times_s": config.times_s,
+        "u": u,
+        "max_abs_torque": float(np.max(np.abs(u))),
         "lambda_table": contact.multiplier,
         "kkt_residual": plan.kkt.max,
         "active_steps": contact.active_steps,
         "first_contact_step": contact.first_contact_step,
+        **no_contact,
         "sliding_steps": contact.sliding_steps,
+        "sliding_time_s": contact.sliding_time_s,
         "solve_time_s": sum(c.plan.solve_time_s for c in result.candidates if c.plan),
         "method": plan.method,
         "optimum": result.optimum,
@@ -51,7 +81,9 @@ def format_text(result: dict[str, Any]) -> None:
           f"(from guess '{result['best_guess']}')")
     steps = result["active_steps"]
     print(f"table contact at {len(steps)} steps, first contact step "
-          f"{result['first_contact_step']}, sliding phase {result['sliding_steps']} steps")
+          f"{result['first_contact_step']}, sliding phase {result['sliding_steps']} steps "
+          f"({result['sliding_time_s']:g} s at tau = {result['tau']:g} s); largest torque "
+          f"{result['max_abs_torque']:.4g} N m")
     for row in result["candidates"]:
         print(f"  guess {row['guess']:<14} -> {row['optimum']:<10} cost {row['cost']:.6g} "
               f"KKT {row['kkt_residual']:.1e}{'  (best)' if row['best'] else ''}")

@@ -13,7 +13,24 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from acmpc_lib.cli.validation import (
+    RHO_MAX,
+    RHO_REASON,
+    SEED_MAX,
+    SEEDS_MAX,
+    SEEDS_REASON,
+    check_horizons,
+    cpu_cap,
+    csv_words,
+    finite_float,
+    horizon_type,
+    integer,
+    positive_int,
+)
 from acmpc_lib.errors import ProblemDefinitionError
+
+TABLE_OFFSET_MAX = 1.0  # [m] the arm reaches l1 + l2 = 1 m
+TOLERANCE_MAX = 10.0  # [rad or m] wider than any distance in the arm's workspace
 
 NAME = "scenario"
 HELP = "run closed-loop scenario 1-4 (plan vs closed loop, compliance, contact) and report metrics"
@@ -21,34 +38,58 @@ HELP = "run closed-loop scenario 1-4 (plan vs closed loop, compliance, contact) 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("number", type=int, choices=[1, 2, 3, 4], help="scenario 1..4")
-    parser.add_argument("--seed", type=int, default=0, help="first noise seed (default 0)")
-    parser.add_argument("--seeds", type=int, default=1, help="number of seeds (default 1)")
-    parser.add_argument("--H", type=int, nargs="+", default=None,
+    parser.add_argument("--seed", type=integer(0, SEED_MAX, reason="the seed range every NumPy "
+                                               "generator accepts"),
+                        default=0, help="first noise seed (default 0)")
+    parser.add_argument("--seeds", type=positive_int(SEEDS_MAX, reason=SEEDS_REASON), default=1,
+                        help=f"number of seeds, 1..{SEEDS_MAX} (default 1)")
+    parser.add_argument("--H", type=horizon_type(), nargs="+", default=None,
                         help="ACMPC horizon(s): scenario 1/4 the horizon (default 5); "
                              "scenario 2/3 the list of horizons to compare")
-    parser.add_argument("--table-offset", type=float, default=None,
+    parser.add_argument("--table-offset", type=finite_float(
+                            -TABLE_OFFSET_MAX, TABLE_OFFSET_MAX,
+                            reason="the arm reaches l1 + l2 = 1 m"), default=None,
                         help="move the simulator's table up by D metres (default 0; "
                              "scenario 4: 0.05)")
-    parser.add_argument("--rho", type=float, default=None, help="tube weight (default 1)")
-    parser.add_argument("--tolerance", type=float, default=None,
+    parser.add_argument("--rho", type=finite_float(0.0, RHO_MAX, reason=RHO_REASON),
+                        default=None, help="tube weight (default 1)")
+    parser.add_argument("--tolerance", type=finite_float(
+                            0.0, TOLERANCE_MAX, lo_open=True,
+                            reason="wider than any distance in the arm's workspace"),
+                        default=None,
                         help="tolerance band for t_b (default 0.05 rad)")
     parser.add_argument("--space", choices=["joint", "ee"], default=None,
                         help="where t_b measures the distance to the plan (default joint)")
-    parser.add_argument("--controllers", type=str, default=None,
+    parser.add_argument("--controllers", type=csv_words, default=None,
                         help="comma-separated subset of the scenario's controllers")
-    parser.add_argument("--jobs", type=int, default=None, help="parallel processes")
+    parser.add_argument("--jobs", type=positive_int(cpu_cap(), reason="the number of CPUs of "
+                                                    "this machine; more processes only compete"),
+                        default=None, help="parallel processes (at most the CPU count)")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
                              "extension of thesis 6.2) beside 'acmpc'")
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
-    from acmpc_lib.studies.scenarios import run_scenario, scenario_config, scenario_controllers
+def validate(args: argparse.Namespace) -> None:
+    """Seeds within range, horizons within the task (same rule as every subcommand), the
+    controller names; everything before the plan is solved."""
+    if args.seed + args.seeds - 1 > SEED_MAX:
+        raise ProblemDefinitionError(
+            f"seeds {args.seed}..{args.seed + args.seeds - 1} go above {SEED_MAX}.",
+            term="seed", hint="use a smaller --seed.")
+    if args.H:
+        from acmpc_lib.tasks.sliding import TaskConfig
+
+        check_horizons(args.H, TaskConfig().T)
+    _controllers(args)
+
+
+def _controllers(args: argparse.Namespace) -> tuple[dict[str, int | None], dict[str, Any]]:
+    """The controllers to run and the horizon override (raises on a bad selection)."""
+    from acmpc_lib.studies.scenarios import scenario_controllers
 
     n = args.number
-    overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,
-                                 "tolerance_space": args.space,
-                                 "table_offset": args.table_offset}
+    overrides: dict[str, Any] = {}
     horizons = args.H
     if n in (1, 4) and horizons:
         if len(horizons) != 1:
@@ -64,13 +105,25 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                                          "--extension --table-offset D")
         controllers["acmpc_extended"] = controllers.get("acmpc")
     if args.controllers:
-        wanted = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        wanted = args.controllers
         unknown = [c for c in wanted if c not in controllers]
         if unknown:
             raise ProblemDefinitionError(
                 f"scenario {n} has no controller {unknown}.", term="controllers",
                 hint=f"choose from {sorted(controllers)}.")
         controllers = {c: controllers[c] for c in wanted}
+    return controllers, overrides
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from acmpc_lib.studies.scenarios import run_scenario, scenario_config
+
+    n = args.number
+    overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,
+                                 "tolerance_space": args.space,
+                                 "table_offset": args.table_offset}
+    controllers, h_override = _controllers(args)
+    overrides.update(h_override)
     config = scenario_config(n, **overrides)
     result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
                           n_jobs=args.jobs)

@@ -5,6 +5,19 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from acmpc_lib.cli.validation import (
+    Q_MAX,
+    Q_REASON,
+    RHO_MAX,
+    RHO_REASON,
+    bounded_float,
+    check_horizons,
+    finite_float,
+    horizon_type,
+    nonempty,
+    xi_type,
+)
+from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.mpc import BACKENDS, LINEARIZATIONS
 from acmpc_lib.mpc.cost_to_go import MODES
 from acmpc_lib.studies.shooting_task import check_direct_is_lower_bound, shoot_task
@@ -15,29 +28,47 @@ HELP = "forward-shoot the sliding task (5.5) with the ACMPC step for several hor
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--xi", type=float, default=0.025,
+    parser.add_argument("--xi", type=xi_type(), default=0.025,
                         help="pull-to-table weight xi of the plan (default 0.025)")
-    parser.add_argument("--rho", type=float, default=0.0,
+    parser.add_argument("--rho", type=finite_float(0.0, RHO_MAX, reason=RHO_REASON), default=0.0,
                         help="tube weight rho (default 0, as in the thesis's Fig 5.4)")
-    parser.add_argument("--H", type=int, nargs="+", default=[1, 2, 5, 10, 20, 50],
+    parser.add_argument("--H", type=horizon_type(), nargs="+", default=[1, 2, 5, 10, 20, 50],
                         help="horizons to shoot with (default 1 2 5 10 20 50)")
     parser.add_argument("--backend", choices=BACKENDS, default="clarabel",
                         help="QP back-end (default clarabel, the fast direct path)")
-    parser.add_argument("--solver", default="daqp",
+    parser.add_argument("--solver", type=nonempty, default=None,
                         help="qpsolvers solver for --backend qpsolvers (default daqp)")
     parser.add_argument("--cost-to-go", choices=[m for m in MODES if m != "fixed"],
                         default="penalised", help="cost-to-go mode (default penalised)")
     parser.add_argument("--linearization", choices=LINEARIZATIONS, default="plan",
                         help="linearize about the plan or the previous prediction")
-    parser.add_argument("--start", type=float, nargs=2, metavar=("Q1", "Q2"), default=None,
+    parser.add_argument("--start", type=bounded_float(Q_MAX, Q_REASON), nargs=2,
+                        metavar=("Q1", "Q2"), default=None,
                         help="start the shooting at rest at (Q1, Q2) [rad] instead of the "
                         "plan's start; the direct cost is then re-solved from there")
+
+
+def validate(args: argparse.Namespace) -> None:
+    """Horizons within the task; ``--solver`` only with ``--backend qpsolvers`` and known."""
+    check_horizons(args.H, TaskConfig().T)
+    if args.solver is not None:
+        if args.backend != "qpsolvers":
+            raise ProblemDefinitionError(
+                f"--solver {args.solver} only applies with --backend qpsolvers (the "
+                f"{args.backend} back-end has its own solver).", term="solver",
+                hint="add --backend qpsolvers, or drop --solver.")
+        import qpsolvers
+
+        if args.solver not in qpsolvers.available_solvers:
+            raise ProblemDefinitionError(
+                f"qpsolvers has no installed solver {args.solver!r}.", term="solver",
+                hint=f"choose from {sorted(qpsolvers.available_solvers)}.")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Shoot for every H; return costs, worst true table violations, direct cost, fallbacks."""
     plan_result = generate_trajectory(TaskConfig(xi=args.xi))
-    solver = args.solver if args.backend == "qpsolvers" else "clarabel"
+    solver = (args.solver or "daqp") if args.backend == "qpsolvers" else "clarabel"
     curve = shoot_task(plan_result, args.H, rho=args.rho, cost_to_go=args.cost_to_go,
                        linearization=args.linearization,
                        start=None if args.start is None else tuple(args.start),

@@ -13,6 +13,7 @@ banded, and the Gauss-Newton Hessian ``2 J^T J`` has block half-bandwidth ``k``
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -154,8 +155,10 @@ class KOMOProblem:
                 term="prefix", hint="e.g. np.zeros((2, n)) for an acceleration (k=2) problem.")
         if not np.all(np.isfinite(prefix)):
             raise ProblemDefinitionError("the prefix contains NaN or inf.", term="prefix")
-        if int(T) < 1:
-            raise ProblemDefinitionError(f"T must be at least 1, got {T}.")
+        if not isinstance(T, numbers.Integral) or isinstance(T, bool) or T < 1:
+            raise ProblemDefinitionError(
+                f"T must be a positive integer (number of time steps), got {T!r}.",
+                term="T", hint="e.g. T=50; a float such as 1.7 is not rounded for you.")
         self.T = int(T)
         self.prefix = prefix
         self.k, self.n = prefix.shape

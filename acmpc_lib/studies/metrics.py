@@ -20,7 +20,11 @@ Definitions
   larger ``t_b``, the longer the controller lets the system stay away from the plan: the
   more compliant it is, and the *smaller* ``eta_c``.
 * **first contact time**: the first simulation instant at which the end-effector
-  penetrates the table (gap ``D_c < 0``) [s].
+  penetrates the table (gap ``D_c < 0``) [s]; ``nan`` when it never does.
+* **undefined values in JSON** (:func:`explain_undefined`): ``t_b = inf`` (never settles)
+  makes ``t_b`` *and* ``eta_c`` ``null`` with ``"t_b_reason"`` / ``"eta_c_reason"`` beside them;
+  ``t_b = 0`` makes ``eta_c`` ``null`` (unbounded); no contact makes ``first_contact_time``
+  ``null`` with ``"first_contact_time_reason"``. No other metric may be non-finite.
 * **planned sliding phase**: control steps ``s`` from the first to the last step where the
   plan touches the table (:func:`acmpc_lib.tasks.sliding.contact_summary`); in time, the periods
   ``[s tau, (s+1) tau]``.
@@ -33,7 +37,9 @@ Definitions
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -60,6 +66,33 @@ class Metrics:
 
 
 METRIC_NAMES: tuple[str, ...] = tuple(Metrics.__dataclass_fields__)
+
+#: why a metric has no finite value (the JSON then holds ``null`` and ``<name>_reason``)
+T_B_NEVER = "never within the band before the end"
+ETA_C_NEVER = "t_b is undefined: never within the band before the end"
+ETA_C_UNBOUNDED = "t_b = 0: never left the band after the disturbance, so 1/t_b is unbounded"
+NO_CONTACT = "the end-effector never touched the table"
+
+
+def explain_undefined(values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` (:meth:`Metrics.as_dict`) with every undefined metric as ``None`` and a
+    ``"<name>_reason"`` beside it (module docstring, "undefined values in JSON"); finite
+    values are kept, any other non-finite value is left for the caller to reject."""
+    out = dict(values)
+    reasons: dict[str, str] = {}
+    t_b = values.get("t_b")
+    if t_b is not None and t_b == math.inf:
+        reasons["t_b"] = T_B_NEVER
+        reasons["eta_c"] = ETA_C_NEVER
+    elif t_b == 0 and values.get("eta_c") == math.inf:
+        reasons["eta_c"] = ETA_C_UNBOUNDED
+    fct = values.get("first_contact_time")
+    if fct is not None and math.isnan(fct):
+        reasons["first_contact_time"] = NO_CONTACT
+    for name, why in reasons.items():
+        out[name] = None
+        out[f"{name}_reason"] = why
+    return out
 
 
 def tracking_error(output: np.ndarray, reference: np.ndarray) -> np.ndarray:

@@ -19,13 +19,14 @@ import numpy as np
 
 from acmpc_lib.arm.transcription import trajectory_torques
 from acmpc_lib.controllers.base import Controller
-from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.errors import ACMPCError, ProblemDefinitionError
 from acmpc_lib.studies.metrics import (
     METRIC_NAMES,
     Metrics,
     closed_loop_cost,
     compliance,
     contact_stats,
+    explain_undefined,
     first_contact_time,
     settling_time,
     tracking_error,
@@ -388,6 +389,8 @@ class ScenarioRun:
     runs: ``{controller: [ClosedLoopResult per seed]}``.
     metrics: ``{controller: [Metrics per seed]}``.
     planned: the shared :class:`PlannedTask`.
+    failures: ``{controller: {seed: error message}}`` of the runs that raised a library
+        error (e.g. the simulation diverged); ``runs``/``metrics`` hold the other seeds.
     """
 
     scenario: int
@@ -396,6 +399,7 @@ class ScenarioRun:
     runs: dict[str, list[ClosedLoopResult]]
     metrics: dict[str, list[Metrics]]
     planned: PlannedTask
+    failures: dict[str, dict[int, str]] = field(default_factory=dict)
 
     def summary(self) -> dict[str, dict[str, Any]]:
         """``{controller: {metric: value}}`` for one seed, ``{metric: {"mean", "std"}}`` else."""
@@ -408,7 +412,45 @@ class ScenarioRun:
         params["sliding_steps"] = [int(self.planned.sliding_steps[0]),
                                    int(self.planned.sliding_steps[-1])] \
             if self.planned.sliding_steps.size else []
-        return {"scenario": self.scenario, "params": params, "controllers": self.summary()}
+        controllers = {name: summarize_json(ms, [r.info["seed"] for r in self.runs[name]])
+                       for name, ms in self.metrics.items()}
+        status = {}
+        for name in self.metrics:
+            failed = self.failures.get(name, {})
+            status[name] = [{"seed": sd, "status": "failed" if sd in failed else "ok",
+                             **({"error": failed[sd]} if sd in failed else {})}
+                            for sd in self.seeds]
+        return {"scenario": self.scenario, "params": params, "controllers": controllers,
+                "seed_status": status}
+
+
+def summarize_json(metrics: list[Metrics], seeds: list[int]) -> dict[str, Any]:
+    """:func:`summarize` for the JSON output: undefined metrics are ``None`` with a
+    ``"<name>_reason"`` (:func:`~acmpc_lib.studies.metrics.explain_undefined`); over several
+    seeds the mean/std use the seeds where the metric is defined and the reason names the
+    seeds left out. With no successful seed every metric is ``None`` with a reason."""
+    if not metrics:
+        out: dict[str, Any] = {}
+        for key in METRIC_NAMES:
+            out[key] = None
+            out[f"{key}_reason"] = "every seed failed (see seed_status)"
+        return out
+    dicts = [explain_undefined(m.as_dict()) for m in metrics]
+    if len(dicts) == 1:
+        return dicts[0]
+    out = {}
+    for key in METRIC_NAMES:
+        kept = np.array([d[key] for d in dicts if d[key] is not None], float)
+        left = [sd for sd, d in zip(seeds, dicts, strict=True) if d[key] is None]
+        if kept.size:
+            out[key] = {"mean": float(np.mean(kept)), "std": float(np.std(kept))}
+        else:
+            out[key] = {"mean": None, "std": None}
+        if left:
+            why = "; ".join(sorted({d[f"{key}_reason"] for d in dicts if d[key] is None}))
+            out[f"{key}_reason"] = (f"undefined for every seed: {why}" if not kept.size else
+                                    f"seeds {left} left out of the mean: {why}")
+    return out
 
 
 def summarize(metrics: list[Metrics]) -> dict[str, Any]:
@@ -437,15 +479,20 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
     """Worker: set one controller up once and run it for several seeds."""
     planned = planned_task(config.xi)
     ctrl = make_controller(name, planned, config, horizon)
-    runs, metrics = [], []
+    runs, metrics, failures = [], [], {}
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
     for seed in seeds:
-        sim = make_simulator(planned, config, seed)
-        res = run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix, q0=q0,
-                              info={"seed": seed, "scenario": scenario})
+        try:  # one diverging seed must not take the others with it (issue 17.4)
+            sim = make_simulator(planned, config, seed)
+            res = run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix, q0=q0,
+                                  info={"seed": seed, "scenario": scenario})
+            m = evaluate(res, planned, config)
+        except ACMPCError as exc:
+            failures[seed] = f"{type(exc).__name__}: {exc}"
+            continue
         runs.append(res)
-        metrics.append(evaluate(res, planned, config))
-    return runs, metrics
+        metrics.append(m)
+    return runs, metrics, failures
 
 
 def run_scenario(scenario: int, controllers: dict[str, int | None], config: ScenarioConfig,
@@ -480,14 +527,21 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
         outs = [_run_chunk(name, h, config, part, scenario) for name, h, part in jobs]
     runs: dict[str, list[ClosedLoopResult]] = {name: [] for name in controllers}
     metrics: dict[str, list[Metrics]] = {name: [] for name in controllers}
-    for (name, _, _), (r, m) in zip(jobs, outs, strict=True):
+    failures: dict[str, dict[int, str]] = {}
+    for (name, _, _), (r, m, f) in zip(jobs, outs, strict=True):
         runs[name].extend(r)
         metrics[name].extend(m)
+        if f:
+            failures.setdefault(name, {}).update(f)
+    if failures and not any(runs.values()):  # nothing succeeded: that is the answer
+        name = next(iter(failures))
+        seed0 = min(failures[name])
+        raise ACMPCError(f"every run failed; {name}, seed {seed0}: {failures[name][seed0]}")
     for name in controllers:  # back to seed order
         order = np.argsort([r.info["seed"] for r in runs[name]])
         runs[name] = [runs[name][i] for i in order]
         metrics[name] = [metrics[name][i] for i in order]
-    return ScenarioRun(scenario, config, seed_list, runs, metrics, planned)
+    return ScenarioRun(scenario, config, seed_list, runs, metrics, planned, failures)
 
 
 def scenario_config(scenario: int, **overrides: Any) -> ScenarioConfig:

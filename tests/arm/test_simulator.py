@@ -161,7 +161,7 @@ def test_force_disturbance_window_changes_only_after_it_starts():
 
 
 def test_log_shapes_and_times():
-    log = simulate(ARM, [0.1, 0.2], [0, 0], np.zeros((5, 2)), contact=TableContact())
+    log = simulate(ARM, [1.2, 0.3], [0, 0], np.zeros((5, 2)), contact=TableContact())
     assert log.t.shape == (6,) and np.allclose(log.t, np.arange(6) * TAU)
     assert log.q.shape == log.dq.shape == log.ee.shape == (6, 2)
     assert log.u.shape == log.noise.shape == (5, 2)

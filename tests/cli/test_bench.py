@@ -75,6 +75,4 @@ def test_bench_text_output_names_skipped_sections(capsys, monkeypatch):
 
 
 def test_bench_unknown_section_exits_2(capsys):
-    with pytest.raises(SystemExit) as err:
-        main(["bench", "--only", "nonsense"])
-    assert err.value.code == 2
+    assert main(["bench", "--only", "nonsense"]) == 2

@@ -1,0 +1,147 @@
+"""Fuzz every CLI option (issue 17.1), driven by the data in ``fuzz_cases.py``.
+
+Each case must either be rejected cleanly (exit 2, exactly one stderr line, no traceback,
+within 10 s) or, for a valid value, exit 0 with exactly one JSON object whose numbers are
+finite (a ``null`` only where the subcommand's base run has one too, or with a
+``<name>_reason`` beside it). Cases run in process through ``acmpc_lib.cli.main``; a few run
+as real subprocesses. Valid values of ``figures`` (a notebook kernel per case) are checked
+up to the end of argument validation in process, and once for real in a subprocess.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import sys
+import time
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import pytest
+
+from acmpc_lib.cli import build_parser, main
+from tests.cli import fuzz_cases
+from tests.cli.fuzz_runner import classify, number_paths, run_one
+
+LIMIT_S = 10.0
+ROOT = Path(__file__).resolve().parents[2]
+CASES = fuzz_cases.cases()
+# valid cases whose work is a kernel start: validated in process, run once as a subprocess
+VALIDATE_ONLY = {"figures"}
+
+
+def run_in_process(argv: list[str]) -> tuple[int | None, str, str, float]:
+    """``main(argv)`` with stdout/stderr captured; a raised exception becomes a
+    traceback-like stderr (so the classifier counts it as one)."""
+    out, err = io.StringIO(), io.StringIO()
+    start = time.perf_counter()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:
+            rc = exc.code if isinstance(exc.code, int) else 1
+        except BaseException as exc:  # noqa: BLE001 - the test must see it, not crash
+            err.write(f"Traceback (most recent call last):\n{type(exc).__name__}: {exc}\n")
+            rc = 1
+    return rc, out.getvalue(), err.getvalue(), time.perf_counter() - start
+
+
+@pytest.fixture(scope="module")
+def base_numbers() -> dict[str, set[str]]:
+    """Paths of the numbers in each subcommand's base run (nulls there must stay numbers)."""
+    fuzz_cases.ensure_tiny_notebooks()
+    out = {}
+    for cmd, argv in fuzz_cases.baselines().items():
+        if cmd in VALIDATE_ONLY:
+            out[cmd] = set()
+            continue
+        rc, stdout, stderr, _ = run_in_process(argv)
+        assert rc == 0, f"base run {argv} failed: {stderr}"
+        import json
+
+        out[cmd] = number_paths(json.loads(stdout))
+    return out
+
+
+def _validate_only(argv: list[str]) -> tuple[int, str]:
+    """Parse and run the subcommand's ``validate`` hook; (exit code, stderr)."""
+    err = io.StringIO()
+    with redirect_stderr(err):
+        try:
+            args = build_parser().parse_args(argv)
+            hook = getattr(args._module, "validate", None)
+            if hook is not None:
+                hook(args)
+        except SystemExit as exc:
+            return int(exc.code), err.getvalue()
+        except Exception as exc:  # noqa: BLE001
+            return 2, f"{type(exc).__name__}: {exc}\n"
+    return 0, ""
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_fuzz_case(case: fuzz_cases.Case, base_numbers: dict[str, set[str]]) -> None:
+    fuzz_cases.ensure_tiny_notebooks()
+    if case.cmd in VALIDATE_ONLY and case.ok is not False:
+        rc, err = _validate_only(case.argv)
+        if case.ok:
+            assert rc == 0, f"{case.argv}: a valid value was rejected: {err}"
+        else:
+            assert rc in (0, 2) and "Traceback" not in err
+        return
+    rc, out, err, secs = run_in_process(case.argv)
+    category, detail = classify(rc, out, err, case.ok, base_numbers.get(case.cmd))
+    assert secs < LIMIT_S, f"{case.argv} took {secs:.1f} s"
+    if case.ok is True:
+        assert category == "ok", f"{case.argv}: {category}: {detail}"
+    elif case.ok is False:
+        assert category == "clean", f"{case.argv}: {category}: {detail}"
+    else:
+        assert category in ("clean", "ok"), f"{case.argv}: {category}: {detail}"
+
+
+def test_most_rejections_happen_at_validation() -> None:
+    """The enumeration is mostly bad values, and they are caught before any work."""
+    bad = [c for c in CASES if c.ok is False]
+    assert len(bad) > 0.7 * len(CASES)
+    rejected = sum(_validate_only(c.argv)[0] == 2 for c in bad)
+    assert rejected >= 0.95 * len(bad), f"only {rejected} of {len(bad)} fail at validation"
+
+
+SUBPROCESS_CASES = [
+    (["oned", "--T", "1.7", "--json"], 2),                       # argparse type check
+    (["simulate", "--duration", "0.015", "--json"], 2),          # cross-option check
+    (["model", "--q", "0.3", "0.2", "--json"], 0),               # a valid run
+    (["figures", "--notebooks", fuzz_cases.TINY_NOTEBOOKS, "--only", "00", "--out",
+      fuzz_cases.FIGURES_OUT, "--json"], 0),                     # a kernel, for real
+]
+
+
+@pytest.mark.parametrize("argv,code", SUBPROCESS_CASES, ids=[a[0] + "-" + a[1] for a, _ in
+                                                              SUBPROCESS_CASES])
+def test_fuzz_subprocess(argv: list[str], code: int) -> None:
+    """The real process: exit code, one stderr line, no traceback, one JSON object."""
+    fuzz_cases.ensure_tiny_notebooks()
+    rc, out, err, secs = run_one(argv, str(ROOT), 60.0 if argv[0] == "figures" else LIMIT_S)
+    category, detail = classify(rc, out, err, code == 0, None)
+    assert rc == code, f"{argv}: rc={rc} {err}"
+    assert category == ("ok" if code == 0 else "clean"), detail
+    if argv[0] == "figures":
+        assert os.path.isdir(fuzz_cases.FIGURES_OUT)
+
+
+def test_enumeration_is_data() -> None:
+    """Every option of every subcommand is fuzzed (adding an option = adding a line)."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    fuzzed = {(o.cmd, o.option) for o in fuzz_cases.OPTIONS}
+    missing = []
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            if action.dest in ("help", "json") or action.nargs == 0:
+                continue  # flags take no value
+            opt = action.option_strings[0] if action.option_strings else None
+            if (name, opt) not in fuzzed:
+                missing.append(f"{name} {opt or action.dest}")
+    assert not missing, f"options without a fuzz line in fuzz_cases.py: {missing}"
+    assert sys.executable
