@@ -258,3 +258,62 @@ def test_cli_model_and_simulate(capsys):
                  "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["max_contact_force"] > 0
     assert main(["simulate", "--duration", "-1"]) == 2
+
+
+# ---------------------------------------------------------------- divergence (issue 17.4)
+def test_huge_torque_is_a_divergence_error_naming_the_torque_not_a_math_error():
+    from acmpc_lib.errors import SimulationDivergedError
+
+    with pytest.raises(SimulationDivergedError) as err:
+        simulate(ARM, [1.0, 0.5], [0, 0], np.full((50, 2), 1e5))
+    text = str(err.value)
+    assert "torque size" in text and "t = " in text and "dq = " in text
+    assert isinstance(err.value, SolverError)  # callers catching SolverError still do
+
+
+def test_divergence_is_caught_at_the_first_substep_beyond_the_speed_bound(monkeypatch):
+    """The bound is checked after every RK4 substep: the error's time is the first substep
+    at which an unchecked integration of the same run exceeds DQ_MAX."""
+    import acmpc_lib.arm.simulator as simulator
+    from acmpc_lib.errors import SimulationDivergedError
+
+    u = np.full((3, 2), 3e4)
+    with pytest.raises(SimulationDivergedError) as err:
+        simulate(ARM, [1.0, 0.5], [0, 0], u)
+    t_error = float(str(err.value).split("diverged at t = ")[1].split(" s")[0])
+    bound = simulator.DQ_MAX
+    monkeypatch.setattr(simulator, "DQ_MAX", np.inf)
+    free = simulate(ARM, [1.0, 0.5], [0, 0], u, record_substeps=True).substeps
+    beyond = np.abs(free.dq).max(axis=1) > bound
+    assert beyond.any()
+    first = int(np.argmax(beyond))
+    assert np.isclose(free.t[first], t_error, rtol=1e-5)
+    assert t_error < TAU * len(u)  # inside the run, not at the end of a control period
+
+
+def test_contact_divergence_blames_the_step_size_against_the_stable_step():
+    from acmpc_lib.errors import SimulationDivergedError
+
+    q0 = _ik_on_table(0.3, -0.60)
+    with pytest.raises(SimulationDivergedError, match="stable step") as err:
+        simulate(ARM, q0, [0, -3.0], np.zeros((100, 2)), contact=TableContact(), substeps=1)
+    assert "torque size" not in str(err.value)
+
+
+def test_start_deep_inside_the_table_or_too_fast_is_rejected():
+    with pytest.raises(ProblemDefinitionError, match="inside the table"):
+        Simulator(ARM, TableContact(height=-0.2)).reset([1.0, 0.5])
+    with pytest.raises(ProblemDefinitionError, match="rad/s"):
+        Simulator(ARM).reset([1.0, 0.5], [1e9, 0.0])
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True, "3"])
+def test_bad_seed_is_a_definition_error(seed):
+    with pytest.raises(ProblemDefinitionError, match="seed"):
+        Simulator(ARM, seed=seed)
+
+
+def test_numpy_integer_seed_repeats_like_the_python_int():
+    a = simulate(ARM, [0.5, 0.5], [0, 0], np.zeros((5, 2)), noise_sigma=25.0, seed=np.int64(3))
+    b = simulate(ARM, [0.5, 0.5], [0, 0], np.zeros((5, 2)), noise_sigma=25.0, seed=3)
+    assert np.array_equal(a.q, b.q)

@@ -145,3 +145,15 @@ def test_enumeration_is_data() -> None:
                 missing.append(f"{name} {opt or action.dest}")
     assert not missing, f"options without a fuzz line in fuzz_cases.py: {missing}"
     assert sys.executable
+
+
+def test_a_non_finite_result_is_an_error_not_a_silent_null() -> None:
+    import numpy as np
+
+    from acmpc_lib.cli import to_jsonable
+    from acmpc_lib.errors import ACMPCError
+
+    assert to_jsonable({"a": [np.float64(1.5), 2], "b": None}) == {"a": [1.5, 2], "b": None}
+    for bad in (float("nan"), np.inf, np.array([0.0, -np.inf])):
+        with pytest.raises(ACMPCError, match="non-finite number .* at 'r.x"):
+            to_jsonable({"r": {"x": bad}})

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.komo import (
     AffineFeature,
     Difference,
@@ -176,3 +177,14 @@ def test_curvature_is_the_hessian_of_the_lagrangian(k):
         total[np.ix_(cols[ok], cols[ok])] += C[np.ix_(ok, ok)]
     np.testing.assert_allclose(total, p.curvature(x, lam, kappa, cost_second_order=True)
                                .toarray(), atol=1e-10)
+
+
+@pytest.mark.parametrize("T", [1.7, 2.0, True, "3", 0, -4])
+def test_T_must_be_a_positive_integer_not_rounded(T):
+    """KOMOProblem(T=1.7) used to become T = 1 silently (issue 17)."""
+    with pytest.raises(ProblemDefinitionError, match="positive integer"):
+        KOMOProblem(T, np.zeros((2, 1)), [])
+
+
+def test_numpy_integer_T_is_accepted():
+    assert KOMOProblem(np.int64(4), np.zeros((2, 1)), []).T == 4

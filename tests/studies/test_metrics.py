@@ -11,6 +11,7 @@ from acmpc_lib.studies.metrics import (
     closed_loop_cost,
     compliance,
     contact_stats,
+    explain_undefined,
     first_contact_time,
     measured_prefix,
     settling_time,
@@ -126,3 +127,26 @@ def test_closed_loop_cost_equals_a_brute_force_sum():
 def test_measured_prefix_uses_backward_differences():
     p = measured_prefix(np.array([1.0, 2.0]), np.array([10.0, -10.0]), TAU)
     np.testing.assert_allclose(p, [[0.9, 2.1], [1.0, 2.0]])
+
+
+def test_undefined_metrics_become_null_with_a_reason():
+    """t_b = inf (never back in the band) and t_b = 0 (never left) computed from synthetic
+    errors; only t_b / eta_c / first_contact_time may turn into None, each with a reason."""
+    t = np.arange(51) * TAU
+    never = settling_time(t, np.ones_like(t), 0.05, 0.0)
+    stays = settling_time(t, np.zeros_like(t), 0.05, 0.0)
+    base = {"cost": 1.5, "first_contact_time": 0.2, "fallbacks": 0}
+    out = explain_undefined({**base, "t_b": never, "eta_c": compliance(never)})
+    assert out["t_b"] is None and out["eta_c"] is None
+    assert out["t_b_reason"] == "never within the band before the end"
+    assert "never within the band" in out["eta_c_reason"]
+    out = explain_undefined({**base, "t_b": stays, "eta_c": compliance(stays)})
+    assert out["t_b"] == 0.0 and out["eta_c"] is None and "unbounded" in out["eta_c_reason"]
+    out = explain_undefined({**base, "t_b": 0.1, "eta_c": compliance(0.1),
+                             "first_contact_time": first_contact_time(t, np.ones_like(t))})
+    assert out["first_contact_time"] is None and "never touched" in \
+        out["first_contact_time_reason"]
+    assert out["t_b"] == 0.1 and out["eta_c"] == pytest.approx(10.0)
+    # any other non-finite value is left alone, for the CLI to reject
+    out = explain_undefined({**base, "cost": float("nan"), "t_b": 0.1, "eta_c": 10.0})
+    assert np.isnan(out["cost"]) and "cost_reason" not in out

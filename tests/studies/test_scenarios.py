@@ -134,9 +134,10 @@ def test_parallel_runs_match_sequential_ones(planned):
 def test_cli_json_shape_one_and_several_seeds(capsys):
     assert main(["scenario", "3", "--json", "--controllers", "pid,aclqr", "--jobs", "1"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"scenario", "params", "controllers"}
+    assert set(out) == {"scenario", "params", "controllers", "seed_status"}
     assert out["scenario"] == 3 and set(out["controllers"]) == {"pid", "aclqr"}
-    assert set(out["controllers"]["pid"]) == set(METRIC_NAMES)
+    assert {k for k in out["controllers"]["pid"] if not k.endswith("_reason")} == \
+        set(METRIC_NAMES)
     assert main(["scenario", "3", "--json", "--controllers", "pid", "--seeds", "2",
                  "--jobs", "1"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -147,3 +148,67 @@ def test_cli_json_shape_one_and_several_seeds(capsys):
 def test_cli_rejects_unknown_controllers(capsys):
     assert main(["scenario", "3", "--json", "--controllers", "nope"]) == 2
     assert "no controller" in capsys.readouterr().err
+
+
+# ------------------------------------------------------ per-seed status (issue 17.4)
+def _diverging_on(monkeypatch, bad_seeds: set[int]) -> None:
+    """Make the simulator of the listed seeds diverge at control step 3."""
+    import acmpc_lib.studies.scenarios as sc
+    from acmpc_lib.errors import SimulationDivergedError
+
+    real = sc.make_simulator
+
+    def make(planned, config, seed):
+        sim = real(planned, config, seed)
+        if seed in bad_seeds:
+            step = sim.make_step
+
+            def failing(u):
+                if len(sim._inputs) == 3:
+                    raise SimulationDivergedError("test divergence", term="Simulator",
+                                                  time_step=3)
+                return step(u)
+
+            sim.make_step = failing
+        return sim
+
+    monkeypatch.setattr(sc, "make_simulator", make)
+
+
+def test_a_diverging_seed_is_reported_and_the_others_are_kept(planned, monkeypatch):
+    cfg = scenario_config(1)
+    alone = {s: run_scenario(1, {"pid": None}, cfg, seed=s, seeds=1, n_jobs=1).metrics["pid"][0]
+             for s in (0, 2)}
+    _diverging_on(monkeypatch, {1})
+    run = run_scenario(1, {"pid": None}, cfg, seed=0, seeds=3, n_jobs=1)
+    assert set(run.failures["pid"]) == {1} and "test divergence" in run.failures["pid"][1]
+    assert [r.info["seed"] for r in run.runs["pid"]] == [0, 2]
+    def untimed(m):
+        return {k: v for k, v in m.as_dict().items() if k != "max_step_time_s"}
+
+    # the others, exactly as when run alone (timing aside)
+    assert [untimed(m) for m in run.metrics["pid"]] == [untimed(alone[0]), untimed(alone[2])]
+    out = run.to_json()
+    assert [e["status"] for e in out["seed_status"]["pid"]] == ["ok", "failed", "ok"]
+    assert "test divergence" in out["seed_status"]["pid"][1]["error"]
+    assert out["controllers"]["pid"]["cost"]["mean"] == pytest.approx(
+        np.mean([alone[0].cost, alone[2].cost]), rel=1e-12)
+
+
+def test_when_every_seed_fails_the_error_is_raised(planned, monkeypatch):
+    from acmpc_lib.errors import ACMPCError
+
+    _diverging_on(monkeypatch, {0, 1})
+    with pytest.raises(ACMPCError, match="every run failed.*test divergence"):
+        run_scenario(1, {"pid": None}, scenario_config(1), seed=0, seeds=2, n_jobs=1)
+
+
+def test_undefined_settling_time_is_null_with_a_reason_in_the_json(capsys):
+    assert main(["scenario", "1", "--json", "--controllers", "acmpc", "--tolerance", "1e-9",
+                 "--jobs", "1"]) == 0
+    m = json.loads(capsys.readouterr().out)["controllers"]["acmpc"]
+    assert m["t_b"] is None and m["eta_c"] is None
+    assert m["t_b_reason"] == "never within the band before the end"
+    assert "never within the band" in m["eta_c_reason"]
+    assert all(v is not None for k, v in m.items()
+               if k not in ("t_b", "eta_c") and not k.endswith("_reason"))
