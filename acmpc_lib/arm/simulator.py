@@ -138,7 +138,7 @@ class Simulator:
                  substeps: int = 10, noise_sigma: float = 0.0, seed: int | None = None,
                  disturbance: ForceDisturbance | None = None,
                  record_substeps: bool = False) -> None:
-        if not (np.isfinite(tau) and tau > 0):
+        if not (isinstance(tau, numbers.Real) and np.isfinite(tau) and tau > 0):
             raise ProblemDefinitionError(f"tau = {tau!r} must be positive.", term="Simulator",
                                          hint="The thesis uses tau = 0.01 s.")
         if (not isinstance(substeps, numbers.Integral) or isinstance(substeps, bool)
@@ -150,7 +150,8 @@ class Simulator:
             raise ProblemDefinitionError(
                 f"seed = {seed!r} must be None or an integer >= 0.", term="Simulator",
                 hint="e.g. seed=0; runs with the same seed repeat exactly.")
-        if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
+        if not (isinstance(noise_sigma, numbers.Real) and np.isfinite(noise_sigma)
+                and noise_sigma >= 0):
             raise ProblemDefinitionError(f"noise_sigma = {noise_sigma!r} must be >= 0.",
                                          term="Simulator", hint="The thesis uses 25 N m.")
         self.arm = arm

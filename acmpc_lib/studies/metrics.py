@@ -72,14 +72,17 @@ T_B_NEVER = "never within the band before the end"
 ETA_C_NEVER = "t_b is undefined: never within the band before the end"
 ETA_C_UNBOUNDED = "t_b = 0: never left the band after the disturbance, so 1/t_b is unbounded"
 NO_CONTACT = "the end-effector never touched the table"
+#: the metrics that can be undefined (each has a ``<name>_reason`` key in the JSON)
+UNDEFINABLE = ("t_b", "eta_c", "first_contact_time")
 
 
 def explain_undefined(values: dict[str, Any]) -> dict[str, Any]:
     """``values`` (:meth:`Metrics.as_dict`) with every undefined metric as ``None`` and a
-    ``"<name>_reason"`` beside it (module docstring, "undefined values in JSON"); finite
-    values are kept, any other non-finite value is left for the caller to reject."""
+    ``"<name>_reason"`` beside it (module docstring, "undefined values in JSON"; the reason
+    key of each :data:`UNDEFINABLE` metric is always there, ``None`` when it is defined);
+    finite values are kept, any other non-finite value is left for the caller to reject."""
     out = dict(values)
-    reasons: dict[str, str] = {}
+    reasons: dict[str, str | None] = {}
     t_b = values.get("t_b")
     if t_b is not None and t_b == math.inf:
         reasons["t_b"] = T_B_NEVER
@@ -89,9 +92,11 @@ def explain_undefined(values: dict[str, Any]) -> dict[str, Any]:
     fct = values.get("first_contact_time")
     if fct is not None and math.isnan(fct):
         reasons["first_contact_time"] = NO_CONTACT
-    for name, why in reasons.items():
+    for name in UNDEFINABLE:  # the same keys every time; the reason is None when defined
+        if name in values:
+            out[f"{name}_reason"] = reasons.get(name)
+    for name in reasons:
         out[name] = None
-        out[f"{name}_reason"] = why
     return out
 
 

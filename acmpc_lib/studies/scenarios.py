@@ -446,6 +446,8 @@ def summarize_json(metrics: list[Metrics], seeds: list[int]) -> dict[str, Any]:
             out[key] = {"mean": float(np.mean(kept)), "std": float(np.std(kept))}
         else:
             out[key] = {"mean": None, "std": None}
+        if f"{key}_reason" in dicts[0]:
+            out[f"{key}_reason"] = None
         if left:
             why = "; ".join(sorted({d[f"{key}_reason"] for d in dicts if d[key] is None}))
             out[f"{key}_reason"] = (f"undefined for every seed: {why}" if not kept.size else

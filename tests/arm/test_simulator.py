@@ -317,3 +317,11 @@ def test_numpy_integer_seed_repeats_like_the_python_int():
     a = simulate(ARM, [0.5, 0.5], [0, 0], np.zeros((5, 2)), noise_sigma=25.0, seed=np.int64(3))
     b = simulate(ARM, [0.5, 0.5], [0, 0], np.zeros((5, 2)), noise_sigma=25.0, seed=3)
     assert np.array_equal(a.q, b.q)
+
+
+@pytest.mark.parametrize("kw", [{"tau": "0.01"}, {"tau": 0.0}, {"tau": np.nan},
+                                {"substeps": 2.5}, {"substeps": "10"}, {"substeps": 0},
+                                {"noise_sigma": "25"}, {"noise_sigma": -1.0}])
+def test_bad_constructor_arguments_are_definition_errors(kw):
+    with pytest.raises(ProblemDefinitionError):
+        Simulator(ARM, **kw)
