@@ -39,8 +39,9 @@ HEIGHT_REASON = "ten times the arm's reach l1 + l2 = 1 m"
 #: seeds: the range every NumPy generator accepts, so a run can be repeated anywhere
 SEED_MAX = 2**32 - 1
 #: closed-loop seeds per scenario run
-SEEDS_MAX = 1000
-SEEDS_REASON = "each seed is a full closed-loop run of every controller (~0.5 s each)"
+SEEDS_MAX = 200
+SEEDS_REASON = ("each seed is a full closed-loop run of every controller, ~0.5 s each: 200 "
+                "seeds of scenario 3's five controllers take ~8 min")
 #: tube weight rho: beyond it the tube term swamps the unit-scale cost in double precision
 RHO_MAX = 1e6
 RHO_REASON = "a larger tube weight swamps the task's unit-scale cost in double precision"

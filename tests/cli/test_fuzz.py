@@ -108,6 +108,18 @@ def test_most_rejections_happen_at_validation() -> None:
     assert rejected >= 0.95 * len(bad), f"only {rejected} of {len(bad)} fail at validation"
 
 
+def test_a_resource_cap_says_what_the_cap_is_and_why() -> None:
+    """Every rejected huge value names the cap (or bound, or the task's T) with a reason."""
+    huge = [c for c in CASES if c.id.split("=")[-1].startswith("huge") and c.ok is False
+            and "--controllers" not in c.argv]  # a name list: "1000000000" is just unknown
+    assert len(huge) >= 20
+    for case in huge:
+        rc, _, err, _ = run_in_process(case.argv)
+        assert rc == 2, case.argv
+        assert ("cap" in err or "bound" in err or "longer than the task" in err) and "(" in err, \
+            f"{case.argv}: {err}"
+
+
 SUBPROCESS_CASES = [
     (["oned", "--T", "1.7", "--json"], 2),                       # argparse type check
     (["simulate", "--duration", "0.015", "--json"], 2),          # cross-option check
