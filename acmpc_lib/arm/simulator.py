@@ -241,7 +241,7 @@ class Simulator:
             what = (f"a joint speed reached {max(abs(d1), abs(d2)):.3g} rad/s (bound "
                     f"{DQ_MAX:g} rad/s)")
         else:
-            what = (f"the end-effector is {self._depth(bad[0], bad[1]):.3g} m inside the "
+            what = (f"the end-effector is {self._depth(bad[0], bad[1]):.4g} m inside the "
                     f"table (bound {PENETRATION_MAX:g} m)")
         q1, q2, g1, g2 = good
         state = (f"last finite state q = ({q1:.4g}, {q2:.4g}) rad, dq = ({g1:.4g}, {g2:.4g}) "
@@ -272,9 +272,10 @@ class Simulator:
                 hint = ("increase substeps or lower TableContact.stiffness "
                         "(see contact.stable_step_size).")
             else:
-                cause = (f"contact: the arm is driven into the table (stiffness "
-                         f"{self._table[1]:g} N/m) although h = {h:.3g} s is stable")
-                hint = "check the table height against the motion, or the torque pushing down."
+                cause = (f"contact: the table (stiffness {self._table[1]:g} N/m) does not "
+                         f"hold the arm, although the step h = {h:.3g} s is stable")
+                hint = ("a stiffer table (TableContact.stiffness) holds the arm within the "
+                        "bound; also check the table height and any torque pushing down.")
         else:
             cause = f"step size: h = tau / substeps = {h:.3g} s is too large for this motion"
             hint = "increase substeps."

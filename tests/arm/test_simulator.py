@@ -325,3 +325,17 @@ def test_numpy_integer_seed_repeats_like_the_python_int():
 def test_bad_constructor_arguments_are_definition_errors(kw):
     with pytest.raises(ProblemDefinitionError):
         Simulator(ARM, **kw)
+
+
+def test_a_soft_table_that_lets_the_arm_sink_blames_the_contact():
+    """Falling under gravity onto a 1 kN/m table: the EE sinks beyond the 0.1 m bound while
+    the RK4 step is stable, so the cause is the contact, not the step or the torque."""
+    from acmpc_lib.arm.simulator import PENETRATION_MAX
+    from acmpc_lib.errors import SimulationDivergedError
+
+    soft = TableContact(height=-0.3, stiffness=1e3, damping=100.0)
+    with pytest.raises(SimulationDivergedError, match="Likely cause: contact") as err:
+        simulate(ARM, [1.2, 0.3], [0, 0], np.zeros((100, 2)), contact=soft)
+    assert "stiffer table" in str(err.value)
+    # the static sink m g / k of the whole arm would be far beyond the bound
+    assert ARM.params.m1 * ARM.params.g / soft.stiffness > PENETRATION_MAX
