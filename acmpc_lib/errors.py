@@ -85,3 +85,9 @@ class FallbackWarning(UserWarning):
                  time_step: int | None = None, status: str | None = None) -> None:
         super().__init__(message)
         self.kind, self.time_step, self.status = kind, time_step, status
+
+
+class SimulationDivergedError(SolverError):
+    """The arm simulation left its physical bounds or became non-finite (raised by
+    :class:`acmpc_lib.arm.simulator.Simulator` inside the RK4 substeps, naming ``t``, the
+    state and the likely cause: torque size, contact or step size)."""

@@ -4,8 +4,8 @@ The headless alternative to ``jupyter lab notebooks/``: each notebook runs top t
 a fresh kernel (inline matplotlib backend) and every PNG it displays is written to ``OUT/``,
 named after its chapter and its title (``07_scenario_3_joint_angles.png``; a figure without
 a title is ``NN_cellCC_K.png``). ``OUT/index.md`` lists every figure with its caption, ready
-for slides. A failing cell is reported with its notebook and cell number and the command
-exits non-zero.
+for slides. The notebooks are found and ``OUT`` is checked writable before any notebook runs;
+a failing cell is reported with its notebook and cell number and the command exits non-zero.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from acmpc_lib.cli.validation import check_existing_dir, check_writable_dir, nonempty, positive_int
 from acmpc_lib.errors import ACMPCError
 
 NAME = "figures"
@@ -20,26 +21,37 @@ HELP = "run every chapter notebook headless and write its named figures and an i
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="figures", help="output folder (default: figures/)")
+    parser.add_argument("--out", default="figures",
+                        help="output folder (default: figures/); checked writable first")
     parser.add_argument("--notebooks", default=None,
                         help="folder with the chapter notebooks (default: ./notebooks)")
-    parser.add_argument("--only", nargs="*", default=None,
+    parser.add_argument("--only", nargs="+", type=nonempty, default=None,
                         help="chapter numbers or name fragments to run, e.g. --only 01 04")
-    parser.add_argument("--timeout", type=int, default=600,
-                        help="seconds one notebook may run (default: %(default)s)")
+    parser.add_argument("--timeout", type=positive_int(3600, reason="no chapter needs more "
+                                                       "than a few minutes"),
+                        default=600, help="seconds one notebook may run, 1..3600 (default 600)")
+
+
+def _paths(args: argparse.Namespace) -> list[Path]:
+    from acmpc_lib.course.chapters import chapter_paths, find_root
+
+    if args.notebooks is not None:
+        check_existing_dir(args.notebooks, "--notebooks")
+    root = Path(args.notebooks).parent if args.notebooks else find_root()
+    return chapter_paths(root, args.only)
+
+
+def validate(args: argparse.Namespace) -> None:
+    """Notebooks exist and the output folder is writable, before any notebook runs."""
+    _paths(args)
+    check_writable_dir(args.out, "--out")
 
 
 def run(args: argparse.Namespace) -> dict:
-    from acmpc_lib.course.chapters import chapter_paths, find_root
     from acmpc_lib.course.figures import collect_figures, run_chapter, write_figures
 
-    if args.timeout <= 0:
-        raise ACMPCError(f"--timeout must be a positive number of seconds, got {args.timeout}.")
-    root = Path(args.notebooks).parent if args.notebooks else find_root()
-    if args.notebooks and not Path(args.notebooks).is_dir():
-        raise ACMPCError(f"{args.notebooks} is not a folder.")
-    paths = chapter_paths(root, args.only)
-    out = Path(args.out)
+    paths = _paths(args)
+    out = check_writable_dir(args.out, "--out")
     report, figs = [], []
     for path in paths:
         run = run_chapter(path, timeout=args.timeout)
