@@ -66,7 +66,7 @@ import numpy as np
 
 from acmpc_lib.arm.contact import TableContact
 from acmpc_lib.arm.robot import TwoLinkArm
-from acmpc_lib.arm.simulator import Simulator
+from acmpc_lib.arm.simulator import PENETRATION_MAX, Simulator
 from acmpc_lib.arm.transcription import prefix_from_state
 from acmpc_lib.errors import ProblemDefinitionError
 
@@ -113,6 +113,11 @@ class ZeroOrderHoldSeam:
     jump_tol: residual [rad] accepted silently where the map jumps (contact onset).
     fallbacks: :meth:`torque` calls that ended above ``jump_tol`` since :meth:`reset`.
     discontinuities: calls that stopped at a jump of the map, below ``jump_tol``.
+    outside_model: one-step maps evaluated from a state deeper inside the nominal table than
+        the simulator's penetration bound (``simulator.PENETRATION_MAX``). That happens only
+        when the real table is lower than the controller believes (scenario 4 moved down):
+        the arm is then where the controller's table cannot be, and the map is evaluated
+        without the table (free motion) instead of with a contact force no real table gives.
     last: the :class:`SeamSolve` of the last :meth:`torque`.
     """
 
@@ -127,7 +132,9 @@ class ZeroOrderHoldSeam:
     fallbacks: int = 0
     discontinuities: int = 0
     last: SeamSolve | None = None
+    outside_model: int = 0
     _sim: Simulator | None = field(default=None, repr=False)
+    _free: Simulator | None = field(default=None, repr=False)
     _previous: tuple[int, np.ndarray] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
@@ -147,6 +154,8 @@ class ZeroOrderHoldSeam:
         if self._sim is None:
             self._sim = Simulator(self.arm, self.contact, tau=self.tau, substeps=self.substeps,
                                   noise_sigma=0.0, seed=0).setup()
+            self._free = Simulator(self.arm, None, tau=self.tau, substeps=self.substeps,
+                                   noise_sigma=0.0, seed=0).setup()
         return self
 
     def reset(self) -> None:
@@ -155,6 +164,7 @@ class ZeroOrderHoldSeam:
         self._previous = None
         self.fallbacks = 0
         self.discontinuities = 0
+        self.outside_model = 0
         self.last = None
 
     # ------------------------------------------------------------------ the one-step map
@@ -166,7 +176,10 @@ class ZeroOrderHoldSeam:
         ``(q, dq)``. The time origin is irrelevant (no disturbance).
         """
         sim = self.setup()._sim
-        assert sim is not None
+        assert sim is not None and self._free is not None
+        if sim._depth(float(q[0]), float(q[1])) > PENETRATION_MAX:
+            self.outside_model += 1
+            sim = self._free
         sim.reset(q, dq)
         return sim.make_step(u)
 

@@ -195,7 +195,7 @@ def _nmpc(args: argparse.Namespace) -> dict[str, Any]:
     """NMPC (CasADi + IPOPT) step times beside ACMPC's, see acmpc_lib.bench.nmpc_timing."""
     from acmpc_lib.bench.nmpc_timing import nmpc_step_timing
 
-    horizons = [int(h) for h in str(args.horizons).split(",") if h.strip()]
+    horizons = list(args.horizons)
     return nmpc_step_timing(horizons, xi=args.xi).as_dict()
 
 

@@ -12,6 +12,7 @@ import argparse
 import math
 from pathlib import Path
 
+from acmpc_lib.cli.validation import finite_float, nonempty
 from acmpc_lib.errors import ACMPCError
 
 NAME = "book"
@@ -19,12 +20,15 @@ HELP = "build the course website from the executed chapters (offline, math as Ma
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="build/site", help="site folder (default: %(default)s)")
-    parser.add_argument("--only", nargs="*", default=None,
+    parser.add_argument("--out", type=nonempty, default="build/site",
+                        help="site folder (default: %(default)s)")
+    parser.add_argument("--only", nargs="+", type=nonempty, default=None,
                         help="chapter numbers or name fragments, e.g. --only 01 07")
-    parser.add_argument("--timeout", type=float, default=600,
+    parser.add_argument("--timeout", type=finite_float(0.0, 3600.0, lo_open=True, what="--timeout",
+                                                       reason="a chapter runs in well under a "
+                                                       "minute"), default=600,
                         help="seconds one chapter may run (default: %(default)s)")
-    parser.add_argument("--course", default=None,
+    parser.add_argument("--course", type=nonempty, default=None,
                         help="course folder with notebooks/ (default: this repository)")
 
 

@@ -33,12 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _paths(args: argparse.Namespace) -> list[Path]:
-    from acmpc_lib.course.chapters import chapter_paths, find_root
+    from acmpc_lib.course.chapters import chapter_paths, find_root, notebook_paths
 
     if args.notebooks is not None:
-        check_existing_dir(args.notebooks, "--notebooks")
-    root = Path(args.notebooks).parent if args.notebooks else find_root()
-    return chapter_paths(root, args.only)
+        return notebook_paths(check_existing_dir(args.notebooks, "--notebooks"), args.only)
+    return chapter_paths(find_root(), args.only)
 
 
 def validate(args: argparse.Namespace) -> None:

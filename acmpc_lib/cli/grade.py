@@ -15,6 +15,7 @@ import math
 import sys
 from pathlib import Path
 
+from acmpc_lib.cli.validation import finite_float, nonempty
 from acmpc_lib.errors import ACMPCError
 
 NAME = "grade"
@@ -24,13 +25,15 @@ HELP = "execute submitted notebooks, write a gradebook CSV and one feedback file
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("submissions", nargs="+",
                         help="submitted notebooks (a folder stands for every .ipynb in it)")
-    parser.add_argument("--out", default="gradebook.csv",
+    parser.add_argument("--out", type=nonempty, default="gradebook.csv",
                         help="gradebook CSV (default: %(default)s)")
-    parser.add_argument("--feedback", default=None,
+    parser.add_argument("--feedback", type=nonempty, default=None,
                         help="folder for the feedback files (default: <out stem>_feedback/)")
-    parser.add_argument("--timeout", type=float, default=300.0,
+    parser.add_argument("--timeout", type=finite_float(0.0, 3600.0, lo_open=True, what="--timeout",
+                                                       reason="a chapter runs in well under a "
+                                                       "minute"), default=300.0,
                         help="seconds one notebook may run (default: %(default)s)")
-    parser.add_argument("--course", default=None,
+    parser.add_argument("--course", type=nonempty, default=None,
                         help="hand-out or repository whose chapters define the exercises "
                              "(default: this repository)")
 

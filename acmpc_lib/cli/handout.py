@@ -5,15 +5,18 @@ from __future__ import annotations
 
 import argparse
 
+from acmpc_lib.cli.validation import nonempty
+
 NAME = "handout"
 HELP = "write the student hand-out: chapters without solutions, library, data, README"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", required=True, help="folder to write (must be empty)")
+    parser.add_argument("--out", type=nonempty, required=True,
+                        help="folder to write (must be empty)")
     parser.add_argument("--force", action="store_true",
                         help="replace the folder's contents if it is not empty")
-    parser.add_argument("--course", default=None,
+    parser.add_argument("--course", type=nonempty, default=None,
                         help="course folder with notebooks/ (default: this repository)")
 
 

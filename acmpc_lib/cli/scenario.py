@@ -14,6 +14,7 @@ plan every controller executes; ``--noise-sigma 0`` shows how close each gets to
 from __future__ import annotations
 
 import argparse
+import re
 from typing import Any
 
 from acmpc_lib.cli.validation import (
@@ -34,6 +35,18 @@ from acmpc_lib.errors import ProblemDefinitionError
 
 TABLE_OFFSET_MAX = 1.0  # [m] the arm reaches l1 + l2 = 1 m
 TOLERANCE_MAX = 10.0  # [rad or m] wider than any distance in the arm's workspace
+
+SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://\S+$|^[\w.-]+:\d+$")
+
+
+def scheduler_address(text: str) -> str:
+    """``--scheduler``: a Dask scheduler address, ``tcp://host:port`` or ``host:port``."""
+    if not SCHEDULER_RE.match(text.strip()):
+        raise argparse.ArgumentTypeError(
+            f"--scheduler must be a Dask scheduler address like tcp://127.0.0.1:8786, "
+            f"got {text!r}")
+    return text.strip()
+
 
 NAME = "scenario"
 HELP = "run closed-loop scenario 1-4 (plan vs closed loop, compliance, contact) and report metrics"
@@ -81,7 +94,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=positive_int(cpu_cap(), reason="the number of CPUs of "
                                                     "this machine; more processes only compete"),
                         default=None, help="parallel processes (at most the CPU count)")
-    parser.add_argument("--scheduler", type=str, default=None, metavar="ADDRESS",
+    parser.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDRESS",
                         help="run the seeds on a Dask cluster (e.g. tcp://host:8786)")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "

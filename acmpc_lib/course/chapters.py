@@ -67,13 +67,18 @@ def find_root(arg: str | None = None) -> Path:
 
 
 def chapter_paths(root: Path, only: list[str] | None = None) -> list[Path]:
-    """The chapter notebooks ``notebooks/NN_*.ipynb`` of ``root`` (``only``: numbers or name
-    fragments, e.g. ``["01", "07"]``)."""
-    paths = sorted((root / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+    """The chapter notebooks ``notebooks/NN_*.ipynb`` of the course folder ``root`` (``only``:
+    numbers or name fragments, e.g. ``["01", "07"]``)."""
+    return notebook_paths(root / "notebooks", only)
+
+
+def notebook_paths(folder: Path, only: list[str] | None = None) -> list[Path]:
+    """The chapter notebooks ``NN_*.ipynb`` in ``folder`` itself (see :func:`chapter_paths`)."""
+    paths = sorted(Path(folder).glob("[0-9][0-9]_*.ipynb"))
     if only:
         paths = [p for p in paths if any(o in p.name for o in only)]
     if not paths:
-        raise ACMPCError(f"no chapter notebooks found in {root / 'notebooks'}"
+        raise ACMPCError(f"no chapter notebooks found in {folder}"
                          + (f" matching {only}" if only else "") + ".",
                          hint="run from the repository root or pass the course folder.")
     return paths

@@ -11,12 +11,14 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from acmpc_lib.arm.contact import TableContact, effective_mass, stable_step_size
 from acmpc_lib.arm.robot import TwoLinkArm
 from acmpc_lib.arm.simulator import simulate
-from acmpc_lib.errors import SolverError
+from acmpc_lib.errors import ACMPCError, SimulationDivergedError, SolverError
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
 from acmpc_lib.exercises.answers import AnswerError, parse_array, parse_number, require_type
 
@@ -28,6 +30,15 @@ TABLE_X = 0.3
 """x-position [m] of the EE centre on the table in exercise 4.1."""
 CONTROL_PERIOD = 0.01
 """The control period [s] of exercise 4.2: one RK4 step per period."""
+
+
+def _divergence(err: ACMPCError) -> str:
+    """The physical part of a :class:`SimulationDivergedError`: ``"after 0.12 s (the
+    end-effector is 0.12 m inside the table ...)"``; the whole message if it has another form."""
+    m = re.search(r"diverged at t = (\S+) s \(RK4 substep [^)]*\): (.*?); ", err.bare_message)
+    if m is None:
+        return f"({err.bare_message})"
+    return f"after {float(m.group(1)):.3g} s ({m.group(2)})"
 
 
 def pose_on_table(arm: TwoLinkArm, x: float, y: float, elbow: int = 1) -> np.ndarray:
@@ -62,7 +73,18 @@ def check_static_torque(arm: TwoLinkArm, u_pred: np.ndarray,
         return not_yet(name, "the table was changed; the exercise uses the default table.",
                        "leave the table argument out.")
     q = exercise_41_pose(arm, table)
-    log = simulate(arm, q, np.zeros(2), np.tile(u_pred, (20, 1)), contact=table)
+    try:
+        log = simulate(arm, q, np.zeros(2), np.tile(u_pred, (20, 1)), contact=table)
+    except SimulationDivergedError as err:  # the arm is flung out of its physical bounds
+        return not_yet(name, f"holding u = {np.round(u_pred, 2)} N m the arm does not stay "
+                       "put: it moves by so much that the simulation left its physical bounds "
+                       f"{_divergence(err)}; torques of this size throw the arm around.",
+                       "At rest M ddq + F = u + J^T f becomes G(q) = u + J^T (0, f): the "
+                       "torque only has to balance gravity and the table's reaction "
+                       "(use arm.gravity and arm.jacobian).")
+    except ACMPCError as err:
+        return not_yet(name, f"the arm cannot be simulated with u = {np.round(u_pred, 2)} N m: "
+                       f"{err.bare_message}", "check the arm and the torque you pass.")
     drift = float(np.abs(log.q - q).max())
     force = float(log.contact_force[-1])
     if drift >= 1e-6 and np.allclose(u_pred, arm.gravity(q), rtol=1e-6, atol=1e-6):
@@ -140,8 +162,12 @@ def check_stiffness_for_step(arm: TwoLinkArm, table: TableContact,
     try:
         log = simulate(arm, q0, np.zeros(2), np.zeros((50, 2)), contact=table, substeps=1,
                        tau=h)
-    except SolverError:
-        return not_yet(name, "the simulation diverged.", "Stay below the stability bound.")
+    except SimulationDivergedError as err:
+        return not_yet(name, f"the simulation of a 5 cm drop onto this table diverged "
+                       f"{_divergence(err)}.", "Stay below the stability bound.")
+    except SolverError as err:
+        return not_yet(name, f"the simulation of a 5 cm drop onto this table failed: "
+                       f"{err.bare_message}", "Stay below the stability bound.")
     return correct(name, f"k = {table.stiffness:.3g} N/m (bound {k_max:.3g} N/m at damping "
                          f"ratio {zeta:.2f}) runs with one {1e3 * h:.0f} ms step; the EE sinks "
                          f"{1e3 * max(0.0, table.height - log.ee[:, 1].min()):.1f} mm into the "

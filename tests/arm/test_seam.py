@@ -175,3 +175,24 @@ def _pose_above_table(height: float) -> np.ndarray:
     q1 = brentq(lambda a: ARM.forward_kinematics(np.array([a, q2]))[1] - (TABLE.height + height),
                 -1.6, 0.0)
     return np.array([q1, q2])
+
+
+def test_a_state_deep_below_the_nominal_table_is_mapped_as_free_motion():
+    """When the real table is lower than the controller's, the arm can be measured deeper
+    inside the nominal table than any contact allows: the map then is the free simulator's."""
+    from scipy.optimize import brentq
+
+    q2 = 0.5
+    q1 = brentq(lambda a: ARM.forward_kinematics(np.array([a, q2]))[1] + 0.65 + 0.12,
+                -1.6, 0.0)
+    q, dq, u = np.array([q1, q2]), np.array([0.3, -0.2]), np.array([50.0, -20.0])
+    seam = _seam()
+    q_next, dq_next = seam.step(q, dq, u)
+    free_q, free_dq = _one_period(q, dq, u, contact=None)
+    np.testing.assert_array_equal(q_next, free_q)
+    np.testing.assert_array_equal(dq_next, free_dq)
+    assert seam.outside_model == 1
+    seam.step(*_contact_state(), u)          # 2 mm inside: the nominal table acts
+    assert seam.outside_model == 1
+    seam.reset()
+    assert seam.outside_model == 0

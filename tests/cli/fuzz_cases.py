@@ -24,6 +24,12 @@ from pathlib import Path
 # (written by ensure_tiny_notebooks(); outside the repository so nbval does not collect it)
 TINY_NOTEBOOKS = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_notebooks")
 FIGURES_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_figures")
+# a course folder (``notebooks/00_tiny.ipynb``) for the teacher's commands, and their outputs
+TINY_COURSE = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_course")
+HANDOUT_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_handout")
+GRADE_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_grade" / "gradebook.csv")
+NOT_A_NOTEBOOK = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_submission.ipynb")
+BOOK_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_book")
 
 
 def ensure_tiny_notebooks() -> str:
@@ -38,6 +44,10 @@ def ensure_tiny_notebooks() -> str:
                                           "language": "python"}},
               "nbformat": 4, "nbformat_minor": 5}
         path.write_text(json.dumps(nb))
+    course = Path(TINY_COURSE) / "notebooks"
+    course.mkdir(parents=True, exist_ok=True)
+    (course / "00_tiny.ipynb").write_text(path.read_text())
+    Path(NOT_A_NOTEBOOK).write_text("this is not a notebook")
     return str(folder)
 
 # value classes per kind: {class name: argv tail for the option}
@@ -84,6 +94,9 @@ BASE: dict[str, tuple[str, ...]] = {
     "scenario": ("1",),
     "bench": ("--only", "step", "--horizons", "1", "--no-peers"),
     "figures": ("--notebooks", TINY_NOTEBOOKS, "--only", "00", "--out", FIGURES_OUT),
+    "handout": ("--course", TINY_COURSE, "--out", HANDOUT_OUT, "--force"),
+    "grade": (NOT_A_NOTEBOOK, "--course", TINY_COURSE, "--out", GRADE_OUT),
+    "book": ("--course", TINY_COURSE, "--only", "00", "--out", BOOK_OUT),
 }
 
 OPTIONS: list[Opt] = [
@@ -137,6 +150,9 @@ OPTIONS: list[Opt] = [
     opt("scenario", "--space", CHOICE),
     opt("scenario", "--controllers", CSV_INT, extra={"known": (["acmpc"], True),
                                                      "unknown": (["pid"], False)}),
+    opt("scenario", "--noise-sigma", FLOAT, ok={"zero", "tiny"}),
+    opt("scenario", "--pid-omega", FLOAT, ok={"tiny"}),
+    opt("scenario", "--scheduler", {"bogus": ["abc"], "empty": [""], "none": []}),
     opt("scenario", "--jobs", INT, extra={"one": (["1"], True)}),
     opt("scenario", "--jobs", INT, base=("3", "--seeds", "2", "--controllers", "pid")),
     # ---- bench
@@ -153,6 +169,19 @@ OPTIONS: list[Opt] = [
     opt("figures", "--notebooks", PATH, base=("--only", "00", "--out", FIGURES_OUT)),
     opt("figures", "--only", CHOICE),
     opt("figures", "--timeout", INT, extra={"ten": (["60"], True)}),
+    # ---- handout, grade, book (the teacher's side)
+    opt("handout", "--out", PATH),
+    opt("handout", "--course", PATH),
+    opt("grade", None, {"none": []}, extra={"missing": (["/nonexistent/x.ipynb"], None)},
+        base=("--course", TINY_COURSE, "--out", GRADE_OUT)),
+    opt("grade", "--out", PATH),
+    opt("grade", "--feedback", PATH),
+    opt("grade", "--timeout", FLOAT, ok={"tiny"}),
+    opt("grade", "--course", PATH),
+    opt("book", "--out", PATH),
+    opt("book", "--only", {"bogus": ["99"], "empty": [""]}),
+    opt("book", "--timeout", FLOAT, extra={"tiny": (["1e-9"], None)}),
+    opt("book", "--course", PATH),
 ]
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from acmpc_lib.cli import main
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
@@ -47,9 +46,7 @@ def test_shooting_cost_equals_direct_cost_for_the_lq_example(capsys):
 
 def test_tol_outside_its_range_is_one_line_and_exit_2(capsys):
     for bad in ("inf", "nan", "1e9", "0", "abc", "-1"):
-        with pytest.raises(SystemExit) as exit_info:
-            main(["oned", "--json", "--tol", bad])
-        assert exit_info.value.code == 2
+        assert main(["oned", "--json", "--tol", bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "--tol" in err[0] and "Traceback" not in err[0]
 

@@ -33,8 +33,10 @@ def test_compliant_horizon_malformed(bad, words):
 
 
 def test_soft_pid_correct():
-    fb = check_soft_pid(np.float64(10.0))
-    assert fb.solved and "omega = 10 rad/s" in fb.message
+    # the solution notebook's value; omega = 10 solved it for the computed-torque tracker
+    # (now 'pid_ct'), with the plain joint PID the arm ends just outside the band there
+    fb = check_soft_pid(np.float64(5.0))
+    assert fb.solved and "omega = 5 rad/s" in fb.message
 
 
 def test_soft_pid_wrong_and_absurd():
@@ -44,6 +46,20 @@ def test_soft_pid_wrong_and_absurd():
     assert not fb.solved and "t_b = inf" in fb.message and "raise omega" in fb.message
     fb = check_soft_pid(-1.0)
     assert not fb.solved and "must be > 0" in fb.message
+
+
+def test_soft_pid_too_stiff_never_raises():
+    fb = check_soft_pid(1e4)                                    # the simulation diverges
+    assert not fb.solved and "unstable" in fb.message and "diverged" in fb.message
+    assert "lower omega" in fb.message
+    fb = check_soft_pid(100.0)                                  # rings, never settles
+    assert not fb.solved and "t_b = inf" in fb.message and "lower omega" in fb.message
+
+
+def test_soft_pid_just_outside_the_band():
+    fb = check_soft_pid(10.0)                                   # ends 0.051 rad off (band 0.05)
+    assert not fb.solved and "0.051 rad off the plan, outside the 0.05 rad band" in fb.message
+    assert "t_b = inf" in fb.message and "hardly a controller" not in fb.message
 
 
 @pytest.mark.parametrize("bad, words", [("x", "string"), (np.array([10.0, 20.0]), "array"),
