@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,7 +87,16 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
                           current[0] + hidden_cells) - hidden_cells
         return max(1, int(round(deadline[0] - time.monotonic())))
 
-    client = NotebookClient(nb, timeout_func=remaining, allow_errors=allow_errors,
+    # The kernel talks over Unix sockets in a private folder, not TCP ports: with several
+    # kernels starting at once (pytest workers, a class's submissions) a TCP port picked for
+    # one kernel can be taken by another, and the client then waits forever for replies
+    # signed with the other kernel's key.
+    from jupyter_client.manager import AsyncKernelManager
+
+    sockets = tempfile.mkdtemp(prefix="acmpc-kernel-")
+    km = AsyncKernelManager(kernel_name="python3", transport="ipc",
+                            ip=str(Path(sockets) / "kernel"))
+    client = NotebookClient(nb, km=km, timeout_func=remaining, allow_errors=allow_errors,
                             kernel_name="python3", shutdown_kernel="immediate",
                             store_widget_state=store_widget_state, record_timing=False,
                             resources={"metadata": {"path": str(workdir)}})
@@ -109,6 +120,8 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
     except Exception as exc:  # noqa: BLE001 - a student's notebook must never crash us
         status, stopped = "kernel died", current[0]
         detail = f"execution failed: {type(exc).__name__}: {exc}".splitlines()[0]
+    finally:
+        shutil.rmtree(sockets, ignore_errors=True)
     seconds = time.perf_counter() - start
     errors = [i - hidden_cells for i, c in enumerate(nb["cells"]) if c["cell_type"] == "code"
               and any(o.get("output_type") == "error" for o in c.get("outputs", []))]

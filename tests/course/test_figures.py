@@ -37,7 +37,7 @@ def figures(tmp_path_factory):
     nbformat.write(figure_chapter(), tmp / "notebooks" / "03_plots.ipynb")
     out = tmp / "out"
     proc = subprocess.run([sys.executable, "-m", "acmpc_lib", "figures", "--notebooks",
-                           str(tmp / "notebooks"), "--out", str(out), "--json"],
+                           str(tmp / "notebooks"), "--out", str(out), "--timeout", "120", "--json"],
                           capture_output=True, text=True, timeout=300,
                           env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr[-2000:]
