@@ -48,7 +48,11 @@ Outer loop (the documented schedule):
   Newton decrement (``_inner``).
 
 The solve gives up early when three inner solves in a row run out of steps without halving
-the scaled KKT residual, or when eight outer iterations bring no new best residual. It
+the scaled KKT residual while the penalties stay the same and the constraint violation (above
+``tol``) does not halve either (see ``_hopeless``), or when eight outer iterations bring no
+new best residual. A give-up with a large violation is reported as infeasible only when the
+constraints linearised at the last iterate have no solution; otherwise it is a
+:class:`SolverError` (non-convergence, with a note on the spread of the cost weights). It
 stops when the scaled KKT residuals (:attr:`KKTResiduals.scaled`) are all ``<= tol``.
 The final ``mu``, ``nu`` are returned in the :class:`~acmpc_lib.solvers.plan.Plan`: the
 fixed augmented Lagrangian of the cost-to-go (5.2) reuses them.
@@ -65,7 +69,12 @@ from acmpc_lib.errors import InfeasibleProblemError, SolverError
 from acmpc_lib.komo import BandedEvaluation, Evaluation, KOMOProblem, TermKind
 from acmpc_lib.solvers.banded import banded_solve, cholesky_upper_banded
 from acmpc_lib.solvers.plan import Plan, kkt_residuals
-from acmpc_lib.solvers.sqp import diagnose_infeasibility, initial_guess
+from acmpc_lib.solvers.sqp import (
+    diagnose_infeasibility,
+    initial_guess,
+    linearisation_feasible,
+    scaling_note,
+)
 
 COST, INEQ, EQ = TermKind.COST, TermKind.INEQ, TermKind.EQ
 #: inner accuracy after the first outer iteration: omega <- max(tol / 2, factor * scaled KKT).
@@ -276,7 +285,7 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
                 converged = True
                 break
             final = True
-        if _hopeless(log, max_inner) or _no_progress(log):
+        if _hopeless(log, max_inner, tol) or _no_progress(log):
             break  # reported as not converged below (a SolverError with strict)
         omega = max(0.5 * tol, min(omega, _OMEGA_FACTOR * kkt.scaled_max))
         new_g = float(np.max(ev.g, initial=0.0))
@@ -288,15 +297,15 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
         state = ALState(lam, kappa, min(mu, penalty_max), min(nu, penalty_max), form)
         if (state.mu >= penalty_max or state.nu >= penalty_max) and outer > 10 \
                 and kkt.primal > 1e3 * max(tol, 1e-6) and _stalled(log):
-            raise _infeasible(problem, ev, kkt.primal)
+            raise _infeasible(problem, ev, kkt.primal, outer)
     kkt = kkt_residuals(problem, x, state.lam, state.kappa, ev)
     if not converged and strict:
         if kkt.primal > 1e-4:
-            raise _infeasible(problem, ev, kkt.primal)
+            raise _infeasible(problem, ev, kkt.primal, outer)
         why = (f"stalled after {outer} outer iterations" if outer < max_outer
                else f"in {max_outer} outer iterations")
         raise SolverError(f"the augmented Lagrangian did not reach tol={tol:g} {why} "
-                          f"(KKT residuals {kkt.as_dict()}).",
+                          f"(KKT residuals {kkt.as_dict()})." + scaling_note(problem),
                           hint="try another initial guess, raise max_inner/max_outer, loosen "
                                "tol, or try method='sqp'.")
     return Plan(problem=problem, x=x, lam=state.lam, kappa=state.kappa, cost=ev.cost, kkt=kkt,
@@ -338,15 +347,29 @@ def _no_progress(log: list[dict], window: int = 8) -> bool:
     return min(e["scaled_max"] for e in log[-window:]) >= best_before
 
 
-def _hopeless(log: list[dict], max_inner: int, window: int = 3) -> bool:
-    """The last ``window`` inner solves all ran out of steps and the scaled KKT residual did
-    not halve over them: the iteration is not converging (e.g. a start that winds the arm
-    around a long horizon); stop instead of grinding through ``max_outer`` outer loops."""
+def _hopeless(log: list[dict], max_inner: int, tol: float, window: int = 3) -> bool:
+    """The last ``window`` inner solves all ran out of steps and the outer iteration made
+    no progress over them: the scaled KKT residual did not halve, the penalties were not
+    raised and the constraint violation (while above ``tol``) did not halve either. The
+    iteration is not converging (e.g. a start that winds the arm around a long horizon);
+    stop instead of grinding through ``max_outer`` outer loops.
+
+    An inner solve that runs out of steps is not by itself a sign of failure: a heavily
+    weighted cost pulling onto an inequality (task (5.5) at ``xi = 1e6``, where the pull
+    weight is as large as ``penalty_max``) makes the KOMO set ``I`` switch on and off along
+    the contact at every Newton step, so the inner solves stop at ``max_inner`` while the
+    outer loop still halves the violation each iteration and converges in ~35 of them.
+    """
     if len(log) <= window:
         return False
-    last = log[-window:]
-    return (all(e["inner_steps"] >= max_inner for e in last)
-            and last[-1]["scaled_max"] > 0.5 * log[-1 - window]["scaled_max"])
+    last, before = log[-window:], log[-1 - window]
+    if not all(e["inner_steps"] >= max_inner for e in last):
+        return False
+    if last[-1]["scaled_max"] <= 0.5 * before["scaled_max"]:
+        return False
+    if any(e["mu"] != before["mu"] or e["nu"] != before["nu"] for e in last):
+        return False  # the penalty schedule is still moving (bounded by penalty_max)
+    return not (before["primal"] > tol and last[-1]["primal"] <= 0.5 * before["primal"])
 
 
 def _stalled(log: list[dict], window: int = 5) -> bool:
@@ -356,10 +379,24 @@ def _stalled(log: list[dict], window: int = 5) -> bool:
     return log[-1]["primal"] > 0.5 * log[-1 - window]["primal"]
 
 
-def _infeasible(problem: KOMOProblem, ev: Evaluation | BandedEvaluation,
-                primal: float) -> InfeasibleProblemError:
-    """Name the conflicting terms via the linearised constraints, else a generic error."""
-    err = diagnose_infeasibility(problem, problem.evaluate(ev.x))
+def _infeasible(problem: KOMOProblem, ev: Evaluation | BandedEvaluation, primal: float,
+                outer: int) -> InfeasibleProblemError | SolverError:
+    """Name the conflicting terms via the linearised constraints, else a generic error.
+
+    When the constraints linearised at the last iterate do have a solution, nothing shows
+    the problem to be infeasible (a heavily weighted cost can keep the iterate off the
+    constraints for a while): that is reported as non-convergence, never as infeasibility.
+    """
+    dense = problem.evaluate(ev.x)
+    if linearisation_feasible(problem, dense):
+        return SolverError(
+            f"the augmented Lagrangian did not converge within {outer} outer iterations "
+            f"(constraint violation still {primal:.2e}); the constraints linearised at the "
+            "last iterate have a solution: this is a convergence failure, nothing shows the "
+            "constraints to contradict each other." + scaling_note(problem),
+            hint="try another initial guess, raise max_inner/max_outer, try method='sqp', "
+                 "or reduce the spread of the cost weights.")
+    err = diagnose_infeasibility(problem, dense)
     if err.term is not None:
         return err
     return InfeasibleProblemError(

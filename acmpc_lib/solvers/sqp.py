@@ -130,11 +130,40 @@ def _solve_cvxpy(prob: cp.Problem) -> str:
     return prob.status
 
 
+def linearisation_feasible(problem: KOMOProblem, ev: Evaluation) -> bool:
+    """Whether the constraints linearised at ``ev`` have a common solution ``dx``.
+
+    Checked by the feasibility QP ``min ||dx||^2`` subject to all linearised constraints
+    (unit objective: the verdict does not depend on the cost's scaling). A solver that
+    stalls on a feasible linearisation is badly scaled or stuck, not infeasible, and must
+    not say "infeasible" (task (5.5) at ``xi = 1e6``).
+    """
+    if problem.num_ineq + problem.num_eq == 0:
+        return True
+    prob, *_ = _qp(ev, None, 0.0, feasibility_only=True)
+    return _solve_cvxpy(prob) not in _INFEASIBLE
+
+
+def scaling_note(problem: KOMOProblem) -> str:
+    """One sentence on the spread of the cost weights ('' when they are within 1e3)."""
+    weights = [(t.weight, t.name) for t in problem.terms
+               if t.kind is TermKind.COST and t.weight > 0]
+    if len(weights) < 2:
+        return ""
+    (w_hi, hi), (w_lo, lo) = max(weights), min(weights)
+    if w_hi <= 1e3 * w_lo:
+        return ""
+    return (f" The problem is badly scaled: the cost term '{hi}' is weighted {w_hi / w_lo:.0e} "
+            f"times '{lo}' ({w_hi:g} vs {w_lo:g}).")
+
+
 def diagnose_infeasibility(problem: KOMOProblem, ev: Evaluation) -> InfeasibleProblemError:
     """An :class:`InfeasibleProblemError` naming the constraint terms that conflict.
 
     A term is named when dropping its rows makes the linearised constraints at ``ev``
-    feasible. When all named terms act at one time step, that step is named too.
+    feasible. When all named terms act at one time step, that step is named too. Call it
+    only when :func:`linearisation_feasible` is ``False``: on a feasible linearisation
+    every term would be "named".
     """
     groups: dict[tuple[TermKind, str], list[int]] = defaultdict(list)
     times: dict[str, set[int]] = defaultdict(set)
@@ -274,7 +303,14 @@ def _solve_step(problem: KOMOProblem, qp: _ClarabelQP, ev: BandedEvaluation, P: 
     b = -np.concatenate([ev.g, ev.h])
     dx, z, status = qp.solve(P, q, A, b)
     if status in _QP_INFEASIBLE:
-        raise diagnose_infeasibility(problem, problem.evaluate(ev.x))
+        dense = problem.evaluate(ev.x)
+        if not linearisation_feasible(problem, dense):
+            raise diagnose_infeasibility(problem, dense)
+        raise SolverError(f"the QP subproblem of SQP iteration {it} ended with status "
+                          f"'{status}' although its linearised constraints have a solution "
+                          "(the QP is badly scaled)." + scaling_note(problem),
+                          hint="try solve_al, another initial guess, or rescale the cost "
+                               "weights.")
     if status not in _QP_OK or not (np.all(np.isfinite(dx)) and np.all(np.isfinite(z))):
         raise SolverError(f"the QP subproblem of SQP iteration {it} ended with status "
                           f"'{status}'.", hint="check the problem scaling; try solve_al.")
@@ -429,7 +465,7 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
         kkt = kkt_residuals(problem, x, lam, kappa, ev)
     if not converged and strict:
         raise SolverError(f"SQP did not reach tol={tol:g} in {max_iter} iterations "
-                          f"(KKT residuals {kkt.as_dict()}).",
+                          f"(KKT residuals {kkt.as_dict()})." + scaling_note(problem),
                           hint="raise max_iter, loosen tol, or try method='al'.")
     return Plan(problem=problem, x=x, lam=lam, kappa=kappa, cost=ev.cost, kkt=kkt,
                 method="sqp", iterations=it, log=log, solve_time_s=time.perf_counter() - start,

@@ -44,7 +44,10 @@ from acmpc_lib.komo import (
 )
 from acmpc_lib.solvers import Plan, solve
 
-#: KKT tolerance a candidate must reach to count as converged (max of the four residuals).
+#: KKT tolerance a candidate must reach to count as converged: the largest *scaled* KKT
+#: residual (:attr:`~acmpc_lib.solvers.plan.KKTResiduals.scaled`, the solvers' own test).
+#: An absolute bound would depend on the units of the cost: at ``xi = 1e6`` the gradient
+#: terms that cancel at the optimum are ~1e5, so an absolute 1e-8 asks for 1e-13 relative.
 KKT_TOLERANCE = 1e-8
 
 #: Names of the local optima :func:`classify_optimum` distinguishes.
@@ -298,10 +301,11 @@ class Candidate:
     guess: name of the initial guess (a key of :func:`initial_guesses`).
     plan: the solver's plan, ``None`` if the solver raised.
     cost: objective at the plan (``inf`` if it failed).
-    kkt_residual: max KKT residual (``inf`` if it failed).
+    kkt_residual: max absolute KKT residual (``inf`` if it failed).
     optimum: label from :func:`classify_optimum` (``"failed"`` if it failed).
-    converged: ``kkt_residual <= tol``.
+    converged: ``kkt_scaled <= tol``.
     error: the solver's message when it raised.
+    kkt_scaled: max scaled KKT residual (``inf`` if it failed).
     """
 
     guess: str
@@ -311,6 +315,7 @@ class Candidate:
     optimum: str
     converged: bool
     error: str | None = None
+    kkt_scaled: float = math.inf
 
 
 @dataclass
@@ -348,7 +353,8 @@ class TrajectoryResult:
     def table(self) -> list[dict[str, object]]:
         """One row per candidate (guess, optimum, cost, KKT residual, converged)."""
         return [{"guess": c.guess, "optimum": c.optimum, "cost": c.cost,
-                 "kkt_residual": c.kkt_residual, "converged": c.converged,
+                 "kkt_residual": c.kkt_residual, "kkt_scaled": c.kkt_scaled,
+                 "converged": c.converged,
                  "best": c.guess == self.best} for c in self.candidates]
 
 
@@ -385,15 +391,20 @@ def generate_trajectory(config: TaskConfig | None = None, method: str = "al",
             candidates.append(Candidate(name, None, math.inf, math.inf, "failed", False,
                                         str(exc)))
             continue
-        res = plan.kkt.max
-        candidates.append(Candidate(name, plan, float(plan.cost), float(res),
-                                    classify_optimum(c, plan.x), bool(res <= tol)))
+        scaled = float(plan.kkt.scaled_max)
+        candidates.append(Candidate(name, plan, float(plan.cost), float(plan.kkt.max),
+                                    classify_optimum(c, plan.x), bool(scaled <= tol),
+                                    kkt_scaled=scaled))
     ok = [cand for cand in candidates if cand.converged]
     if not ok:
-        worst = min(candidates, key=lambda cand: cand.kkt_residual)
+        closest = min(candidates, key=lambda cand: cand.kkt_scaled)
+        if math.isfinite(closest.kkt_scaled):
+            best = (f"best scaled residual {closest.kkt_scaled:.2e} from "
+                    f"'{closest.guess}'")
+        else:
+            best = f"every start failed; '{closest.guess}': {closest.error}"
         raise SolverError(
-            f"no initial guess converged to KKT <= {tol:g} (best residual "
-            f"{worst.kkt_residual:.2e} from '{worst.guess}').", term="table",
+            f"no initial guess converged to scaled KKT <= {tol:g} ({best}).", term="table",
             hint="try another method ('sqp'/'al'), a smaller xi, or your own guess.")
     # ties (several guesses reaching the same optimum, costs equal to solver precision)
     # go to the first guess listed, so the choice does not flicker with round-off

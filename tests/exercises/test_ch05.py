@@ -61,11 +61,10 @@ def test_forced_contact_equality_replacing_inequality_is_solved(reference):
 
 
 def test_sliding_phase_absurd_xi_is_rejected():
-    # xi = 1000 (a thousand times the useful bound) still gives a converged plan; at xi = 1e6
-    # the augmented Lagrangian no longer converges from any start, so generate_trajectory
-    # raises before the check is reached
-    fb = check_sliding_phase(generate_trajectory(TaskConfig(xi=1e3)))
-    assert not fb.solved and "far beyond the useful range" in fb.message
+    # the absurd answer (xi = 1e6, cost 4.5e4) and one a thousand times the useful bound
+    for xi in (1e6, 1e3):
+        fb = check_sliding_phase(generate_trajectory(TaskConfig(xi=xi)))
+        assert not fb.solved and "far beyond the useful range" in fb.message
 
 
 def test_sliding_phase_changed_task_is_rejected():

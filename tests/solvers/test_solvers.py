@@ -201,3 +201,52 @@ def test_long_horizon_sliding_task_sqp_and_al_agree():
     np.testing.assert_allclose(al.x, sqp.x, atol=1e-5)
     np.testing.assert_allclose(al.multipliers("table"), sqp.multipliers("table"), atol=1e-6)
     np.testing.assert_allclose(al.kappa, sqp.kappa, rtol=1e-5, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def stiff_sliding():
+    """Task (5.5) at xi = 1e6: the pull-to-table weight is 1e6 times the smoothness weight
+    (and as large as the AL's penalty_max); a feasible, badly scaled problem."""
+    from acmpc_lib.tasks.sliding import TaskConfig, initial_guesses, table_task
+
+    config = TaskConfig(xi=1e6)
+    return config, table_task(config), initial_guesses(config)
+
+
+def test_stiff_sliding_task_al_converges_to_a_kkt_point(stiff_sliding):
+    """The KOMO active set chatters along the contact (every inner solve runs out of steps)
+    while the outer loop still halves the violation: the AL must not give up (it used to
+    stop after 4 outer iterations with a false 'infeasible' diagnosis)."""
+    _, problem, guesses = stiff_sliding
+    plan = solve(problem, "al", guesses["straight_line"])
+    assert plan.info["converged"] and plan.kkt.scaled_max <= 1e-9
+    kkt = kkt_residuals(problem, plan.x, plan.lam, plan.kappa)
+    assert kkt.scaled_max <= 1e-9 and kkt.primal <= 1e-9
+    assert np.all(plan.lam >= 0)
+    assert plan.cost == pytest.approx(45001.0357, rel=1e-7)  # the pre-rewrite optimum
+    assert (plan.mu, plan.nu) == (1e6, 1e6)
+
+
+def test_stiff_sliding_task_generate_trajectory(stiff_sliding):
+    from acmpc_lib.tasks.sliding import KKT_TOLERANCE, generate_trajectory
+
+    config, problem, _ = stiff_sliding
+    res = generate_trajectory(config)
+    assert res.optimum == "elbow-down"
+    assert res.plan.cost == pytest.approx(45001.0357, rel=1e-7)
+    kkt = kkt_residuals(problem, res.plan.x, res.plan.lam, res.plan.kappa)
+    assert kkt.scaled_max <= KKT_TOLERANCE
+
+
+@pytest.mark.parametrize("method,limit", [("al", {"max_outer": 4}), ("sqp", {"max_iter": 5})])
+def test_stalled_solve_of_a_feasible_problem_is_not_called_infeasible(stiff_sliding, method,
+                                                                       limit):
+    """Cut short on a feasible problem, a solver reports non-convergence (and the scaling),
+    never an infeasibility."""
+    _, problem, guesses = stiff_sliding
+    with pytest.raises(SolverError) as exc:
+        solve(problem, method, guesses["straight_line"], **limit)
+    assert "infeasib" not in str(exc.value).lower()
+    assert "contradict" not in str(exc.value).replace("nothing shows the constraints to "
+                                                      "contradict", "")
+    assert "badly scaled" in str(exc.value) and "pull_to_table" in str(exc.value)
