@@ -34,8 +34,10 @@ During the *window* (the planned sliding steps, started ``lead_steps`` early):
 
        f_n = -F_target - D_n (v_y - v*_y)       (Cartesian force on the EE along +y)
 
-   with backward-difference normal velocities (as in the prefix).
        u  += J(q)^T (0, f_n)
+
+   with the normal velocities of the measured velocity, as backward differences
+   ``(y(q) - y(q - tau dq)) / tau`` (the plan's: ``(y(x*_{t-1}) - y(x*_{t-2})) / tau``).
 
    Off the table the damping turns the constant push into an approach at the relative
    normal speed ``F_target / D_n`` (the "drift"); on the table the normal velocity is ~0
@@ -45,6 +47,25 @@ During the *window* (the planned sliding steps, started ``lead_steps`` early):
 3. **Model correction**: the inner controller computes its torque for the state it was
    shown; ``F(q, dq) - F(q_seen, dq_seen)`` (gravity and Coriolis of the real pose) is
    added so the arm accelerates as the seen arm would.
+
+4. **The prefix, as the seam builds it**: the measured prefix is the seam's
+   (:meth:`acmpc_lib.arm.seam.ZeroOrderHoldSeam.prefix`): ``x_{t-1} = q`` and ``x_{t-2}`` the
+   position *measured* at step ``t - 1`` (remembered by the extension, forgotten by
+   ``reset()``; without it, at ``t = 0``, ``q - tau dq``). Both are shifted along the table
+   normal (``x_{t-1}`` by the current shift ``s_1``, ``x_{t-2}`` by ``s_2``), and the inner
+   controller is shown ``q_seen = shift(q, s_1)``. Velocity enters only through the physics
+   (as in the seam): ``dq_seen = (q_seen - shift(q - tau dq, s_2')) / tau`` is the measured
+   velocity with the same reconciliation (``s_2'`` puts ``q - tau dq`` at the height the
+   shifted ``x_{t-2}`` has; in ``"project"`` the plan's), so the seen normal velocity is the
+   plan's. (Taking the velocity from the two measured positions instead, i.e. the mean
+   velocity of the last period, lets the bounce at the impact leak into what the MPC sees:
+   measured on chapter 9's mode study, worst-seed contact 0.93 instead of 1.00 on the
+   nominal table and 2-4x the peak force.) When the inner controller has a seam (an
+   :class:`~acmpc_lib.controllers.acmpc_controller.ACMPCController`), the shifted
+   ``x_{t-2,seen}`` is handed to it as its measurement of step ``t - 1``, so its MPC sees
+   exactly the prefix ``[x_{t-2,seen}; q_seen]`` even on steps where the shift changes
+   (window entry, the frozen offset of ``"adapt"``, the fade), and its torque is the one whose
+   zero-order hold from ``(q_seen, dq_seen)`` samples the MPC's ``x_t``.
 
 After the window the shift fades out linearly over ``fade_steps`` steps, so the MPC takes the
 remaining error back smoothly and still reaches the final equality.
@@ -212,10 +233,11 @@ class SlidingExtension:
         self.offset_estimate: float | None = None
         self._last_shift = (0.0, 0.0)
         self._fade_from: tuple[float, float] | None = None
+        self._previous: tuple[int, np.ndarray] | None = None  # (step, measured q)
         self.log: list[dict[str, float]] = []
 
     def reset(self) -> None:
-        """Reset the inner controller and the extension's estimate and log."""
+        """Reset the inner controller, the extension's estimate, log and previous position."""
         self.inner.reset()
         self.reset_state()
 
@@ -248,19 +270,42 @@ class SlidingExtension:
                 return w * self._fade_from[0], w * self._fade_from[1]
         return 0.0, 0.0
 
+    def _measured_previous(self, t: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """The seam's ``x_{t-2}``: ``q`` measured at step ``t - 1``, else ``q - tau dq``.
+
+        Remembers ``q`` for step ``t + 1`` (the rule of
+        :meth:`acmpc_lib.arm.seam.ZeroOrderHoldSeam.prefix`).
+        """
+        prev = self._previous
+        self._previous = (int(t), q.copy())
+        if prev is not None and prev[0] == int(t) - 1:
+            return prev[1]
+        return q - self.tau * dq
+
     def make_step(self, t: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Torque ``(n,)`` [N m]: the inner controller on the reconciled state + force law."""
         start = time.perf_counter()
         q = np.asarray(q, float)
         dq = np.asarray(dq, float)
-        q_prev = q - self.tau * dq
+        q_prev = self._measured_previous(t, q, dq)
         s1, s2 = self._shifts(t, q, q_prev)
         self._last_shift = (s1, s2)
+        q_back = q - self.tau * dq  # where the measured velocity says the arm was
         if s1 == 0.0 and s2 == 0.0:
-            q_seen, dq_seen = q, dq
+            q_seen, dq_seen, q_prev_seen = q, dq, q_prev
         else:
             q_seen = shift_height(self.arm, q, s1)
-            dq_seen = (q_seen - shift_height(self.arm, q_prev, s2)) / self.tau
+            q_prev_seen = shift_height(self.arm, q_prev, s2)
+            s2_back = s2
+            if self.config.mode == "project" and self.in_window(t):
+                # shifted onto the plan's height at t - 2, like the measured previous position
+                s2_back = s2 + float(self.arm.forward_kinematics(q_prev)[1]
+                                     - self.arm.forward_kinematics(q_back)[1])
+            dq_seen = (q_seen - shift_height(self.arm, q_back, s2_back)) / self.tau
+        seam = getattr(self.inner, "seam", None)
+        if t >= 1 and seam is not None and hasattr(seam, "prefix"):
+            # the inner seam's measurement of step t - 1 is the shifted previous position
+            seam.prefix(t - 1, q_prev_seen, dq_seen)
         u = np.asarray(self.inner.make_step(t, q_seen, dq_seen), float).copy()
         inner_stats = self.inner.stats
         if q_seen is not q:
@@ -268,8 +313,8 @@ class SlidingExtension:
         f_n = 0.0
         if self.in_window(t) and self.config.target_force > 0:
             J = self.arm.jacobian(q)
-            # normal velocities as backward differences, like the prefix the MPC sees
-            y, y_prev = self.arm.forward_kinematics(np.stack([q, q_prev]))[:, 1]
+            # normal velocities of the measured velocity, as backward differences
+            y, y_prev = self.arm.forward_kinematics(np.stack([q, q_back]))[:, 1]
             v_rel = ((y - y_prev) - (self._plan_height(t - 1)
                                      - self._plan_height(t - 2))) / self.tau
             f_n = -self.config.target_force - self.config.normal_damping * v_rel

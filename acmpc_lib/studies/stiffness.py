@@ -8,11 +8,42 @@ extracts it and turns it into things a mechanical engineer can read:
    step commands; shape ``(n, k n)``. :func:`feedback_gain` takes central differences of *any*
    step map, :func:`policy_gain` is the analytic gain ``-E_t^{-1} C_t^T`` of the H = 1
    cost-to-go policy (4.3)-(4.4).
-2. **Joint impedance**: the torque rule of the transcription (3.1.1) turns ``x_t`` into a
-   torque ``u``; with the measured state ``(q, dq)`` mapped to the prefix this gives
-   ``K_q = -du/dq`` [N m / rad] and ``D_q = -du/d(dq)`` [N m s / rad]
-   (:func:`impedance_from_gain`, or :func:`impedance_from_torque_map` for any torque law,
-   e.g. the PID).
+2. **Joint impedance**: a torque rule turns ``x_t`` into a torque ``u``; with the measured
+   state mapped to the prefix this gives ``K_q = -du/dq`` [N m / rad] and
+   ``D_q = -du/d(dq)`` [N m s / rad]. The ACMPC controller of the closed loop realises
+   ``x_t`` through the seam (:class:`acmpc_lib.arm.seam.ZeroOrderHoldSeam`,
+   :func:`impedance_from_seam`, used by :func:`mpc_stiffness_along_plan`); a rule on a window
+   of positions (e.g. the thesis's 3.1.1) goes through :func:`impedance_from_gain`, any torque
+   law (e.g. the PID) through :func:`impedance_from_torque_map`.
+
+   *The seam's law and its impedance.* The seam's controller state is the previous measured
+   position ``p = x_{t-2}`` (measured at step ``t - 1``) and the measurement ``(q, dq)`` with
+   ``q = x_{t-1}``; it commands ``x_t = S(p, q)`` (the MPC step) and applies the torque
+   ``u = U(q, dq, x_t)`` whose zero-order hold from ``(q, dq)`` samples ``x_t``
+   (``Phi_q(q, dq, U) = x_t``). Its exact linearisation has three blocks::
+
+       du = G_p dp + G_q dq_pos + G_v d(dq),
+       G_p = U_x K_1,   G_q = U_q + U_x K_2,   G_v = U_dq,
+
+   with ``K = [K_1, K_2] = dx_t/d(x_{t-2}, x_{t-1})`` and, by the implicit function theorem on
+   the one-step map, ``U_x = (dPhi_q/du)^{-1}``, ``U_q = -U_x dPhi_q/dq``,
+   ``U_dq = -U_x dPhi_q/d(dq)`` (about ``2 M/tau^2``, ``-2 M/tau^2``, ``-2 M/tau`` in free
+   motion). ``-G_q`` is the stiffness at a *held* previous position. A joint impedance
+   ``u ~ u0 - K_q dq_pos - D_q d(dq)`` needs ``p`` in terms of the state: along a motion the
+   previous sample is ``p = q(t tau - tau) = q - tau dq + O(tau^2)``, so (to first order in
+   ``tau``)::
+
+       K_q = -(G_q + G_p) = -(du/dx_{t-1} + du/dx_{t-2}),
+       D_q = tau G_p - G_v = tau du/dx_{t-2} - du/d(dq)|_{x_{t-2}, x_{t-1}},
+
+   the damping being the velocity through the previous position plus the velocity the seam
+   uses directly (the measured ``dq`` is the initial velocity of the one-step map). It is
+   what :func:`impedance_from_torque_map` gives for ``u(q, dq) = U(q, dq, S(q - tau dq, q))``
+   (tested). In free motion ``K_q ~ 2 M/tau^2 (I - K_1 - K_2)`` and
+   ``D_q ~ 2 M/tau (I + K_1)``: twice what the thesis's torque rule (3.1.1) gives for the same
+   position gain, because the seam's hold *reaches* ``x_t`` after one period (mean
+   acceleration over the period) where the thesis's rule applies the acceleration at its
+   start.
 3. **Cartesian stiffness** of the end-effector, ``K_x = J^{-T} K_q J^{-1}`` [N / m], and its
    ellipse (:func:`cartesian_stiffness`, :class:`StiffnessEllipse`).
 4. **Error dynamics**: with every commanded ``x_t`` reached exactly (the model the controller
@@ -334,6 +365,83 @@ def impedance_from_gain(K: np.ndarray, torque_from_window: Callable[[np.ndarray]
     return JointImpedance(-du[:, :n], -du[:, n:], u0, q, dq)
 
 
+@dataclass(frozen=True)
+class SeamLaw:
+    """The exact linearisation of the seam's torque law (module docstring, item 2).
+
+    ``u ~ u0 + previous (x_{t-2} - p0) + current (q - q0) + velocity (dq - dq0)``, each
+    ``(n, n)``: ``G_p = du/dx_{t-2}`` [N m/rad], ``G_q = du/dx_{t-1}`` [N m/rad] at a held
+    previous position, ``G_v = du/d(dq)`` [N m s/rad] at held positions.
+    """
+
+    previous: np.ndarray
+    current: np.ndarray
+    velocity: np.ndarray
+
+
+def seam_torque_jacobians(seam, q: np.ndarray, dq: np.ndarray, x_next: np.ndarray, *,
+                          eps_q: float = 1e-6, eps_dq: float = 1e-4, eps_u: float = 1e-3
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``u0, U_q, U_dq, U_x`` of the seam's torque ``U(q, dq, x_next)``.
+
+    ``u0 = seam.torque(q, dq, x_next)``; the derivatives follow from the implicit function
+    theorem on the one-step map (``dPhi_q/du U_x = I``, ``U_q = -U_x dPhi_q/dq``,
+    ``U_dq = -U_x dPhi_q/d(dq)``) with central differences of ``seam.step`` (steps
+    ``eps_q`` [rad], ``eps_dq`` [rad/s], ``eps_u`` [N m]); where the map is smooth (free
+    motion, or a contact that does not start inside the period) this is exact to the
+    difference error, without the Newton tolerance of re-solved torques.
+    """
+    q, dq, x_next = (np.asarray(v, float).ravel() for v in (q, dq, x_next))
+    n = q.size
+    u0 = np.asarray(seam.torque(q, dq, x_next), float)
+
+    def diff(which: int, eps: float) -> np.ndarray:
+        out = np.empty((n, n))
+        for j in range(n):
+            args_p = [q.copy(), dq.copy(), u0.copy()]
+            args_m = [q.copy(), dq.copy(), u0.copy()]
+            args_p[which][j] += eps
+            args_m[which][j] -= eps
+            out[:, j] = (seam.step(*args_p)[0] - seam.step(*args_m)[0]) / (2.0 * eps)
+        return out
+
+    Phi_q, Phi_dq, Phi_u = diff(0, eps_q), diff(1, eps_dq), diff(2, eps_u)
+    U_x = np.linalg.inv(Phi_u)
+    return u0, -U_x @ Phi_q, -U_x @ Phi_dq, U_x
+
+
+def impedance_from_seam(K: np.ndarray, seam, prefix: np.ndarray, dq: np.ndarray,
+                        step_x: np.ndarray, tau: float) -> tuple[JointImpedance, SeamLaw]:
+    """Joint impedance of a position controller with gain ``K`` realised through the seam.
+
+    ``prefix``: ``(k, n)`` the seam's prefix ``x_{t-k:t-1}`` (measured positions, the last
+    one is ``q``); ``dq``: the measured velocity [rad/s]; ``step_x``: the commanded ``x_t``
+    there; ``K``: ``(n, k n)`` from :func:`feedback_gain`. Returns the
+    :class:`JointImpedance` (``K_q = -du/dq``, ``D_q = -du/d(dq)`` with the earlier samples
+    ``x_{t-1-j} = q - j tau dq``, module docstring) and the three-block :class:`SeamLaw`
+    (``previous`` is the sum over the earlier samples for ``k > 2``, weighted by their lag
+    ``j`` in ``D_q``).
+    """
+    prefix = _check_prefix(prefix)
+    k, n = prefix.shape
+    K = np.asarray(K, dtype=float)
+    if K.shape != (n, k * n):
+        raise ProblemDefinitionError(f"K has shape {K.shape}, expected (n, k n) = "
+                                     f"({n}, {k * n}).", term="K")
+    q = prefix[-1]
+    q, dq = _check_state(q, dq)
+    u0, U_q, U_dq, U_x = seam_torque_jacobians(seam, q, dq, step_x)
+    blocks = [U_x @ K[:, i * n:(i + 1) * n] for i in range(k)]  # du/dx_{t-k} .. du/dx_{t-1}
+    G_q = U_q + blocks[-1]
+    earlier = blocks[:-1]  # x_{t-k} .. x_{t-2}, lag j = k-1 .. 1
+    G_p = sum(earlier, np.zeros((n, n)))
+    lagged = sum(((k - 1 - i) * G for i, G in enumerate(earlier)), np.zeros((n, n)))
+    stiffness = -(G_q + G_p)
+    damping = float(tau) * lagged - U_dq
+    return (JointImpedance(stiffness, damping, u0, q, dq),
+            SeamLaw(G_p, G_q, U_dq))
+
+
 # --------------------------------------------------------------------------- Cartesian
 @dataclass(frozen=True)
 class StiffnessEllipse:
@@ -474,15 +582,20 @@ class StiffnessPoint:
     ----------
     t: control step (the state is at ``x*_{t-1}``, the step heads for ``x_t``).
     gain: the :class:`FeedbackGain` of a position controller (``None`` for a torque law).
-    joint: :class:`JointImpedance` at the plan's state ``(x*_{t-1}, (x*_{t-1}-x*_{t-2})/tau)``.
+    joint: :class:`JointImpedance` at the plan's state (``q = x*_{t-1}``; the velocity is the
+        backward difference ``(x*_{t-1}-x*_{t-2})/tau`` for a torque law, the velocity of the
+        seam's zero-order hold through the plan for :func:`mpc_stiffness_along_plan`).
     ellipse: the end-effector :class:`StiffnessEllipse` (``None`` where ``J`` is singular,
         e.g. the stretched start pose).
+    seam_law: the three-block :class:`SeamLaw` (previous position, current position,
+        velocity) of an ACMPC step realised by the seam, ``None`` otherwise.
     """
 
     t: int
     gain: FeedbackGain | None
     joint: JointImpedance
     ellipse: StiffnessEllipse | None
+    seam_law: SeamLaw | None = None
 
 
 def _plan_state(plan_ext: np.ndarray, k: int, t: int, tau: float):
@@ -499,32 +612,67 @@ def _ellipse_at(arm, q: np.ndarray, K_q: np.ndarray, t: int) -> StiffnessEllipse
 
 
 def mpc_stiffness_along_plan(mpc, arm, tau: float, steps: Sequence[int], *,
-                             eps: float = 1e-4) -> list[StiffnessPoint]:
-    """Stiffness of an :class:`~acmpc_lib.mpc.ACMPC` (positions -> torques by the thesis rule).
+                             eps: float = 1e-4, seam=None, velocity: str = "plan"
+                             ) -> list[StiffnessPoint]:
+    """Stiffness of an :class:`~acmpc_lib.mpc.ACMPC` realised by the seam (closed-loop rule).
+
+    At step ``t`` the controller of the closed loop
+    (:class:`~acmpc_lib.controllers.acmpc_controller.ACMPCController`) has the seam's prefix
+    ``(x_{t-2}, x_{t-1})`` of *measured* positions and the measured velocity; on the plan
+    the positions are ``x*_{t-2}``, ``x*_{t-1}``. The velocity (``velocity``) is
+
+    * ``"plan"`` (default): the plan's ``(x*_{t-1} - x*_{t-2}) / tau``, the mean velocity of
+      the period, i.e. the smooth motion the plan describes;
+    * ``"hold"``: the velocity the zero-order hold really has at ``x*_{t-1}`` when it samples
+      the plan from rest (:meth:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam.trajectory`). It
+      carries the hold's free alternating mode (seam docstring; several rad/s on the sliding
+      task, with torques alternating by kN m), so its Coriolis terms flip the soft direction
+      from step to step: a property of that torque sequence, not of the controller's law.
+
+    The position gain ``K`` is differentiated at that prefix, the torque through the seam
+    (:func:`impedance_from_seam`: ``K_q = -(du/dx_{t-1} + du/dx_{t-2})``,
+    ``D_q = tau du/dx_{t-2} - du/d(dq)``, module docstring).
 
     ``mpc`` must linearise about the plan with one QP per step (the default), so that
     ``mpc.make_step(t, prefix).x`` is a pure function of the prefix; ``steps`` are control
-    steps ``t >= 1`` (``t - 2 >= -k`` so the plan state is defined).
+    steps ``t >= 1``. ``seam``: the controller's
+    :class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam` (default: ``arm``, ``tau``, no table, as
+    the controller's default; with the nominal table the torque also answers the table's
+    push, which is the table's stiffness, not the controller's).
     """
-    from acmpc_lib.arm.transcription import prefix_from_state, torque_from_positions
+    from acmpc_lib.arm.seam import ZeroOrderHoldSeam
 
     if getattr(mpc.config, "linearization", "plan") != "plan" or mpc.config.sqp_iterations != 1:
         raise ProblemDefinitionError(
             "the step is only a pure function of the prefix when it is linearised about the "
             "plan with a single QP.", term="mpc_stiffness_along_plan",
             hint="use MPCConfig(linearization='plan', sqp_iterations=1).")
+    steps = [int(t) for t in steps]
+    if any(t < 1 for t in steps):
+        raise ProblemDefinitionError("steps must be >= 1 (the state is at x*_{t-1}).",
+                                     term="mpc_stiffness_along_plan")
     k = mpc.problem.k
     ext = mpc.problem.extended(mpc.plan.x)
+    seam = ZeroOrderHoldSeam(arm, None, tau=float(tau)) if seam is None else seam
+    seam.setup()
+    if velocity not in ("plan", "hold"):
+        raise ProblemDefinitionError(f"velocity = {velocity!r}; use 'plan' or 'hold'.",
+                                     term="mpc_stiffness_along_plan")
+    if velocity == "hold":
+        # the hold's velocity at the instants 0 .. last tau (the arm at x*_{-1} .. x*_{last-1})
+        last = max(steps, default=1)
+        _, _, dqs = seam.trajectory(ext[k - 1], (ext[k - 1] - ext[k - 2]) / tau,
+                                    ext[k:k + last])
     out = []
     for t in steps:
-        q, dq = _plan_state(ext, k, t, tau)
-        prefix = prefix_from_state(q, dq, tau)
+        prefix = ext[t:t + k]  # x*_{t-k} .. x*_{t-1}
+        # step t is called at t tau, at x*_{t-1}
+        dq = dqs[t] if velocity == "hold" else (ext[k + t - 1] - ext[k + t - 2]) / tau
         fg = feedback_gain(lambda p, t=t: np.asarray(mpc.make_step(t, p).x, float), prefix,
                            t=t, eps=eps)
-        imp = impedance_from_gain(
-            fg.K, lambda w: torque_from_positions(arm, w[0], w[1], w[2], tau),
-            lambda a, b: prefix_from_state(a, b, tau), q, dq, fg.x)
-        out.append(StiffnessPoint(t, fg, imp, _ellipse_at(arm, q, imp.stiffness, t)))
+        imp, law = impedance_from_seam(fg.K, seam, prefix, dq, fg.x, tau)
+        out.append(StiffnessPoint(t, fg, imp, _ellipse_at(arm, prefix[-1], imp.stiffness, t),
+                                  law))
     return out
 
 

@@ -114,6 +114,65 @@ def test_projection_shows_the_plan_height(synthetic_plan):
     np.testing.assert_allclose(inner.seen[-1][1], q)
 
 
+class SeamRecordingController(RecordingController):
+    """A stand-in with a seam, like ACMPCController: records the prefix its seam builds."""
+
+    def __init__(self, arm) -> None:
+        from acmpc_lib.arm.seam import ZeroOrderHoldSeam
+
+        super().__init__()
+        self.seam = ZeroOrderHoldSeam(arm, None, tau=TAU)
+        self.prefixes: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        super().reset()
+        self.seam.reset()
+        self.prefixes = []
+
+    def make_step(self, t, q, dq):
+        self.prefixes.append(self.seam.prefix(t, q, dq))
+        return super().make_step(t, q, dq)
+
+
+def test_the_inner_seam_sees_the_shifted_measured_previous_position(synthetic_plan):
+    """The seam's prefix rule: x_{t-2} is the position measured at step t-1 (not q - tau dq),
+    shifted like the extension shifts it, also where the shift changes (window entry)."""
+    arm, plan, prefix = synthetic_plan
+    inner = SeamRecordingController(arm)
+    ext = SlidingExtension(inner, arm, plan, prefix, Y_TABLE, TAU,
+                           SlidingExtensionConfig(mode="project", lead_steps=0, fade_steps=2))
+    ext.reset()
+    d = -0.03
+    measured = []
+    for t in range(len(plan)):
+        q = shift_height(arm, plan[t - 1] if t >= 1 else prefix[-1], d)
+        dq = np.array([0.3, -0.2])  # inconsistent with the positions on purpose
+        measured.append(q)
+        ext.make_step(t, q, dq)
+        z = inner.prefixes[-1]
+        np.testing.assert_allclose(z[1], inner.seen[-1][1])  # x_{t-1} is the shown q
+        if t == 0:
+            np.testing.assert_allclose(z[0], inner.seen[-1][1] - TAU * inner.seen[-1][2])
+        elif ext.in_window(t):
+            # the measured previous position, moved onto the plan's height at t - 2
+            assert arm.forward_kinematics(z[0])[1] == pytest.approx(
+                ext._plan_height(t - 2), abs=1e-9)
+            np.testing.assert_allclose(z[0], shift_height(
+                arm, measured[t - 1], ext._plan_height(t - 2)
+                - arm.forward_kinematics(measured[t - 1])[1]), atol=1e-12)
+        elif t < ext.first_step:
+            np.testing.assert_allclose(z[0], measured[t - 1])
+    # reset forgets the previous measurement: the first step falls back to q - tau dq
+    ext.reset()
+    q, dq = measured[4], np.array([0.3, -0.2])
+    ext.make_step(4, q, dq)
+    z = inner.prefixes[-1]
+    assert arm.forward_kinematics(z[0])[1] == pytest.approx(ext._plan_height(2), abs=1e-9)
+    np.testing.assert_allclose(z[0], shift_height(
+        arm, q - TAU * dq, ext._plan_height(2) - arm.forward_kinematics(q - TAU * dq)[1]),
+        atol=1e-12)
+
+
 def test_adaptation_freezes_the_first_contact_height(synthetic_plan):
     arm, plan, prefix = synthetic_plan
     inner = RecordingController()

@@ -15,6 +15,7 @@ from acmpc_lib.studies.stiffness import (
     error_gains,
     feedback_gain,
     impedance_from_gain,
+    impedance_from_seam,
     impedance_from_torque_map,
     policy_gain,
     stiffness_ellipse,
@@ -119,6 +120,41 @@ def test_impedance_chain_rule_matches_direct_differences():
     np.testing.assert_allclose(chain.stiffness, direct.stiffness, rtol=1e-5, atol=1e-2)
     np.testing.assert_allclose(chain.damping, direct.damping, rtol=1e-5, atol=1e-3)
     np.testing.assert_allclose(chain.torque, direct.torque)
+
+
+def test_seam_impedance_is_the_state_law_with_the_previous_position_from_the_velocity():
+    """The seam's law u = U(q, dq, S(x_{t-2}, q)): K_q = -(du/dx_{t-1} + du/dx_{t-2}) and
+    D_q = tau du/dx_{t-2} - du/d(dq) are exactly the derivatives of
+    u(q, dq) = U(q, dq, S(q - tau dq, q)); in free motion the seam's torque derivatives are
+    about 2 M/tau^2 (x_t), -2 M/tau^2 (q) and -2 M/tau (dq)."""
+    from acmpc_lib.arm.seam import ZeroOrderHoldSeam
+    from acmpc_lib.studies.stiffness import seam_torque_jacobians
+
+    arm = TwoLinkArm()
+    seam = ZeroOrderHoldSeam(arm, None, tau=TAU).setup()
+    rng = np.random.default_rng(2)
+    K = rng.normal(scale=0.5, size=(2, 4))
+    q0, dq0 = np.array([0.4, 0.7]), np.array([-1.0, 0.5])
+    p0 = q0 - TAU * dq0 + np.array([2e-4, -1e-4])  # a previous sample, not the backward one
+    z0 = np.stack([p0, q0])
+    x0 = np.array([0.39, 0.71])
+
+    def torque(q, dq):
+        z = np.stack([p0 + (q - q0) - TAU * (dq - dq0), q])
+        return seam.torque(q, dq, x0 + K @ (z - z0).ravel())
+
+    direct = impedance_from_torque_map(torque, q0, dq0, eps=1e-6)
+    imp, law = impedance_from_seam(K, seam, z0, dq0, x0, TAU)
+    np.testing.assert_allclose(imp.stiffness, direct.stiffness, rtol=1e-4, atol=1.0)
+    np.testing.assert_allclose(imp.damping, direct.damping, rtol=1e-4, atol=1e-2)
+    np.testing.assert_allclose(imp.torque, direct.torque, atol=1e-6)
+    np.testing.assert_allclose(imp.stiffness, -(law.current + law.previous))
+    np.testing.assert_allclose(imp.damping, TAU * law.previous - law.velocity)
+    _, U_q, U_dq, U_x = seam_torque_jacobians(seam, q0, dq0, x0)
+    M = arm.mass_matrix(q0)
+    np.testing.assert_allclose(U_x, 2 * M / TAU**2, rtol=0.05, atol=0.05 * np.abs(U_x).max())
+    np.testing.assert_allclose(U_q, -2 * M / TAU**2, rtol=0.05, atol=0.05 * np.abs(U_q).max())
+    np.testing.assert_allclose(U_dq, -2 * M / TAU, rtol=0.05, atol=0.05 * np.abs(U_dq).max())
 
 
 def test_pd_law_impedance_is_its_gains():
