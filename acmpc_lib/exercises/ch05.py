@@ -78,10 +78,11 @@ def check_sliding_phase(result: TrajectoryResult,
         return not_yet(ex, f"the plan is not converged (KKT residual {plan.kkt.max:.1e}).",
                        "use generate_trajectory(TaskConfig(xi=...)) unchanged apart from xi.")
     c = contact_summary(plan, tau=tau)
-    if c.sliding_time_s + 1e-12 < SLIDING_TARGET_S:
+    target = float(min_time_s)  # at least SLIDING_TARGET_S (checked above); a teacher may raise it
+    if c.sliding_time_s + 1e-12 < target:
         return not_yet(
             ex, f"with xi = {xi:g} the sliding phase lasts {c.sliding_time_s:.2f} s"
-            f" ({c.sliding_steps} steps), less than {SLIDING_TARGET_S:.2f} s.",
+            f" ({c.sliding_steps} steps), less than {target:.2f} s.",
             "what does a larger pull-to-table weight trade against the acceleration cost, "
             "and what does that do to the first and the last contact?")
     return correct(ex, f"xi = {xi:g} gives a sliding phase of "

@@ -102,3 +102,11 @@ def test_forced_contact_hint_is_not_the_code_line(reference):
     fb = check_forced_contact(reference.plan, reference.config, WINDOW)
     hint = fb.message.split("Hint:")[1]
     assert "equality(" not in hint and "table_distance_feature(" not in hint
+
+
+def test_sliding_phase_honours_a_raised_target():
+    """A teacher may ask for a longer phase: the check then measures against that target."""
+    result = generate_trajectory(TaskConfig(xi=0.05))
+    assert check_sliding_phase(result).solved
+    longer = check_sliding_phase(result, min_time_s=0.45)
+    assert not longer.solved and "less than 0.45 s" in longer.message
