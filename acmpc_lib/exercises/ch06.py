@@ -97,7 +97,8 @@ def check_smallest_horizon(H_choice: int, plan_result: TrajectoryResult, *,
         return not_yet(ex, f"H = {H_choice} still costs {100 * rel[-1]:.2f} % more than the "
                        "direct optimum.",
                        "a longer horizon lets the step QP plan further before the tube and "
-                       "the cost-to-go take over; look at the sweep above.")
+                       "the cost-to-go take over; shoot a few longer horizons and compare "
+                       "their costs.")
     if np.any(ok[:-1]):
         first = int(curve.Hs[np.nonzero(ok)[0][0]])
         return not_yet(ex, f"H = {H_choice} is within 1 %, but a shorter horizon already is "

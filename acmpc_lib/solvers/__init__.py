@@ -1,6 +1,7 @@
 """Offline optimal control solvers returning a :class:`Plan` with multipliers (thesis 4.2).
 
-* :func:`solve_sqp`: SQP, QP subproblems in cvxpy + Clarabel, multipliers from the QP duals.
+* :func:`solve_sqp`: SQP; one Clarabel QP of fixed banded structure, updated every iteration
+  (no cvxpy in the loop), multipliers from the QP duals.
 * :func:`solve_al`: KOMO-style augmented Lagrangian (banded Newton steps), also returns the
   final penalties ``mu``, ``nu`` that the fixed augmented Lagrangian (5.2) needs.
 * :func:`solve`: pick one by name.
