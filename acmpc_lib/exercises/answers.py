@@ -48,6 +48,25 @@ class AnswerError(ValueError):
         return not_yet(exercise, self.message, self.hint)
 
 
+def call_student(fn: Any, args: tuple, *, call: str, stub: str, returns: str,
+                 default_hint: str) -> Any:
+    """``fn(*args)`` for a function the student wrote, as an answer.
+
+    call: how this call reads in messages (``"predict(10)"``); stub: how the function reads
+    (``"predict(H)"``); returns: what a well-formed answer returns (the hint when the call
+    raises); default_hint: the hint when it returns ``None`` (the unedited stub). Raises
+    :class:`AnswerError` in both cases.
+    """
+    try:
+        got = fn(*args)
+    except Exception as exc:  # noqa: BLE001 - a student's formula may raise anything
+        raise AnswerError(f"{call} raised {type(exc).__name__}: {exc}.",
+                          f"return {returns}.") from None
+    if got is None:
+        raise AnswerError(f"{stub} returns None (the default).", default_hint)
+    return got
+
+
 def describe(value: Any, limit: int = 60) -> str:
     """A short readable description of ``value`` for messages (type and a clipped repr)."""
     if isinstance(value, np.ndarray):

@@ -13,6 +13,7 @@ from acmpc_lib.bench.qp_compare import as_qp_problem, qp_size, solve_clarabel_ba
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
 from acmpc_lib.exercises.answers import (
     AnswerError,
+    call_student,
     describe,
     parse_integer,
     parse_mapping,
@@ -54,14 +55,13 @@ def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
                        "pass the dict of step QPs by horizon built in the chapter.")
     for H in sorted(qps):
         try:
-            guess = predict(H)
-        except Exception as exc:  # a student's formula may raise anything
-            return not_yet(ex, f"predict({H}) raised {type(exc).__name__}: {exc}.",
-                           "return a dict with the three sizes as integers.")
-        if guess is None:
-            return not_yet(ex, "predict(H) returns None (the default).",
-                           "count what one step decides: H configurations of n = 2 joint "
-                           "angles, plus what the table inequalities need.")
+            guess = call_student(predict, (H,), call=f"predict({H})", stub="predict(H)",
+                                 returns="a dict with the three sizes as integers",
+                                 default_hint="count what one step decides: H configurations "
+                                 "of n = 2 joint angles, plus what the table inequalities "
+                                 "need.")
+        except AnswerError as err:
+            return err.feedback(ex)
         if not isinstance(guess, Mapping):
             return not_yet(ex, f"predict({H}) returns {describe(guess)}, not a dict.",
                            f"return a dict with the keys {list(SIZE_KEYS)}.")

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises.answers import AnswerError, call_student
 
 #: Configurations [rad] at which 11.1 is checked: above, on and below the table (default arm).
 CHECK_CONFIGURATIONS = np.array([[1.3, -0.26], [0.78, 0.2], [0.3, 0.9], [-0.4, 1.2],
@@ -40,14 +41,13 @@ def check_dropped_curvature(dropped: Callable[[np.ndarray], np.ndarray | None], 
     ex = "11.1 the curvature Gauss-Newton drops"
     for q in CHECK_CONFIGURATIONS:
         try:
-            got = dropped(q.copy())
-        except Exception as exc:  # a student's formula may raise anything
-            return not_yet(ex, f"dropped({q.tolist()}) raised {type(exc).__name__}: {exc}.",
-                           "return a 2x2 numpy array.")
-        if got is None:
-            return not_yet(ex, "dropped(q) returns None (the default).",
-                           "differentiate xi D_c(q)^2 twice: 2 xi (grad D grad D^T + D_c "
-                           "Hess D_c); Gauss-Newton keeps the first part only.")
+            got = call_student(dropped, (q.copy(),), call=f"dropped({q.tolist()})",
+                               stub="dropped(q)", returns="a 2x2 numpy array",
+                               default_hint="differentiate xi D_c(q)^2 twice: 2 xi (grad D "
+                               "grad D^T + D_c Hess D_c); Gauss-Newton keeps the first part "
+                               "only.")
+        except AnswerError as err:
+            return err.feedback(ex)
         got = np.asarray(got, float)
         if got.shape != (2, 2):
             return not_yet(ex, f"dropped(q) has shape {got.shape}.",
@@ -97,14 +97,12 @@ def check_second_order_distance(predict: Callable[[np.ndarray, np.ndarray], floa
     for q_bar, q in pairs:
         q_bar, q = np.asarray(q_bar, float), np.asarray(q, float)
         try:
-            got = predict(q_bar.copy(), q.copy())
-        except Exception as exc:  # a student's formula may raise anything
-            return not_yet(ex, f"predict raised {type(exc).__name__}: {exc}.",
-                           "return one number (metres).")
-        if got is None:
-            return not_yet(ex, "predict returns None (the default).",
-                           "D_c(q_bar) + grad D_c(q_bar) d + 1/2 d^T Hess D_c(q_bar) d with "
-                           "d = q - q_bar.")
+            got = call_student(predict, (q_bar.copy(), q.copy()), call="predict",
+                               stub="predict", returns="one number (metres)",
+                               default_hint="D_c(q_bar) + grad D_c(q_bar) d + 1/2 d^T Hess "
+                               "D_c(q_bar) d with d = q - q_bar.")
+        except AnswerError as err:
+            return err.feedback(ex)
         true = float(arm.table_distance(q, table_height))
         d = q - q_bar
         lin = float(arm.table_distance(q_bar, table_height)

@@ -7,6 +7,7 @@ import pytest
 
 from acmpc_lib.exercises.answers import (
     AnswerError,
+    call_student,
     parse_array,
     parse_choice,
     parse_integer,
@@ -66,3 +67,16 @@ def test_choice_mapping_and_type():
         parse_mapping([("a", 1)], "s")
     with pytest.raises(AnswerError, match="not a int"):
         require_type("x", "thing", int, "int()")
+
+
+def test_call_student_returns_the_answer_and_names_a_raise_or_the_stub():
+    kw = dict(call="f(2)", stub="f(H)", returns="a number", default_hint="count the steps.")
+    assert call_student(lambda h: 3 * h, (2,), **kw) == 6
+    with pytest.raises(AnswerError) as raised:
+        call_student(lambda h: 1 / 0, (2,), **kw)
+    assert raised.value.message == "f(2) raised ZeroDivisionError: division by zero."
+    assert raised.value.hint == "return a number."
+    with pytest.raises(AnswerError) as stub:
+        call_student(lambda h: None, (2,), **kw)
+    assert stub.value.message == "f(H) returns None (the default)."
+    assert stub.value.hint == "count the steps."
