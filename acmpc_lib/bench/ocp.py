@@ -148,6 +148,17 @@ def _ours(name: str, problem, x_init: np.ndarray, repeats: int) -> PeerResult:
                       note="problem built once; solve() timed (its QP/Newton set-up included)")
 
 
+def _task(xi: float, T: int, guess: str):
+    """Task (5.5) at ``xi`` with ``T`` steps: ``(problem, x_init (T, 2), peer spec)`` from the
+    initial guess named ``guess`` (a key of :func:`~acmpc_lib.tasks.sliding.initial_guesses`)."""
+    config = TaskConfig(xi=xi, T=T)
+    guesses = initial_guesses(config)
+    if guess not in guesses:
+        raise ProblemDefinitionError(f"unknown initial guess '{guess}'.", term="guess",
+                                     hint=f"use one of {sorted(guesses)}.")
+    return table_task(config), guesses[guess], TableOCPSpec.from_task(config)
+
+
 def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int = 5,
                 peers: tuple[str, ...] = PEERS, ours: tuple[str, ...] = OURS,
                 T: int = 50) -> OCPComparison:
@@ -155,14 +166,7 @@ def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int
 
     ``guess`` is a key of :func:`acmpc_lib.tasks.sliding.initial_guesses`; ``T`` the horizon.
     """
-    config = TaskConfig(xi=xi, T=T)
-    guesses = initial_guesses(config)
-    if guess not in guesses:
-        raise ProblemDefinitionError(f"unknown initial guess '{guess}'.", term="guess",
-                                     hint=f"use one of {sorted(guesses)}.")
-    x_init = guesses[guess]
-    problem = table_task(config)
-    spec = TableOCPSpec.from_task(config)
+    problem, x_init, spec = _task(xi, T, guess)
 
     def yardstick(x: np.ndarray) -> tuple[float, float]:
         return problem.cost(x), problem.constraint_violation(x)
@@ -213,14 +217,7 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
         if not ok:
             out["skipped"][name] = note
     for T in Ts:
-        config = TaskConfig(xi=xi, T=int(T))
-        guesses = initial_guesses(config)
-        if guess not in guesses:
-            raise ProblemDefinitionError(f"unknown initial guess '{guess}'.", term="guess",
-                                         hint=f"use one of {sorted(guesses)}.")
-        x_init = guesses[guess]
-        problem = table_task(config)
-        spec = TableOCPSpec.from_task(config)
+        problem, x_init, spec = _task(xi, int(T), guess)
         runners: dict[str, Any] = {
             n: (lambda n=n, p=problem, x=x_init: solve(p, method=n, x0=x)) for n in OURS}
         if available["ipopt"]:
