@@ -152,19 +152,9 @@ class BandedEvaluation:
                     B = np.matmul(J.transpose(0, 2, 1), J * wi[:, :, None])
                     parts.append(B.ravel()[lay.band_sel])
                 idx.append(lay.band_idx)
-        for kind, c in (curvature or {}).items():
-            if c is None or not len(c):
-                continue
-            for lay in p._layouts[kind]:
-                f = lay.term.feature
-                if f.linear:
-                    continue
-                ci = lay.scale * c[lay.row0:lay.row0 + lay.rows].reshape(-1, f.dim)
-                if not np.any(ci):
-                    continue
-                B = f.hessian(self.X[lay.ext_index], ci)
-                parts.append(np.asarray(B).ravel()[lay.band_sel])
-                idx.append(lay.band_idx)
+        for lay, B in self._curvature_blocks(curvature or {}):
+            parts.append(np.asarray(B).ravel()[lay.band_sel])
+            idx.append(lay.band_idx)
         if not parts:
             return np.zeros((u + 1, N))
         flat = np.bincount(np.concatenate(idx), np.concatenate(parts), minlength=(u + 1) * N)
@@ -179,18 +169,23 @@ class BandedEvaluation:
         p = self._problem
         W = (p.k + 1) * p.n
         C = np.zeros((p.T, W, W))
+        for lay, B in self._curvature_blocks(curvature):
+            C[lay.times, lay.stage_off:, lay.stage_off:] += B
+        return C
+
+    def _curvature_blocks(self, curvature: dict[TermKind, np.ndarray]):
+        """``(layout, sum_i c_i nabla^2 phi_i)`` per non-affine term with a nonzero weight
+        ``c`` (per-row weights of each kind); the blocks are ``(times, (kt+1)n, (kt+1)n)``."""
         for kind, c in curvature.items():
             if c is None or not len(c):
                 continue
-            for lay in p._layouts[kind]:
+            for lay in self._problem._layouts[kind]:
                 f = lay.term.feature
                 if f.linear:
                     continue
                 ci = lay.scale * c[lay.row0:lay.row0 + lay.rows].reshape(-1, f.dim)
                 if np.any(ci):
-                    C[lay.times, lay.stage_off:, lay.stage_off:] += f.hessian(
-                        self.X[lay.ext_index], ci)
-        return C
+                    yield lay, f.hessian(self.X[lay.ext_index], ci)
 
     def stage_band(self, blocks: np.ndarray) -> np.ndarray:
         """Upper banded ``sum_t`` of per-stage blocks ``(T, (k+1)n, (k+1)n)`` (prefix dropped)."""
