@@ -9,6 +9,11 @@ Controllers: scenario 1 and 4 ``acmpc``; scenario 2 ``acmpc_h1 .. acmpc_h50``; s
 ``pid_ct`` (the computed-torque tracker). With ``--seeds K > 1`` every metric is
 ``{"mean", "std"}`` over the seeds ``S .. S+K-1``. ``plan_cost`` is the cost (5.5) of the
 plan every controller executes; ``--noise-sigma 0`` shows how close each gets to it.
+Between the samples each controller reports ``torque_max_nm``, ``torque_increment_rms_nm``
+(``t >= 2``), ``intersample_gap_max_mm`` (planned sliding phase, 1 ms substeps) and
+``contact_force_peak_n`` (whole run, substeps); ``--seam exact|smooth`` and
+``--seam-weight W`` choose how positions become held torques
+(:class:`acmpc_lib.arm.seam.ZeroOrderHoldSeam`).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from acmpc_lib.cli.validation import (
     integer,
     positive_int,
 )
+from acmpc_lib.arm.seam import SMOOTH_WEIGHT, WEIGHT_MAX
 from acmpc_lib.errors import ProblemDefinitionError
 
 TABLE_OFFSET_MAX = 1.0  # [m] the arm reaches l1 + l2 = 1 m
@@ -96,6 +102,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None, help="parallel processes (at most the CPU count)")
     parser.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDRESS",
                         help="run the seeds on a Dask cluster (e.g. tcp://host:8786)")
+    parser.add_argument("--seam", choices=["smooth", "exact"], default="smooth",
+                        help="how the controllers turn positions into held torques: smooth "
+                             "(default; position and velocity in least squares) or exact "
+                             "(samples the plan exactly, torques alternate)")
+    parser.add_argument("--seam-weight", type=finite_float(
+                            0.0, WEIGHT_MAX, what="--seam-weight",
+                            reason="beyond ten periods of velocity weight the position is "
+                                   "all but ignored"),
+                        default=None, metavar="W",
+                        help=f"the smooth seam's velocity weight beta in periods (default "
+                             f"{SMOOTH_WEIGHT}); only with --seam smooth")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
                              "extension of thesis 6.2) beside 'acmpc'")
@@ -108,6 +125,10 @@ def validate(args: argparse.Namespace) -> None:
         raise ProblemDefinitionError(
             f"seeds {args.seed}..{args.seed + args.seeds - 1} go above {SEED_MAX}.",
             term="seed", hint="use a smaller --seed.")
+    if args.seam_weight is not None and args.seam != "smooth":
+        raise ProblemDefinitionError(
+            "--seam-weight is the smooth seam's velocity weight; the exact seam has none.",
+            term="seam-weight", hint="drop --seam-weight or use --seam smooth.")
     if args.H:
         from acmpc_lib.tasks.sliding import TaskConfig
 
@@ -154,7 +175,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,
                                  "tolerance_space": args.space,
                                  "table_offset": args.table_offset,
-                                 "noise_sigma": args.noise_sigma, "pid_omega": args.pid_omega}
+                                 "noise_sigma": args.noise_sigma, "pid_omega": args.pid_omega,
+                                 "seam": args.seam, "seam_weight": args.seam_weight}
     controllers, h_override = _controllers(args)
     overrides.update(h_override)
     config = scenario_config(n, **overrides)
@@ -168,8 +190,9 @@ def format_text(result: dict[str, Any]) -> None:
     print(f"scenario {result['scenario']}  (seeds {result['params']['seeds']}, "
           f"plan cost {result['plan_cost']:.6g})")
     keys = ["cost", "max_plan_error_rad", "eta_c", "t_b", "first_contact_time",
-            "sliding_fraction", "contact_force_mean", "contact_force_max", "fallbacks",
-            "max_step_time_s"]
+            "sliding_fraction", "contact_force_mean", "contact_force_max", "torque_max_nm",
+            "torque_increment_rms_nm", "intersample_gap_max_mm", "contact_force_peak_n",
+            "fallbacks", "max_step_time_s"]
     print("controller".ljust(12) + "".join(k[:12].rjust(14) for k in keys))
     for name, metrics in result["controllers"].items():
         cells = []

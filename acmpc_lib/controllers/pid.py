@@ -143,10 +143,10 @@ class PIDController:
         if seam is None:
             seam = ZeroOrderHoldSeam(arm, None, tau=tau)
         seam.setup()
+        # the executable reference: what the noise-free nominal arm does under the seam's
+        # open-loop torques (the plan itself with the exact seam, to its tolerance)
         ff, reference, velocity = seam.trajectory(prefix[-1], np.zeros(prefix.shape[1]),
                                                   plan_x)
-        # the reference is the plan itself (the seam hits it to its tolerance)
-        reference = np.vstack([prefix[-1:], plan_x])
         if schedule == "computed_torque":
             inertia = arm.mass_matrix(reference[:-1])
         else:

@@ -36,6 +36,20 @@ Definitions
 * **contact force mean / max**: over the simulation samples in the planned sliding phase at
   which the end-effector is in contact (mean *while in contact*, so short contacts give a
   large mean, as in the thesis's numbers) [N]; ``0`` when there is no contact.
+* **contact force peak** (``contact_force_peak_n``): the largest normal force over the
+  *whole run* on the 1 ms substeps [N], impacts before the planned sliding phase included.
+
+Between the samples (what a control engineer reads off the torque and force plots,
+:func:`torque_stats`, :func:`intersample_gap_max`):
+
+* **torque max** (``torque_max_nm``): ``max_t max_j |u_{t,j}|`` over the commanded torques
+  [N m].
+* **torque increment RMS** (``torque_increment_rms_nm``): the root mean square over the
+  joints and the steps ``t >= 2`` of ``u_t - u_{t-1}`` [N m]: the first period (the start
+  from rest, ``t = 1``) is left out, it is bounded by the torque max instead.
+* **intersample gap max** (``intersample_gap_max_mm``): the largest height of the
+  end-effector above the table, ``max D_c``, over the 1 ms substeps of the planned sliding
+  phase [mm] (negative: it never left the table): the bounce a sampled loop hides.
 """
 
 from __future__ import annotations
@@ -63,6 +77,10 @@ class Metrics:
     fallbacks: int
     max_step_time_s: float
     max_plan_error_rad: float = 0.0
+    torque_max_nm: float = 0.0
+    torque_increment_rms_nm: float = 0.0
+    intersample_gap_max_mm: float = 0.0
+    contact_force_peak_n: float = 0.0
 
     def as_dict(self) -> dict[str, float]:
         """Plain dict (the CLI's per-controller object)."""
@@ -76,8 +94,9 @@ T_B_NEVER = "never within the band before the end"
 ETA_C_NEVER = "t_b is undefined: never within the band before the end"
 ETA_C_UNBOUNDED = "t_b = 0: never left the band after the disturbance, so 1/t_b is unbounded"
 NO_CONTACT = "the end-effector never touched the table"
+NO_SLIDING_PHASE = "the plan has no sliding phase"
 #: the metrics that can be undefined (each has a ``<name>_reason`` key in the JSON)
-UNDEFINABLE = ("t_b", "eta_c", "first_contact_time")
+UNDEFINABLE = ("t_b", "eta_c", "first_contact_time", "intersample_gap_max_mm")
 
 
 def explain_undefined(values: dict[str, Any]) -> dict[str, Any]:
@@ -96,6 +115,9 @@ def explain_undefined(values: dict[str, Any]) -> dict[str, Any]:
     fct = values.get("first_contact_time")
     if fct is not None and math.isnan(fct):
         reasons["first_contact_time"] = NO_CONTACT
+    gap = values.get("intersample_gap_max_mm")
+    if gap is not None and math.isnan(gap):
+        reasons["intersample_gap_max_mm"] = NO_SLIDING_PHASE
     for name in UNDEFINABLE:  # the same keys every time; the reason is None when defined
         if name in values:
             out[f"{name}_reason"] = reasons.get(name)
@@ -198,6 +220,29 @@ def contact_stats(steps: np.ndarray, tau: float, gap_instants: np.ndarray,
         return ContactStats(float(np.mean(in_contact)), 0.0, 0.0)
     return ContactStats(float(np.mean(in_contact)), float(np.mean(forces)),
                         float(np.max(forces)))
+
+
+def torque_stats(u: np.ndarray) -> tuple[float, float]:
+    """``(torque max, torque increment RMS over t >= 2)`` [N m] of ``u`` ``(T, n)``
+    (module docstring); the RMS is ``0`` for fewer than three steps."""
+    u = np.asarray(u, float)
+    if u.ndim != 2 or not np.all(np.isfinite(u)):
+        raise ProblemDefinitionError(f"torques of shape {u.shape} must be a finite (T, n).",
+                                     term="torque_stats")
+    inc = np.diff(u, axis=0)[1:]
+    return float(np.max(np.abs(u))), float(np.sqrt(np.mean(inc**2))) if inc.size else 0.0
+
+
+def intersample_gap_max(steps: np.ndarray, tau: float, times_fine: np.ndarray,
+                        gap_fine: np.ndarray) -> float:
+    """Largest table distance ``D_c`` [m] on the substeps of the planned sliding steps
+    ``[s_0 tau, (s_1 + 1) tau]`` (module docstring); ``nan`` without a sliding phase."""
+    steps = np.asarray(steps, dtype=int)
+    if steps.size == 0:
+        return float("nan")
+    t_fine = np.asarray(times_fine, float)
+    window = (t_fine >= steps[0] * tau - 1e-12) & (t_fine <= (steps[-1] + 1) * tau + 1e-12)
+    return float(np.max(np.asarray(gap_fine, float)[window]))
 
 
 def measured_prefix(q0: np.ndarray, dq0: np.ndarray, tau: float, k: int = 2) -> np.ndarray:

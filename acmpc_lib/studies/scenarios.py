@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from acmpc_lib.arm.seam import SMOOTH_WEIGHT
 from acmpc_lib.arm.transcription import trajectory_torques
 from acmpc_lib.controllers.base import Controller
 from acmpc_lib.errors import ACMPCError, ProblemDefinitionError
@@ -29,7 +30,9 @@ from acmpc_lib.studies.metrics import (
     explain_undefined,
     first_contact_time,
     max_plan_error,
+    intersample_gap_max,
     settling_time,
+    torque_stats,
     tracking_error,
 )
 
@@ -56,10 +59,10 @@ class ClosedLoopResult:
     status: ``T`` solver statuses; fallback: ``(T,)`` bool.
     x_next: ``(T, n)`` positions the controller aimed for (NaN when it does not say).
     plan_ee: ``(T+1, 2)`` the plan's end-effector centre at the instants [m].
-    plan_u: ``(T, n)`` the plan's torques ``u*_t`` [N m]: by default the smooth "centred"
-        inverse dynamics of the plan; the scenarios store the seam's torques instead (those
-        that make the noise-free nominal simulator sample the plan exactly,
-        :func:`plan_torques`).
+    plan_u: ``(T, n)`` the plan's torques ``u*_t`` [N m]: the smooth "centred" inverse
+        dynamics of the plan (:func:`~acmpc_lib.arm.transcription.trajectory_torques`), the
+        reference a torque plot draws (the exact seam's alternating torques that sample the
+        plan exactly are :func:`plan_torques`).
     info: anything else (seed, scenario parameters).
     """
 
@@ -208,6 +211,9 @@ class ScenarioConfig:
     tolerance_space: ``"joint"`` or ``"ee"``.
     backend: ACMPC QP backend (see :class:`acmpc_lib.mpc.MPCConfig`).
     pid_omega: natural frequency of the PID's error dynamics [rad/s].
+    seam: the controllers' seam mode, ``"smooth"`` or ``"exact"``
+        (:class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam`).
+    seam_weight: the smooth seam's velocity weight ``beta`` (ignored by ``"exact"``).
     """
 
     xi: float = 0.025
@@ -223,6 +229,8 @@ class ScenarioConfig:
     tolerance_space: str = "joint"
     backend: str = "clarabel"
     pid_omega: float = 2 * np.pi * 5.0
+    seam: str = "smooth"
+    seam_weight: float = SMOOTH_WEIGHT
 
     def __post_init__(self) -> None:
         if self.tolerance_space not in ("joint", "ee"):
@@ -347,14 +355,17 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
 
 
 def make_seam(planned: PlannedTask, config: ScenarioConfig):
-    """The controllers' :class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam`: the planned arm and
-    the *nominal* table (the controller does not know the simulator's moved table)."""
+    """The controllers' :class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam` of mode
+    ``config.seam``: the planned arm and, for the exact mode, the *nominal* table (the
+    controller does not know the simulator's moved table; the smooth mode's map is free
+    motion)."""
     from acmpc_lib.arm.contact import TableContact
     from acmpc_lib.arm.seam import ZeroOrderHoldSeam
 
     c = planned.task.config
     return ZeroOrderHoldSeam(c.arm, TableContact(height=c.table_height,
-                                                 clamp=config.clamp_contact), tau=c.tau)
+                                                 clamp=config.clamp_contact), tau=c.tau,
+                             mode=config.seam, weight=config.seam_weight)
 
 
 def plan_torques(planned: PlannedTask, config: ScenarioConfig) -> np.ndarray:
@@ -415,6 +426,7 @@ def evaluate(result: ClosedLoopResult, planned: PlannedTask,
     t_b = settling_time(result.times, e, config.tolerance, config.t_reference)
     cs = contact_stats(planned.sliding_steps, result.tau, result.gap_instants,
                        result.times_fine, result.gap_fine, result.contact_force_fine)
+    u_max, u_rms = torque_stats(result.u)
     return Metrics(
         cost=closed_loop_cost(planned.problem, result.q, result.dq[0], result.tau),
         eta_c=compliance(t_b), t_b=t_b,
@@ -422,7 +434,11 @@ def evaluate(result: ClosedLoopResult, planned: PlannedTask,
         sliding_fraction=cs.sliding_fraction, contact_force_mean=cs.force_mean,
         contact_force_max=cs.force_max, fallbacks=int(np.sum(result.fallback)),
         max_step_time_s=float(np.max(result.step_time_s)),
-        max_plan_error_rad=max_plan_error(result.q, result.plan_at_instants))
+        max_plan_error_rad=max_plan_error(result.q, result.plan_at_instants),
+        torque_max_nm=u_max, torque_increment_rms_nm=u_rms,
+        intersample_gap_max_mm=1e3 * intersample_gap_max(
+            planned.sliding_steps, result.tau, result.times_fine, result.gap_fine),
+        contact_force_peak_n=float(np.max(result.contact_force_fine, initial=0.0)))
 
 
 def error_to_plan(result: ClosedLoopResult, space: str, arm) -> np.ndarray:
@@ -538,12 +554,11 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
     ctrl = make_controller(name, planned, config, horizon)
     runs, metrics, failures = [], [], {}
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
-    u_plan = plan_torques(planned, config)
     for seed in seeds:
         try:  # one diverging seed must not take the others with it (issue 17.4)
             sim = make_simulator(planned, config, seed)
             res = run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix, q0=q0,
-                                  info={"seed": seed, "scenario": scenario}, plan_u=u_plan)
+                                  info={"seed": seed, "scenario": scenario})
             m = evaluate(res, planned, config)
         except ACMPCError as exc:
             failures[seed] = f"{type(exc).__name__}: {exc}"

@@ -18,8 +18,9 @@ TAU = 0.01
 TABLE = TableContact(height=-0.65)
 
 
-def _seam(contact=TABLE, **kw) -> ZeroOrderHoldSeam:
-    seam = ZeroOrderHoldSeam(ARM, contact, tau=TAU, **kw)
+def _seam(contact=TABLE, mode="exact", **kw) -> ZeroOrderHoldSeam:
+    """The exact mode unless told otherwise (the smooth mode's tests say ``mode="smooth"``)."""
+    seam = ZeroOrderHoldSeam(ARM, contact, tau=TAU, mode=mode, **kw)
     seam.reset()
     return seam
 
@@ -114,7 +115,7 @@ def test_exact_positions_leave_an_alternating_torque_mode():
     # u_{t-1}) / (2 M). A constant acceleration a from rest therefore takes u = 2 M a, ~0,
     # 2 M a, ... instead of M a every period.
     arm = TwoLinkArm(type(ARM.params)(g=0.0))
-    seam = ZeroOrderHoldSeam(arm, None, tau=TAU).setup()
+    seam = ZeroOrderHoldSeam(arm, None, tau=TAU, mode="exact").setup()
     q0, a = np.array([0.3, 1.0]), np.array([1.0, -1.0])
     k = np.arange(1, 7)[:, None]
     x = q0 + 0.5 * a * (k * TAU) ** 2  # constant acceleration from rest, at the instants
@@ -138,7 +139,7 @@ def test_fallback_is_counted_and_warned():
     seam.reset()
     assert seam.fallbacks == 0 and seam.discontinuities == 0
     with pytest.raises(ProblemDefinitionError):
-        ZeroOrderHoldSeam(ARM, tol=0.0)
+        ZeroOrderHoldSeam(ARM, tol=0.0, mode="exact")
     with pytest.raises(ProblemDefinitionError):
         seam.torque(q, dq, np.array([np.inf, 0.0]))
     with warnings.catch_warnings():
@@ -196,3 +197,93 @@ def test_a_state_deep_below_the_nominal_table_is_mapped_as_free_motion():
     assert seam.outside_model == 1
     seam.reset()
     assert seam.outside_model == 0
+
+
+# ------------------------------------------------------------------ the smooth mode (issue 21)
+def _objective(q, dq, u, x_next, v_next, beta):
+    """The smooth mode's least squares, evaluated on an independent free-motion simulator."""
+    q1, dq1 = _one_period(q, dq, u, contact=None)
+    r = np.concatenate([q1 - x_next, beta * TAU * (dq1 - v_next)])
+    return float(r @ r)
+
+
+@pytest.mark.parametrize("beta", [0.3, 0.8, 2.0])
+def test_smooth_torque_minimises_position_and_velocity_error_on_the_simulator(beta):
+    q, dq = np.array([0.4, 0.9]), np.array([-8.0, 5.0])
+    x_next = q + TAU * dq + np.array([0.03, -0.02])
+    v_next = dq + np.array([4.0, -6.0])
+    seam = _seam(mode="smooth", weight=beta)
+    seam.prefix(3, q, dq)  # a measurement without history: the first period's weight ...
+    seam.prefix(4, q, dq)  # ... and with history: the weight itself
+    u = seam.torque(q, dq, x_next, v_next=v_next)
+    assert seam.last.converged and not seam.fallbacks
+    # the gradient of the objective, by central differences on the simulator, vanishes
+    f0 = _objective(q, dq, u, x_next, v_next, beta)
+    h = 1.0  # N m
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        fp = _objective(q, dq, u + e, x_next, v_next, beta)
+        fm = _objective(q, dq, u - e, x_next, v_next, beta)
+        assert abs(fp - fm) / (2 * h) <= 1e-6 * (fp + fm - 2 * f0) / h**2 * 1e3
+        assert fp >= f0 and fm >= f0  # a minimum, not a saddle
+    # the weight trades the two: more velocity weight, closer velocity, farther position
+    q1, dq1 = _one_period(q, dq, u, contact=None)
+    soft = _seam(mode="smooth", weight=beta / 2)
+    soft.prefix(4, q, dq)
+    soft._starting = False
+    q1s, dq1s = _one_period(q, dq, soft.torque(q, dq, x_next, v_next=v_next), contact=None)
+    assert np.linalg.norm(dq1 - v_next) < np.linalg.norm(dq1s - v_next)
+    assert np.linalg.norm(q1 - x_next) > np.linalg.norm(q1s - x_next)
+
+
+def test_smooth_weight_zero_is_the_exact_position_match_in_free_motion():
+    q, dq = np.array([0.4, 0.9]), np.array([-8.0, 5.0])
+    x_next = q + TAU * dq + np.array([0.03, -0.02])
+    smooth = _seam(contact=None, mode="smooth", weight=0.0, start_weight=0.0)
+    exact = _seam(contact=None, mode="exact")
+    u_s = smooth.torque(q, dq, x_next, v_next=np.zeros(2))
+    np.testing.assert_allclose(u_s, exact.torque(q, dq, x_next), rtol=1e-7)
+    np.testing.assert_allclose(_one_period(q, dq, u_s, contact=None)[0], x_next, atol=1e-9)
+
+
+def test_smooth_map_is_free_motion_below_the_nominal_table():
+    # the arm deeper in the nominal table than any contact: a table lower than the model's
+    q, dq = _contact_state()
+    q_low = q + np.array([0.0, 0.05])
+    smooth = _seam(mode="smooth")
+    assert ARM.forward_kinematics(q)[1] < TABLE.height
+    u = np.array([100.0, -50.0])
+    for state in (q, q_low):
+        got = smooth.step(state, dq, u)
+        want = _one_period(state, dq, u, contact=None)
+        np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
+        # ... while the exact mode's map has the table there (it pushes the arm out)
+        assert not np.allclose(_seam(mode="exact").step(q, dq, u)[1], want[1])
+
+
+def test_double_integrator_error_eigenvalues_of_the_smooth_weight():
+    # the module docstring's claim: the hold's error map has eigenvalues 0 and
+    # (b - 1/4)/(b + 1/4), b = beta^2, whatever tau (here 1: unit time); checked against the
+    # least squares solved numerically
+    tau = 1.0
+    for beta in (0.0, 0.3, 0.5, 0.8):
+        cols = []
+        for e0 in (np.array([1e-3, 0.0]), np.array([0.0, 1e-3])):
+            p, v = e0[0], e0[1] / tau  # error in position and (tau x) velocity
+            A = np.array([[tau**2 / 2], [beta * tau * tau]])
+            b = -np.array([p + tau * v, beta * tau * v])
+            a = np.linalg.lstsq(A, b, rcond=None)[0][0]
+            cols.append([p + tau * v + tau**2 / 2 * a, tau * (v + tau * a)])
+        lam = np.sort(np.linalg.eigvals(np.array(cols).T / 1e-3).real)
+        bb = beta**2
+        np.testing.assert_allclose(lam, np.sort([0.0, (bb - 0.25) / (bb + 0.25)]), atol=1e-12)
+
+
+def test_seam_rejects_a_bad_mode_and_weight():
+    with pytest.raises(ProblemDefinitionError, match="seam mode"):
+        ZeroOrderHoldSeam(ARM, mode="smoth")
+    for bad in (-0.1, float("nan"), 1e3, "0.5"):
+        with pytest.raises(ProblemDefinitionError, match="weight"):
+            ZeroOrderHoldSeam(ARM, weight=bad)

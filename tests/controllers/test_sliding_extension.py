@@ -121,7 +121,7 @@ class SeamRecordingController(RecordingController):
         from acmpc_lib.arm.seam import ZeroOrderHoldSeam
 
         super().__init__()
-        self.seam = ZeroOrderHoldSeam(arm, None, tau=TAU)
+        self.seam = ZeroOrderHoldSeam(arm, None, tau=TAU, mode="exact")
         self.prefixes: list[np.ndarray] = []
 
     def reset(self) -> None:

@@ -80,10 +80,16 @@ def test_task_cost_of_the_plan_itself_is_the_plan_cost(planned):
 
 
 def test_pid_tracks_the_plan_far_better_than_its_own_feedforward(planned):
+    from acmpc_lib.arm.seam import ZeroOrderHoldSeam
+
     plan, arm = planned.plan, planned.task.config.arm
-    pid = PIDController.from_plan(arm, plan.x, plan.problem.prefix, 0.01)
+
+    def exact():
+        return ZeroOrderHoldSeam(arm, None, tau=0.01, mode="exact")
+
+    pid = PIDController.from_plan(arm, plan.x, plan.problem.prefix, 0.01, seam=exact())
     open_loop = PIDController.from_plan(arm, plan.x, plan.problem.prefix, 0.01,
-                                        PIDGains(omega=1e-6, integral_time=1e9))
+                                        PIDGains(omega=1e-6, integral_time=1e9), seam=exact())
     errs = {}
     for ctrl in (pid, open_loop):
         # without noise the feed-forward alone replays the plan (the seam realises it) ...
@@ -112,9 +118,9 @@ def test_pid_stiffer_gains_track_tighter(planned):
 @pytest.mark.parametrize("name", ["aclqr", "acmpc_h2", "acmpc_h5", "acmpc_h10", "replanning",
                                   "pid", "pid_ct"])
 def test_noise_free_undisturbed_closed_loop_is_the_plan(planned, name):
-    # issue 13.1: noise 0, no push, nominal table -> cost within 0.1 % of the plan's and the
-    # arm within 5e-3 rad of the plan at every control instant
-    cfg = scenario_config(1, noise_sigma=0.0)
+    # issue 13.1, on the exact seam: noise 0, no push, nominal table -> cost within 0.1 % of
+    # the plan's and the arm within 5e-3 rad of the plan at every control instant
+    cfg = scenario_config(1, noise_sigma=0.0, seam="exact")
     run = run_scenario(1, {name: None}, cfg, seed=0, n_jobs=1)
     res, m = run.runs[name][0], run.metrics[name][0]
     assert m.cost == pytest.approx(planned.plan.cost, rel=1e-3)
@@ -183,7 +189,8 @@ def test_cli_noise_sigma_pid_omega_plan_cost_and_plan_error(capsys, planned):
     # the push moves every controller off its plan, the PID least far
     errs = {k: v["max_plan_error_rad"] for k, v in quiet["controllers"].items()}
     assert all(e > 0.01 for e in errs.values())
-    assert main(["scenario", "1", "--json", "--jobs", "1", "--noise-sigma", "0"]) == 0
+    assert main(["scenario", "1", "--json", "--jobs", "1", "--noise-sigma", "0",
+                 "--seam", "exact"]) == 0
     nominal = json.loads(capsys.readouterr().out)["controllers"]["acmpc"]
     assert nominal["max_plan_error_rad"] < 5e-3
     assert nominal["cost"] == pytest.approx(planned.plan.cost, rel=1e-3)

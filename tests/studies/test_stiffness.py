@@ -131,7 +131,7 @@ def test_seam_impedance_is_the_state_law_with_the_previous_position_from_the_vel
     from acmpc_lib.studies.stiffness import seam_torque_jacobians
 
     arm = TwoLinkArm()
-    seam = ZeroOrderHoldSeam(arm, None, tau=TAU).setup()
+    seam = ZeroOrderHoldSeam(arm, None, tau=TAU, mode="exact").setup()
     rng = np.random.default_rng(2)
     K = rng.normal(scale=0.5, size=(2, 4))
     q0, dq0 = np.array([0.4, 0.7]), np.array([-1.0, 0.5])

@@ -1,0 +1,84 @@
+"""Issue 21: the default (smooth) seam judged between the samples, and on a moved table.
+
+Each bound is relative to the plan's own numbers (its centred inverse-dynamics torques and its
+cost), measured on the 1 ms substeps where the text says so.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from acmpc_lib.arm.transcription import trajectory_torques
+from acmpc_lib.studies.metrics import torque_stats
+from acmpc_lib.studies.scenarios import planned_task, run_scenario, scenario_config
+
+NOMINAL = ["aclqr", "acmpc_h2", "acmpc_h5", "acmpc_h10", "replanning", "pid", "pid_ct"]
+
+
+@pytest.fixture(scope="module")
+def planned():
+    return planned_task(0.025)
+
+
+@pytest.fixture(scope="module")
+def plan_torque(planned):
+    """``(largest |u|, increment RMS over t >= 2)`` of the plan's smooth torques [N m]."""
+    c = planned.task.config
+    return torque_stats(trajectory_torques(c.arm, planned.problem.prefix, planned.plan.x, c.tau))
+
+
+@pytest.fixture(scope="module")
+def nominal(planned):
+    cfg = scenario_config(1, noise_sigma=0.0)
+    return run_scenario(1, dict.fromkeys(NOMINAL), cfg, seed=0, n_jobs=1)
+
+
+@pytest.mark.parametrize("name", NOMINAL)
+def test_noise_free_loop_is_smooth_between_the_samples(nominal, planned, plan_torque, name):
+    m, res = nominal.metrics[name][0], nominal.runs[name][0]
+    u_max_plan, rms_plan = plan_torque
+    assert m.max_plan_error_rad <= 0.02
+    assert m.torque_max_nm <= 2.5 * u_max_plan  # bounds the kick that leaves rest
+    assert m.torque_increment_rms_nm <= 3.0 * rms_plan
+    assert m.intersample_gap_max_mm <= 2.0  # on the substeps of the planned sliding phase
+    assert m.contact_force_peak_n <= 10e3  # whole run, substeps, first impact included
+    assert m.fallbacks == 0
+    # the metrics are what they say: recomputed from the run's own arrays
+    inc = np.diff(res.u, axis=0)[1:]
+    assert m.torque_increment_rms_nm == pytest.approx(np.sqrt(np.mean(inc**2)), rel=1e-12)
+    assert m.contact_force_peak_n == pytest.approx(res.contact_force_fine.max(), rel=1e-12)
+    if not name.startswith("pid"):
+        # ACMPC pays at most 2 % of the plan's cost for it. (The PIDs track the seam's
+        # open-loop reference of the plan, which costs 2.3 % more: issue 21's closing note.)
+        assert m.cost <= 1.02 * planned.plan.cost
+
+
+def test_the_exact_seam_is_the_square_wave_the_smooth_one_removes(planned, nominal, plan_torque):
+    exact = run_scenario(1, {"acmpc_h10": None}, scenario_config(1, noise_sigma=0.0,
+                                                                  seam="exact"), n_jobs=1)
+    m_exact = exact.metrics["acmpc_h10"][0]
+    m_smooth = nominal.metrics["acmpc_h10"][0]
+    assert m_exact.max_plan_error_rad < 1e-3 < m_smooth.max_plan_error_rad
+    assert m_exact.torque_increment_rms_nm > 10 * plan_torque[1]
+    assert m_smooth.torque_increment_rms_nm < m_exact.torque_increment_rms_nm / 5
+    assert m_smooth.contact_force_peak_n < m_exact.contact_force_peak_n / 5
+
+
+# bounds of issue 21.3 on the mean over 8 noisy seeds: table offset -> largest mean cost
+TABLE_CASES = {-0.03: 0.04, 0.03: 0.05, 0.05: 0.055}
+
+
+@pytest.mark.parametrize("offset", sorted(TABLE_CASES))
+def test_robust_to_the_table_height(planned, offset):
+    run = run_scenario(4, {"acmpc": None, "replanning": None},
+                       scenario_config(4, table_offset=offset, H=10), seed=0, seeds=8,
+                       n_jobs=1)
+    for name in ("acmpc", "replanning"):
+        ms = run.metrics[name]
+        assert len(ms) == 8 and not run.failures
+        assert np.mean([m.cost for m in ms]) <= TABLE_CASES[offset]
+        assert max(m.contact_force_peak_n for m in ms) <= 20e3
+        if offset < 0:  # no table to brake on: the arm stays near its plan
+            dist = [np.max(np.linalg.norm(r.ee - r.plan_ee, axis=1)) for r in run.runs[name]]
+            assert np.mean(dist) <= 0.05
