@@ -98,7 +98,6 @@ from acmpc_lib.arm.simulator import PENETRATION_MAX, Simulator
 from acmpc_lib.arm.transcription import prefix_from_state
 from acmpc_lib.errors import ProblemDefinitionError
 
-
 #: The seam's modes (:class:`ZeroOrderHoldSeam`).
 SEAM_MODES = ("smooth", "exact")
 #: Default ``beta`` of the smooth mode after the first period. For a double integrator the
@@ -397,13 +396,14 @@ class ZeroOrderHoldSeam:
         ``(q1, dq1) = step(q, dq, u)`` on the free-motion map, smooth in ``u``, so the
         forward-difference Jacobian ``(4, 2)`` and two or three Gauss-Newton steps from
         :meth:`initial_guess_smooth` reach the minimiser. Converged when the Gauss-Newton
-        step moves the next position by at most ``max(tol, SMOOTH_TOL)`` [rad]; a step that no halving makes
-        decrease the objective stops at the best iterate: in free motion that is the
-        minimiser to the accuracy of the forward-difference Jacobian (converged); with the
-        table (whose map has kinks at contact) it, or running out of iterations, is
-        ``at_discontinuity`` (counted, not warned, as in the exact mode). Running out of
-        iterations in free motion is a fallback (warned). The returned ``residual`` is the position part
-        ``|q1 - x_next|_inf`` [rad] (the seam's trade-off, not a failure).
+        step moves the next position by at most ``max(tol, SMOOTH_TOL)`` [rad]. A step
+        that no halving makes decrease the objective stops at the best iterate: in free
+        motion that is the minimiser to the accuracy of the forward-difference Jacobian
+        (converged); with the table (whose map has kinks at contact) it, or running out of
+        iterations, is ``at_discontinuity`` (counted, not warned, as in the exact mode).
+        Running out of iterations in free motion is a fallback (warned). The returned
+        ``residual`` is the position part ``|q1 - x_next|_inf`` [rad] (the seam's
+        trade-off, not a failure).
         """
         q, dq, x_next, v_next = (np.asarray(v, float) for v in (q, dq, x_next, v_next))
         for name, v in (("x_next", x_next), ("v_next", v_next)):

@@ -22,6 +22,7 @@ import argparse
 import re
 from typing import Any
 
+from acmpc_lib.arm.seam import SMOOTH_WEIGHT, WEIGHT_MAX
 from acmpc_lib.cli.validation import (
     RHO_MAX,
     RHO_REASON,
@@ -36,7 +37,6 @@ from acmpc_lib.cli.validation import (
     integer,
     positive_int,
 )
-from acmpc_lib.arm.seam import SMOOTH_WEIGHT, WEIGHT_MAX
 from acmpc_lib.errors import ProblemDefinitionError
 
 TABLE_OFFSET_MAX = 1.0  # [m] the arm reaches l1 + l2 = 1 m
