@@ -670,3 +670,37 @@ def scenario_4(seed: int = 0, seeds: int = 1, *, table_offset: float = 0.05,
     return run_scenario(4, scenario_controllers(4),
                         scenario_config(4, table_offset=table_offset, **overrides),
                         seed=seed, seeds=seeds, n_jobs=n_jobs)
+
+
+@dataclass(frozen=True)
+class SeamTradeoffPoint:
+    """One seam setting of :func:`seam_tradeoff` (noise-free, nominal table).
+
+    Attributes
+    ----------
+    mode: ``"exact"`` or ``"smooth"``; weight: the smooth seam's ``beta`` (``nan`` for exact).
+    metrics: the run's :class:`~acmpc_lib.studies.metrics.Metrics` (``max_plan_error_rad``
+        [rad] against ``torque_increment_rms_nm`` [N m] is the trade-off).
+    """
+
+    mode: str
+    weight: float
+    metrics: Metrics
+
+
+def seam_tradeoff(weights: list[float], controller: str = "acmpc_h10", *, xi: float = 0.025
+                  ) -> list[SeamTradeoffPoint]:
+    """The exact seam and the smooth seam at each ``weights`` (``beta`` after the first
+    period; the first period keeps :data:`~acmpc_lib.arm.seam.START_WEIGHT`), each run once
+    noise-free on the nominal table with ``controller`` (chapter 4's trade-off figure)."""
+    planned = planned_task(xi)
+    points = []
+    settings = [("exact", float("nan"))] + [("smooth", float(w)) for w in weights]
+    for mode, w in settings:
+        extra = {} if mode == "exact" else {"seam_weight": w}
+        cfg = scenario_config(1, noise_sigma=0.0, seam=mode, **extra)
+        run = run_scenario(1, {controller: None}, cfg, seed=0, n_jobs=1)
+        if not run.metrics[controller]:
+            raise ACMPCError(f"seam {mode} {w}: {run.failures[controller]}")
+        points.append(SeamTradeoffPoint(mode, w, run.metrics[controller][0]))
+    return points
