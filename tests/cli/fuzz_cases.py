@@ -16,7 +16,9 @@ the before/after counts).
 from __future__ import annotations
 
 import json
+import socket
 import tempfile
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,10 +28,38 @@ TINY_NOTEBOOKS = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_notebooks")
 FIGURES_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_figures")
 # a course folder (``notebooks/00_tiny.ipynb``) for the teacher's commands, and their outputs
 TINY_COURSE = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_course")
-HANDOUT_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_handout")
+# (a new name: a hand-out written before its marker file existed cannot be replaced)
+HANDOUT_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_handout_marked")
 GRADE_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_grade" / "gradebook.csv")
 NOT_A_NOTEBOOK = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_submission.ipynb")
 BOOK_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_book")
+# issue 25: a course a wrong --out must not touch (notebooks/, solutions/, data/), a folder
+# with someone's files (not a hand-out), and a course without chapters
+VICTIM_COURSE = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_victim_course")
+UNRELATED_DIR = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_unrelated")
+EMPTY_COURSE = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_empty_course")
+EMPTY_COURSE_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_empty_course_out")
+
+_SILENT: list[str] = []
+
+
+def silent_scheduler() -> str:
+    """``127.0.0.1:PORT`` of a loopback listener (a daemon thread of this process) that
+    accepts every connection and never answers: a scheduler that hangs the handshake."""
+    if not _SILENT:
+        srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        srv.bind(("127.0.0.1", 0))
+        srv.listen(16)
+        held: list[socket.socket] = []
+
+        def serve() -> None:
+            while True:
+                conn, _ = srv.accept()
+                held.append(conn)  # keep it open, say nothing
+
+        threading.Thread(target=serve, daemon=True, name="silent-scheduler").start()
+        _SILENT.append(f"127.0.0.1:{srv.getsockname()[1]}")
+    return _SILENT[0]
 
 
 def ensure_tiny_notebooks() -> str:
@@ -48,7 +78,26 @@ def ensure_tiny_notebooks() -> str:
     course.mkdir(parents=True, exist_ok=True)
     (course / "00_tiny.ipynb").write_text(path.read_text())
     Path(NOT_A_NOTEBOOK).write_text("this is not a notebook")
+    victim = Path(VICTIM_COURSE)
+    for sub in ("notebooks/solutions", "data"):
+        (victim / sub).mkdir(parents=True, exist_ok=True)
+    (victim / "notebooks" / "00_tiny.ipynb").write_text(path.read_text())
+    (victim / "notebooks" / "solutions" / "00_tiny_solutions.ipynb").write_text(
+        path.read_text())
+    (victim / "data" / "reference.json").write_text("{}")
+    Path(UNRELATED_DIR).mkdir(parents=True, exist_ok=True)
+    (Path(UNRELATED_DIR) / "thesis.tex").write_text("someone's work, not a hand-out")
+    (Path(EMPTY_COURSE) / "notebooks").mkdir(parents=True, exist_ok=True)
     return str(folder)
+
+
+def victim_intact() -> list[str]:
+    """The files of :data:`VICTIM_COURSE` and :data:`UNRELATED_DIR` that are gone."""
+    want = [Path(VICTIM_COURSE) / "notebooks" / "00_tiny.ipynb",
+            Path(VICTIM_COURSE) / "notebooks" / "solutions" / "00_tiny_solutions.ipynb",
+            Path(VICTIM_COURSE) / "data" / "reference.json",
+            Path(UNRELATED_DIR) / "thesis.tex"]
+    return [str(p) for p in want if not p.is_file()]
 
 # value classes per kind: {class name: argv tail for the option}
 INT = {"neg": ["-1"], "zero": ["0"], "huge": ["1000000000"], "nan": ["nan"], "inf": ["inf"],
@@ -182,6 +231,73 @@ OPTIONS: list[Opt] = [
     opt("book", "--only", {"bogus": ["99"], "empty": [""]}),
     opt("book", "--timeout", FLOAT, extra={"tiny": (["1e-9"], None)}),
     opt("book", "--course", PATH),
+    # ---- issue 25: found by the second independent fuzz
+    # the hand-out never deletes what it did not write
+    opt("handout", "--out", {}, base=("--course", VICTIM_COURSE, "--force"),
+        extra={"course_notebooks": ([VICTIM_COURSE + "/notebooks"], False),
+               "course_solutions": ([VICTIM_COURSE + "/notebooks/solutions"], False),
+               "course_data": ([VICTIM_COURSE + "/data"], False),
+               "course_itself": ([VICTIM_COURSE], False),
+               "unrelated_folder": ([UNRELATED_DIR], False)}),
+    opt("handout", "--course", {}, base=("--out", EMPTY_COURSE_OUT),
+        extra={"no_chapters": ([EMPTY_COURSE], False)}),
+    # horizons in controller names are checked like --H, never clipped
+    opt("scenario", "--controllers", {}, extra={
+        "h_over_T": (["acmpc_h51"], False), "h999_and_h50": (["acmpc_h999,acmpc_h50"], False),
+        "exact_over_T": (["acmpc_exact_h51"], False), "nmpc_over_T": (["nmpc_h51"], False),
+        "h_zero": (["acmpc_h0"], False), "h_5000_digits": (["acmpc_h" + "9" * 5000], False),
+        "h_plus": (["acmpc_h+5"], False), "h2": (["acmpc_h2"], True)}),
+    # options the chosen scenario or controllers do not use are rejected
+    opt("scenario", "--pid-omega", {}, extra={"no_pid": (["10"], False)}),
+    opt("scenario", "--pid-omega", {}, base=("3", "--controllers", "pid", "--noise-sigma", "0"),
+        extra={"cap": (["150"], True)}),
+    opt("scenario", "--rho", {}, base=("3", "--controllers", "pid"),
+        extra={"pid_only": (["2"], False)}),
+    opt("scenario", "--controllers", {}, base=("4", "--extension"),
+        extra={"drops_extension": (["acmpc"], False)}),
+    opt("scenario", "--controllers", {}, base=("1", "--H", "5"),
+        extra={"H_unused": (["acmpc_h10"], False)}),
+    opt("scenario", "--controllers", {}, base=("2", "--H", "5"),
+        extra={"H_unused": (["acmpc_h10"], False)}),
+    opt("scenario", "--jobs", {}, base=("1", "--scheduler", "127.0.0.1:1"),
+        extra={"with_scheduler": (["2"], False)}),
+    # every network wait has a deadline; no traceback from any scheduler string
+    opt("scenario", "--scheduler", {}, extra={
+        "silent": ([silent_scheduler()], False),
+        "silent_tcp": (["tcp://" + silent_scheduler()], False),
+        "inproc": (["inproc://127.0.0.1/1"], False), "refused": (["127.0.0.1:1"], False),
+        "ucx": (["ucx://127.0.0.1:1"], False), "port_huge": (["127.0.0.1:99999"], False)}),
+    # H and T together: the memory and time of a request are capped
+    opt("oned", "--H", {}, base=("--T", "10000"), extra={"H_T_10000": (["10000"], False)}),
+    opt("oned", "--H", {}, base=("--T", "2000"), extra={"H_T_2000": (["2000"], False)}),
+    opt("oned", "--H", {}, base=("--T", "200"), extra={"H_T_200": (["200"], True)}),
+    # numbers parse as typed: negative floats in every form after an option
+    opt("oned", "--target", {}, extra={"neg_exp": (["-1e-3"], True), "neg_dot": (["-5."], True),
+                                       "neg_E": (["-1E+1"], True)}),
+    opt("oned", "--target=-1e-3", {}, extra={"equals": ([], True)}),
+    opt("model", "--q", {}, extra={"neg_forms": (["-5.", "-1e-3"], True)}),
+    opt("model", "--dq", {}, extra={"neg_forms": (["-1E-3", "-.5"], True)}),
+    opt("simulate", "--q", {}, extra={"neg_forms": (["-5.", "-1e-3"], True)}),
+    opt("simulate", "--dq", {}, extra={"neg_forms": (["-1e-3", "-2.5e0"], True)}),
+    opt("simulate", "--table", {}, extra={"neg_exp": (["-6.5e-1"], True)}),
+    opt("plan", "--table-height", {}, extra={"neg_exp": (["-6.5e-1"], True)}),
+    opt("scenario", "--table-offset", {}, extra={"neg_exp": (["-1e-3"], True)}),
+    opt("shoot", "--start", {}, extra={"neg_forms": (["-5.", "-1e-3"], None)}),
+    # a huge duration is a clean error, not an OverflowError
+    opt("simulate", "--duration", {}, extra={"1e308": (["1e308"], False),
+                                             "1e300": (["1e300"], False)}),
+    # abbreviations are refused (the full name only)
+    opt("scenario", "--noise", {}, extra={"abbrev": (["0"], False)}),
+    opt("plan", "--table", {}, extra={"abbrev": (["-0.6"], False)}),
+    opt("oned", "--ta", {}, extra={"abbrev": (["1"], False)}),
+    # documented caps are reachable: the physics runs at the cap
+    opt("simulate", "--dq", {}, base=("--duration", "0.01", "--tau", "0.001"),
+        extra={"at_cap": (["200", "200"], True), "above_cap": (["1000", "1000"], False)}),
+    opt("scenario", "--pid-omega", {}, base=("3", "--controllers", "pid"),
+        extra={"above_cap": (["1000"], False)}),
+    # --only with an unknown chapter is an error, not silently dropped
+    opt("figures", "--only", {}, extra={"known_and_unknown": (["00", "99"], False)}),
+    opt("book", "--only", {}, extra={"known_and_unknown": (["00", "99"], False)}),
 ]
 
 
