@@ -13,9 +13,10 @@ HELP = "write the student hand-out: chapters without solutions, library, data, R
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=nonempty, required=True,
-                        help="folder to write (must be empty)")
+                        help="folder to write, outside the course (must be empty or new)")
     parser.add_argument("--force", action="store_true",
-                        help="replace the folder's contents if it is not empty")
+                        help="replace an earlier hand-out (a folder carrying its marker "
+                             "file .acmpc_handout.json); any other folder is refused")
     parser.add_argument("--course", type=nonempty, default=None,
                         help="course folder with notebooks/ (default: this repository)")
 

@@ -14,7 +14,7 @@ import pytest
 from acmpc_lib.cli import main
 from acmpc_lib.course.chapters import SOLUTION_TAGS
 from acmpc_lib.course.execute import execute_notebook, kernel_env
-from acmpc_lib.course.handout import build_handout
+from acmpc_lib.course.handout import MARKER, build_handout
 from tests.course.synthetic import write_course
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -82,6 +82,10 @@ def test_solution_tagged_cells_are_dropped(tmp_path):
     assert (h.out / "data" / "note.txt").is_file()
 
 
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
 def test_refuses_a_non_empty_folder_without_force(tmp_path, capsys):
     course = write_course(tmp_path / "course")
     out = tmp_path / "out"
@@ -90,8 +94,82 @@ def test_refuses_a_non_empty_folder_without_force(tmp_path, capsys):
     assert main(["handout", "--out", str(out), "--course", str(course)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert (out / "old.txt").read_text() == "keep me"
+
+
+def test_force_refuses_a_folder_that_is_not_an_earlier_handout(tmp_path, capsys):
+    course = write_course(tmp_path / "course")
+    out = tmp_path / "thesis"
+    (out / "chapters").mkdir(parents=True)
+    (out / "chapters" / "intro.tex").write_text("months of work")
+    assert main(["handout", "--out", str(out), "--course", str(course), "--force"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not an earlier hand-out" in err[0] and MARKER in err[0]
+    assert _files(out) == {"chapters/intro.tex": b"months of work"}
+
+
+def test_force_replaces_an_earlier_handout_but_not_files_added_to_it(tmp_path, capsys):
+    course = write_course(tmp_path / "course")
+    out = tmp_path / "class"
+    assert main(["handout", "--out", str(out), "--course", str(course)]) == 0
+    assert (out / MARKER).is_file()
+    (out / "notebooks" / "01_demo.ipynb").write_text("stale")
+    (out / "acmpc_lib" / "__pycache__").mkdir(exist_ok=True)
+    (out / "acmpc_lib" / "__pycache__" / "x.pyc").write_bytes(b"cache")
     assert main(["handout", "--out", str(out), "--course", str(course), "--force"]) == 0
-    assert not (out / "old.txt").exists() and (out / "notebooks" / "01_demo.ipynb").is_file()
+    assert (out / "notebooks" / "01_demo.ipynb").read_text() != "stale"
+    assert not list(tmp_path.glob(".class.*")), "the temporary siblings are gone"
+    (out / "grades.csv").write_text("alice,10")
+    capsys.readouterr()
+    assert main(["handout", "--out", str(out), "--course", str(course), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "not written by the hand-out" in err and "grades.csv" in err
+    assert (out / "grades.csv").read_text() == "alice,10"
+
+
+@pytest.mark.parametrize("where", ["notebooks", "notebooks/solutions", "data", ".",
+                                   "class", ".."])
+def test_out_inside_or_around_the_course_is_refused_before_anything_is_touched(
+        tmp_path, capsys, where):
+    course = write_course(tmp_path / "course")
+    (course / "notebooks" / "solutions").mkdir()
+    (course / "notebooks" / "solutions" / "01_demo_solutions.ipynb").write_text("{}")
+    before = _files(tmp_path)
+    out = (course / where) if where != ".." else tmp_path
+    assert main(["handout", "--out", str(out), "--course", str(course), "--force"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "refusing --out" in err[0], err
+    assert _files(tmp_path) == before
+    assert not (course / "class").exists()
+
+
+def test_an_empty_course_leaves_nothing_behind(tmp_path, capsys):
+    course = tmp_path / "course"
+    (course / "notebooks").mkdir(parents=True)
+    out = tmp_path / "class"
+    assert main(["handout", "--out", str(out), "--course", str(course)]) == 2
+    assert "no chapter notebooks" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["course"]
+
+
+def test_a_failed_build_leaves_nothing_behind_and_keeps_the_earlier_handout(
+        tmp_path, monkeypatch):
+    import acmpc_lib.course.handout as handout_mod
+
+    course = write_course(tmp_path / "course")
+    out = tmp_path / "class"
+    build_handout(course, out)
+    before = _files(out)
+
+    def broken(root, folder, chapters, nbformat):
+        (folder / "notebooks").mkdir()
+        (folder / "notebooks" / "half.ipynb").write_text("{")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(handout_mod, "_write", broken)
+    with pytest.raises(OSError):
+        build_handout(course, out, force=True)
+    assert _files(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["class", "course"]
 
 
 def test_handout_installs(handout, tmp_path):
