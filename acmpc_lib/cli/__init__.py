@@ -72,7 +72,22 @@ def _commands() -> dict[str, Any]:
     return mods
 
 
+#: a negative number in every form a user types (``-5``, ``-5.``, ``-.5``, ``-1e-3``,
+#: ``-1E+2``, and ``-inf``/``-nan`` so the option's type rejects them by name): after an
+#: option it is a value, never mistaken for an option (argparse knows ``-5`` and ``-0.5`` only)
+NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$|^-(?:inf|infinity|nan)$",
+                             re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
+    """One-line errors; negative numbers in every float form; no abbreviated options
+    (``--noise`` is not ``--noise-sigma``: a typo must not pick an option silently)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
         # "argument --T: the value must be >= 2" -> "argument --T: T must be >= 2"
         m = re.match(r"argument (-{1,2}([\w-]+))[^:]*: the value ", message)

@@ -59,18 +59,18 @@ def control_steps(duration: float, tau: float, substeps: int) -> int:
     """Number of control periods of ``duration``; raises unless it is a whole number >= 1
     of periods and the RK4 work stays under :data:`RK4_STEPS_MAX`."""
     ratio = duration / tau
+    if not ratio * substeps <= RK4_STEPS_MAX:  # before rounding: 1e308 / tau is inf
+        raise ProblemDefinitionError(
+            f"--duration {duration:g} s at tau = {tau:g} s with {substeps} substeps is "
+            f"{ratio * substeps:.3g} RK4 steps, above the cap {RK4_STEPS_MAX:g} (~15 us each "
+            "in Python, i.e. about 8 s of work).", term="duration",
+            hint="shorten --duration, or use fewer --substeps or a longer --tau.")
     steps = int(round(ratio))
     if steps < 1 or abs(ratio - steps) > 1e-6 * max(1.0, ratio):
         raise ProblemDefinitionError(
             f"--duration {duration:g} s is not a whole number (>= 1) of control periods "
             f"tau = {tau:g} s.", term="duration",
             hint=f"use a multiple of tau, e.g. --duration {max(1, steps) * tau:g}")
-    if steps * substeps > RK4_STEPS_MAX:
-        raise ProblemDefinitionError(
-            f"--duration {duration:g} s at tau = {tau:g} s with {substeps} substeps is "
-            f"{steps * substeps:.3g} RK4 steps, above the cap {RK4_STEPS_MAX:g} (~15 us each "
-            "in Python, i.e. about 8 s of work).", term="duration",
-            hint="shorten --duration, or use fewer --substeps or a longer --tau.")
     return steps
 
 
