@@ -102,22 +102,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def validate(args: argparse.Namespace) -> None:
-    """Seeds within range, horizons within the task (same rule as every subcommand), the
-    controller names; everything before the plan is solved."""
+    """Seeds within range, horizons within the task (same rule as every subcommand, for
+    ``--H`` and for the horizon in a controller's name), the controller names, and no option
+    that the chosen scenario and controllers would ignore; everything before the plan is
+    solved."""
     if args.seed + args.seeds - 1 > SEED_MAX:
         raise ProblemDefinitionError(
             f"seeds {args.seed}..{args.seed + args.seeds - 1} go above {SEED_MAX}.",
             term="seed", hint="use a smaller --seed.")
     if args.H:
-        from acmpc_lib.tasks.sliding import TaskConfig
-
-        check_horizons(args.H, TaskConfig().T)
+        check_horizons(args.H, _task_T())
     _controllers(args)
 
 
+def _task_T() -> int:
+    from acmpc_lib.tasks.sliding import TaskConfig
+
+    return TaskConfig().T
+
+
 def _controllers(args: argparse.Namespace) -> tuple[dict[str, int | None], dict[str, Any]]:
-    """The controllers to run and the horizon override (raises on a bad selection)."""
-    from acmpc_lib.studies.scenarios import is_horizon_controller, scenario_controllers
+    """The controllers to run and the horizon override (raises on a bad selection and on
+    an option the selection would ignore)."""
+    from acmpc_lib.studies.scenarios import (
+        PID_SCHEDULES,
+        is_horizon_controller,
+        scenario_controllers,
+    )
 
     n = args.number
     overrides: dict[str, Any] = {}
@@ -137,18 +148,67 @@ def _controllers(args: argparse.Namespace) -> tuple[dict[str, int | None], dict[
         controllers["acmpc_extended"] = controllers.get("acmpc")
     if args.controllers:
         wanted = args.controllers
-        unknown = [c for c in wanted if c not in controllers and not is_horizon_controller(c)]
+        unknown = [c[:40] for c in wanted
+                   if c not in controllers and not is_horizon_controller(c)]
         if unknown:
             raise ProblemDefinitionError(
                 f"scenario {n} has no controller {unknown}.", term="controllers",
                 hint=f"choose from {sorted(controllers)} or acmpc_h<H>, acmpc_exact_h<H>, "
                      "nmpc_h<H>.")
+        if "acmpc_extended" in controllers and "acmpc_extended" not in wanted:
+            raise ProblemDefinitionError(
+                f"--extension adds the controller 'acmpc_extended', but --controllers "
+                f"{','.join(wanted)} leaves it out, so --extension would be ignored.",
+                term="extension", hint="add acmpc_extended to --controllers, or drop "
+                "--extension.")
         controllers = {c: controllers.get(c) for c in wanted}
+    _check_used(args, controllers, overrides, PID_SCHEDULES)
     return controllers, overrides
 
 
+def _check_used(args: argparse.Namespace, controllers: dict[str, int | None],
+                overrides: dict[str, Any], pids: Any) -> None:
+    """Every horizon within the task; no option the selected controllers would ignore."""
+    from acmpc_lib.studies.scenarios import check_horizon, horizon_of
+
+    T = _task_T()
+    mpcs = [c for c in controllers if c not in pids]
+    for name, h in controllers.items():
+        H = h if h is not None else horizon_of(name, overrides.get("H", 5), T)
+        if H is not None:
+            check_horizon(name, H, T)
+    names = ",".join(c[:40] for c in controllers)
+    if args.pid_omega is not None and len(mpcs) == len(controllers):
+        raise ProblemDefinitionError(
+            f"--pid-omega sets the PIDs' gains, but scenario {args.number} runs no PID here "
+            f"({names}), so it would be ignored.", term="pid_omega",
+            hint="drop --pid-omega, or run scenario 3 (--controllers pid or pid_ct).")
+    if args.rho is not None and not mpcs:
+        raise ProblemDefinitionError(
+            f"--rho is the MPC's tube weight, but only PIDs run here ({names}), so it would "
+            "be ignored.", term="rho", hint="drop --rho, or add an MPC controller.")
+    if args.H and args.controllers:
+        if args.number in (1, 4):  # --H is the horizon of 'acmpc' (and its extension)
+            used = any(c in controllers for c in ("acmpc", "acmpc_extended"))
+            unused = [] if used else list(args.H)
+        else:  # --H lists the acmpc_h<H> to compare
+            unused = [h for h in args.H if f"acmpc_h{h}" not in controllers]
+        if unused:
+            what = ("the horizon of 'acmpc'" if args.number in (1, 4)
+                    else "the horizons acmpc_h<H> to compare")
+            raise ProblemDefinitionError(
+                f"--H {' '.join(map(str, unused))} sets {what}, but --controllers {names} "
+                "runs no such controller, so --H would be ignored.", term="H",
+                hint="drop --H (the horizon is in the controller's name), or select the "
+                     "controller it sets.")
+    if args.scheduler is not None and args.jobs is not None:
+        raise ProblemDefinitionError(
+            "--jobs sets local processes, but --scheduler runs on the Dask cluster, so --jobs "
+            "would be ignored.", term="jobs", hint="drop one of them.")
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from acmpc_lib.studies.scenarios import run_scenario, scenario_config
+    from acmpc_lib.studies.scenarios import horizon_of, run_scenario, scenario_config
 
     n = args.number
     overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,
@@ -159,8 +219,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     overrides.update(h_override)
     config = scenario_config(n, **overrides)
     result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
-                          n_jobs=args.jobs, scheduler=args.scheduler)
-    return result.to_json()
+                          n_jobs=args.jobs, scheduler=args.scheduler).to_json()
+    # params says what ran: the horizon of every MPC controller; config.H only if used
+    T = _task_T()
+    params = result["params"]
+    params["horizons"] = {c: (h if h is not None else horizon_of(c, config.H, T))
+                          for c, h in controllers.items() if horizon_of(c, config.H, T)}
+    if not any(c in controllers for c in ("acmpc", "acmpc_extended")):
+        params["H"] = None
+        params["H_reason"] = ("no controller named 'acmpc' ran; the horizon of each one is "
+                              "in params.horizons")
+    return result
 
 
 def format_text(result: dict[str, Any]) -> None:

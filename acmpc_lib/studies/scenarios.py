@@ -328,7 +328,7 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         from acmpc_lib.controllers.acmpc_controller import ACMPCController
         from acmpc_lib.mpc import ACMPC, MPCConfig
 
-        mpc_config = MPCConfig(H=min(H, plan.problem.T), rho=config.rho,
+        mpc_config = MPCConfig(H=check_horizon(name, H, plan.problem.T), rho=config.rho,
                                backend=config.backend)
         if name.startswith("nmpc_h"):  # nonlinear MPC, same step problem (chapter 11)
             from acmpc_lib.mpc.nmpc import NMPC, sliding_symbolic
@@ -373,21 +373,52 @@ def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
     if name == "replanning":
         return T
     for prefix in HORIZON_PREFIXES:
-        if name.startswith(prefix) and name[len(prefix):].isdigit():
-            return int(name[len(prefix):])
+        digits = name[len(prefix):]
+        if name.startswith(prefix) and digits.isascii() and digits.isdigit():
+            if len(digits) > HORIZON_DIGITS_MAX:  # int() refuses > 4300 digits anyway
+                raise ProblemDefinitionError(
+                    f"controller '{name[:len(prefix) + 8]}...': a horizon of {len(digits)} "
+                    f"digits is longer than any task (T = {T} steps); it is not clipped.",
+                    term="H", hint=f"use {prefix}<H> with 1 <= H <= {T}.")
+            return int(digits)
     raise ProblemDefinitionError(
-        f"unknown controller '{name}'.", term="controller",
+        f"unknown controller '{name[:40]}'.", term="controller",
         hint="use pid, pid_ct, acmpc, acmpc_h<H>, acmpc_exact_h<H>, nmpc_h<H>, aclqr or "
              "replanning.")
 
 
+def horizon_of(name: str, H: int, T: int) -> int | None:
+    """The horizon controller ``name`` runs with (``H``: the horizon of ``"acmpc"`` and
+    ``"acmpc_extended"``; ``None`` for a PID), *not* checked against ``T``."""
+    if name in PID_SCHEDULES:
+        return None
+    if name == "acmpc_extended":
+        return H
+    return _horizon_of(name, ScenarioConfig(H=H), T)
+
+
+def check_horizon(name: str, H: int, T: int) -> int:
+    """``H`` if ``1 <= H <= T``; else :class:`ProblemDefinitionError` (never clipped: a
+    horizon beyond the task is rejected like ``--H``)."""
+    if not 1 <= H <= T:
+        raise ProblemDefinitionError(
+            f"controller '{name[:40]}': the horizon H = {H} is "
+            + ("below 1" if H < 1 else f"longer than the task (T = {T} steps)")
+            + "; it is not clipped.", term="H",
+            hint=f"use a horizon between 1 and {T} (H = T is complete replanning).")
+    return H
+
+
 #: Controller names ``<prefix><H>``: ACMPC, ACMPC with the exact cost-to-go, nonlinear MPC.
 HORIZON_PREFIXES = ("acmpc_h", "acmpc_exact_h", "nmpc_h")
+#: digits of a horizon in a name: more is longer than any task (and beyond int()'s limit)
+HORIZON_DIGITS_MAX = 9
 
 
 def is_horizon_controller(name: str) -> bool:
     """``True`` for ``acmpc_h<H>``, ``acmpc_exact_h<H>`` and ``nmpc_h<H>`` (any scenario)."""
-    return any(name.startswith(p) and name[len(p):].isdigit() for p in HORIZON_PREFIXES)
+    return any(name.startswith(p) and name[len(p):].isascii() and name[len(p):].isdigit()
+               for p in HORIZON_PREFIXES)
 
 
 def make_simulator(planned: PlannedTask, config: ScenarioConfig, seed: int):

@@ -1,0 +1,57 @@
+"""``acmpc scenario``: nothing clipped, nothing ignored (issue 25.2)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from acmpc_lib.cli import main
+from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.studies.scenarios import check_horizon, horizon_of, is_horizon_controller
+
+
+def _error(argv: list[str], capsys) -> str:
+    assert main(["scenario", *argv, "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+@pytest.mark.parametrize("name", ["acmpc_h51", "acmpc_h999", "acmpc_exact_h51", "nmpc_h51",
+                                  "acmpc_h0", "acmpc_h" + "9" * 5000])
+def test_a_horizon_beyond_the_task_in_a_name_is_rejected_like_H(name, capsys):
+    err = _error(["1", "--controllers", f"{name},acmpc_h50"], capsys)
+    assert "not clipped" in err and len(err) < 400
+    assert "T = 50" in err or "below 1" in err
+
+
+def test_horizon_helpers():
+    assert horizon_of("acmpc_h12", 5, 50) == 12 and horizon_of("acmpc", 7, 50) == 7
+    assert horizon_of("replanning", 5, 50) == 50 and horizon_of("pid", 5, 50) is None
+    assert check_horizon("acmpc_h50", 50, 50) == 50
+    with pytest.raises(ProblemDefinitionError, match="longer than the task"):
+        check_horizon("acmpc_h51", 51, 50)
+    assert not is_horizon_controller("acmpc_h\u0663")  # an Arabic-Indic three
+    assert not is_horizon_controller("acmpc_h+5") and is_horizon_controller("nmpc_h7")
+
+
+@pytest.mark.parametrize("argv,word", [
+    (["1", "--pid-omega", "10"], "--pid-omega"),
+    (["3", "--controllers", "pid,pid_ct", "--rho", "2"], "--rho"),
+    (["4", "--extension", "--controllers", "acmpc"], "acmpc_extended"),
+    (["1", "--H", "5", "--controllers", "acmpc_h10"], "--H 5"),
+    (["2", "--H", "5", "10", "--controllers", "acmpc_h10"], "--H 5"),
+    (["1", "--jobs", "1", "--scheduler", "127.0.0.1:1"], "--jobs"),
+])
+def test_an_option_the_selection_would_ignore_is_rejected_with_why(argv, word, capsys):
+    err = _error(argv, capsys)
+    assert word in err and "ignored" in err
+
+
+def test_params_report_the_horizons_that_ran(capsys):
+    assert main(["scenario", "1", "--controllers", "acmpc_h2", "--noise-sigma", "0",
+                 "--jobs", "1", "--json"]) == 0
+    params = json.loads(capsys.readouterr().out)["params"]
+    assert params["horizons"] == {"acmpc_h2": 2}
+    assert params["H"] is None and "acmpc" in params["H_reason"]
