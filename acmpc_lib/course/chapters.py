@@ -73,9 +73,15 @@ def chapter_paths(root: Path, only: list[str] | None = None) -> list[Path]:
 
 
 def notebook_paths(folder: Path, only: list[str] | None = None) -> list[Path]:
-    """The chapter notebooks ``NN_*.ipynb`` in ``folder`` itself (see :func:`chapter_paths`)."""
+    """The chapter notebooks ``NN_*.ipynb`` in ``folder`` itself (see :func:`chapter_paths`);
+    every entry of ``only`` must match a chapter."""
     paths = sorted(Path(folder).glob("[0-9][0-9]_*.ipynb"))
-    if only:
+    if only and paths:
+        unknown = [o for o in only if not any(o in p.name for p in paths)]
+        if unknown:  # never dropped silently: a typo would just run fewer chapters
+            raise ACMPCError(f"no chapter in {folder} matches {unknown} (of --only "
+                             f"{' '.join(only)}).",
+                             hint=f"the chapters are {', '.join(p.stem for p in paths)}.")
         paths = [p for p in paths if any(o in p.name for o in only)]
     if not paths:
         raise ACMPCError(f"no chapter notebooks found in {folder}"
