@@ -36,15 +36,35 @@ from acmpc_lib.errors import ProblemDefinitionError
 TABLE_OFFSET_MAX = 1.0  # [m] the arm reaches l1 + l2 = 1 m
 TOLERANCE_MAX = 10.0  # [rad or m] wider than any distance in the arm's workspace
 
-SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://\S+$|^[\w.-]+:\d+$")
+SCHEDULER_RE = re.compile(r"^(?:(?P<scheme>[a-z]+)://)?(?P<host>[\w.-]+):(?P<port>\d{1,5})$")
+#: schemes the CLI can use, and why the others cannot
+SCHEDULER_SCHEMES = {"tcp": "", "ws": "",
+                     "tls": "it needs certificates, which the CLI cannot pass",
+                     "wss": "it needs certificates, which the CLI cannot pass",
+                     "inproc": "it only reaches a scheduler inside the same process",
+                     "ucx": "it needs ucx-py and a UCX network"}
+#: deadline of the scheduler's answer (connection, handshake, a worker) [s]; a scheduler
+#: on a network answers in milliseconds
+SCHEDULER_TIMEOUT_S = 3.0
 
 
 def scheduler_address(text: str) -> str:
-    """``--scheduler``: a Dask scheduler address, ``tcp://host:port`` or ``host:port``."""
-    if not SCHEDULER_RE.match(text.strip()):
+    """``--scheduler``: a Dask scheduler address, ``tcp://host:port``, ``ws://host:port``
+    or ``host:port`` (port 1..65535)."""
+    m = SCHEDULER_RE.match(text.strip())
+    if not m:
         raise argparse.ArgumentTypeError(
             f"--scheduler must be a Dask scheduler address like tcp://127.0.0.1:8786, "
-            f"got {text!r}")
+            f"got {text[:80]!r}")
+    scheme = m.group("scheme") or "tcp"
+    why = SCHEDULER_SCHEMES.get(scheme, f"Dask knows no scheme {scheme!r}")
+    if why:
+        raise argparse.ArgumentTypeError(
+            f"--scheduler {text.strip()[:80]}: the {scheme}:// protocol cannot be used from "
+            f"the command line ({why}); use tcp://host:port")
+    if not 1 <= int(m.group("port")) <= 65535:
+        raise argparse.ArgumentTypeError(
+            f"--scheduler {text.strip()}: the port must be 1..65535")
     return text.strip()
 
 
@@ -95,7 +115,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                                     "this machine; more processes only compete"),
                         default=None, help="parallel processes (at most the CPU count)")
     parser.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDRESS",
-                        help="run the seeds on a Dask cluster (e.g. tcp://host:8786)")
+                        help="run the seeds on a Dask cluster (e.g. tcp://host:8786); it must "
+                             f"answer within {SCHEDULER_TIMEOUT_S:g} s and have a worker")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
                              "extension of thesis 6.2) beside 'acmpc'")
@@ -113,6 +134,10 @@ def validate(args: argparse.Namespace) -> None:
     if args.H:
         check_horizons(args.H, _task_T())
     _controllers(args)
+    if args.scheduler is not None:  # reachable, with a worker, before the plan is solved
+        from acmpc_lib.studies.sweep import check_scheduler
+
+        check_scheduler(args.scheduler, SCHEDULER_TIMEOUT_S)
 
 
 def _task_T() -> int:
@@ -219,7 +244,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     overrides.update(h_override)
     config = scenario_config(n, **overrides)
     result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
-                          n_jobs=args.jobs, scheduler=args.scheduler).to_json()
+                          n_jobs=args.jobs, scheduler=args.scheduler,
+                          connect_timeout_s=SCHEDULER_TIMEOUT_S).to_json()
     # params says what ran: the horizon of every MPC controller; config.H only if used
     T = _task_T()
     params = result["params"]

@@ -586,14 +586,16 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
 
 def run_scenario(scenario: int, controllers: dict[str, int | None], config: ScenarioConfig,
                  *, seed: int = 0, seeds: int = 1, n_jobs: int | None = None,
-                 scheduler: Any = None) -> ScenarioRun:
+                 scheduler: Any = None, connect_timeout_s: float | None = None
+                 ) -> ScenarioRun:
     """Run every controller for seeds ``seed .. seed + seeds - 1``.
 
     ``controllers``: ``{name: horizon or None}``. With ``n_jobs > 1`` (default: one job
     per core when there is more than one run) the runs go to parallel processes
     (joblib/loky); each process plans once and sets each controller up once. With
     ``scheduler`` (a Dask scheduler address or client) the same jobs run on that cluster
-    (:func:`acmpc_lib.studies.sweep.run_jobs`); results are identical either way.
+    (:func:`acmpc_lib.studies.sweep.run_jobs`, ``connect_timeout_s`` its deadline for the
+    scheduler's answer); results are identical either way.
     """
     if int(seeds) < 1:
         raise ProblemDefinitionError(f"need at least one seed, got {seeds}.", term="seeds")
@@ -613,7 +615,9 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     from acmpc_lib.studies.sweep import run_jobs
 
     outs = run_jobs(_run_chunk, [(name, h, config, part, scenario) for name, h, part in jobs],
-                    n_jobs=n_jobs, scheduler=scheduler)
+                    n_jobs=n_jobs, scheduler=scheduler,
+                    **({} if connect_timeout_s is None else
+                       {"connect_timeout_s": connect_timeout_s}))
     runs: dict[str, list[ClosedLoopResult]] = {name: [] for name in controllers}
     metrics: dict[str, list[Metrics]] = {name: [] for name in controllers}
     failures: dict[str, dict[int, str]] = {}

@@ -18,6 +18,7 @@ or a ``distributed.Client``.
 
 from __future__ import annotations
 
+import asyncio
 import itertools
 import os
 from collections.abc import Callable, Iterable, Sequence
@@ -32,8 +33,15 @@ from acmpc_lib.errors import ProblemDefinitionError
 MAX_LOCAL_JOBS = max(1, 4 * (os.cpu_count() or 1))
 
 
+#: default deadline of the Dask connection: the handshake and the first worker [s]
+CONNECT_TIMEOUT_S = 10.0
+#: default deadline of each job's result on a Dask cluster [s]
+RESULT_TIMEOUT_S = 3600.0
+
+
 def run_jobs(fn: Callable[..., Any], jobs: Sequence[tuple], *, n_jobs: int | None = None,
-             scheduler: Any = None, connect_timeout_s: float = 10.0) -> list[Any]:
+             scheduler: Any = None, connect_timeout_s: float = CONNECT_TIMEOUT_S,
+             result_timeout_s: float = RESULT_TIMEOUT_S) -> list[Any]:
     """``[fn(*job) for job in jobs]``, in order, run where asked.
 
     Parameters
@@ -44,11 +52,24 @@ def run_jobs(fn: Callable[..., Any], jobs: Sequence[tuple], *, n_jobs: int | Non
         by the number of jobs; ``1`` runs in this process. Ignored with ``scheduler``.
     scheduler: ``None`` (local), the address of a Dask scheduler (``"tcp://host:8786"``)
         or a ``distributed.Client`` to submit to.
-    connect_timeout_s: how long to wait for the scheduler [s].
+    connect_timeout_s: deadline [s] for reaching the scheduler (connection *and*
+        handshake) and for it to have a worker.
+    result_timeout_s: deadline [s] for each job's result on the cluster.
+
+    Every network wait has its deadline; a scheduler that does not answer, has no worker or
+    does not deliver a result in time raises :class:`ProblemDefinitionError` naming the
+    address. An error raised by ``fn`` itself on a worker is re-raised as it is.
     """
     jobs = [tuple(j) for j in jobs]
     if scheduler is not None:
-        return _run_dask(fn, jobs, scheduler, connect_timeout_s)
+        for name, value in (("connect_timeout_s", connect_timeout_s),
+                            ("result_timeout_s", result_timeout_s)):
+            if isinstance(value, bool) or not isinstance(value, int | float) \
+                    or not 0 < value < float("inf"):
+                raise ProblemDefinitionError(f"{name} must be a positive finite number of "
+                                             f"seconds, got {value!r}.", term=name)
+        return _run_dask(fn, jobs, scheduler, float(connect_timeout_s),
+                         float(result_timeout_s))
     if n_jobs is None:
         n_jobs = min(os.cpu_count() or 1, len(jobs))
     if isinstance(n_jobs, bool) or int(n_jobs) != n_jobs or not 1 <= n_jobs <= MAX_LOCAL_JOBS:
@@ -63,8 +84,20 @@ def run_jobs(fn: Callable[..., Any], jobs: Sequence[tuple], *, n_jobs: int | Non
     return [fn(*job) for job in jobs]
 
 
+def check_scheduler(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Reach the Dask scheduler at ``address`` (connection, handshake, at least one worker)
+    within ``timeout_s`` and disconnect; raise :class:`ProblemDefinitionError` naming the
+    address otherwise. Lets a caller check the scheduler before any work starts."""
+    run_jobs(abs, [], scheduler=address, connect_timeout_s=timeout_s,
+             result_timeout_s=timeout_s)
+
+
+_START_HINT = ("start one with `dask scheduler` (and `dask worker ADDRESS`), or drop "
+               "--scheduler to run on this machine.")
+
+
 def _run_dask(fn: Callable[..., Any], jobs: list[tuple], scheduler: Any,
-              timeout_s: float) -> list[Any]:
+              connect_s: float, result_s: float) -> list[Any]:
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - dask is pinned in environment.txt
@@ -73,26 +106,83 @@ def _run_dask(fn: Callable[..., Any], jobs: list[tuple], scheduler: Any,
             term="scheduler", hint="pip install 'dask[distributed]' (see environment.txt).",
         ) from None
     if isinstance(scheduler, Client):
-        return _gather(scheduler, fn, jobs)
+        return _gather(scheduler, fn, jobs, result_s, str(scheduler.scheduler.address))
     if not isinstance(scheduler, str) or not scheduler.strip():
         raise ProblemDefinitionError(f"the scheduler address must be a non-empty string, got "
                                      f"{scheduler!r}.", term="scheduler",
                                      hint="e.g. tcp://127.0.0.1:8786")
+    # an asynchronous client on a fresh event loop of its own thread: every await has a
+    # deadline (the synchronous Client's timeout does not cover the handshake), and it also
+    # works where a loop is running already (a notebook)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1, thread_name_prefix="acmpc-dask") as pool:
+        return pool.submit(asyncio.run, _dask_session(fn, jobs, scheduler.strip(), connect_s,
+                                                      result_s)).result()
+
+
+async def _dask_session(fn: Callable[..., Any], jobs: list[tuple], address: str,
+                        connect_s: float, result_s: float) -> list[Any]:
+    from distributed import Client
+
+    def unreachable(why: str) -> ProblemDefinitionError:
+        return ProblemDefinitionError(f"cannot reach the Dask scheduler at {address}: {why}",
+                                      term="scheduler", hint=_START_HINT)
+
     try:
-        client = Client(scheduler, timeout=f"{float(timeout_s)}s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise ProblemDefinitionError(
-            f"cannot reach the Dask scheduler at {scheduler}: {exc}", term="scheduler",
-            hint="start one with `dask scheduler` (and `dask worker ADDRESS`), or drop "
-                 "--scheduler to run on this machine.") from None
-    with client:
-        return _gather(client, fn, jobs)
+        client = Client(address, asynchronous=True, timeout=f"{connect_s}s",
+                        set_as_default=False)
+    except Exception as exc:  # noqa: BLE001 - a bad address of any kind: one clean error
+        raise unreachable(f"{type(exc).__name__}: {exc}") from None
+    try:
+        try:
+            await asyncio.wait_for(client, connect_s)  # connection and handshake
+        except TimeoutError:
+            raise unreachable(f"no answer within {connect_s:g} s (connection and "
+                              "handshake).") from None
+        except Exception as exc:  # noqa: BLE001 - refused, bad protocol, bad address ...
+            raise unreachable(f"{type(exc).__name__}: {exc}") from None
+        try:
+            await asyncio.wait_for(client.wait_for_workers(1), connect_s)
+        except TimeoutError:
+            raise ProblemDefinitionError(
+                f"the Dask scheduler at {address} has no worker (waited {connect_s:g} s).",
+                term="scheduler", hint="start one with `dask worker ADDRESS`.") from None
+        futures = [client.submit(fn, *job, pure=False) for job in jobs]
+        results = []
+        for i, future in enumerate(futures):
+            try:
+                results.append(await asyncio.wait_for(future, result_s))
+            except TimeoutError:
+                await client.cancel(futures)
+                raise ProblemDefinitionError(
+                    f"job {i + 1} of {len(jobs)} on the Dask scheduler at {address} gave no "
+                    f"result within {result_s:g} s.", term="scheduler",
+                    hint="check the workers (`dask worker` logs), or run locally without "
+                         "--scheduler.") from None
+        return results
+    finally:
+        try:
+            await asyncio.wait_for(client.close(), connect_s)
+        except Exception:  # noqa: BLE001, S110 - closing a dead connection may fail
+            pass
 
 
-def _gather(client, fn: Callable[..., Any], jobs: list[tuple]) -> list[Any]:
+def _gather(client, fn: Callable[..., Any], jobs: list[tuple], result_s: float,
+            address: str) -> list[Any]:
     # pure=False: every job runs (equal arguments must not be merged into one task)
     futures = [client.submit(fn, *job, pure=False) for job in jobs]
-    return client.gather(futures)
+    results = []
+    for i, future in enumerate(futures):
+        try:
+            results.append(future.result(timeout=result_s))
+        except TimeoutError:
+            client.cancel(futures)
+            raise ProblemDefinitionError(
+                f"job {i + 1} of {len(jobs)} on the Dask scheduler at {address} gave no "
+                f"result within {result_s:g} s.", term="scheduler",
+                hint="check the workers, or run locally without a scheduler.") from None
+    return results
 
 
 # ---------------------------------------------------------------------- scenario sweeps

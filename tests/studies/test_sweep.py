@@ -123,3 +123,72 @@ def test_scenario_cli_gives_the_same_json_in_two_processes():
                              timeout=300, check=True)
         outs.append(json.loads(res.stdout))
     assert _same_bits(_without_timing(outs[0]), _without_timing(outs[1]))
+
+
+# ------------------------------------------------ every network wait has a deadline (25.3)
+@pytest.fixture(scope="module")
+def silent_address():
+    """A loopback listener that accepts every connection and never answers."""
+    import socket
+    import threading
+
+    srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    held = []
+
+    def serve():
+        while True:
+            try:
+                conn, _ = srv.accept()
+            except OSError:
+                return
+            held.append(conn)
+
+    threading.Thread(target=serve, daemon=True).start()
+    yield f"127.0.0.1:{srv.getsockname()[1]}"
+    srv.close()
+
+
+@pytest.mark.parametrize("scheme", ["", "tcp://"])
+def test_a_silent_scheduler_is_a_clean_error_within_the_deadline(silent_address, scheme):
+    import time
+
+    start = time.perf_counter()
+    with pytest.raises(ProblemDefinitionError, match=f"{silent_address}: no answer within 1 s"):
+        run_jobs(_power, [(1.0, 1)], scheduler=scheme + silent_address, connect_timeout_s=1.0)
+    assert time.perf_counter() - start < 5.0  # 1 s deadline (+ the import of distributed)
+
+
+@pytest.mark.parametrize("address", ["inproc://127.0.0.1/1", "ucx://127.0.0.1:1",
+                                     "tls://127.0.0.1:1", "http://127.0.0.1:1"])
+def test_any_scheduler_string_is_a_clean_error(address):
+    with pytest.raises(ProblemDefinitionError, match="cannot reach the Dask scheduler at "
+                       + address.replace(".", r"\.")):
+        run_jobs(_power, [(1.0, 1)], scheduler=address, connect_timeout_s=1.0)
+
+
+def test_a_scheduler_without_workers_and_a_late_result_are_clean_errors():
+    import time
+
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://",
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        with pytest.raises(ProblemDefinitionError, match="has no worker"):
+            run_jobs(_power, [(1.0, 1)], scheduler=cluster.scheduler_address,
+                     connect_timeout_s=1.0)
+        cluster.scale(1)
+        assert run_jobs(_power, [(2.0, 3)], scheduler=cluster.scheduler_address,
+                        connect_timeout_s=10.0) == [8.0]
+        with pytest.raises(ProblemDefinitionError, match="gave no result within 0.5 s"):
+            run_jobs(time.sleep, [(3.0,)], scheduler=cluster.scheduler_address,
+                     connect_timeout_s=10.0, result_timeout_s=0.5)
+        with distributed.Client(cluster) as client:
+            with pytest.raises(ProblemDefinitionError, match="gave no result within 0.5 s"):
+                run_jobs(time.sleep, [(3.0,)], scheduler=client, result_timeout_s=0.5)
+
+
+def test_the_deadlines_must_be_positive_and_finite():
+    for bad in (0, -1.0, float("inf"), float("nan"), "5", True):
+        with pytest.raises(ProblemDefinitionError, match="positive finite number of seconds"):
+            run_jobs(_power, [(1.0, 1)], scheduler="127.0.0.1:1", connect_timeout_s=bad)
