@@ -42,15 +42,35 @@ from acmpc_lib.errors import ProblemDefinitionError
 TABLE_OFFSET_MAX = 1.0  # [m] the arm reaches l1 + l2 = 1 m
 TOLERANCE_MAX = 10.0  # [rad or m] wider than any distance in the arm's workspace
 
-SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://\S+$|^[\w.-]+:\d+$")
+SCHEDULER_RE = re.compile(r"^(?:(?P<scheme>[a-z]+)://)?(?P<host>[\w.-]+):(?P<port>\d{1,5})$")
+#: schemes the CLI can use, and why the others cannot
+SCHEDULER_SCHEMES = {"tcp": "", "ws": "",
+                     "tls": "it needs certificates, which the CLI cannot pass",
+                     "wss": "it needs certificates, which the CLI cannot pass",
+                     "inproc": "it only reaches a scheduler inside the same process",
+                     "ucx": "it needs ucx-py and a UCX network"}
+#: deadline of the scheduler's answer (connection, handshake, a worker) [s]; a scheduler
+#: on a network answers in milliseconds
+SCHEDULER_TIMEOUT_S = 3.0
 
 
 def scheduler_address(text: str) -> str:
-    """``--scheduler``: a Dask scheduler address, ``tcp://host:port`` or ``host:port``."""
-    if not SCHEDULER_RE.match(text.strip()):
+    """``--scheduler``: a Dask scheduler address, ``tcp://host:port``, ``ws://host:port``
+    or ``host:port`` (port 1..65535)."""
+    m = SCHEDULER_RE.match(text.strip())
+    if not m:
         raise argparse.ArgumentTypeError(
             f"--scheduler must be a Dask scheduler address like tcp://127.0.0.1:8786, "
-            f"got {text!r}")
+            f"got {text[:80]!r}")
+    scheme = m.group("scheme") or "tcp"
+    why = SCHEDULER_SCHEMES.get(scheme, f"Dask knows no scheme {scheme!r}")
+    if why:
+        raise argparse.ArgumentTypeError(
+            f"--scheduler {text.strip()[:80]}: the {scheme}:// protocol cannot be used from "
+            f"the command line ({why}); use tcp://host:port")
+    if not 1 <= int(m.group("port")) <= 65535:
+        raise argparse.ArgumentTypeError(
+            f"--scheduler {text.strip()}: the port must be 1..65535")
     return text.strip()
 
 
@@ -101,7 +121,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                                     "this machine; more processes only compete"),
                         default=None, help="parallel processes (at most the CPU count)")
     parser.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDRESS",
-                        help="run the seeds on a Dask cluster (e.g. tcp://host:8786)")
+                        help="run the seeds on a Dask cluster (e.g. tcp://host:8786); it must "
+                             f"answer within {SCHEDULER_TIMEOUT_S:g} s and have a worker")
     parser.add_argument("--seam", choices=["smooth", "exact"], default="smooth",
                         help="how the controllers turn positions into held torques: smooth "
                              "(default; position and velocity in least squares) or exact "
@@ -119,8 +140,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def validate(args: argparse.Namespace) -> None:
-    """Seeds within range, horizons within the task (same rule as every subcommand), the
-    controller names; everything before the plan is solved."""
+    """Seeds within range, horizons within the task (same rule as every subcommand, for
+    ``--H`` and for the horizon in a controller's name), the controller names, and no option
+    that the chosen scenario and controllers would ignore; everything before the plan is
+    solved."""
     if args.seed + args.seeds - 1 > SEED_MAX:
         raise ProblemDefinitionError(
             f"seeds {args.seed}..{args.seed + args.seeds - 1} go above {SEED_MAX}.",
@@ -130,15 +153,28 @@ def validate(args: argparse.Namespace) -> None:
             "--seam-weight is the smooth seam's velocity weight; the exact seam has none.",
             term="seam-weight", hint="drop --seam-weight or use --seam smooth.")
     if args.H:
-        from acmpc_lib.tasks.sliding import TaskConfig
-
-        check_horizons(args.H, TaskConfig().T)
+        check_horizons(args.H, _task_T())
     _controllers(args)
+    if args.scheduler is not None:  # reachable, with a worker, before the plan is solved
+        from acmpc_lib.studies.sweep import check_scheduler
+
+        check_scheduler(args.scheduler, SCHEDULER_TIMEOUT_S)
+
+
+def _task_T() -> int:
+    from acmpc_lib.tasks.sliding import TaskConfig
+
+    return TaskConfig().T
 
 
 def _controllers(args: argparse.Namespace) -> tuple[dict[str, int | None], dict[str, Any]]:
-    """The controllers to run and the horizon override (raises on a bad selection)."""
-    from acmpc_lib.studies.scenarios import is_horizon_controller, scenario_controllers
+    """The controllers to run and the horizon override (raises on a bad selection and on
+    an option the selection would ignore)."""
+    from acmpc_lib.studies.scenarios import (
+        PID_SCHEDULES,
+        is_horizon_controller,
+        scenario_controllers,
+    )
 
     n = args.number
     overrides: dict[str, Any] = {}
@@ -158,18 +194,67 @@ def _controllers(args: argparse.Namespace) -> tuple[dict[str, int | None], dict[
         controllers["acmpc_extended"] = controllers.get("acmpc")
     if args.controllers:
         wanted = args.controllers
-        unknown = [c for c in wanted if c not in controllers and not is_horizon_controller(c)]
+        unknown = [c[:40] for c in wanted
+                   if c not in controllers and not is_horizon_controller(c)]
         if unknown:
             raise ProblemDefinitionError(
                 f"scenario {n} has no controller {unknown}.", term="controllers",
                 hint=f"choose from {sorted(controllers)} or acmpc_h<H>, acmpc_exact_h<H>, "
                      "nmpc_h<H>.")
+        if "acmpc_extended" in controllers and "acmpc_extended" not in wanted:
+            raise ProblemDefinitionError(
+                f"--extension adds the controller 'acmpc_extended', but --controllers "
+                f"{','.join(wanted)} leaves it out, so --extension would be ignored.",
+                term="extension", hint="add acmpc_extended to --controllers, or drop "
+                "--extension.")
         controllers = {c: controllers.get(c) for c in wanted}
+    _check_used(args, controllers, overrides, PID_SCHEDULES)
     return controllers, overrides
 
 
+def _check_used(args: argparse.Namespace, controllers: dict[str, int | None],
+                overrides: dict[str, Any], pids: Any) -> None:
+    """Every horizon within the task; no option the selected controllers would ignore."""
+    from acmpc_lib.studies.scenarios import check_horizon, horizon_of
+
+    T = _task_T()
+    mpcs = [c for c in controllers if c not in pids]
+    for name, h in controllers.items():
+        H = h if h is not None else horizon_of(name, overrides.get("H", 5), T)
+        if H is not None:
+            check_horizon(name, H, T)
+    names = ",".join(c[:40] for c in controllers)
+    if args.pid_omega is not None and len(mpcs) == len(controllers):
+        raise ProblemDefinitionError(
+            f"--pid-omega sets the PIDs' gains, but scenario {args.number} runs no PID here "
+            f"({names}), so it would be ignored.", term="pid_omega",
+            hint="drop --pid-omega, or run scenario 3 (--controllers pid or pid_ct).")
+    if args.rho is not None and not mpcs:
+        raise ProblemDefinitionError(
+            f"--rho is the MPC's tube weight, but only PIDs run here ({names}), so it would "
+            "be ignored.", term="rho", hint="drop --rho, or add an MPC controller.")
+    if args.H and args.controllers:
+        if args.number in (1, 4):  # --H is the horizon of 'acmpc' (and its extension)
+            used = any(c in controllers for c in ("acmpc", "acmpc_extended"))
+            unused = [] if used else list(args.H)
+        else:  # --H lists the acmpc_h<H> to compare
+            unused = [h for h in args.H if f"acmpc_h{h}" not in controllers]
+        if unused:
+            what = ("the horizon of 'acmpc'" if args.number in (1, 4)
+                    else "the horizons acmpc_h<H> to compare")
+            raise ProblemDefinitionError(
+                f"--H {' '.join(map(str, unused))} sets {what}, but --controllers {names} "
+                "runs no such controller, so --H would be ignored.", term="H",
+                hint="drop --H (the horizon is in the controller's name), or select the "
+                     "controller it sets.")
+    if args.scheduler is not None and args.jobs is not None:
+        raise ProblemDefinitionError(
+            "--jobs sets local processes, but --scheduler runs on the Dask cluster, so --jobs "
+            "would be ignored.", term="jobs", hint="drop one of them.")
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from acmpc_lib.studies.scenarios import run_scenario, scenario_config
+    from acmpc_lib.studies.scenarios import horizon_of, run_scenario, scenario_config
 
     n = args.number
     overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,
@@ -181,8 +266,18 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     overrides.update(h_override)
     config = scenario_config(n, **overrides)
     result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
-                          n_jobs=args.jobs, scheduler=args.scheduler)
-    return result.to_json()
+                          n_jobs=args.jobs, scheduler=args.scheduler,
+                          connect_timeout_s=SCHEDULER_TIMEOUT_S).to_json()
+    # params says what ran: the horizon of every MPC controller; config.H only if used
+    T = _task_T()
+    params = result["params"]
+    params["horizons"] = {c: (h if h is not None else horizon_of(c, config.H, T))
+                          for c, h in controllers.items() if horizon_of(c, config.H, T)}
+    if not any(c in controllers for c in ("acmpc", "acmpc_extended")):
+        params["H"] = None
+        params["H_reason"] = ("no controller named 'acmpc' ran; the horizon of each one is "
+                              "in params.horizons")
+    return result
 
 
 def format_text(result: dict[str, Any]) -> None:

@@ -336,7 +336,7 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         from acmpc_lib.controllers.acmpc_controller import ACMPCController
         from acmpc_lib.mpc import ACMPC, MPCConfig
 
-        mpc_config = MPCConfig(H=min(H, plan.problem.T), rho=config.rho,
+        mpc_config = MPCConfig(H=check_horizon(name, H, plan.problem.T), rho=config.rho,
                                backend=config.backend)
         if name.startswith("nmpc_h"):  # nonlinear MPC, same step problem (chapter 11)
             from acmpc_lib.mpc.nmpc import NMPC, sliding_symbolic
@@ -384,21 +384,52 @@ def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
     if name == "replanning":
         return T
     for prefix in HORIZON_PREFIXES:
-        if name.startswith(prefix) and name[len(prefix):].isdigit():
-            return int(name[len(prefix):])
+        digits = name[len(prefix):]
+        if name.startswith(prefix) and digits.isascii() and digits.isdigit():
+            if len(digits) > HORIZON_DIGITS_MAX:  # int() refuses > 4300 digits anyway
+                raise ProblemDefinitionError(
+                    f"controller '{name[:len(prefix) + 8]}...': a horizon of {len(digits)} "
+                    f"digits is longer than any task (T = {T} steps); it is not clipped.",
+                    term="H", hint=f"use {prefix}<H> with 1 <= H <= {T}.")
+            return int(digits)
     raise ProblemDefinitionError(
-        f"unknown controller '{name}'.", term="controller",
+        f"unknown controller '{name[:40]}'.", term="controller",
         hint="use pid, pid_ct, acmpc, acmpc_h<H>, acmpc_exact_h<H>, nmpc_h<H>, aclqr or "
              "replanning.")
 
 
+def horizon_of(name: str, H: int, T: int) -> int | None:
+    """The horizon controller ``name`` runs with (``H``: the horizon of ``"acmpc"`` and
+    ``"acmpc_extended"``; ``None`` for a PID), *not* checked against ``T``."""
+    if name in PID_SCHEDULES:
+        return None
+    if name == "acmpc_extended":
+        return H
+    return _horizon_of(name, ScenarioConfig(H=H), T)
+
+
+def check_horizon(name: str, H: int, T: int) -> int:
+    """``H`` if ``1 <= H <= T``; else :class:`ProblemDefinitionError` (never clipped: a
+    horizon beyond the task is rejected like ``--H``)."""
+    if not 1 <= H <= T:
+        raise ProblemDefinitionError(
+            f"controller '{name[:40]}': the horizon H = {H} is "
+            + ("below 1" if H < 1 else f"longer than the task (T = {T} steps)")
+            + "; it is not clipped.", term="H",
+            hint=f"use a horizon between 1 and {T} (H = T is complete replanning).")
+    return H
+
+
 #: Controller names ``<prefix><H>``: ACMPC, ACMPC with the exact cost-to-go, nonlinear MPC.
 HORIZON_PREFIXES = ("acmpc_h", "acmpc_exact_h", "nmpc_h")
+#: digits of a horizon in a name: more is longer than any task (and beyond int()'s limit)
+HORIZON_DIGITS_MAX = 9
 
 
 def is_horizon_controller(name: str) -> bool:
     """``True`` for ``acmpc_h<H>``, ``acmpc_exact_h<H>`` and ``nmpc_h<H>`` (any scenario)."""
-    return any(name.startswith(p) and name[len(p):].isdigit() for p in HORIZON_PREFIXES)
+    return any(name.startswith(p) and name[len(p):].isascii() and name[len(p):].isdigit()
+               for p in HORIZON_PREFIXES)
 
 
 def make_simulator(planned: PlannedTask, config: ScenarioConfig, seed: int):
@@ -570,14 +601,16 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
 
 def run_scenario(scenario: int, controllers: dict[str, int | None], config: ScenarioConfig,
                  *, seed: int = 0, seeds: int = 1, n_jobs: int | None = None,
-                 scheduler: Any = None) -> ScenarioRun:
+                 scheduler: Any = None, connect_timeout_s: float | None = None
+                 ) -> ScenarioRun:
     """Run every controller for seeds ``seed .. seed + seeds - 1``.
 
     ``controllers``: ``{name: horizon or None}``. With ``n_jobs > 1`` (default: one job
     per core when there is more than one run) the runs go to parallel processes
     (joblib/loky); each process plans once and sets each controller up once. With
     ``scheduler`` (a Dask scheduler address or client) the same jobs run on that cluster
-    (:func:`acmpc_lib.studies.sweep.run_jobs`); results are identical either way.
+    (:func:`acmpc_lib.studies.sweep.run_jobs`, ``connect_timeout_s`` its deadline for the
+    scheduler's answer); results are identical either way.
     """
     if int(seeds) < 1:
         raise ProblemDefinitionError(f"need at least one seed, got {seeds}.", term="seeds")
@@ -597,7 +630,9 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     from acmpc_lib.studies.sweep import run_jobs
 
     outs = run_jobs(_run_chunk, [(name, h, config, part, scenario) for name, h, part in jobs],
-                    n_jobs=n_jobs, scheduler=scheduler)
+                    n_jobs=n_jobs, scheduler=scheduler,
+                    **({} if connect_timeout_s is None else
+                       {"connect_timeout_s": connect_timeout_s}))
     runs: dict[str, list[ClosedLoopResult]] = {name: [] for name in controllers}
     metrics: dict[str, list[Metrics]] = {name: [] for name in controllers}
     failures: dict[str, dict[int, str]] = {}
@@ -693,12 +728,11 @@ def seam_tradeoff(weights: list[float], controller: str = "acmpc_h10", *, xi: fl
     """The exact seam and the smooth seam at each ``weights`` (``beta`` after the first
     period; the first period keeps :data:`~acmpc_lib.arm.seam.START_WEIGHT`), each run once
     noise-free on the nominal table with ``controller`` (chapter 4's trade-off figure)."""
-    planned = planned_task(xi)
     points = []
     settings = [("exact", float("nan"))] + [("smooth", float(w)) for w in weights]
     for mode, w in settings:
         extra = {} if mode == "exact" else {"seam_weight": w}
-        cfg = scenario_config(1, noise_sigma=0.0, seam=mode, **extra)
+        cfg = scenario_config(1, xi=xi, noise_sigma=0.0, seam=mode, **extra)
         run = run_scenario(1, {controller: None}, cfg, seed=0, n_jobs=1)
         if not run.metrics[controller]:
             raise ACMPCError(f"seam {mode} {w}: {run.failures[controller]}")
