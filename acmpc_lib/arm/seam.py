@@ -394,8 +394,9 @@ class ZeroOrderHoldSeam:
         ``beta``: default :attr:`weight`. ``table``: on the map with the nominal table
         (:meth:`trajectory`'s offline reference; the table is known there).
         ``(q1, dq1) = step(q, dq, u)`` on the free-motion map, smooth in ``u``, so the
-        forward-difference Jacobian ``(4, 2)`` and two or three Gauss-Newton steps from
-        :meth:`initial_guess_smooth` reach the minimiser. Converged when the Gauss-Newton
+        forward-difference Jacobian ``(4, 2)``, kept while full steps descend (the chord
+        method), and two or three Gauss-Newton steps from :meth:`initial_guess_smooth` reach
+        the minimiser. Converged when the Gauss-Newton
         step moves the next position by at most ``max(tol, SMOOTH_TOL)`` [rad]. A step
         that no halving makes decrease the objective stops at the best iterate: in free
         motion that is the minimiser to the accuracy of the forward-difference Jacobian
@@ -423,20 +424,23 @@ class ZeroOrderHoldSeam:
         r = residual(q1, dq1)
         f = float(r @ r)
         evals, it, moved, stalled = 1, 0, np.inf, False
+        J: np.ndarray | None = None
         while it < self.max_iter and moved > max(self.tol, SMOOTH_TOL):
-            J = np.empty((4, 2))
-            for j in range(2):
-                du = np.zeros(2)
-                du[j] = self.fd_step
-                qj, dqj = self.step(q, dq, u + du, table=table)
-                J[:, j] = (residual(qj, dqj) - r) / self.fd_step
-            evals += 2
+            fresh = J is None
+            if J is None:  # the chord method: one Jacobian while full steps keep descending
+                J = np.empty((4, 2))
+                for j in range(2):
+                    du = np.zeros(2)
+                    du[j] = self.fd_step
+                    qj, dqj = self.step(q, dq, u + du, table=table)
+                    J[:, j] = (residual(qj, dqj) - r) / self.fd_step
+                evals += 2
             it += 1
             step = np.linalg.lstsq(J, -r, rcond=None)[0]
             if float(np.max(np.abs(J[:2] @ step))) <= max(self.tol, SMOOTH_TOL):
                 moved = 0.0  # at the minimiser: the step is below what the map resolves
                 break
-            for _ in range(9):  # halve until the objective decreases (a kink at contact)
+            for _ in range(9 if fresh else 1):  # halve until it descends (a kink at contact)
                 q_try, dq_try = self.step(q, dq, u + step, table=table)
                 evals += 1
                 r_try = residual(q_try, dq_try)
@@ -444,8 +448,11 @@ class ZeroOrderHoldSeam:
                     break
                 step = 0.5 * step
             else:
-                stalled = True
-                break
+                if fresh:
+                    stalled = True
+                    break
+                J = None  # an old Jacobian's step failed: take a fresh one
+                continue
             moved = float(np.max(np.abs(J[:2] @ step)))
             u, q1, dq1, r, f = u + step, q_try, dq_try, r_try, float(r_try @ r_try)
         # a Gauss-Newton direction that no halving makes descend: the minimiser to the

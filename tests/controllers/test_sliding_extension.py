@@ -221,19 +221,29 @@ def test_force_law_pushes_into_the_table(synthetic_plan):
 
 
 def test_closed_loop_on_a_lower_table_slides_where_plain_acmpc_does_not():
-    """Scenario 4 with the table 2 cm lower than planned, one noise seed (measured first:
-    plain ACMPC touches it at 0.3 of the planned sliding steps, only because its seam expects
-    the nominal table's push and overshoots downwards; the extension is in contact at 0.96)."""
+    """Scenario 4 with the table 2 cm lower than planned, one noise seed (measured first,
+    smooth seam: plain ACMPC never reaches it, its seam's free-motion map does not brake on
+    the missing table and the MPC keeps the arm on its plan; the extension is in contact at
+    0.96)."""
     from acmpc_lib.studies.sliding import run_offset_study, study_table
 
     rows = {(r["controller"], r["offset"]): r
-            for r in study_table(run_offset_study([-0.02, 0.0], seeds=(0,)))}
+            for r in study_table(run_offset_study([-0.02], seeds=(0,)))}
     plain, ext = rows[("acmpc", -0.02)], rows[("acmpc_extended", -0.02)]
     assert plain["sliding_fraction_min"] < 0.5
     assert ext["sliding_fraction_min"] >= 0.8
-    assert ext["force_mean"] > 0
-    # the extension's forces stay below what plain ACMPC produces on the nominal table
-    assert ext["force_max"] < rows[("acmpc", 0.0)]["force_max_run"]
+    # the force regulator's mean is its target F (1500 N) within 20 %, the peak that of the
+    # drift bringing the arm down onto the lower table: a few times F, far from the 200 kN
+    # the simulator allows (PENETRATION_MAX)
+    target = ext_config_target()
+    assert abs(ext["force_mean"] / target - 1) < 0.2
+    assert target < ext["force_max"] < 10 * target
+
+
+def ext_config_target() -> float:
+    from acmpc_lib.controllers.sliding_extension import SlidingExtensionConfig
+
+    return float(SlidingExtensionConfig().target_force)
 
 
 def test_cli_scenario_4_extension(capsys):
