@@ -97,7 +97,9 @@ def check_compliant_horizon(H: int) -> ExerciseFeedback:
 
 
 def check_soft_pid(omega: float) -> ExerciseFeedback:
-    """7.2: does the PID with bandwidth ``omega`` [rad/s] reach ``t_b >= 0.2 s``?"""
+    """7.2: does the computed-torque PID (``pid_ct``) with bandwidth ``omega`` [rad/s] reach
+    ``t_b >= 0.2 s`` in scenario 3? (The plain joint PID ``pid`` does not settle in the band
+    at all on the smooth seam, chapter 7, so softening it asks nothing.)"""
     ex = "7.2 soft PID"
     try:
         omega = parse_number(omega, "omega", low=0.0, low_open=True, unit=" [rad/s]",
@@ -105,7 +107,7 @@ def check_soft_pid(omega: float) -> ExerciseFeedback:
     except AnswerError as err:
         return err.feedback(ex)
     try:
-        m, error, band = _run3("pid", None, pid_omega=omega)
+        m, error, band = _run3("pid_ct", None, pid_omega=omega)
     except _RunFailed as err:
         if err.diverged:
             return not_yet(ex, f"with omega = {omega:g} rad/s the closed loop is unstable: "
@@ -135,7 +137,7 @@ def check_soft_pid(omega: float) -> ExerciseFeedback:
                            "raise omega again.")
         return not_yet(ex, f"with omega = {omega:g} rad/s the arm ends {end:.3f} rad off the "
                        f"plan, outside the {band:g} rad band, so it is never back for "
-                       "good (t_b = inf): this soft a plain PID barely holds the arm near the "
+                       "good (t_b = inf): this soft a PID barely holds the arm near the "
                        "plan against the torque noise.",
                        "t_b counts only once the arm stays inside the band until the end: "
                        "try an omega a little softer or stiffer at which it ends inside.")

@@ -82,8 +82,9 @@ def check_lower_table_force(runs: Sequence, force_limit: float, *,
     if frac < MIN_FRACTION:
         return not_yet(ex, f"in the worst seed the arm touches the table in only {frac:.0%} of "
                        "the planned sliding phase, with forces below the limit "
-                       f"({fmax:.0f} N < {force_limit:.0f} N).", "a weak push lets the arm "
-                       "bounce off after the impact and return late: increase target_force.")
+                       f"({fmax:.0f} N < {force_limit:.0f} N).", "a weak push brings the arm "
+                       "down too slowly, or lets it bounce off after the impact: increase "
+                       "target_force.")
     if fmax >= force_limit:
         return not_yet(ex, f"it slides, but the largest force {fmax:.0f} N exceeds the limit "
                        f"{force_limit:.0f} N.", "lower target_force: the push adds to the "

@@ -33,14 +33,13 @@ def test_compliant_horizon_malformed(bad, words):
 
 
 def test_soft_pid_correct():
-    # the solution notebook's value; omega = 10 solved it for the computed-torque tracker
-    # (now 'pid_ct'), with the plain joint PID the arm ends just outside the band there
-    fb = check_soft_pid(np.float64(5.0))
-    assert fb.solved and "omega = 5 rad/s" in fb.message
+    # the solution notebook's value, in the middle of the band (10 to 20 rad/s) that settles
+    fb = check_soft_pid(np.float64(15.0))
+    assert fb.solved and "omega = 15 rad/s" in fb.message
 
 
 def test_soft_pid_wrong_and_absurd():
-    fb = check_soft_pid(2 * np.pi * 5)                          # the default PID
+    fb = check_soft_pid(2 * np.pi * 5)                          # the default PID: too stiff
     assert not fb.solved and "lower omega" in fb.message
     fb = check_soft_pid(0.001)                                  # switched off: never returns
     assert not fb.solved and "t_b = inf" in fb.message and "raise omega" in fb.message
@@ -48,17 +47,16 @@ def test_soft_pid_wrong_and_absurd():
     assert not fb.solved and "must be > 0" in fb.message
 
 
-def test_soft_pid_too_stiff_never_raises():
-    fb = check_soft_pid(1e4)                                    # the simulation diverges
+@pytest.mark.parametrize("omega", [1e4, 100.0])
+def test_soft_pid_too_stiff_never_raises(omega):
+    fb = check_soft_pid(omega)                                  # the simulation diverges
     assert not fb.solved and "unstable" in fb.message and "diverged" in fb.message
     assert "lower omega" in fb.message
-    fb = check_soft_pid(100.0)                                  # rings, never settles
-    assert not fb.solved and "t_b = inf" in fb.message and "lower omega" in fb.message
 
 
 def test_soft_pid_just_outside_the_band():
-    fb = check_soft_pid(10.0)                                   # ends 0.051 rad off (band 0.05)
-    assert not fb.solved and "0.051 rad off the plan, outside the 0.05 rad band" in fb.message
+    fb = check_soft_pid(9.5)                                    # ends 0.052 rad off (band 0.05)
+    assert not fb.solved and "0.052 rad off the plan, outside the 0.05 rad band" in fb.message
     assert "t_b = inf" in fb.message and "hardly a controller" not in fb.message
 
 
