@@ -1,7 +1,7 @@
 """The planar two-link arm of thesis 5.2.1 (Figure 5.2): kinematics and rigid-body dynamics.
 
-Conventions (see ``DESIGN.md``, "The model")
---------------------------------------------
+Conventions (the course's, stated here and in ``CONTRIBUTING.md``; thesis 5.2.1)
+-------------------------------------------------------------------------------
 * Configuration ``q = (q1, q2)`` [rad]; ``q2`` is measured relative to link 1; ``q = 0``
   points straight down; counter-clockwise is positive. Every method accepts leading batch
   dimensions: ``q`` and ``dq`` have shape ``(..., 2)``.
@@ -41,7 +41,8 @@ from acmpc_lib.errors import ProblemDefinitionError
 
 @dataclass(frozen=True)
 class ArmParameters:
-    """Physical parameters of the arm (SI units). Defaults from DESIGN.md / thesis 5.2.1.
+    """Physical parameters of the arm (SI units). Defaults: thesis 5.2.1 and the course's
+    design notes (aluminium links, a PVC sphere as end-effector; chapter 4 compares them).
 
     Attributes
     ----------

@@ -13,8 +13,11 @@ Definitions
 * **t_b** (settling time): the error ``e_i`` between measured output and plan at control
   instant ``i`` is the Euclidean norm in joint space [rad] or in end-effector space [m].
   Given a tolerance ``delta`` and the disturbance start ``t_0``, ``t_b = t_s - t_0`` where
-  ``t_s`` is the earliest control instant ``>= t_0`` from which on ``e_i <= delta`` at
-  every later instant up to the end. ``t_b = inf`` when the last error exceeds ``delta``
+  ``t_s`` is the instant the error crosses into the band for good: between the last
+  control instant ``>= t_0`` with ``e_i > delta`` and the next one (from which on
+  ``e_i <= delta`` up to the end), located by linear interpolation of ``e`` between the two.
+  The resolution is thus far below the 10 ms period (for an error that changes smoothly
+  between the instants), so a spread of ``t_b`` or ``eta_c`` over seeds means something. ``t_b = inf`` when the last error exceeds ``delta``
   (never back); ``t_b = 0`` when the output never leaves the band after ``t_0``.
 * **eta_c** = ``1 / t_b`` [1/s] (``inf`` for ``t_b = 0``, ``0`` for ``t_b = inf``). The
   larger ``t_b``, the longer the controller lets the system stay away from the plan: the
@@ -149,7 +152,8 @@ def tracking_error(output: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 
 def settling_time(times: np.ndarray, error: np.ndarray, tol: float, t_start: float) -> float:
-    """``t_b`` [s]: how long after ``t_start`` the error enters ``[0, tol]`` for good.
+    """``t_b`` [s]: how long after ``t_start`` the error enters ``[0, tol]`` for good
+    (the crossing interpolated between two control instants, module docstring).
 
     ``times``, ``error``: ``(N,)`` increasing instants [s] and errors. See module docstring
     for the edge cases (``0`` never left, ``inf`` never back).
@@ -173,7 +177,12 @@ def settling_time(times: np.ndarray, error: np.ndarray, tol: float, t_start: flo
     last = int(outside[-1])
     if last == len(e_after) - 1:
         return float("inf")
-    return float(t_after[last + 1] - t_start)
+    e_out, e_in = float(e_after[last]), float(e_after[last + 1])
+    t_out, t_in = float(t_after[last]), float(t_after[last + 1])
+    if not np.isfinite(e_out):  # NaN outside: no slope to interpolate on
+        return t_in - t_start
+    # the band's crossing, linear between the last instant outside and the first inside
+    return t_out + (e_out - tol) / (e_out - e_in) * (t_in - t_out) - t_start
 
 
 def compliance(t_b: float) -> float:

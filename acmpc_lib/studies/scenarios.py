@@ -653,7 +653,8 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
 
 
 def scenario_config(scenario: int, **overrides: Any) -> ScenarioConfig:
-    """The parameters of scenario 1..4 (DESIGN.md "Scenarios"), with overrides."""
+    """The parameters of scenario 1..4 (thesis 5.2.4, with the course's noise-free and
+    table options), with overrides."""
     base: dict[str, Any] = {1: {}, 2: {"q0_sim": (1.3, -0.26)},
                             3: {"disturbance_force": (3000.0, 4000.0),
                                 "disturbance_window": (0.07, 0.08)},

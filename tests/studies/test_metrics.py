@@ -35,10 +35,11 @@ def test_settling_time_of_a_linear_decay_matches_its_crossing():
     t0, t1, h = 0.07, 0.17, 1.0
     e = _bump_error(t, t0, t1, h)
     for tol in (0.27, 0.52, 0.73):  # off the sampling grid
-        # the decay crosses tol at t1 + (1 - tol/h)(t1 - t0); t_b is the first instant at/after
+        # the decay crosses tol at t1 + (1 - tol/h)(t1 - t0), between the samples; a linear
+        # error is interpolated exactly
         crossing = t1 + (1 - tol / h) * (t1 - t0)
-        expected = t[np.nonzero(t >= crossing - 1e-12)[0][0]] - t0
-        assert settling_time(t, e, tol, t0) == pytest.approx(expected)
+        assert settling_time(t, e, tol, t0) == pytest.approx(crossing - t0, rel=1e-12)
+        assert not np.any(np.isclose(t, crossing))  # really off the grid
     # larger tolerance: shorter t_b
     tbs = [settling_time(t, e, tol, t0) for tol in (0.1, 0.3, 0.6, 0.9)]
     assert all(a >= b for a, b in zip(tbs, tbs[1:], strict=False))
@@ -53,7 +54,8 @@ def test_settling_time_edge_cases_and_a_late_excursion():
     e = np.zeros_like(t)
     e[10] = 1.0
     e[30] = 1.0  # leaves the band again later: t_b counts to after the last excursion
-    assert settling_time(t, e, 0.1, 0.07) == pytest.approx(t[31] - 0.07)
+    # ... crossing the band 0.9 of the way from t[30] (e = 1) to t[31] (e = 0)
+    assert settling_time(t, e, 0.1, 0.07) == pytest.approx(t[30] + 0.9 * TAU - 0.07)
     with pytest.raises(ProblemDefinitionError):
         settling_time(t, e, 0.0, 0.07)
 
