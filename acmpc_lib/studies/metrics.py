@@ -17,8 +17,9 @@ Definitions
   control instant ``>= t_0`` with ``e_i > delta`` and the next one (from which on
   ``e_i <= delta`` up to the end), located by linear interpolation of ``e`` between the two.
   The resolution is thus far below the 10 ms period (for an error that changes smoothly
-  between the instants), so a spread of ``t_b`` or ``eta_c`` over seeds means something. ``t_b = inf`` when the last error exceeds ``delta``
-  (never back); ``t_b = 0`` when the output never leaves the band after ``t_0``.
+  between the instants), so a spread of ``t_b`` or ``eta_c`` over seeds means something.
+  ``t_b = inf`` when the last error exceeds ``delta`` (never back); ``t_b = 0`` when the
+  output never leaves the band after ``t_0``.
 * **eta_c** = ``1 / t_b`` [1/s] (``inf`` for ``t_b = 0``, ``0`` for ``t_b = inf``). The
   larger ``t_b``, the longer the controller lets the system stay away from the plan: the
   more compliant it is, and the *smaller* ``eta_c``.
