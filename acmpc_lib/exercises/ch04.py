@@ -68,7 +68,9 @@ def check_static_torque(arm: TwoLinkArm, u_pred: np.ndarray,
         return err.feedback(name)
     if not np.isclose(arm.params.m_ee, TOOL_MASS):
         return not_yet(name, f"the arm's end-effector mass is {arm.params.m_ee} kg.",
-                       f"Build the arm with ArmParameters(m_ee={TOOL_MASS}) first.")
+                       "the tool changes the end-effector's mass: build arm_tool with the "
+                       "tool-carrying mass TOOL_MASS (the ArmParameters docstring lists the "
+                       "field names).")
     if table != TableContact():
         return not_yet(name, "the table was changed; the exercise uses the default table.",
                        "leave the table argument out.")
@@ -79,9 +81,8 @@ def check_static_torque(arm: TwoLinkArm, u_pred: np.ndarray,
         return not_yet(name, f"holding u = {np.round(u_pred, 2)} N m the arm does not stay "
                        "put: it moves by so much that the simulation left its physical bounds "
                        f"{_divergence(err)}; torques of this size throw the arm around.",
-                       "At rest M ddq + F = u + J^T f becomes G(q) = u + J^T (0, f): the "
-                       "torque only has to balance gravity and the table's reaction "
-                       "(use arm.gravity and arm.jacobian).")
+                       "at rest only gravity and the table's reaction are left for the "
+                       "torque to balance (section 5 of the chapter, the table).")
     except ACMPCError as err:
         return not_yet(name, f"the arm cannot be simulated with u = {np.round(u_pred, 2)} N m: "
                        f"{err.bare_message}", "check the arm and the torque you pass.")
@@ -97,8 +98,8 @@ def check_static_torque(arm: TwoLinkArm, u_pred: np.ndarray,
                              f"{force:.1f} N; u = {np.round(u_pred, 2)} N m.")
     return not_yet(name, f"holding u = {np.round(u_pred, 2)} N m the arm moves by {drift:.2e} "
                          "rad in 0.2 s.",
-                   "At rest M ddq + F = u + J^T f becomes G(q) = u + J^T (0, f): the table "
-                   "carries part of the weight (use arm.gravity and arm.jacobian).")
+                   "at rest the table carries part of the weight: which joint torques "
+                   "does its reaction produce? (Section 5 of the chapter, the table.)")
 
 
 def damping_ratio(arm: TwoLinkArm, q: np.ndarray, table: TableContact) -> float:
