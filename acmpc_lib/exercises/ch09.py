@@ -1,11 +1,13 @@
 """Exercise checks of chapter 9 (the sliding extension on a misplaced table).
 
-Both checks take the runs of :func:`acmpc_lib.studies.sliding.run_offset_study` made with the
-student's :class:`~acmpc_lib.controllers.sliding_extension.SlidingExtensionConfig`.
+9.1 takes the student's target force (and runs the study itself); 9.2 the runs of
+:func:`acmpc_lib.studies.sliding.run_offset_study` made with the student's
+:class:`~acmpc_lib.controllers.sliding_extension.SlidingExtensionConfig`.
 
 * 9.1 :func:`check_lower_table_force` - choose the target normal force so that the arm slides
   on a table 3 cm *lower* than planned (contact >= 90 % of the planned sliding phase for every
-  seed) without exceeding the force limit (plain ACMPC's largest force on the nominal table).
+  seed) without exceeding the force limit (the largest contact force the thesis reports in
+  scenario 4, read from ``data/thesis_reference.json`` by the chapter).
 * 9.2 :func:`check_reconciliation_mode` - choose how the measurement is reconciled with the
   controller's table model (``"adapt"`` or ``"project"``) so that the sliding happens on a
   lower *and* on a higher table.
@@ -48,23 +50,49 @@ def _worst(runs: Sequence, offset: float) -> tuple[float, float] | None:
     return min(r.sliding_fraction for r in sel), max(r.force_max for r in sel)
 
 
-def check_lower_table_force(runs: Sequence, force_limit: float, *,
-                            extension: Any = None) -> ExerciseFeedback:
+#: Largest target force the check simulates [N]: a hundred times the default regulator's,
+#: far beyond any push that keeps the arm on a table (the simulator's bound is 200 kN).
+TARGET_FORCE_MAX = 1.5e5
+
+
+def check_lower_table_force(answer: Any, force_limit: float, *, extension: Any = None,
+                            seeds: Sequence[int] = (0, 1, 2)) -> ExerciseFeedback:
     """9.1: slides on the table 3 cm lower, in-phase force below ``force_limit`` [N]?
 
-    ``extension`` (optional, the :class:`SlidingExtensionConfig` of the runs) lets the check
-    name a target force that is itself above the limit.
+    ``answer``: the student's ``target_force`` [N] (the check then runs
+    :func:`~acmpc_lib.studies.sliding.run_offset_study` at -3 cm for ``seeds`` itself, so that
+    any answer, a string, NaN, a huge or diverging push, gets a verdict), or the runs of such
+    a study. ``extension`` (optional, the :class:`SlidingExtensionConfig` of given runs) lets
+    the check name a target force that is itself above the limit.
     """
     ex = "9.1 target force"
     try:
-        runs = _runs(runs)
         force_limit = parse_number(force_limit, "force_limit", low=0.0, low_open=True,
                                    unit=" [N]")
-        target = (None if extension is None else
-                  parse_number(getattr(extension, "target_force", None), "target_force",
-                               low=0.0, unit=" [N]"))
+        if isinstance(answer, Sequence) and not isinstance(answer, (str, bytes)):
+            runs, target = _runs(answer), None
+            if extension is not None:
+                target = parse_number(getattr(extension, "target_force", None),
+                                      "target_force", low=0.0, unit=" [N]")
+        else:
+            target = parse_number(answer, "target_force", low=0.0, high=TARGET_FORCE_MAX,
+                                  unit=" [N]", why="it is the normal force the regulator "
+                                  "pushes the arm onto the table with.")
+            runs = None
     except AnswerError as err:
         return err.feedback(ex)
+    if runs is None and target < force_limit:
+        from acmpc_lib.controllers.sliding_extension import SlidingExtensionConfig
+        from acmpc_lib.errors import ACMPCError
+        from acmpc_lib.studies.sliding import run_offset_study
+
+        try:
+            runs = run_offset_study([LOWER_TABLE], tuple(seeds),
+                                    extension=SlidingExtensionConfig(target_force=target))
+        except ACMPCError as err:
+            return not_yet(ex, f"with target_force = {target:g} N the closed loop fails: "
+                           f"{err}.", "a push this hard throws the arm off the table; lower "
+                           "target_force.")
     if target is not None and target >= force_limit:
         return not_yet(ex, f"target_force = {target:g} N is itself above the force limit "
                        f"{force_limit:.0f} N: the extension would press harder than allowed "

@@ -69,3 +69,16 @@ def test_lower_table_force_malformed():
 def test_reconciliation_mode_malformed():
     fb = check_reconciliation_mode(np.zeros(3))
     assert not fb.solved and "array" in fb.message
+
+
+def test_lower_table_force_from_the_answer_itself():
+    # malformed and absurd answers get a verdict without running anything
+    for bad, words in [("strong", "string"), (np.nan, "not a finite"), (1e9, "out of range"),
+                       (-5.0, "out of range"), (np.array([1.0, 2.0]), "array")]:
+        fb = check_lower_table_force(bad, force_limit=7000.0)
+        assert not fb.solved and words in fb.message and "target_force" in fb.message
+    fb = check_lower_table_force(9000.0, force_limit=7000.0)   # above the limit: not simulated
+    assert not fb.solved and "itself above the force limit" in fb.message
+    # a number runs the study at -3 cm: the weak default of the exercise cell does not slide
+    fb = check_lower_table_force(100.0, force_limit=7000.0, seeds=(0,))
+    assert not fb.solved and "increase target_force" in fb.message
