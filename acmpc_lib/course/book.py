@@ -232,8 +232,9 @@ def _landing(pages: list[ChapterPage], titles: list[tuple[str, str]]) -> str:
         objectives = "<ul>" + "".join(f"<li>{_md(o)}</li>" for o in obj) + "</ul>" if obj else ""
         exercises = "<ul>" + "".join(f"<li>Exercise {html.escape(i)}: {_md(t)}</li>"
                                      for i, t in p.exercises) + "</ul>"
+        sections = syllabus.THESIS_SECTIONS.get(p.stem[:2], p.thesis)
         rows.append(f"<tr><td><a href='{p.page}'>{_md(p.title)}</a></td>"
-                    f"<td>{html.escape(p.thesis)}</td><td>{objectives}</td><td>{exercises}</td>"
+                    f"<td>{html.escape(sections)}</td><td>{objectives}</td><td>{exercises}</td>"
                     f"<td>{len(p.figures)}</td></tr>")
     body = (f"<h1>{html.escape(syllabus.TITLE)}</h1>"
             "<p>A chaptered course on approximate constrained model predictive control (ACMPC) "
@@ -255,8 +256,9 @@ def _figure_index(pages: list[ChapterPage], titles: list[tuple[str, str]]) -> st
     for p in pages:
         parts.append(f"<h2><a href='{p.page}'>{_md(p.title)}</a></h2>")
         for f in p.figures:
-            cap = html.escape(f.caption)
+            alt = html.escape(f.caption, quote=True)  # the plain text, TeX and all
             parts.append(f"<figure class='acmpc-fig' id='{f.name[:-4]}'><a href='figures/{f.name}'>"
-                         f"<img src='figures/{f.name}' alt='{cap}' loading='lazy'></a>"
-                         f"<figcaption><code>{f.name}</code>: {cap}</figcaption></figure>")
+                         f"<img src='figures/{f.name}' alt='{alt}' loading='lazy'></a>"
+                         f"<figcaption><code>{f.name}</code>: {_md(f.caption)}</figcaption>"
+                         "</figure>")
     return _page("Figures", "".join(parts), _nav(titles, None))
