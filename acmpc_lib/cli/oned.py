@@ -12,6 +12,7 @@ from acmpc_lib.cli.validation import (
     horizon_type,
     positive_int,
 )
+from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 from acmpc_lib.solvers import METHODS, solve
@@ -22,6 +23,13 @@ DEFAULT_NU = 1e3  # penalty of the penalised cost-to-go when the plan carries no
 T_MAX = 10_000  # T = 10000 takes ~8 s and ~170 MB; 1e9 would need terabytes
 NU_MAX = 1e8  # beyond, nu ||A||^2 swamps the unit cost Hessian in double precision
 TOL_RANGE = (1e-14, 1e-2)  # scaled KKT tolerance: below 1e-14 is under float resolution
+#: cap of T x H: the forward shooting keeps one QP workspace of ~H stages per step t, so
+#: its memory grows with T x H (measured: ~0.7 KB per unit; T = H = 2000 took 2.4 GB and
+#: 38 s, T = H = 10000 ran out of memory) and its time with T (0.5 ms + 10 us H) on an
+#: idle 2-core machine; at the cap ~500 MB, and at most ~30 s (T = 10000, H = 50)
+SHOOT_WORK_MAX = 500_000
+SHOOT_KB_PER_UNIT = 0.7
+SHOOT_BASE_MB = 150.0
 
 
 
@@ -49,8 +57,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="cost-to-go: fixed augmented Lagrangian (penalty nu) or exact "
                         "(equalities kept as constraints)")
     parser.add_argument("--H", type=horizon_type(), default=None,
-                        help="horizon of the forward shooting (5.3), 1..T (default min(5, T); "
-                        "1 = thesis)")
+                        help="horizon of the forward shooting (5.3), 1..T with T x H <= "
+                        f"{SHOOT_WORK_MAX} (memory; default min(5, T); 1 = thesis)")
     parser.add_argument("--nu", type=finite_float(0.0, NU_MAX, lo_open=True,
                                                   reason="a larger penalty swamps the cost "
                                                   "in double precision"), default=None,
@@ -63,6 +71,22 @@ def validate(args: argparse.Namespace) -> None:
     if args.H is None:
         args.H = min(5, args.T)
     check_horizons(args.H, args.T)
+    check_shooting_work(args.T, args.H)
+
+
+def check_shooting_work(T: int, H: int) -> None:
+    """Refuse a forward shooting whose memory and time (both ~ T x H) exceed the cap
+    :data:`SHOOT_WORK_MAX`, with the estimate and the reason, before any work starts."""
+    units = T * H
+    if units > SHOOT_WORK_MAX:
+        mb = SHOOT_BASE_MB + SHOOT_KB_PER_UNIT * units / 1024
+        raise ProblemDefinitionError(
+            f"--T {T} with --H {H}: T x H = {units:,} is above the cap {SHOOT_WORK_MAX:,} "
+            f"(the forward shooting keeps a QP workspace of ~H stages for each of the T "
+            f"steps: ~{mb:,.0f} MB and ~{T * (5e-4 + 1e-5 * H):,.0f} s, against "
+            f"~{SHOOT_BASE_MB + SHOOT_KB_PER_UNIT * SHOOT_WORK_MAX / 1024:.0f} MB at the "
+            "cap).", term="H",
+            hint=f"use --H <= {max(1, SHOOT_WORK_MAX // T)} for T = {T}, or a smaller --T.")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

@@ -270,7 +270,7 @@ OPTIONS: list[Opt] = [
     # H and T together: the memory and time of a request are capped
     opt("oned", "--H", {}, base=("--T", "10000"), extra={"H_T_10000": (["10000"], False)}),
     opt("oned", "--H", {}, base=("--T", "2000"), extra={"H_T_2000": (["2000"], False)}),
-    opt("oned", "--H", {}, base=("--T", "200"), extra={"H_T_200": (["200"], True)}),
+    opt("oned", "--H", {}, base=("--T", "100"), extra={"H_T_100": (["100"], True)}),
     # numbers parse as typed: negative floats in every form after an option
     opt("oned", "--target", {}, extra={"neg_exp": (["-1e-3"], True), "neg_dot": (["-5."], True),
                                        "neg_E": (["-1E+1"], True)}),

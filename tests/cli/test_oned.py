@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from acmpc_lib.cli import main
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
@@ -58,3 +59,19 @@ def test_long_horizon_reaches_the_closed_form(capsys):
     assert abs(out["cost"] - closed) <= 1e-6 * closed
     # forward shooting cannot beat the direct optimum (chapter 2)
     assert out["shooting_cost"] >= out["direct_cost"] * (1 - 1e-9)
+
+
+@pytest.mark.parametrize("T,H", [(10000, 10000), (2000, 2000), (10000, 51), (708, 708)])
+def test_T_times_H_is_capped_before_any_work_with_the_estimate(T, H, capsys):
+    """Issue 25.4: memory grows with T x H; T = H = 2000 took 2.4 GB, 10000 ran out."""
+    assert main(["oned", "--T", str(T), "--H", str(H), "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "above the cap 500,000" in err[0] and " MB" in err[0]
+    assert f"--H <= {500_000 // T}" in err[0]
+
+
+def test_the_T_x_H_cap_admits_what_it_says():
+    from acmpc_lib.cli.oned import check_shooting_work
+
+    check_shooting_work(10000, 50)
+    check_shooting_work(707, 707)
