@@ -43,6 +43,10 @@ SCHEDULER_SCHEMES = {"tcp": "", "ws": "",
                      "wss": "it needs certificates, which the CLI cannot pass",
                      "inproc": "it only reaches a scheduler inside the same process",
                      "ucx": "it needs ucx-py and a UCX network"}
+#: closed-loop runs (controllers x seeds) of one command
+RUNS_MAX = 1200
+RUNS_REASON = ("~0.5 s each (an NMPC run several s): 1200 runs, e.g. 200 seeds of scenario "
+               "3's six controllers, take ~10 min")
 #: deadline of the scheduler's answer (connection, handshake, a worker) [s]; a scheduler
 #: on a network answers in milliseconds
 SCHEDULER_TIMEOUT_S = 3.0
@@ -173,6 +177,11 @@ def _controllers(args: argparse.Namespace) -> tuple[dict[str, int | None], dict[
         controllers["acmpc_extended"] = controllers.get("acmpc")
     if args.controllers:
         wanted = args.controllers
+        twice = sorted({c[:40] for c in wanted if wanted.count(c) > 1})
+        if twice:
+            raise ProblemDefinitionError(
+                f"--controllers names {twice} more than once; each runs once.",
+                term="controllers", hint="list every controller once.")
         unknown = [c[:40] for c in wanted
                    if c not in controllers and not is_horizon_controller(c)]
         if unknown:
@@ -198,6 +207,13 @@ def _check_used(args: argparse.Namespace, controllers: dict[str, int | None],
 
     T = _task_T()
     mpcs = [c for c in controllers if c not in pids]
+    runs = len(controllers) * args.seeds
+    if runs > RUNS_MAX:
+        raise ProblemDefinitionError(
+            f"{len(controllers)} controllers x {args.seeds} seeds = {runs} closed-loop runs, "
+            f"above the cap {RUNS_MAX} ({RUNS_REASON}).", term="seeds",
+            hint=f"use at most {max(1, RUNS_MAX // len(controllers))} seeds for "
+                 f"{len(controllers)} controllers.")
     for name, h in controllers.items():
         H = h if h is not None else horizon_of(name, overrides.get("H", 5), T)
         if H is not None:

@@ -259,6 +259,9 @@ OPTIONS: list[Opt] = [
         extra={"H_unused": (["acmpc_h10"], False)}),
     opt("scenario", "--controllers", {}, base=("2", "--H", "5"),
         extra={"H_unused": (["acmpc_h10"], False)}),
+    opt("scenario", "--controllers", {}, extra={"twice": (["acmpc,acmpc"], False)}),
+    opt("scenario", "--seeds", {}, base=("3", "--controllers", ",".join(
+        f"acmpc_h{h}" for h in range(1, 8))), extra={"runs_cap": (["200"], False)}),
     opt("scenario", "--jobs", {}, base=("1", "--scheduler", "127.0.0.1:1"),
         extra={"with_scheduler": (["2"], False)}),
     # every network wait has a deadline; no traceback from any scheduler string

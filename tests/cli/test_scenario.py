@@ -55,3 +55,10 @@ def test_params_report_the_horizons_that_ran(capsys):
     params = json.loads(capsys.readouterr().out)["params"]
     assert params["horizons"] == {"acmpc_h2": 2}
     assert params["H"] is None and "acmpc" in params["H_reason"]
+
+
+def test_a_controller_named_twice_and_too_many_runs_are_refused(capsys):
+    assert "more than once" in _error(["1", "--controllers", "acmpc,acmpc"], capsys)
+    names = ",".join(f"acmpc_h{h}" for h in range(1, 8))
+    err = _error(["3", "--controllers", names, "--seeds", "200"], capsys)
+    assert "1400 closed-loop runs, above the cap 1200" in err and "171 seeds" in err
