@@ -43,6 +43,12 @@ SCHEDULER_SCHEMES = {"tcp": "", "ws": "",
                      "wss": "it needs certificates, which the CLI cannot pass",
                      "inproc": "it only reaches a scheduler inside the same process",
                      "ucx": "it needs ucx-py and a UCX network"}
+#: natural frequency of the PIDs [rad/s]: omega tau = 0.6 at the 10 ms period (scenario 3,
+#: measured: both PIDs track better up to 60; the plain PID rings from 70, the
+#: computed-torque one diverges from ~100, both from 150)
+PID_OMEGA_MAX = 60.0
+PID_OMEGA_REASON = ("omega tau = 0.6 at the 10 ms period; above it the discrete PIDs ring "
+                    "(the plain one from 70 rad/s) and diverge (from ~100 rad/s)")
 #: closed-loop runs (controllers x seeds) of one command
 RUNS_MAX = 1200
 RUNS_REASON = ("~0.5 s each (an NMPC run several s): 1200 runs, e.g. 200 seeds of scenario "
@@ -108,10 +114,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=25.0, metavar="S",
                         help="std of the torque noise per joint and period [N m] "
                              "(default 25, the thesis's; 0 = noise-free)")
-    parser.add_argument("--pid-omega", type=finite_float(0.0, 1e3, lo_open=True,
+    parser.add_argument("--pid-omega", type=finite_float(0.0, PID_OMEGA_MAX, lo_open=True,
                                                          what="--pid-omega",
-                                                         reason="above 1000 rad/s the error "
-                                                         "dynamics outrun the 10 ms period"),
+                                                         reason=PID_OMEGA_REASON),
                         default=None, metavar="W",
                         help="natural frequency of the PIDs' error dynamics [rad/s] "
                              "(default 2 pi 5 = 31.4)")

@@ -200,7 +200,8 @@ OPTIONS: list[Opt] = [
     opt("scenario", "--controllers", CSV_INT, extra={"known": (["acmpc"], True),
                                                      "unknown": (["pid"], False)}),
     opt("scenario", "--noise-sigma", FLOAT, ok={"zero", "tiny"}),
-    opt("scenario", "--pid-omega", FLOAT, ok={"tiny"}),
+    opt("scenario", "--pid-omega", FLOAT, base=("3", "--controllers", "pid"),
+        extra={"tiny": (["1e-9"], None), "soft": (["15"], True)}),
     opt("scenario", "--scheduler", {"bogus": ["abc"], "empty": [""], "none": []}),
     opt("scenario", "--jobs", INT, extra={"one": (["1"], True)}),
     opt("scenario", "--jobs", INT, base=("3", "--seeds", "2", "--controllers", "pid")),
@@ -250,7 +251,7 @@ OPTIONS: list[Opt] = [
     # options the chosen scenario or controllers do not use are rejected
     opt("scenario", "--pid-omega", {}, extra={"no_pid": (["10"], False)}),
     opt("scenario", "--pid-omega", {}, base=("3", "--controllers", "pid", "--noise-sigma", "0"),
-        extra={"cap": (["150"], True)}),
+        extra={"cap": (["60"], True), "above_cap": (["100"], False)}),
     opt("scenario", "--rho", {}, base=("3", "--controllers", "pid"),
         extra={"pid_only": (["2"], False)}),
     opt("scenario", "--controllers", {}, base=("4", "--extension"),
