@@ -87,6 +87,12 @@ class FallbackWarning(UserWarning):
         self.kind, self.time_step, self.status = kind, time_step, status
 
 
+class ExtraCostFallbackWarning(FallbackWarning):
+    """A fallback answered a step that carries the user's ``extra_cost`` (a cvxpy term of
+    :class:`~acmpc_lib.mpc.MPCConfig`): the term is the first suspect (its weights or scale),
+    so the warning says so."""
+
+
 class SimulationDivergedError(SolverError):
     """The arm simulation left its physical bounds or became non-finite (raised by
     :class:`acmpc_lib.arm.simulator.Simulator` inside the RK4 substeps, naming ``t``, the

@@ -690,6 +690,27 @@ class CvxpyWorkspace:
         return _clarabel_solve(self.solver, self._y_cols, d + extra, t0)
 
 
+#: largest constant (weight, target) in a student's extra_cost term
+EXTRA_COST_SCALE_MAX = 1e10
+
+
+def _finite_at_test_points(expr: cp.Expression, x: cp.Variable, t: int | None) -> None:
+    """The term must be finite at ``x = 0`` and ``x = 1`` (catches ``/ 0.0`` and overflow)."""
+    old = x.value
+    try:
+        for fill in (0.0, 1.0):
+            x.value = np.full(x.shape, fill)
+            with np.errstate(all="ignore"):
+                v = expr.value
+            if v is None or not np.all(np.isfinite(np.asarray(v, dtype=float))):
+                raise ProblemDefinitionError(
+                    f"the term is {v} at x = {fill:g}: not a finite number (a division by "
+                    "zero, or an overflow).", term="extra_cost", time_step=t,
+                    hint="check the weights and divisors you wrote into the term.")
+    finally:
+        x.value = old
+
+
 def student_term(extra_cost, x: cp.Variable, t: int | None = None) -> cp.Expression:
     """Evaluate and check a student's cvxpy cost term ``extra_cost(x)``.
 
@@ -715,15 +736,29 @@ def student_term(extra_cost, x: cp.Variable, t: int | None = None) -> cp.Express
             hint=f"x has one row per predicted step and n = {n} column(s) (x[:, 0]"
                  + (f" .. x[:, {n - 1}]" if n > 1 else "") + "); index within them and "
                  "use constants of matching shape.") from None
+    except Exception as exc:  # noqa: BLE001 - the user's own code raised: name it, wrapped
+        raise ProblemDefinitionError(
+            f"your extra_cost raised {type(exc).__name__}: {exc}", term="extra_cost",
+            time_step=t, hint="extra_cost(x) must return a cvxpy expression of x; test it "
+            f"alone on x = cp.Variable(({L}, {n})).") from None
     if not isinstance(expr, cp.Expression):
         raise NonConvexTermError(
             f"the term returned {type(expr).__name__}, not a cvxpy expression.",
             term="extra_cost", time_step=t, hint="build it from the variable x with cvxpy atoms.")
     for const in expr.constants():
-        if not np.all(np.isfinite(np.asarray(const.value, dtype=float))):
+        value = np.asarray(const.value, dtype=float)
+        if not np.all(np.isfinite(value)):
             raise ProblemDefinitionError(
                 "the term contains a NaN or inf constant.", term="extra_cost", time_step=t,
                 hint="check the weights and targets you wrote into the term.")
+        if value.size and float(np.max(np.abs(value))) > EXTRA_COST_SCALE_MAX:
+            raise ProblemDefinitionError(
+                f"the term contains the constant {float(np.max(np.abs(value))):.3g}, beyond "
+                f"{EXTRA_COST_SCALE_MAX:g}: it swamps the task's unit-scale cost in double "
+                "precision and the solver cannot answer.", term="extra_cost", time_step=t,
+                hint="use weights of the order of the task's (0.01 .. 1e3).")
+    if expr.size == 1:
+        _finite_at_test_points(expr, x, t)
     if expr.size != 1:
         raise NonConvexTermError(
             f"the term has shape {expr.shape}; a cost term must be a scalar.",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -13,6 +14,9 @@ from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.mpc.backends import check_solver_options
 
 LINEARIZATIONS = ("plan", "previous")
+#: tube weight cap (the CLI's --rho cap is the same)
+RHO_MAX = 1e6
+RHO_REASON = "a larger tube weight swamps the task's unit-scale cost in double precision"
 BACKENDS = ("cvxpy", "clarabel", "qpsolvers")
 
 
@@ -84,6 +88,7 @@ class MPCConfig:
     extra_cost: Callable[[Any], Any] | None = None
 
     def __post_init__(self) -> None:
+        self._check_types()
         if self.extra_cost is not None:
             if not callable(self.extra_cost):
                 raise ProblemDefinitionError(
@@ -94,7 +99,7 @@ class MPCConfig:
                 raise ProblemDefinitionError(
                     f"a cvxpy extra_cost needs backend='cvxpy', got '{self.backend}'.",
                     term="extra_cost", hint="use backend='cvxpy' (the teaching path).")
-        if isinstance(self.H, bool) or int(self.H) != self.H or self.H < 1:
+        if self.H < 1:
             raise ProblemDefinitionError(
                 f"the horizon H must be an integer >= 1, got {self.H}.", term="H",
                 hint="H = 1 is the approximate constrained LQR, H = T full replanning.")
@@ -107,11 +112,15 @@ class MPCConfig:
                 f"the tube weight rho must be finite, got {self.rho}.", term="rho",
                 hint="an infinite weight pins x_{t+H-1} to the plan; use a large finite "
                      "rho (e.g. 1e3) instead.")
+        if self.rho > RHO_MAX:
+            raise ProblemDefinitionError(
+                f"the tube weight rho = {self.rho:g} is above the cap {RHO_MAX:g} ({RHO_REASON}).",
+                term="rho", hint="rho = 1 is the thesis's; 1e3 already pins the tube end.")
         if self.linearization not in LINEARIZATIONS:
             raise ProblemDefinitionError(
                 f"unknown linearization '{self.linearization}'.", term="linearization",
                 hint=f"choose one of {LINEARIZATIONS}.")
-        if int(self.sqp_iterations) != self.sqp_iterations or self.sqp_iterations < 1:
+        if self.sqp_iterations < 1:
             raise ProblemDefinitionError(
                 f"sqp_iterations must be an integer >= 1, got {self.sqp_iterations}.",
                 term="sqp_iterations", hint="1 solves one QP per step.")
@@ -146,3 +155,32 @@ class MPCConfig:
                 term="solver_options", hint="e.g. solver_options={'max_iter': 50}.")
         check_solver_options("clarabel" if self.backend != "qpsolvers" else self.solver,
                              self.solver_options)
+
+    def _check_types(self) -> None:
+        """Numbers must be numbers (not strings, not booleans), whole where they count;
+        whole floats (``H=5.0``) become ints. Names the field and what it got."""
+        hints = {"H": "e.g. H=5 (a whole number of steps).", "rho": "e.g. rho=1.0.",
+                 "sqp_iterations": "e.g. sqp_iterations=1.", "tolerance": "e.g. 1e-12.",
+                 "sqp_tolerance": "e.g. 1e-10.", "slack_weight": "a number > 0, or None.",
+                 "slack_quadratic": "e.g. 1e-6."}
+        for name, hint in hints.items():
+            value = getattr(self, name)
+            if name == "slack_weight" and value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ProblemDefinitionError(
+                    f"{name} must be a number, got {value!r} ({type(value).__name__}).",
+                    term=name, hint=hint)
+            if name in ("H", "sqp_iterations"):
+                if not (math.isfinite(value) and float(value).is_integer()):
+                    raise ProblemDefinitionError(
+                        f"{name} must be a whole number, got {value!r}.", term=name, hint=hint)
+                object.__setattr__(self, name, int(value))
+            else:
+                object.__setattr__(self, name, float(value))
+        for name in ("linearization", "backend", "solver"):
+            if not isinstance(getattr(self, name), str):
+                raise ProblemDefinitionError(
+                    f"{name} must be a string, got {getattr(self, name)!r}.", term=name,
+                    hint=f"choose one of {LINEARIZATIONS if name == 'linearization' else BACKENDS}"
+                    if name != "solver" else "e.g. solver='daqp'.")

@@ -42,7 +42,12 @@ from typing import Any
 
 import numpy as np
 
-from acmpc_lib.errors import FallbackWarning, NotPositiveDefiniteError, ProblemDefinitionError
+from acmpc_lib.errors import (
+    ExtraCostFallbackWarning,
+    FallbackWarning,
+    NotPositiveDefiniteError,
+    ProblemDefinitionError,
+)
 from acmpc_lib.komo.problem import KOMOProblem
 from acmpc_lib.komo.terms import Term, TermKind
 from acmpc_lib.mpc.backends import (
@@ -448,10 +453,17 @@ class ACMPC:
                 and prefix.shape == self._prefix_shape and prefix.dtype == np.float64
                 and np.isfinite(prefix).all()):
             return prefix  # the common case, checked cheaply
-        if isinstance(t, bool) or int(t) != t or not 0 <= t < self.T:
+        if isinstance(t, bool) or not isinstance(t, int | np.integer) or not 0 <= t < self.T:
             raise ProblemDefinitionError(f"the step must be an integer in [0, {self.T - 1}], "
-                                         f"got {t}.", time_step=None, hint="t = 0 .. T-1.")
-        prefix = np.asarray(prefix, dtype=float)
+                                         f"got {t!r} ({type(t).__name__}).", term="t",
+                                         hint="t = 0 .. T-1, a whole number (not a string).")
+        try:
+            prefix = np.asarray(prefix, dtype=float)
+        except (TypeError, ValueError):
+            raise ProblemDefinitionError(
+                f"the prefix must be an array of numbers, got {type(prefix).__name__}.",
+                term="prefix", time_step=int(t), hint="pass the last k measured "
+                "configurations x_{t-k:t-1} as a (k, n) float array.") from None
         if prefix.shape == (self.k * self.n,):
             prefix = prefix.reshape(self.k, self.n)
         if prefix.shape != (self.k, self.n):
@@ -641,11 +653,16 @@ class ACMPC:
             return
         self._warned.add(kind)
         cfg = self.config
-        warnings.warn(FallbackWarning(
+        user = cfg.extra_cost is not None
+        cls = ExtraCostFallbackWarning if user else FallbackWarning
+        warnings.warn(cls(
             f"ACMPC (H={cfg.H}, backend={cfg.backend}"
             + (f"/{cfg.solver}" if cfg.backend == "qpsolvers" else "")
             + f") at time step t={t}: {self._FALLBACK_TEXT[kind]} (solver status: {status}). "
-            f"Counted in stats.fallback_count; further '{kind}' fallbacks of this controller "
+            + ("The step carries your extra_cost: check its weights and scale (a term that "
+               "swamps the task's unit-scale cost leaves the solver without an answer). "
+               if user else "")
+            + f"Counted in stats.fallback_count; further '{kind}' fallbacks of this controller "
             "are counted without another warning.", kind=kind, time_step=t, status=status),
             stacklevel=3)
 

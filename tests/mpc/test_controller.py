@@ -494,6 +494,12 @@ def test_config_is_a_cvxpy_free_teaching_object():
     (lambda x: np.nan * cp.sum_squares(x[:, 1]), ProblemDefinitionError, "NaN or inf"),
     (lambda x: cp.sum_squares(x[:, 1] - np.inf), ProblemDefinitionError, "NaN or inf"),
     (lambda x: -cp.sum_squares(x), NonConvexTermError, "concave"),
+    # issue 25.6: a raising callback, an absurd scale, a division by zero
+    (lambda x: 1 / 0, ProblemDefinitionError, "your extra_cost raised ZeroDivisionError"),
+    (lambda x: x.no_such_attribute, ProblemDefinitionError, "raised AttributeError"),
+    (lambda x: {}["weight"], ProblemDefinitionError, "raised KeyError"),
+    (lambda x: 1e300 * cp.sum_squares(x), ProblemDefinitionError, r"beyond 1e\+10"),
+    (lambda x: cp.sum_squares(x) / 0.0, ProblemDefinitionError, "not a finite number"),
 ])
 def test_bad_student_terms_are_explained(curve, term, error, words):
     plan, ctg = curve
@@ -510,3 +516,32 @@ def test_no_library_warning_in_a_students_step(curve):
         ctrl = ACMPC(plan, ctg, MPCConfig(H=4, extra_cost=lambda x: cp.norm1(x[:, 1])))
         for t in range(plan.problem.T):
             ctrl.make_step(t, _plan_prefix(plan, t))
+
+
+def test_a_fallback_in_a_step_with_an_extra_cost_names_it(curve, monkeypatch):
+    """Issue 25.6: the user's term is the first suspect, and the warning says so."""
+    from acmpc_lib.errors import ExtraCostFallbackWarning
+
+    plan, ctg = curve
+    ctrl = ACMPC(plan, ctg, MPCConfig(H=3, extra_cost=lambda x: cp.norm1(x[:, 1]))).setup()
+    _break_solver(ctrl, 2, "nan", monkeypatch)
+    with pytest.warns(ExtraCostFallbackWarning, match="carries your extra_cost") as record:
+        r = ctrl.make_step(2, _plan_prefix(plan, 2))
+    assert r.used_fallback and issubclass(record[0].category, FallbackWarning)
+    plain = ACMPC(plan, ctg, MPCConfig(H=3)).setup()
+    _break_solver(plain, 2, "nan", monkeypatch)
+    with pytest.warns(FallbackWarning) as record:
+        plain.make_step(2, _plan_prefix(plan, 2))
+    assert not any(issubclass(w.category, ExtraCostFallbackWarning) for w in record)
+
+
+@pytest.mark.parametrize("t, prefix, words", [
+    ("2", None, r"got '2' \(str\)"), (None, None, r"got None"), (2.0, None, r"\(float\)"),
+    (True, None, "got True"), (2, "abc", "array of numbers, got str"),
+    (2, [[None, 1.0], [0.0, 0.0]], "NaN or inf"), (2, np.zeros((5, 5)), "shape"),
+])
+def test_make_step_turns_wrong_types_into_named_errors(curve, t, prefix, words):
+    plan, ctg = curve
+    ctrl = ACMPC(plan, ctg, MPCConfig(H=3)).setup()
+    with pytest.raises(ProblemDefinitionError, match=words):
+        ctrl.make_step(t, _plan_prefix(plan, 2) if prefix is None else prefix)
