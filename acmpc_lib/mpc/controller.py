@@ -249,8 +249,20 @@ class ACMPC:
                 raise ProblemDefinitionError("no horizon given.", term="H",
                                              hint="pass MPCConfig(H=...) or H=...")
             config = MPCConfig(**overrides)
+        elif not isinstance(config, MPCConfig):
+            raise ProblemDefinitionError(
+                f"config must be an MPCConfig, got {type(config).__name__}.", term="config",
+                hint="ACMPC(plan, cost_to_go, MPCConfig(H=5)) or ACMPC(plan, cost_to_go, H=5).")
         elif overrides:
             config = dataclasses.replace(config, **overrides)
+        if not isinstance(plan, Plan):
+            raise ProblemDefinitionError(
+                f"plan must be a Plan (from acmpc_lib.solvers.solve), got "
+                f"{type(plan).__name__}.", term="plan", hint="plan = solve(problem, 'sqp').")
+        if not isinstance(cost_to_go, CostToGo):
+            raise ProblemDefinitionError(
+                f"cost_to_go must be a CostToGo, got {type(cost_to_go).__name__}.",
+                term="cost_to_go", hint="cost_to_go = build_cost_to_go(problem, plan).")
         problem = plan.problem
         self.plan, self.cost_to_go, self.config, self.problem = plan, cost_to_go, config, problem
         self.T, self.k, self.n = problem.T, problem.k, problem.n

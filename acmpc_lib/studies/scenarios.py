@@ -225,6 +225,12 @@ class ScenarioConfig:
     pid_omega: float = 2 * np.pi * 5.0
 
     def __post_init__(self) -> None:
+        for name in ("xi", "H", "rho", "noise_sigma", "table_offset", "tolerance", "pid_omega"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
+                    or not np.isfinite(value):
+                raise ProblemDefinitionError(f"{name} must be a finite number, got {value!r}.",
+                                             term=name, hint="see ScenarioConfig's fields.")
         if self.tolerance_space not in ("joint", "ee"):
             raise ProblemDefinitionError(
                 f"tolerance_space must be 'joint' or 'ee', got '{self.tolerance_space}'.",

@@ -62,3 +62,13 @@ def test_a_controller_named_twice_and_too_many_runs_are_refused(capsys):
     names = ",".join(f"acmpc_h{h}" for h in range(1, 8))
     err = _error(["3", "--controllers", names, "--seeds", "200"], capsys)
     assert "1400 closed-loop runs, above the cap 1200" in err and "171 seeds" in err
+
+
+@pytest.mark.parametrize("field, value", [("noise_sigma", "1"), ("H", "5"), ("rho", None),
+                                          ("tolerance", float("nan")), ("pid_omega", True),
+                                          ("table_offset", float("inf"))])
+def test_scenario_config_names_wrong_types(field, value):
+    from acmpc_lib.studies.scenarios import ScenarioConfig
+
+    with pytest.raises(ProblemDefinitionError, match=f"{field} must be a finite number"):
+        ScenarioConfig(**{field: value})

@@ -545,3 +545,14 @@ def test_make_step_turns_wrong_types_into_named_errors(curve, t, prefix, words):
     ctrl = ACMPC(plan, ctg, MPCConfig(H=3)).setup()
     with pytest.raises(ProblemDefinitionError, match=words):
         ctrl.make_step(t, _plan_prefix(plan, 2) if prefix is None else prefix)
+
+
+@pytest.mark.parametrize("which, words", [("plan", "plan must be a Plan"),
+                                          ("ctg", "cost_to_go must be a CostToGo"),
+                                          ("config", "config must be an MPCConfig")])
+def test_the_constructor_names_a_wrong_argument_type(curve, which, words):
+    plan, ctg = curve
+    args = {"plan": plan, "ctg": ctg, "config": MPCConfig(H=3)}
+    args[which] = "oops"
+    with pytest.raises(ProblemDefinitionError, match=words):
+        ACMPC(args["plan"], args["ctg"], args["config"])
