@@ -32,6 +32,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="course folder with notebooks/ (default: this repository)")
 
 
+def validate(args: argparse.Namespace) -> None:
+    """The course and the chapters of --only exist, before any chapter runs."""
+    from acmpc_lib.course.chapters import chapter_paths, find_root
+
+    chapter_paths(find_root(args.course), args.only)
+
+
 def run(args: argparse.Namespace) -> dict:
     from acmpc_lib.course.book import build_site
     from acmpc_lib.course.chapters import find_root

@@ -21,6 +21,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="course folder with notebooks/ (default: this repository)")
 
 
+def validate(args: argparse.Namespace) -> None:
+    """The course has chapters and --out is a folder the hand-out may write (outside the
+    course; empty, new, or with --force an earlier hand-out), before anything is written."""
+    from pathlib import Path
+
+    from acmpc_lib.course.chapters import chapter_paths, find_root
+    from acmpc_lib.course.handout import check_handout_target
+    from acmpc_lib.errors import ProblemDefinitionError
+
+    root = find_root(args.course)
+    out = Path(args.out)
+    check_handout_target(root, out, force=args.force)
+    chapter_paths(root)
+    parent = next((p for p in [out, *out.parents] if p.exists()), Path("."))
+    if not parent.is_dir():
+        raise ProblemDefinitionError(f"--out {args.out}: cannot write there ({parent} is not "
+                                     "a folder).", term="--out",
+                                     hint="choose a writable folder.")
+
+
 def run(args: argparse.Namespace) -> dict:
     from pathlib import Path
 
