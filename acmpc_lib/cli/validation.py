@@ -185,9 +185,14 @@ def csv_words(text: str) -> list[str]:
 
 # --------------------------------------------------------------------------- cross checks
 def check_horizons(horizons: int | Sequence[int], T: int, option: str = "--H") -> None:
-    """Every horizon must satisfy ``1 <= H <= T``: the same rule (and message) in every
-    subcommand; nothing is clipped silently."""
+    """Every horizon must satisfy ``1 <= H <= T``, each listed once: the same rule (and
+    message) in every subcommand; nothing is clipped or repeated silently."""
     hs = [horizons] if isinstance(horizons, int) else list(horizons)
+    twice = sorted({int(H) for H in hs if hs.count(H) > 1})
+    if twice:  # a repeated horizon would run again (or be merged) without a word
+        raise ProblemDefinitionError(
+            f"{option} lists the horizon(s) {twice} more than once.", term="H",
+            hint="list every horizon once (so at most T of them).")
     for H in hs:
         if int(H) < 1:
             raise ProblemDefinitionError(f"{option} {H}: the horizon must be >= 1.", term="H",

@@ -248,6 +248,10 @@ OPTIONS: list[Opt] = [
         "exact_over_T": (["acmpc_exact_h51"], False), "nmpc_over_T": (["nmpc_h51"], False),
         "h_zero": (["acmpc_h0"], False), "h_5000_digits": (["acmpc_h" + "9" * 5000], False),
         "h_plus": (["acmpc_h+5"], False), "h2": (["acmpc_h2"], True)}),
+    # a horizon listed twice would run twice (shoot, bench) or be merged (scenario)
+    opt("shoot", "--H", {}, extra={"twice": (["5", "5"], False)}),
+    opt("scenario", "--H", {}, base=("2",), extra={"twice": (["5", "5"], False)}),
+    opt("bench", "--horizons", {}, extra={"twice": (["1,1"], False)}),
     # options the chosen scenario or controllers do not use are rejected
     opt("scenario", "--pid-omega", {}, extra={"no_pid": (["10"], False)}),
     opt("scenario", "--pid-omega", {}, base=("3", "--controllers", "pid", "--noise-sigma", "0"),

@@ -71,3 +71,11 @@ def test_bad_horizon_is_one_line_and_exit_2(capsys):
     assert main(["shoot", "--H", "0"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "H" in err
+
+
+def test_a_horizon_listed_twice_is_refused_not_run_twice(capsys):
+    from acmpc_lib.cli import main
+
+    assert main(["shoot", "--H", "5", "10", "5", "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "[5] more than once" in err[0]
