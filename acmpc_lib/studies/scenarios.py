@@ -233,6 +233,12 @@ class ScenarioConfig:
     seam_weight: float = SMOOTH_WEIGHT
 
     def __post_init__(self) -> None:
+        for name in ("xi", "H", "rho", "noise_sigma", "table_offset", "tolerance", "pid_omega"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
+                    or not np.isfinite(value):
+                raise ProblemDefinitionError(f"{name} must be a finite number, got {value!r}.",
+                                             term=name, hint="see ScenarioConfig's fields.")
         if self.tolerance_space not in ("joint", "ee"):
             raise ProblemDefinitionError(
                 f"tolerance_space must be 'joint' or 'ee', got '{self.tolerance_space}'.",

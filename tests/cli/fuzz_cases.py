@@ -200,7 +200,8 @@ OPTIONS: list[Opt] = [
     opt("scenario", "--controllers", CSV_INT, extra={"known": (["acmpc"], True),
                                                      "unknown": (["pid"], False)}),
     opt("scenario", "--noise-sigma", FLOAT, ok={"zero", "tiny"}),
-    opt("scenario", "--pid-omega", FLOAT, ok={"tiny"}),
+    opt("scenario", "--pid-omega", FLOAT, base=("3", "--controllers", "pid"),
+        extra={"tiny": (["1e-9"], None), "soft": (["15"], True)}),
     opt("scenario", "--seam", CHOICE),
     opt("scenario", "--seam-weight", FLOAT, ok={"zero", "tiny"}),
     opt("scenario", "--seam-weight", {}, base=("1", "--seam", "exact"),
@@ -251,10 +252,14 @@ OPTIONS: list[Opt] = [
         "exact_over_T": (["acmpc_exact_h51"], False), "nmpc_over_T": (["nmpc_h51"], False),
         "h_zero": (["acmpc_h0"], False), "h_5000_digits": (["acmpc_h" + "9" * 5000], False),
         "h_plus": (["acmpc_h+5"], False), "h2": (["acmpc_h2"], True)}),
+    # a horizon listed twice would run twice (shoot, bench) or be merged (scenario)
+    opt("shoot", "--H", {}, extra={"twice": (["5", "5"], False)}),
+    opt("scenario", "--H", {}, base=("2",), extra={"twice": (["5", "5"], False)}),
+    opt("bench", "--horizons", {}, extra={"twice": (["1,1"], False)}),
     # options the chosen scenario or controllers do not use are rejected
     opt("scenario", "--pid-omega", {}, extra={"no_pid": (["10"], False)}),
     opt("scenario", "--pid-omega", {}, base=("3", "--controllers", "pid", "--noise-sigma", "0"),
-        extra={"cap": (["150"], True)}),
+        extra={"cap": (["60"], True), "above_cap": (["100"], False)}),
     opt("scenario", "--rho", {}, base=("3", "--controllers", "pid"),
         extra={"pid_only": (["2"], False)}),
     opt("scenario", "--controllers", {}, base=("4", "--extension"),
@@ -263,6 +268,9 @@ OPTIONS: list[Opt] = [
         extra={"H_unused": (["acmpc_h10"], False)}),
     opt("scenario", "--controllers", {}, base=("2", "--H", "5"),
         extra={"H_unused": (["acmpc_h10"], False)}),
+    opt("scenario", "--controllers", {}, extra={"twice": (["acmpc,acmpc"], False)}),
+    opt("scenario", "--seeds", {}, base=("3", "--controllers", ",".join(
+        f"acmpc_h{h}" for h in range(1, 8))), extra={"runs_cap": (["200"], False)}),
     opt("scenario", "--jobs", {}, base=("1", "--scheduler", "127.0.0.1:1"),
         extra={"with_scheduler": (["2"], False)}),
     # every network wait has a deadline; no traceback from any scheduler string
@@ -274,7 +282,7 @@ OPTIONS: list[Opt] = [
     # H and T together: the memory and time of a request are capped
     opt("oned", "--H", {}, base=("--T", "10000"), extra={"H_T_10000": (["10000"], False)}),
     opt("oned", "--H", {}, base=("--T", "2000"), extra={"H_T_2000": (["2000"], False)}),
-    opt("oned", "--H", {}, base=("--T", "200"), extra={"H_T_200": (["200"], True)}),
+    opt("oned", "--H", {}, base=("--T", "100"), extra={"H_T_100": (["100"], True)}),
     # numbers parse as typed: negative floats in every form after an option
     opt("oned", "--target", {}, extra={"neg_exp": (["-1e-3"], True), "neg_dot": (["-5."], True),
                                        "neg_E": (["-1E+1"], True)}),
