@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from acmpc_lib.arm.seam import SMOOTH_WEIGHT
+from acmpc_lib.arm.seam import SEAM_MODES, SMOOTH_WEIGHT, WEIGHT_MAX
 from acmpc_lib.arm.transcription import trajectory_torques
 from acmpc_lib.controllers.base import Controller
 from acmpc_lib.errors import ACMPCError, ProblemDefinitionError
@@ -239,6 +239,15 @@ class ScenarioConfig:
                     or not np.isfinite(value):
                 raise ProblemDefinitionError(f"{name} must be a finite number, got {value!r}.",
                                              term=name, hint="see ScenarioConfig's fields.")
+        if self.seam not in SEAM_MODES:
+            raise ProblemDefinitionError(f"seam must be one of {SEAM_MODES}, got {self.seam!r}.",
+                                         term="seam", hint="'smooth' (default) or 'exact'.")
+        w = self.seam_weight
+        if isinstance(w, bool) or not isinstance(w, int | float | np.number) \
+                or not (np.isfinite(w) and 0 <= w <= WEIGHT_MAX):
+            raise ProblemDefinitionError(
+                f"seam_weight must be a number in [0, {WEIGHT_MAX:g}], got {w!r}.",
+                term="seam_weight", hint=f"the default is {SMOOTH_WEIGHT}.")
         if self.tolerance_space not in ("joint", "ee"):
             raise ProblemDefinitionError(
                 f"tolerance_space must be 'joint' or 'ee', got '{self.tolerance_space}'.",

@@ -82,3 +82,13 @@ def test_robust_to_the_table_height(planned, offset):
         if offset < 0:  # no table to brake on: the arm stays near its plan
             dist = [np.max(np.linalg.norm(r.ee - r.plan_ee, axis=1)) for r in run.runs[name]]
             assert np.mean(dist) <= 0.05
+
+
+@pytest.mark.parametrize("bad", [{"seam": "smoth"}, {"seam_weight": "0.8"},
+                                 {"seam_weight": -1.0}, {"seam_weight": float("nan")},
+                                 {"seam_weight": True}])
+def test_scenario_config_names_a_bad_seam(bad):
+    from acmpc_lib.errors import ProblemDefinitionError
+
+    with pytest.raises(ProblemDefinitionError, match="seam"):
+        scenario_config(1, **bad)
