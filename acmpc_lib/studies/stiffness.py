@@ -19,31 +19,42 @@ extracts it and turns it into things a mechanical engineer can read:
    *The seam's law and its impedance.* The seam's controller state is the previous measured
    position ``p = x_{t-2}`` (measured at step ``t - 1``) and the measurement ``(q, dq)`` with
    ``q = x_{t-1}``; it commands ``x_t = S(p, q)`` (the MPC step) and applies the torque
-   ``u = U(q, dq, x_t)`` whose zero-order hold from ``(q, dq)`` samples ``x_t``
-   (``Phi_q(q, dq, U) = x_t``). Its exact linearisation has three blocks::
+   ``u = U(q, dq, x_t, v_t)``. With the default ``"smooth"`` seam ``U`` is the least-squares
+   torque on the next position and velocity, ``v_t = (x_{t+1} - q) / (2 tau)`` with
+   ``x_{t+1} = S'(p, q)`` the MPC's prediction (seam docstring); with the ``"exact"`` seam
+   ``U`` samples ``x_t`` exactly and ignores ``v_t``. The linearisation has three blocks::
 
        du = G_p dp + G_q dq_pos + G_v d(dq),
-       G_p = U_x K_1,   G_q = U_q + U_x K_2,   G_v = U_dq,
+       G_p = U_x K_1 + U_v K'_1 / (2 tau),
+       G_q = U_q + U_x K_2 + U_v (K'_2 - I) / (2 tau),   G_v = U_dq,
 
-   with ``K = [K_1, K_2] = dx_t/d(x_{t-2}, x_{t-1})`` and, by the implicit function theorem on
-   the one-step map, ``U_x = (dPhi_q/du)^{-1}``, ``U_q = -U_x dPhi_q/dq``,
-   ``U_dq = -U_x dPhi_q/d(dq)`` (about ``2 M/tau^2``, ``-2 M/tau^2``, ``-2 M/tau`` in free
-   motion). ``-G_q`` is the stiffness at a *held* previous position. A joint impedance
-   ``u ~ u0 - K_q dq_pos - D_q d(dq)`` needs ``p`` in terms of the state: along a motion the
-   previous sample is ``p = q(t tau - tau) = q - tau dq + O(tau^2)``, so (to first order in
-   ``tau``)::
+   with ``K = [K_1, K_2] = dx_t/d(x_{t-2}, x_{t-1})``, ``K' = dx_{t+1}/d(x_{t-2}, x_{t-1})``
+   (the prediction's gain, from the same QP solves) and the seam's partials
+   (:func:`seam_torque_jacobians`). ``-G_q`` is the stiffness at a *held* previous position.
+   A joint impedance ``u ~ u0 - K_q dq_pos - D_q d(dq)`` needs ``p`` in terms of the state:
+   along a motion the previous sample is ``p = q(t tau - tau) = q - tau dq + O(tau^2)``, so
+   (to first order in ``tau``)::
 
        K_q = -(G_q + G_p) = -(du/dx_{t-1} + du/dx_{t-2}),
        D_q = tau G_p - G_v = tau du/dx_{t-2} - du/d(dq)|_{x_{t-2}, x_{t-1}},
 
    the damping being the velocity through the previous position plus the velocity the seam
    uses directly (the measured ``dq`` is the initial velocity of the one-step map). It is
-   what :func:`impedance_from_torque_map` gives for ``u(q, dq) = U(q, dq, S(q - tau dq, q))``
-   (tested). In free motion ``K_q ~ 2 M/tau^2 (I - K_1 - K_2)`` and
+   what :func:`impedance_from_torque_map` gives for
+   ``u(q, dq) = U(q, dq, S(q - tau dq, q), v(q, S'(q - tau dq, q)))`` (tested for both
+   seams). In free motion (double integrator with inertia ``M``, ``b = beta^2``,
+   ``D = b + 1/4``)::
+
+       K_q ~ M / (2 tau^2 D) [(I - K_1 - K_2) + b (I - K'_1 - K'_2)],
+       D_q ~ M / (2 tau D) [(I + K_1) + b (2 I + K'_1)];
+
+   ``b = 0`` is the exact seam, ``K_q ~ 2 M/tau^2 (I - K_1 - K_2)``,
    ``D_q ~ 2 M/tau (I + K_1)``: twice what the thesis's torque rule (3.1.1) gives for the same
-   position gain, because the seam's hold *reaches* ``x_t`` after one period (mean
-   acceleration over the period) where the thesis's rule applies the acceleration at its
-   start.
+   position gain, because the hold *reaches* ``x_t`` after one period (mean acceleration
+   over the period) where the thesis's rule applies the acceleration at its start. At the
+   default ``beta = 0.8`` and ``K' ~ K`` the smooth seam's stiffness is
+   ``(1 + b) / (4 D) = 0.46`` times the exact seam's: it gives up part of the position
+   error for the velocity error.
 3. **Cartesian stiffness** of the end-effector, ``K_x = J^{-T} K_q J^{-1}`` [N / m], and its
    ellipse (:func:`cartesian_stiffness`, :class:`StiffnessEllipse`).
 4. **Error dynamics**: with every commanded ``x_t`` reached exactly (the model the controller
@@ -367,60 +378,121 @@ def impedance_from_gain(K: np.ndarray, torque_from_window: Callable[[np.ndarray]
 
 @dataclass(frozen=True)
 class SeamLaw:
-    """The exact linearisation of the seam's torque law (module docstring, item 2).
+    """The linearisation of the seam's torque law (module docstring, item 2).
 
     ``u ~ u0 + previous (x_{t-2} - p0) + current (q - q0) + velocity (dq - dq0)``, each
     ``(n, n)``: ``G_p = du/dx_{t-2}`` [N m/rad], ``G_q = du/dx_{t-1}`` [N m/rad] at a held
-    previous position, ``G_v = du/d(dq)`` [N m s/rad] at held positions.
+    previous position, ``G_v = du/d(dq)`` [N m s/rad] at held positions; all three through
+    the MPC's answer (and, for the smooth seam, its prediction of ``x_{t+1}``).
+    ``reference``: the smooth seam's ``U_v = du/dv_t`` [N m s/rad] at fixed ``(q, dq, x_t)``
+    (zero for the exact seam), the part the velocity target contributes to the blocks.
     """
 
     previous: np.ndarray
     current: np.ndarray
     velocity: np.ndarray
+    reference: np.ndarray | None = None
 
 
-def seam_torque_jacobians(seam, q: np.ndarray, dq: np.ndarray, x_next: np.ndarray, *,
+def seam_torque_jacobians(seam, q: np.ndarray, dq: np.ndarray, x_next: np.ndarray,
+                          v_next: np.ndarray | None = None, *, beta: float | None = None,
                           eps_q: float = 1e-6, eps_dq: float = 1e-4, eps_u: float = 1e-3
-                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``u0, U_q, U_dq, U_x`` of the seam's torque ``U(q, dq, x_next)``.
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                     np.ndarray]:
+    """``u0, U_q, U_dq, U_x, U_v`` of the seam's torque ``U(q, dq, x_next, v_next)``.
 
-    ``u0 = seam.torque(q, dq, x_next)``; the derivatives follow from the implicit function
-    theorem on the one-step map (``dPhi_q/du U_x = I``, ``U_q = -U_x dPhi_q/dq``,
-    ``U_dq = -U_x dPhi_q/d(dq)``) with central differences of ``seam.step`` (steps
-    ``eps_q`` [rad], ``eps_dq`` [rad/s], ``eps_u`` [N m]); where the map is smooth (free
-    motion, or a contact that does not start inside the period) this is exact to the
-    difference error, without the Newton tolerance of re-solved torques.
+    ``u0`` is the seam's torque at the nominal arguments, the partials ``(n, n)``:
+
+    * ``"exact"``: ``u0`` solves ``q1 = x_next`` on ``(q1, dq1) = seam.step(q, dq, u)``;
+      by the implicit function theorem on the one-step map ``U_x = (dq1/du)^{-1}``,
+      ``U_q = -U_x dq1/dq``, ``U_dq = -U_x dq1/d(dq)``, with central differences of
+      ``seam.step`` (steps ``eps_q`` [rad], ``eps_dq`` [rad/s], ``eps_u`` [N m]); where the
+      map is smooth (free motion, or a contact that does not start inside the period) this
+      is exact to the difference error, without the Newton tolerance of re-solved torques.
+      ``U_v = 0`` (``v_next`` unused).
+    * ``"smooth"``: ``u0`` minimises ``|q1 - x_next|^2 + (beta tau)^2 |dq1 - v_next|^2`` on
+      the free-motion map (:meth:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam.solve_smooth`, from
+      its own start, as the controller calls it), ``beta`` default ``seam.weight`` (the
+      weight of every period after the first, which is what a step ``t >= 1`` of the closed
+      loop uses). The four partials are central differences of re-solved torques (steps
+      ``eps_q`` for ``q`` and ``x_next`` [rad], ``eps_dq`` for ``dq`` and ``v_next``
+      [rad/s]). Not the implicit function theorem: its Gauss-Newton form
+      ``-(A^T A)^{-1} A^T dr/dtheta`` drops the map's curvature weighted by the residual
+      (the smooth seam leaves the sample by mrad), 0.2 % of the stiffness; the re-solves
+      agree with differences of the whole composed law to 1e-6 (tested). ``v_next``
+      default: the seam's own default, the mean velocity ``(x_next - q) / tau`` (``U_q``,
+      ``U_x`` are partials at *fixed* ``v_next``; the caller adds the chain through ``v``,
+      as :func:`impedance_from_seam` does).
+
+    For a double integrator with inertia ``M`` the smooth seam gives ``U_x = M / (2 tau^2
+    D)``, ``U_q = -U_x``, ``U_v = b M / (tau D)``, ``U_dq = -(1/2 + b) M / (tau D)`` with
+    ``b = beta^2``, ``D = b + 1/4`` (0.56 M/tau^2, 0.72 M/tau and -1.28 M/tau at
+    ``beta = 0.8``); ``b = 0`` is the exact seam's ``2 M/tau^2``, ``-2 M/tau``.
     """
     q, dq, x_next = (np.asarray(v, float).ravel() for v in (q, dq, x_next))
     n = q.size
-    u0 = np.asarray(seam.torque(q, dq, x_next), float)
+    smooth = getattr(seam, "mode", "exact") == "smooth"
+    if smooth:
+        v = (np.asarray(seam.reference_velocity(q, x_next), float) if v_next is None
+             else np.asarray(v_next, float).ravel())
+        beta = float(seam.weight if beta is None else beta)
+        u0 = np.asarray(seam.solve_smooth(q, dq, x_next, v, beta=beta).u, float)
+    else:
+        u0 = np.asarray(seam.torque(q, dq, x_next), float)
 
-    def diff(which: int, eps: float) -> np.ndarray:
-        out = np.empty((n, n))
+    def diff(which: int, eps: float) -> tuple[np.ndarray, np.ndarray]:
+        dpos, dvel = np.empty((n, n)), np.empty((n, n))
         for j in range(n):
             args_p = [q.copy(), dq.copy(), u0.copy()]
             args_m = [q.copy(), dq.copy(), u0.copy()]
             args_p[which][j] += eps
             args_m[which][j] -= eps
-            out[:, j] = (seam.step(*args_p)[0] - seam.step(*args_m)[0]) / (2.0 * eps)
-        return out
+            (qp, dqp), (qm, dqm) = seam.step(*args_p), seam.step(*args_m)
+            dpos[:, j] = (qp - qm) / (2.0 * eps)
+            dvel[:, j] = (dqp - dqm) / (2.0 * eps)
+        return dpos, dvel
 
-    Phi_q, Phi_dq, Phi_u = diff(0, eps_q), diff(1, eps_dq), diff(2, eps_u)
-    U_x = np.linalg.inv(Phi_u)
-    return u0, -U_x @ Phi_q, -U_x @ Phi_dq, U_x
+    if not smooth:
+        (Pq, _), (Pdq, _), (Pu, _) = diff(0, eps_q), diff(1, eps_dq), diff(2, eps_u)
+        U_x = np.linalg.inv(Pu)
+        return u0, -U_x @ Pq, -U_x @ Pdq, U_x, np.zeros((n, n))
+    base = (q, dq, x_next, v)
+    out = []
+    for which, eps in enumerate((eps_q, eps_dq, eps_q, eps_dq)):  # q, dq, x_next, v_next
+        J = np.empty((n, n))
+        for j in range(n):
+            args_p = [a.copy() for a in base]
+            args_m = [a.copy() for a in base]
+            args_p[which][j] += eps
+            args_m[which][j] -= eps
+            J[:, j] = (seam.solve_smooth(*args_p, beta=beta).u
+                       - seam.solve_smooth(*args_m, beta=beta).u) / (2.0 * eps)
+        out.append(J)
+    U_q, U_dq, U_x, U_v = out
+    return u0, U_q, U_dq, U_x, U_v
 
 
 def impedance_from_seam(K: np.ndarray, seam, prefix: np.ndarray, dq: np.ndarray,
-                        step_x: np.ndarray, tau: float) -> tuple[JointImpedance, SeamLaw]:
+                        step_x: np.ndarray, tau: float, *, K_after: np.ndarray | None = None,
+                        x_after: np.ndarray | None = None, beta: float | None = None
+                        ) -> tuple[JointImpedance, SeamLaw]:
     """Joint impedance of a position controller with gain ``K`` realised through the seam.
 
     ``prefix``: ``(k, n)`` the seam's prefix ``x_{t-k:t-1}`` (measured positions, the last
     one is ``q``); ``dq``: the measured velocity [rad/s]; ``step_x``: the commanded ``x_t``
-    there; ``K``: ``(n, k n)`` from :func:`feedback_gain`. Returns the
-    :class:`JointImpedance` (``K_q = -du/dq``, ``D_q = -du/d(dq)`` with the earlier samples
-    ``x_{t-1-j} = q - j tau dq``, module docstring) and the three-block :class:`SeamLaw`
-    (``previous`` is the sum over the earlier samples for ``k > 2``, weighted by their lag
-    ``j`` in ``D_q``).
+    there; ``K``: ``(n, k n)`` from :func:`feedback_gain`. The smooth seam also needs the
+    position one period after ``x_t`` that the controller hands it (``x_after``,
+    :meth:`~acmpc_lib.controllers.acmpc_controller.ACMPCController.position_after`: the MPC's
+    prediction) and its gain ``K_after = d x_after / d prefix`` ``(n, k n)``; its velocity
+    target is then ``v_t = (x_after - q) / (2 tau)``, so
+    ``dv_t/dprefix = (K_after - [0 .. 0, I]) / (2 tau)``. Without them the seam's default,
+    the mean velocity ``(x_t - q) / tau``. ``beta``: the smooth seam's weight (default
+    ``seam.weight``, the closed loop's after the first period).
+
+    Returns the :class:`JointImpedance` (``K_q = -du/dq``, ``D_q = -du/d(dq)`` with the
+    earlier samples ``x_{t-1-j} = q - j tau dq``, module docstring) and the three-block
+    :class:`SeamLaw` (``previous`` is the sum over the earlier samples for ``k > 2``,
+    weighted by their lag ``j`` in ``D_q``).
     """
     prefix = _check_prefix(prefix)
     k, n = prefix.shape
@@ -430,8 +502,25 @@ def impedance_from_seam(K: np.ndarray, seam, prefix: np.ndarray, dq: np.ndarray,
                                      f"({n}, {k * n}).", term="K")
     q = prefix[-1]
     q, dq = _check_state(q, dq)
-    u0, U_q, U_dq, U_x = seam_torque_jacobians(seam, q, dq, step_x)
-    blocks = [U_x @ K[:, i * n:(i + 1) * n] for i in range(k)]  # du/dx_{t-k} .. du/dx_{t-1}
+    x = np.asarray(step_x, float).ravel()
+    last = np.zeros((n, k * n))
+    last[:, (k - 1) * n:] = np.eye(n)
+    if (x_after is None) != (K_after is None):
+        raise ProblemDefinitionError("pass both x_after and K_after, or neither.",
+                                     term="impedance_from_seam")
+    if x_after is None:
+        v = (x - q) / float(tau)
+        dv = (K - last) / float(tau)
+    else:
+        K_after = np.asarray(K_after, dtype=float)
+        if K_after.shape != (n, k * n):
+            raise ProblemDefinitionError(f"K_after has shape {K_after.shape}, expected "
+                                         f"({n}, {k * n}).", term="K_after")
+        v = (np.asarray(x_after, float).ravel() - q) / (2.0 * float(tau))
+        dv = (K_after - last) / (2.0 * float(tau))
+    u0, U_q, U_dq, U_x, U_v = seam_torque_jacobians(seam, q, dq, x, v, beta=beta)
+    dz = U_x @ K + U_v @ dv  # du/dprefix through x_t (and v_t), (n, k n)
+    blocks = [dz[:, i * n:(i + 1) * n] for i in range(k)]  # du/dx_{t-k} .. du/dx_{t-1}
     G_q = U_q + blocks[-1]
     earlier = blocks[:-1]  # x_{t-k} .. x_{t-2}, lag j = k-1 .. 1
     G_p = sum(earlier, np.zeros((n, n)))
@@ -439,7 +528,7 @@ def impedance_from_seam(K: np.ndarray, seam, prefix: np.ndarray, dq: np.ndarray,
     stiffness = -(G_q + G_p)
     damping = float(tau) * lagged - U_dq
     return (JointImpedance(stiffness, damping, u0, q, dq),
-            SeamLaw(G_p, G_q, U_dq))
+            SeamLaw(G_p, G_q, U_dq, U_v))
 
 
 # --------------------------------------------------------------------------- Cartesian
@@ -589,6 +678,10 @@ class StiffnessPoint:
         e.g. the stretched start pose).
     seam_law: the three-block :class:`SeamLaw` (previous position, current position,
         velocity) of an ACMPC step realised by the seam, ``None`` otherwise.
+    gain_after: the :class:`FeedbackGain` of the position after ``x_t`` that the controller
+        hands the smooth seam (the MPC's prediction ``x_{t+1}``,
+        :meth:`~acmpc_lib.controllers.acmpc_controller.ACMPCController.position_after`),
+        from the same QP solves as ``gain``; ``None`` for a torque law.
     """
 
     t: int
@@ -596,6 +689,7 @@ class StiffnessPoint:
     joint: JointImpedance
     ellipse: StiffnessEllipse | None
     seam_law: SeamLaw | None = None
+    gain_after: FeedbackGain | None = None
 
 
 def _plan_state(plan_ext: np.ndarray, k: int, t: int, tau: float):
@@ -611,6 +705,12 @@ def _ellipse_at(arm, q: np.ndarray, K_q: np.ndarray, t: int) -> StiffnessEllipse
     return stiffness_ellipse(K_x, arm.forward_kinematics(q))
 
 
+def _split_gain(fg: FeedbackGain, rows: slice) -> FeedbackGain:
+    fwd, bwd = fg.K_forward[rows], fg.K_backward[rows]
+    return FeedbackGain(fg.t, fg.K[rows], fg.x[rows],
+                        float(np.max(np.abs(fwd - bwd), initial=0.0)), fg.eps, fwd, bwd)
+
+
 def mpc_stiffness_along_plan(mpc, arm, tau: float, steps: Sequence[int], *,
                              eps: float = 1e-4, seam=None, velocity: str = "plan"
                              ) -> list[StiffnessPoint]:
@@ -619,28 +719,38 @@ def mpc_stiffness_along_plan(mpc, arm, tau: float, steps: Sequence[int], *,
     At step ``t`` the controller of the closed loop
     (:class:`~acmpc_lib.controllers.acmpc_controller.ACMPCController`) has the seam's prefix
     ``(x_{t-2}, x_{t-1})`` of *measured* positions and the measured velocity; on the plan
-    the positions are ``x*_{t-2}``, ``x*_{t-1}``. The velocity (``velocity``) is
+    the positions are ``x*_{t-2}``, ``x*_{t-1}``. It commands ``x_t`` and, for the smooth
+    seam, the velocity target ``v_t = (x_{t+1} - q) / (2 tau)`` with ``x_{t+1}`` from the
+    MPC's prediction (:meth:`~acmpc_lib.controllers.acmpc_controller.ACMPCController.
+    position_after`; for ``H = 1`` ``x_t`` plus the plan's increment, at the last step
+    ``x_t``). Both are differentiated with respect to the prefix from the same QP solves
+    (:func:`feedback_gain` of the map ``prefix -> (x_t, x_{t+1})``), so the law linearised is
+    the one that runs, prediction included. The velocity (``velocity``) is
 
     * ``"plan"`` (default): the plan's ``(x*_{t-1} - x*_{t-2}) / tau``, the mean velocity of
       the period, i.e. the smooth motion the plan describes;
-    * ``"hold"``: the velocity the zero-order hold really has at ``x*_{t-1}`` when it samples
-      the plan from rest (:meth:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam.trajectory`). It
+    * ``"hold"``: the velocity the zero-order hold really has at ``x*_{t-1}`` when the
+      seam follows the plan open-loop from rest
+      (:meth:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam.trajectory`). With the exact seam it
       carries the hold's free alternating mode (seam docstring; several rad/s on the sliding
       task, with torques alternating by kN m), so its Coriolis terms flip the soft direction
       from step to step: a property of that torque sequence, not of the controller's law.
 
-    The position gain ``K`` is differentiated at that prefix, the torque through the seam
-    (:func:`impedance_from_seam`: ``K_q = -(du/dx_{t-1} + du/dx_{t-2})``,
-    ``D_q = tau du/dx_{t-2} - du/d(dq)``, module docstring).
+    The torque goes through the seam (:func:`impedance_from_seam`:
+    ``K_q = -(du/dx_{t-1} + du/dx_{t-2})``, ``D_q = tau du/dx_{t-2} - du/d(dq)``, module
+    docstring).
 
     ``mpc`` must linearise about the plan with one QP per step (the default), so that
-    ``mpc.make_step(t, prefix).x`` is a pure function of the prefix; ``steps`` are control
-    steps ``t >= 1``. ``seam``: the controller's
-    :class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam` (default: ``arm``, ``tau``, no table, as
-    the controller's default; with the nominal table the torque also answers the table's
-    push, which is the table's stiffness, not the controller's).
+    ``mpc.make_step(t, prefix)`` is a pure function of the prefix; ``steps`` are control
+    steps ``t >= 1`` (the smooth seam's weight is then ``seam.weight``, not the first
+    period's ``start_weight``). ``seam``: the controller's
+    :class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam` (default: ``arm``, ``tau``, no table, the
+    ``"smooth"`` mode, as the controller's default; pass ``mode="exact"`` for the
+    plan-reproduction seam, and with it the nominal table the torque also answers the
+    table's push, which is the table's stiffness, not the controller's).
     """
     from acmpc_lib.arm.seam import ZeroOrderHoldSeam
+    from acmpc_lib.controllers.acmpc_controller import ACMPCController
 
     if getattr(mpc.config, "linearization", "plan") != "plan" or mpc.config.sqp_iterations != 1:
         raise ProblemDefinitionError(
@@ -651,10 +761,11 @@ def mpc_stiffness_along_plan(mpc, arm, tau: float, steps: Sequence[int], *,
     if any(t < 1 for t in steps):
         raise ProblemDefinitionError("steps must be >= 1 (the state is at x*_{t-1}).",
                                      term="mpc_stiffness_along_plan")
-    k = mpc.problem.k
+    k, n = mpc.problem.k, mpc.problem.n
     ext = mpc.problem.extended(mpc.plan.x)
     seam = ZeroOrderHoldSeam(arm, None, tau=float(tau)) if seam is None else seam
     seam.setup()
+    ctrl = ACMPCController(mpc, arm, float(tau), seam=seam)  # for position_after only
     if velocity not in ("plan", "hold"):
         raise ProblemDefinitionError(f"velocity = {velocity!r}; use 'plan' or 'hold'.",
                                      term="mpc_stiffness_along_plan")
@@ -663,16 +774,23 @@ def mpc_stiffness_along_plan(mpc, arm, tau: float, steps: Sequence[int], *,
         last = max(steps, default=1)
         _, _, dqs = seam.trajectory(ext[k - 1], (ext[k - 1] - ext[k - 2]) / tau,
                                     ext[k:k + last])
+
+    def both(p: np.ndarray, t: int) -> np.ndarray:
+        step = mpc.make_step(t, p)
+        return np.concatenate([np.asarray(step.x, float).ravel(),
+                               np.asarray(ctrl.position_after(t, step), float).ravel()])
+
     out = []
     for t in steps:
         prefix = ext[t:t + k]  # x*_{t-k} .. x*_{t-1}
         # step t is called at t tau, at x*_{t-1}
         dq = dqs[t] if velocity == "hold" else (ext[k + t - 1] - ext[k + t - 2]) / tau
-        fg = feedback_gain(lambda p, t=t: np.asarray(mpc.make_step(t, p).x, float), prefix,
-                           t=t, eps=eps)
-        imp, law = impedance_from_seam(fg.K, seam, prefix, dq, fg.x, tau)
+        fg2 = feedback_gain(lambda p, t=t: both(p, t), prefix, t=t, eps=eps)
+        fg, fa = _split_gain(fg2, slice(0, n)), _split_gain(fg2, slice(n, 2 * n))
+        imp, law = impedance_from_seam(fg.K, seam, prefix, dq, fg.x, tau,
+                                       K_after=fa.K, x_after=fa.x)
         out.append(StiffnessPoint(t, fg, imp, _ellipse_at(arm, prefix[-1], imp.stiffness, t),
-                                  law))
+                                  law, fa))
     return out
 
 

@@ -150,11 +150,104 @@ def test_seam_impedance_is_the_state_law_with_the_previous_position_from_the_vel
     np.testing.assert_allclose(imp.torque, direct.torque, atol=1e-6)
     np.testing.assert_allclose(imp.stiffness, -(law.current + law.previous))
     np.testing.assert_allclose(imp.damping, TAU * law.previous - law.velocity)
-    _, U_q, U_dq, U_x = seam_torque_jacobians(seam, q0, dq0, x0)
+    _, U_q, U_dq, U_x, U_v = seam_torque_jacobians(seam, q0, dq0, x0)
+    assert not np.any(U_v)  # the exact seam has no velocity target
     M = arm.mass_matrix(q0)
     np.testing.assert_allclose(U_x, 2 * M / TAU**2, rtol=0.05, atol=0.05 * np.abs(U_x).max())
     np.testing.assert_allclose(U_q, -2 * M / TAU**2, rtol=0.05, atol=0.05 * np.abs(U_q).max())
     np.testing.assert_allclose(U_dq, -2 * M / TAU, rtol=0.05, atol=0.05 * np.abs(U_dq).max())
+
+
+def _smooth_law(seam, K, K_after, p0, q0, dq0, x0, xa0):
+    """The smooth seam's law as the controller runs it: the prefix from the previous
+    measurement (step 0) and the current one (step 1), x_t and x_{t+1} affine in the prefix,
+    the central-difference velocity target, the seam's torque with its weight after the
+    first period."""
+    z0 = np.stack([p0, q0])
+
+    def torque(q, dq):
+        seam.reset()
+        seam.prefix(0, p0 + (q - q0) - TAU * (dq - dq0), np.zeros(2))
+        z = seam.prefix(1, q, dq)
+        x = x0 + K @ (z - z0).ravel()
+        xa = xa0 + K_after @ (z - z0).ravel()
+        return seam.torque(q, dq, x, v_next=seam.reference_velocity(q, x, xa))
+
+    return torque
+
+
+def test_smooth_seam_impedance_is_the_composed_law_with_the_predictions_velocity():
+    """The default seam: u = U(q, dq, x_t, v_t), v_t = (x_{t+1} - q) / (2 tau) with x_{t+1}
+    depending on the prefix through its own gain; impedance_from_seam must be the derivative
+    of the whole composed law, and the free-motion partials the double integrator's
+    M / (2 tau^2 D), b M / (tau D), -(1/2 + b) M / (tau D) (b = beta^2, D = b + 1/4)."""
+    from acmpc_lib.arm.seam import ZeroOrderHoldSeam
+    from acmpc_lib.studies.stiffness import seam_torque_jacobians
+
+    arm = TwoLinkArm()
+    seam = ZeroOrderHoldSeam(arm, None, tau=TAU).setup()
+    assert seam.mode == "smooth"
+    rng = np.random.default_rng(2)
+    K, K_after = rng.normal(scale=0.5, size=(2, 4)), rng.normal(scale=0.5, size=(2, 4))
+    q0, dq0 = np.array([0.4, 0.7]), np.array([-1.0, 0.5])
+    p0 = q0 - TAU * dq0 + np.array([2e-4, -1e-4])
+    z0 = np.stack([p0, q0])
+    x0, xa0 = np.array([0.39, 0.71]), np.array([0.385, 0.713])
+    direct = impedance_from_torque_map(_smooth_law(seam, K, K_after, p0, q0, dq0, x0, xa0),
+                                       q0, dq0, eps=1e-5)
+    imp, law = impedance_from_seam(K, seam, z0, dq0, x0, TAU, K_after=K_after, x_after=xa0)
+    np.testing.assert_allclose(imp.stiffness, direct.stiffness,
+                               atol=1e-5 * np.abs(direct.stiffness).max())
+    np.testing.assert_allclose(imp.damping, direct.damping,
+                               atol=1e-5 * np.abs(direct.damping).max())
+    np.testing.assert_allclose(imp.torque, direct.torque, atol=1e-9)
+    np.testing.assert_allclose(imp.stiffness, -(law.current + law.previous))
+    np.testing.assert_allclose(imp.damping, TAU * law.previous - law.velocity)
+    # the prediction matters: without x_{t+1} (the seam's mean-velocity default) the law differs
+    imp_mean, _ = impedance_from_seam(K, seam, z0, dq0, x0, TAU)
+    assert np.abs(imp_mean.stiffness - imp.stiffness).max() > 0.1 * np.abs(imp.stiffness).max()
+    _, U_q, U_dq, U_x, U_v = seam_torque_jacobians(seam, q0, dq0, x0, (xa0 - q0) / (2 * TAU))
+    M, b = arm.mass_matrix(q0), seam.weight**2
+    D = b + 0.25
+    for got, want in ((U_x, M / (2 * TAU**2 * D)), (U_q, -M / (2 * TAU**2 * D)),
+                      (U_v, b * M / (TAU * D)), (U_dq, -(0.5 + b) * M / (TAU * D))):
+        np.testing.assert_allclose(got, want, atol=0.05 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("H", [1, 2])
+def test_mpc_stiffness_along_plan_is_the_closed_loop_controllers_law(H):
+    """mpc_stiffness_along_plan linearises what ACMPCController.make_step runs: the measured
+    prefix, the QP's x_t and its prediction x_{t+1} (H = 1: x_t plus the plan's increment),
+    the smooth seam's torque. Compared with central differences of make_step itself."""
+    from acmpc_lib.controllers.acmpc_controller import ACMPCController
+    from acmpc_lib.mpc import ACMPC, MPCConfig
+    from acmpc_lib.studies.scenarios import planned_task
+    from acmpc_lib.studies.stiffness import mpc_stiffness_along_plan
+
+    P = planned_task(0.025)
+    cfg = P.task.config
+    mpc = ACMPC(P.plan, P.cost_to_go, MPCConfig(H=H, rho=1.0, backend="clarabel")).setup()
+    ctrl = ACMPCController(mpc, cfg.arm, cfg.tau)
+    assert ctrl.seam.mode == "smooth"
+    ext = P.problem.extended(P.plan.x)
+    t = 3
+    pt = mpc_stiffness_along_plan(mpc, cfg.arm, cfg.tau, [t], seam=ctrl.seam)[0]
+    q0 = ext[t + 1]
+    dq0 = (ext[t + 1] - ext[t]) / cfg.tau
+
+    def torque(q, dq):
+        ctrl.reset()
+        ctrl.seam.prefix(t - 1, q - cfg.tau * dq, np.zeros(2))   # the previous measurement
+        return ctrl.make_step(t, q, dq)
+
+    direct = impedance_from_torque_map(torque, q0, dq0, eps=1e-5)
+    np.testing.assert_allclose(pt.joint.torque, direct.torque, atol=1e-3)
+    np.testing.assert_allclose(pt.joint.stiffness, direct.stiffness,
+                               atol=1e-3 * np.abs(direct.stiffness).max())
+    np.testing.assert_allclose(pt.joint.damping, direct.damping,
+                               atol=1e-3 * np.abs(direct.damping).max())
+    if H == 1:  # x_{t+1} = x_t + plan increment: the prediction's gain is the step's
+        np.testing.assert_allclose(pt.gain_after.K, pt.gain.K)
 
 
 def test_pd_law_impedance_is_its_gains():
