@@ -2,6 +2,12 @@
 
 Used by the grader (students' notebooks), the course website and ``acmpc figures``.
 Nothing here raises for a failing notebook: the outcome is an :class:`Execution`.
+
+Every kernel started here is stopped here, each step with a deadline: start-up
+(:data:`STARTUP_TIMEOUT`: the kernel must answer within it), execution (the caller's
+``timeout``) and shutdown (:data:`SHUTDOWN_TIMEOUT`, then the kernel's process group is
+killed). The kernel's stdout and stderr go to ``/dev/null`` (cell output arrives over the
+kernel protocol), so a kernel can never hold the pipe of a process that captures ours.
 """
 
 from __future__ import annotations
@@ -9,6 +15,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -16,6 +23,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import acmpc_lib
+
+#: seconds a new kernel gets to answer its first request
+STARTUP_TIMEOUT = 60.0
+#: seconds a kernel gets to exit after the notebook, before its process group is killed
+SHUTDOWN_TIMEOUT = 10.0
 
 
 @dataclass
@@ -34,6 +46,7 @@ class Execution:
     seconds: float
     error_cells: list[int]
     stopped_at: int | None = None
+    kernel_pid: int | None = None
 
 
 def library_root() -> Path:
@@ -96,17 +109,32 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
     sockets = tempfile.mkdtemp(prefix="acmpc-kernel-")
     km = AsyncKernelManager(kernel_name="python3", transport="ipc",
                             ip=str(Path(sockets) / "kernel"))
+    # The Output widget that nbclient mimics (``interact`` draws into one) writes its outputs
+    # into nbclient's widget state; without that state every output of an interact raises
+    # KeyError(<comm id>) inside nbclient. So the state is always kept, and dropped from the
+    # notebook afterwards unless the caller asked for it.
     client = NotebookClient(nb, km=km, timeout_func=remaining, allow_errors=allow_errors,
                             kernel_name="python3", shutdown_kernel="immediate",
-                            store_widget_state=store_widget_state, record_timing=False,
+                            startup_timeout=int(STARTUP_TIMEOUT),
+                            store_widget_state=True, record_timing=False,
                             resources={"metadata": {"path": str(workdir)}})
+    process: list = []
+
+    def started(**_):
+        provisioner = getattr(km, "provisioner", None)
+        if getattr(provisioner, "process", None) is not None:
+            process.append(provisioner.process)
+
+    client.on_notebook_start = started
     start = time.perf_counter()
     status, detail, stopped = "ok", "every cell ran", None
     try:
-        # the kernel process's own stderr (start-up warnings, C-level prints) is not the
-        # notebook's output: that arrives over the kernel protocol
+        # cleanup_kc: nbclient stops only kernels it created itself, and ours is passed in
+        # (km=...); without it every kernel outlived its notebook. The kernel process's own
+        # output (start-up warnings, C-level prints) is not the notebook's output: that
+        # arrives over the kernel protocol.
         client.execute(env=env if env is not None else kernel_env(),
-                       stderr=subprocess.DEVNULL)
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cleanup_kc=True)
     except CellTimeoutError:
         status, stopped = "timeout", current[0]
         detail = f"did not finish within {timeout:g} s (stopped in cell {stopped})"
@@ -121,7 +149,10 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
         status, stopped = "kernel died", current[0]
         detail = f"execution failed: {type(exc).__name__}: {exc}".splitlines()[0]
     finally:
+        _stop_kernel(km, client, process[0] if process else None)
         shutil.rmtree(sockets, ignore_errors=True)
+    if not store_widget_state:
+        nb.get("metadata", {}).pop("widgets", None)
     seconds = time.perf_counter() - start
     errors = [i - hidden_cells for i, c in enumerate(nb["cells"]) if c["cell_type"] == "code"
               and any(o.get("output_type") == "error" for o in c.get("outputs", []))]
@@ -130,4 +161,43 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
                      if o.get("output_type") == "error")
         status = "cell errors"
         detail = f"{len(errors)} cell(s) raised; first: cell {errors[0]}: {error_line(first)}"
-    return Execution(nb, status, detail, seconds, errors, stopped)
+    return Execution(nb, status, detail, seconds, errors, stopped,
+                     process[0].pid if process else None)
+
+
+def _stop_kernel(km, client, process: subprocess.Popen | None) -> None:
+    """Make sure the kernel of one execution is gone, within :data:`SHUTDOWN_TIMEOUT`.
+
+    nbclient has normally shut it down already (``cleanup_kc=True``); this covers the paths
+    where it could not (start-up failed half-way, a shutdown that raised): stop the client's
+    channels, then kill the kernel's process group and reap the process.
+    """
+    import asyncio
+
+    from jupyter_core.utils import run_sync
+
+    async def shutdown() -> None:
+        if km.has_kernel:
+            await km.shutdown_kernel(now=True)
+
+    try:
+        run_sync(lambda: asyncio.wait_for(shutdown(), SHUTDOWN_TIMEOUT))()
+    except Exception:  # noqa: BLE001 - killed below
+        pass
+    kc = getattr(client, "kc", None)
+    if kc is not None:
+        try:
+            kc.stop_channels()
+        except Exception:  # noqa: BLE001
+            pass
+    if process is None:
+        return
+    if process.poll() is None:
+        try:
+            os.killpg(process.pid, signal.SIGKILL)  # the kernel leads its own session
+        except OSError:
+            process.kill()
+    try:
+        process.wait(timeout=SHUTDOWN_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        pass
