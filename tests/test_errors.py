@@ -115,7 +115,7 @@ def test_contradictory_inequality_and_equality(method):
 
 def _cli(*args):
     return subprocess.run([sys.executable, "-m", "acmpc_lib", "oned", *args],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=100)
 
 
 @pytest.mark.parametrize("args", [("--T", "0"), ("--T", "1"), ("--T", "1", "--method", "al")])

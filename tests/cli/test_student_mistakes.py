@@ -72,7 +72,7 @@ def test_student_term_needs_the_cvxpy_backend():
 ])
 def test_cli_mistakes_print_one_line_and_exit_2(args, words):
     out = subprocess.run([sys.executable, "-m", "acmpc_lib", *args, "--json"],
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=100)
     assert out.returncode == 2
     assert out.stdout == ""
     lines = out.stderr.strip().splitlines()

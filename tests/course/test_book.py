@@ -31,7 +31,7 @@ def site(tmp_path_factory):
     out = tmp / "site"
     proc = subprocess.run([sys.executable, "-m", "acmpc_lib", "book", "--course", str(tmp),
                            "--out", str(out), "--json"], capture_output=True, text=True,
-                          timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+                          timeout=100, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr[-2000:]
     return out, json.loads(proc.stdout)
 

@@ -38,7 +38,7 @@ def figures(tmp_path_factory):
     out = tmp / "out"
     proc = subprocess.run([sys.executable, "-m", "acmpc_lib", "figures", "--notebooks",
                            str(tmp / "notebooks"), "--out", str(out), "--timeout", "120", "--json"],
-                          capture_output=True, text=True, timeout=300,
+                          capture_output=True, text=True, timeout=100,
                           env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr[-2000:]
     return out, json.loads(proc.stdout)
@@ -71,7 +71,7 @@ def test_failing_chapter_is_one_line_exit_2(tmp_path):
     nbformat.write(nb, tmp_path / "notebooks" / "03_plots.ipynb")
     proc = subprocess.run([sys.executable, "-m", "acmpc_lib", "figures", "--notebooks",
                            str(tmp_path / "notebooks"), "--out", str(tmp_path / "out")],
-                          capture_output=True, text=True, timeout=300,
+                          capture_output=True, text=True, timeout=100,
                           env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.splitlines() if "IPKernelApp" not in ln]

@@ -128,7 +128,7 @@ def test_real_chapter(kind, tmp_path):
     chapters = load_chapters(find_root(str(ROOT)), ["01_"])
     path = (ROOT / "notebooks" / "01_komo_structure.ipynb" if kind == "handout"
             else ROOT / "notebooks" / "solutions" / "01_komo_structure_solutions.ipynb")
-    r = grade_file(path, chapters, ROOT, timeout=240)
+    r = grade_file(path, chapters, ROOT, timeout=100)
     assert r.chapter == "01_komo_structure" and r.status == "ok", r.detail
     verdicts = {k: e.verdict for k, e in r.exercises.items()}
     assert set(verdicts) == {e.id for e in chapters[0].exercises} and len(verdicts) >= 2

@@ -101,7 +101,7 @@ def test_handout_installs(handout, tmp_path):
     report = tmp_path / "report.json"
     proc = subprocess.run([sys.executable, "-m", "pip", "install", "--dry-run", "--no-deps",
                            "--quiet", "--report", str(report), "-e", str(copy)],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=100)
     assert proc.returncode == 0, proc.stderr[-2000:]
     installs = json.loads(report.read_text())["install"]
     assert [i["metadata"]["name"] for i in installs] == ["acmpc"]
@@ -116,7 +116,7 @@ def test_a_handout_chapter_executes_with_the_handout_library(handout, tmp_path):
     nb.cells.append(nbformat.v4.new_code_cell("import acmpc_lib; print(acmpc_lib.__file__)"))
     env = kernel_env({"MPLBACKEND": "Agg"})
     env["PYTHONPATH"] = str(copy)
-    run = execute_notebook(nb, copy / "notebooks", timeout=240, env=env, allow_errors=False)
+    run = execute_notebook(nb, copy / "notebooks", timeout=100, env=env, allow_errors=False)
     assert run.status == "ok", run.detail
     printed = nb.cells[-1].outputs[0]["text"].strip()
     assert Path(printed).resolve().is_relative_to(copy.resolve())

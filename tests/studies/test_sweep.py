@@ -120,6 +120,6 @@ def test_scenario_cli_gives_the_same_json_in_two_processes():
     outs = []
     for jobs in ("1", "2"):
         res = subprocess.run(cmd + ["--jobs", jobs], capture_output=True, text=True, env=env,
-                             timeout=300, check=True)
+                             timeout=55, check=True)  # two runs within the 120 s test limit
         outs.append(json.loads(res.stdout))
     assert _same_bits(_without_timing(outs[0]), _without_timing(outs[1]))
