@@ -5,7 +5,7 @@ closed loop), medians measured side by side in one run, in under a minute.
     acmpc bench --only ocp --repeats 3  # one section
 
 Layout of the JSON object (times are medians; ``null`` for anything that did not run, with
-the reason under ``"skipped"``)::
+a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
 
     {"ocp": {"sqp_s", "al_s", "ipopt_s", "komo_s", "costs": {...}, ...},
      "ocp_scaling": {"T": [50, 100, 200], "sqp_s": [...], "al_s": [...], "ipopt_s": [...],
@@ -216,9 +216,51 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         result["closed_loop_realtime_factor"] = _closed_loop(args, skipped)
     if "nmpc" in sections:
         result["nmpc_step_ms"] = _nmpc(args)
+    explain_nulls(result, lambda path: _why_null(path, sections, skipped))
     result["skipped"] = skipped
     result["machine"] = _machine()
     return result
+
+
+#: the section of each top-level key of the result
+_SECTION_OF = {"ocp": "ocp", "ocp_scaling": "ocp", "step": "step", "sweep_s": "sweep",
+               "closed_loop_realtime_factor": "closed_loop", "nmpc_step_ms": "nmpc"}
+
+
+def _why_null(path: str, sections: set[str], skipped: dict[str, str]) -> str:
+    """Why the value at ``path`` (``ocp.costs.komo``) is ``null``: its section was not
+    selected, or the skipped peer or section it belongs to, with the reason recorded."""
+    parts = path.split(".")
+    section = _SECTION_OF.get(parts[0], parts[0])
+    if section not in sections:
+        return f"not run: section {section!r} not selected (--only {' '.join(sorted(sections))})"
+    names = {q.removesuffix("_s").split("@")[0] for q in parts[1:]}
+    for key, why in skipped.items():
+        top, _, name = key.partition(".")
+        if top == parts[0] and (not name or name.split("@")[0] in names):
+            return f"{name or top} {why}" if name else why
+    peers = sorted(k.partition(".")[2] for k in skipped if k.startswith(parts[0] + "."))
+    if peers:
+        return f"needs a peer that did not run ({', '.join(peers)}; see \"skipped\")"
+    return "not measured in this run (see \"skipped\")"
+
+
+def explain_nulls(obj: Any, why: Any, path: str = "") -> None:
+    """Give every ``null`` of ``obj`` a ``<key>_reason`` string beside it (a list holding
+    nulls: beside the list), ``why(path)`` saying what it is."""
+    if isinstance(obj, dict):
+        for key in list(obj):
+            value = obj[key]
+            sub = f"{path}.{key}" if path else str(key)
+            holes = value is None or (isinstance(value, list) and None in value)
+            if holes and not str(key).endswith("_reason") and f"{key}_reason" not in obj:
+                obj[f"{key}_reason"] = why(sub)
+            if isinstance(value, dict | list):
+                explain_nulls(value, why, sub)
+    elif isinstance(obj, list):
+        for value in obj:
+            if isinstance(value, dict | list):
+                explain_nulls(value, why, path)
 
 
 def format_text(result: dict[str, Any]) -> None:

@@ -65,6 +65,11 @@ def validate(args: argparse.Namespace) -> None:
     check_horizons(args.H, args.T)
 
 
+NO_PENALTY = ("an SQP plan has no augmented-Lagrangian penalties (they exist for "
+              "--method al)")
+EXACT_NU = "the exact cost-to-go keeps the equalities as constraints: no penalty nu"
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     problem = oned_problem(T=args.T, k=args.k, target=args.target)
     plan = solve(problem, args.method, tol=args.tol)
@@ -73,7 +78,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     H = args.H if args.H is not None else min(5, problem.T)
     shot = forward_shoot(ACMPC(plan, ctg, MPCConfig(H=H, rho=0.0, backend="clarabel",
                                                     tolerance=1e-12)))
-    return {
+    reasons = {f"{name}_reason": NO_PENALTY for name in ("mu", "nu")
+               if getattr(plan, name) is None}
+    if ctg.nu is None:
+        reasons["cost_to_go_nu_reason"] = EXACT_NU
+    return reasons | {
         "T": problem.T,
         "k": problem.k,
         "method": plan.method,

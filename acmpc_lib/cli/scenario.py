@@ -160,7 +160,19 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     config = scenario_config(n, **overrides)
     result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
                           n_jobs=args.jobs, scheduler=args.scheduler)
-    return result.to_json()
+    out = result.to_json()
+    params = out["params"]
+    for name, why in PARAM_REASONS.items():
+        if params.get(name, 0) is None:
+            params[f"{name}_reason"] = why
+    return out
+
+
+#: why a scenario parameter can be ``null`` (``<name>_reason`` beside it in ``params``)
+PARAM_REASONS = {
+    "q0_sim": "the simulator starts at the plan's start",
+    "disturbance_force": "this scenario has no push on the end-effector",
+}
 
 
 def format_text(result: dict[str, Any]) -> None:

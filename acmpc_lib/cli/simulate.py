@@ -90,4 +90,6 @@ def run(args: argparse.Namespace) -> dict:
             "dq": log.dq, "ee": log.ee, "contact_force": log.contact_force,
             "max_contact_force": float(np.max(log.contact_force)),
             "final_q": log.q[-1], "table": args.table, "duration": steps * args.tau,
-            "steps": steps}
+            "steps": steps,
+            **({"table_reason": "no table: the arm moves freely (--table H adds one)"}
+               if args.table is None else {})}

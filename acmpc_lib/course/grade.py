@@ -73,7 +73,8 @@ class SubmissionResult:
         return len(self.exercises)
 
     def as_json(self) -> dict:
-        return {"file": self.file, "student": self.student, "chapter": self.chapter,
+        why = {} if self.chapter is not None else {"chapter_reason": self.detail}
+        return why | {"file": self.file, "student": self.student, "chapter": self.chapter,
                 "status": self.status, "detail": self.detail,
                 "exercises": {k: {"title": e.title, "verdict": e.verdict, "message": e.message}
                               for k, e in self.exercises.items()},

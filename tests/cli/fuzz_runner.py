@@ -8,10 +8,9 @@ repository), so the same enumeration measures an older checkout. Each case is cl
 * ``clean``: exit 2, exactly one stderr line, no traceback, within the timeout;
 * ``traceback``: a traceback on stderr, or an exit code other than 0/2 (a crash);
 * ``hang``: still running after the timeout (killed);
-* ``garbage``: exit 0 but not exactly one JSON object with finite numbers (a ``null`` where
-  the subcommand's base run has a number and no ``<key>_reason`` beside it counts as a
-  non-finite number), or exit 0 for a value that must be rejected (the input was ignored or
-  silently changed);
+* ``garbage``: exit 0 but not exactly one JSON object with finite numbers and a
+  ``<key>_reason`` beside every ``null``, or exit 0 for a value that must be rejected (the
+  input was ignored or silently changed);
 * ``ok``: exit 0 with a good JSON object for a valid value;
 * ``unclean``: exit 2 but several stderr lines (usage dumps, warnings);
 * ``rejected_valid``: a clean error for a value listed as valid (reported, counted apart).
@@ -41,22 +40,43 @@ def _strict_json(text: str):
     return json.loads(text, parse_constant=bad)
 
 
-def null_paths(obj, path: str = "") -> set[str]:
-    """Paths (``a.b[]``) of ``null`` values without a ``<key>_reason`` sibling."""
+def null_paths(obj, path: str = "", explained: bool = False) -> set[str]:
+    """Paths (``a.b``, ``a.l[]``) of ``null`` values without their reason: a ``null`` under
+    key ``k`` needs a ``k_reason`` string beside it (a list or object whose own entries are
+    ``null``, e.g. ``{"mean": null, "std": null}`` over seeds: beside it); a ``k_reason`` may
+    itself be ``null`` only while ``k`` has a value. ``explained``: ``obj`` has its reason."""
     out: set[str] = set()
     if isinstance(obj, dict):
         for k, v in obj.items():
+            here = f"{path}.{k}"
+            if isinstance(k, str) and k.endswith("_reason"):
+                base = k.removesuffix("_reason")
+                if v is None and obj.get(base) is None:
+                    out.add(here)
+                elif v is not None and not isinstance(v, str):
+                    out.add(here + " (not a string)")
+                continue
+            has_reason = isinstance(obj.get(f"{k}_reason"), str)
             if v is None:
-                if f"{k}_reason" not in obj:
-                    out.add(f"{path}.{k}")
+                if not (has_reason or explained):
+                    out.add(here)
+            elif isinstance(v, list):
+                out |= _list_nulls(v, here, has_reason)
             else:
-                out |= null_paths(v, f"{path}.{k}")
+                out |= null_paths(v, here, has_reason)
     elif isinstance(obj, list):
-        for v in obj:
-            if v is None:
+        out |= _list_nulls(obj, path, False)
+    return out
+
+
+def _list_nulls(items: list, path: str, explained: bool) -> set[str]:
+    out: set[str] = set()
+    for v in items:
+        if v is None:
+            if not explained:
                 out.add(f"{path}[]")
-            else:
-                out |= null_paths(v, f"{path}[]")
+        else:
+            out |= null_paths(v, f"{path}[]")
     return out
 
 
@@ -76,9 +96,9 @@ def number_paths(obj, path: str = "") -> set[str]:
     return out
 
 
-def judge_success(stdout: str, base_numbers: set[str] | None) -> str | None:
-    """``None`` if ``stdout`` is exactly one JSON object with finite numbers (and no null
-    where the base run has a number), else what is wrong."""
+def judge_success(stdout: str) -> str | None:
+    """``None`` if ``stdout`` is exactly one JSON object with finite numbers and a reason
+    beside every ``null``, else what is wrong."""
     lines = [ln for ln in stdout.splitlines() if ln.strip()]
     if len(lines) != 1:
         return f"{len(lines)} stdout lines"
@@ -89,15 +109,13 @@ def judge_success(stdout: str, base_numbers: set[str] | None) -> str | None:
         return f"bad JSON: {exc}"
     if not isinstance(obj, dict):
         return "not a JSON object"
-    if base_numbers is not None:
-        nulls = null_paths(obj) & base_numbers
-        if nulls:
-            return f"null where a number belongs: {sorted(nulls)[:3]}"
+    nulls = null_paths(obj)
+    if nulls:
+        return f"null without its <name>_reason: {sorted(nulls)[:4]}"
     return None
 
 
-def classify(rc: int | None, stdout: str, stderr: str, ok: bool | None,
-             base_numbers: set[str] | None) -> tuple[str, str]:
+def classify(rc: int | None, stdout: str, stderr: str, ok: bool | None) -> tuple[str, str]:
     """(category, detail) of one finished (``rc``) or killed (``rc is None``) run."""
     if rc is None:
         return "hang", "timeout"
@@ -111,7 +129,7 @@ def classify(rc: int | None, stdout: str, stderr: str, ok: bool | None,
         if ok is True:
             return "rejected_valid", err_lines[0][:160]
         return "clean", err_lines[0][:160]
-    problem = judge_success(stdout, base_numbers)
+    problem = judge_success(stdout)
     if problem:
         return "garbage", problem
     if ok is False:
@@ -145,18 +163,11 @@ def main() -> int:
     a = ap.parse_args()
     fuzz_cases.ensure_tiny_notebooks()
     root = str(Path(a.root).resolve())
-    base_numbers: dict[str, set[str]] = {}
-    for cmd, argv in fuzz_cases.baselines().items():
-        rc, out, _, _ = run_one(argv, root, 60.0)
-        try:
-            base_numbers[cmd] = number_paths(_strict_json(out.strip().splitlines()[-1]))
-        except (ValueError, IndexError):
-            base_numbers[cmd] = set()
     cases = [c for c in fuzz_cases.cases() if a.only is None or a.only in c.id]
 
     def work(case):
         rc, out, err, secs = run_one(case.argv, root, a.timeout)
-        cat, detail = classify(rc, out, err, case.ok, base_numbers.get(case.cmd))
+        cat, detail = classify(rc, out, err, case.ok)
         return {"id": case.id, "argv": case.argv, "expect_ok": case.ok, "category": cat,
                 "detail": detail, "seconds": round(secs, 2)}
 

@@ -1,11 +1,13 @@
 """Fuzz every CLI option (issue 17.1), driven by the data in ``fuzz_cases.py``.
 
-Each case must either be rejected cleanly (exit 2, exactly one stderr line, no traceback,
-within 10 s) or, for a valid value, exit 0 with exactly one JSON object whose numbers are
-finite (a ``null`` only where the subcommand's base run has one too, or with a
-``<name>_reason`` beside it). Cases run in process through ``acmpc_lib.cli.main``; a few run
-as real subprocesses. Valid values of ``figures`` (a notebook kernel per case) are checked
-up to the end of argument validation in process, and once for real in a subprocess.
+Each case must either be rejected cleanly (exit 2, exactly one stderr line, no traceback)
+or, for a valid value, exit 0 with exactly one JSON object whose numbers are finite and
+where every ``null`` has its ``<name>_reason`` beside it (the base run of every subcommand
+is checked the same way). Cases run in process through ``acmpc_lib.cli.main``; a hang is
+caught by the suite's per-test timeout (pytest-timeout), not by timing the case. A few run
+as real subprocesses, killed at a deadline. Valid values of ``figures`` (a notebook kernel
+per case) are checked up to the end of argument validation in process, and once for real in
+a subprocess.
 """
 
 from __future__ import annotations
@@ -21,9 +23,9 @@ import pytest
 
 from acmpc_lib.cli import build_parser, main
 from tests.cli import fuzz_cases
-from tests.cli.fuzz_runner import classify, number_paths, run_one
+from tests.cli.fuzz_runner import classify, run_one
 
-LIMIT_S = 10.0
+LIMIT_S = 60.0  # deadline of a subprocess case (killed after it): a hang, not a speed limit
 ROOT = Path(__file__).resolve().parents[2]
 CASES = fuzz_cases.cases()
 # valid cases whose work is a kernel start: validated in process, run once as a subprocess
@@ -46,23 +48,6 @@ def run_in_process(argv: list[str]) -> tuple[int | None, str, str, float]:
     return rc, out.getvalue(), err.getvalue(), time.perf_counter() - start
 
 
-@pytest.fixture(scope="module")
-def base_numbers() -> dict[str, set[str]]:
-    """Paths of the numbers in each subcommand's base run (nulls there must stay numbers)."""
-    fuzz_cases.ensure_tiny_notebooks()
-    out = {}
-    for cmd, argv in fuzz_cases.baselines().items():
-        if cmd in VALIDATE_ONLY:
-            out[cmd] = set()
-            continue
-        rc, stdout, stderr, _ = run_in_process(argv)
-        assert rc == 0, f"base run {argv} failed: {stderr}"
-        import json
-
-        out[cmd] = number_paths(json.loads(stdout))
-    return out
-
-
 def _validate_only(argv: list[str]) -> tuple[int, str]:
     """Parse and run the subcommand's ``validate`` hook; (exit code, stderr)."""
     err = io.StringIO()
@@ -79,8 +64,20 @@ def _validate_only(argv: list[str]) -> tuple[int, str]:
     return 0, ""
 
 
+@pytest.mark.parametrize("cmd,argv", list(fuzz_cases.baselines().items()))
+def test_base_run_explains_every_null(cmd: str, argv: list[str]) -> None:
+    """Each subcommand's base run: one JSON object, every ``null`` with its reason."""
+    fuzz_cases.ensure_tiny_notebooks()
+    if cmd in VALIDATE_ONLY:
+        rc, out, err, _ = run_one(argv, str(ROOT), LIMIT_S)
+    else:
+        rc, out, err, _ = run_in_process(argv)
+    category, detail = classify(rc, out, err, True)
+    assert category == "ok", f"{argv}: {category}: {detail}"
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
-def test_fuzz_case(case: fuzz_cases.Case, base_numbers: dict[str, set[str]]) -> None:
+def test_fuzz_case(case: fuzz_cases.Case) -> None:
     fuzz_cases.ensure_tiny_notebooks()
     if case.cmd in VALIDATE_ONLY and case.ok is not False:
         rc, err = _validate_only(case.argv)
@@ -89,9 +86,8 @@ def test_fuzz_case(case: fuzz_cases.Case, base_numbers: dict[str, set[str]]) -> 
         else:
             assert rc in (0, 2) and "Traceback" not in err
         return
-    rc, out, err, secs = run_in_process(case.argv)
-    category, detail = classify(rc, out, err, case.ok, base_numbers.get(case.cmd))
-    assert secs < LIMIT_S, f"{case.argv} took {secs:.1f} s"
+    rc, out, err, _ = run_in_process(case.argv)
+    category, detail = classify(rc, out, err, case.ok)
     if case.ok is True:
         assert category == "ok", f"{case.argv}: {category}: {detail}"
     elif case.ok is False:
@@ -134,8 +130,8 @@ SUBPROCESS_CASES = [
 def test_fuzz_subprocess(argv: list[str], code: int) -> None:
     """The real process: exit code, one stderr line, no traceback, one JSON object."""
     fuzz_cases.ensure_tiny_notebooks()
-    rc, out, err, secs = run_one(argv, str(ROOT), 60.0 if argv[0] == "figures" else LIMIT_S)
-    category, detail = classify(rc, out, err, code == 0, None)
+    rc, out, err, _ = run_one(argv, str(ROOT), LIMIT_S)
+    category, detail = classify(rc, out, err, code == 0)
     assert rc == code, f"{argv}: rc={rc} {err}"
     assert category == ("ok" if code == 0 else "clean"), detail
     if argv[0] == "figures":
@@ -169,3 +165,16 @@ def test_a_non_finite_result_is_an_error_not_a_silent_null() -> None:
     for bad in (float("nan"), np.inf, np.array([0.0, -np.inf])):
         with pytest.raises(ACMPCError, match="non-finite number .* at 'r.x"):
             to_jsonable({"r": {"x": bad}})
+
+
+def test_the_null_check_names_every_unexplained_null() -> None:
+    from tests.cli.fuzz_runner import null_paths
+
+    ok = {"a": None, "a_reason": "why", "b": 1, "b_reason": None,
+          "l": [1, None], "l_reason": "why", "d": {"x": [2]},
+          "eta_c": {"mean": None, "std": None}, "eta_c_reason": "every seed: t_b = 0"}
+    assert null_paths(ok) == set()
+    bad = {"mu": None, "nu": None, "nu_reason": "why", "d": {"x": None}, "l": [None],
+           "t_reason": None, "s": 1, "s_reason": 3, "e": {"mean": None}, "e_reason": None}
+    assert null_paths(bad) == {".mu", ".d.x", ".l[]", ".t_reason", ".s_reason (not a string)",
+                               ".e.mean"}

@@ -58,3 +58,13 @@ def test_long_horizon_reaches_the_closed_form(capsys):
     assert abs(out["cost"] - closed) <= 1e-6 * closed
     # forward shooting cannot beat the direct optimum (chapter 2)
     assert out["shooting_cost"] >= out["direct_cost"] * (1 - 1e-9)
+
+
+def test_mu_and_nu_of_an_sqp_plan_are_null_with_their_reason(capsys):
+    out = _run(capsys, "--T", "2")
+    assert out["mu"] is None and out["nu"] is None
+    assert "SQP" in out["mu_reason"] and out["nu_reason"] == out["mu_reason"]
+    al = _run(capsys, "--T", "20", "--method", "al")
+    assert al["mu"] > 0 and al["nu"] > 0 and "mu_reason" not in al and "nu_reason" not in al
+    exact = _run(capsys, "--T", "20", "--cost-to-go", "exact")
+    assert exact["cost_to_go_nu"] is None and "equalities" in exact["cost_to_go_nu_reason"]
