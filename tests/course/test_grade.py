@@ -1,5 +1,10 @@
-"""The grader on synthetic submissions (solved, unsolved, raising, endless, broken, edited)
-and on one real chapter (its hand-out: nothing solved; its solution: everything solved)."""
+"""The grader on synthetic submissions (solved, unsolved, raising, endless, broken, edited,
+with an ipywidgets ``interact``) and on a real widget chapter, chapter 7 (its hand-out:
+nothing solved; its solution: everything solved).
+
+The two chapter 7 runs are also the suite's execution of ``07_closed_loop.ipynb`` and its
+solutions notebook (the root ``conftest.py`` leaves them out of nbval): a run with status
+``ok`` means every cell ran without raising, which is what nbval checks."""
 
 from __future__ import annotations
 
@@ -13,11 +18,15 @@ import nbformat
 import pytest
 
 from acmpc_lib.cli import main
-from acmpc_lib.course.chapters import find_root, load_chapters
+from acmpc_lib.course.chapters import find_root, load_chapters, strip_notebook
 from acmpc_lib.course.grade import MISSING, NOT_YET, SOLVED, grade_file
 from tests.course.synthetic import chapter, write_course
 
 ROOT = Path(__file__).resolve().parents[2]
+# a student who explores with a slider before answering: nbclient's Output-widget mimic
+# must handle the interact's comm messages (it raised KeyError(<comm id>) in chapter 7)
+WIDGET = ("import ipywidgets as widgets\n\ndef show(a=3):\n    print('a =', a)\n\n"
+          "widgets.interact(show, a=widgets.IntSlider(3, 1, 9));\n")
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +43,7 @@ def graded(tmp_path_factory):
     nbformat.write(chapter(42, "arm", ex1_prefix="while True:\n    pass\n"),
                    sub / "looper_01_demo.ipynb")
     nbformat.write(chapter(42, "arm", drop_check_1=True), sub / "deleter_01_demo.ipynb")
+    nbformat.write(chapter(42, "arm", ex1_prefix=WIDGET), sub / "slider_01_demo.ipynb")
     (sub / "broken_01_demo.ipynb").write_text("{ this is not json")
     named = chapter(42, "arm")
     named.metadata["acmpc"] = {"chapter": "01_demo", "student": "Dana Doe"}
@@ -60,14 +70,15 @@ def by_student(result):
 
 def test_every_submission_gets_a_status(result):
     subs = by_student(result)
-    assert set(subs) == {"solver", "idle", "raiser", "looper", "deleter", "broken", "Dana Doe",
-                         "mystery"}
+    assert set(subs) == {"solver", "idle", "raiser", "looper", "deleter", "slider", "broken",
+                         "Dana Doe", "mystery"}
     assert subs["solver"]["status"] == "ok" and subs["idle"]["status"] == "ok"
+    assert subs["slider"]["status"] == "ok", subs["slider"]["detail"]
     assert subs["raiser"]["status"] == "cell errors"
     assert subs["looper"]["status"] == "timeout"
     assert subs["broken"]["status"] == "not a notebook"
     assert subs["mystery"]["status"] == "unknown chapter"
-    assert result["summary"]["submissions"] == 8
+    assert result["summary"]["submissions"] == 9
 
 
 def test_verdicts(result):
@@ -77,6 +88,7 @@ def test_verdicts(result):
         return {k: v["verdict"] for k, v in subs[name]["exercises"].items()}
 
     assert verdicts("solver") == {"1.1": SOLVED, "1.2": SOLVED}
+    assert verdicts("slider") == {"1.1": SOLVED, "1.2": SOLVED}
     assert subs["solver"]["score"] == 2 and subs["solver"]["max_score"] == 2
     assert verdicts("Dana Doe") == {"1.1": SOLVED, "1.2": SOLVED}
     assert verdicts("idle") == {"1.1": NOT_YET, "1.2": NOT_YET}
@@ -97,10 +109,10 @@ def test_gradebook_and_feedback_files(graded, result):
     tmp, out, _ = graded
     rows = list(csv.DictReader(out.open()))
     # one row per student and exercise; the unknown chapter gets one row saying so
-    assert len(rows) == 7 * 2 + 1
+    assert len(rows) == 8 * 2 + 1
     assert {(r["student"], r["exercise"]) for r in rows if r["verdict"] == SOLVED} == {
         ("solver", "1.1"), ("solver", "1.2"), ("Dana Doe", "1.1"), ("Dana Doe", "1.2"),
-        ("deleter", "1.2")}
+        ("deleter", "1.2"), ("slider", "1.1"), ("slider", "1.2")}
     assert {r["status"] for r in rows if r["student"] == "looper"} == {"timeout"}
     fb = Path(result["summary"]["feedback_dir"])
     assert fb == tmp / "gradebook_feedback"
@@ -122,14 +134,25 @@ def test_bad_grader_input_is_one_line_exit_2(what, tmp_path, capsys):
     assert not (tmp_path / "g.csv").exists()
 
 
+#: the widget chapter graded for real (five interact sliders), and the files graded
+WIDGET_CHAPTER = "07_closed_loop"
+GRADED_NOTEBOOKS = (f"notebooks/{WIDGET_CHAPTER}.ipynb",
+                    f"notebooks/solutions/{WIDGET_CHAPTER}_solutions.ipynb")
+
+
 @pytest.mark.parametrize("kind", ["handout", "solution"])
-def test_real_chapter(kind, tmp_path):
-    """Chapter 1 as handed out (nothing solved) and its solution (everything solved)."""
-    chapters = load_chapters(find_root(str(ROOT)), ["01_"])
-    path = (ROOT / "notebooks" / "01_komo_structure.ipynb" if kind == "handout"
-            else ROOT / "notebooks" / "solutions" / "01_komo_structure_solutions.ipynb")
+def test_real_widget_chapter(kind, tmp_path):
+    """Chapter 7 as a student hands it in: the hand-out copy (nothing solved) and the
+    solution notebook (everything solved), named like a submission."""
+    chapters = load_chapters(find_root(str(ROOT)), [WIDGET_CHAPTER[:3]])
+    source = ROOT / GRADED_NOTEBOOKS[0 if kind == "handout" else 1]
+    nb = strip_notebook(nbformat.read(source, as_version=4),
+                        chapter=WIDGET_CHAPTER if kind == "handout" else None)
+    path = tmp_path / f"alice_{WIDGET_CHAPTER}.ipynb"
+    nbformat.write(nb, path)
     r = grade_file(path, chapters, ROOT, timeout=100)
-    assert r.chapter == "01_komo_structure" and r.status == "ok", r.detail
+    assert r.chapter == WIDGET_CHAPTER and r.student == "alice"
+    assert r.status == "ok", f"{source.name}: {r.detail}"
     verdicts = {k: e.verdict for k, e in r.exercises.items()}
     assert set(verdicts) == {e.id for e in chapters[0].exercises} and len(verdicts) >= 2
     expected = SOLVED if kind == "solution" else NOT_YET
