@@ -74,6 +74,11 @@ def test_bad_arguments_raise_library_errors(plan_result):
 
 
 XIS = (0.0, 0.01, 0.025, 0.1)
+# (xi, rho) of the grid XIS x {0, 1} that chapter 6 does not compute: its cells 4-5 assert the
+# same property (relative excess < 1e-6, no fallback, |x - x*| < 1e-4, feasible) for rho = 0
+# and xi = 0, 0.025, 0.1, on the same sweeps; executing them here as well was the same check
+# twice. xi = 0.01 is in the chapter only with FULL = True.
+NOT_IN_CHAPTER_6 = [(0.01, 0.0), (0.01, 1.0), (0.0, 1.0), (0.025, 1.0), (0.1, 1.0)]
 
 
 @pytest.fixture(scope="module")
@@ -82,8 +87,7 @@ def plans():
     return {xi: generate_trajectory(TaskConfig(xi=xi)) for xi in XIS}
 
 
-@pytest.mark.parametrize("rho", [0.0, 1.0])
-@pytest.mark.parametrize("xi", XIS)
+@pytest.mark.parametrize("xi,rho", NOT_IN_CHAPTER_6)
 def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, xi, rho):
     """The plan is a fixed point of every step QP, also where V_{t+H} is indefinite and had
     to be projected (re-centred at the plan): shooting with H = 1 .. 50 reproduces the
