@@ -26,7 +26,9 @@ def _run(capsys, *argv: str) -> dict:
 
 def _check_ocp(ocp: dict) -> None:
     assert OCP_KEYS <= set(ocp)
-    assert set(ocp["costs"]) == {"sqp", "al", "ipopt", "komo"}
+    assert {k for k in ocp["costs"] if not k.endswith("_reason")} == {"sqp", "al", "ipopt", "komo"}
+    for name in ("ipopt", "komo"):   # a peer that did not run: null with its reason beside
+        assert (ocp["costs"][name] is None) == (f"{name}_reason" in ocp["costs"])
     for name in ("sqp", "al"):
         assert isinstance(ocp[f"{name}_s"], float) and ocp[f"{name}_s"] > 0
         assert isinstance(ocp["costs"][name], float)
@@ -45,6 +47,7 @@ def _check_scaling(scaling: dict, peers_present: bool) -> None:
             assert all(t > 0 for t in scaling[f"{name}_s"])
         else:
             assert scaling[f"{name}_s"] == [None, None, None]
+            assert "not installed" in scaling[f"{name}_s_reason"]
             assert scaling["ratio_to_ipopt"]["sqp"] == [None, None, None]
 
 

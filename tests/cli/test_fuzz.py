@@ -2,9 +2,10 @@
 
 Each case must either be rejected cleanly (exit 2, exactly one stderr line, no traceback)
 or, for a valid value, exit 0 with exactly one JSON object whose numbers are finite and
-where every ``null`` has its ``<name>_reason`` beside it (the base run of every subcommand
-is checked the same way). Cases run in process through ``acmpc_lib.cli.main``; a hang is
-caught by the suite's per-test timeout (pytest-timeout), not by timing the case. A few run
+where every ``null`` has its ``<name>_reason`` beside it (the base run of a subcommand that
+has no valid case is checked the same way). Cases run in process through
+``acmpc_lib.cli.main``; a hang is caught by the suite's per-test timeout (pytest-timeout),
+not by timing the case. A few run
 as real subprocesses, killed at a deadline. Valid values of ``figures`` (a notebook kernel
 per case) are checked up to the end of argument validation in process, and once for real in
 a subprocess.
@@ -64,14 +65,20 @@ def _validate_only(argv: list[str]) -> tuple[int, str]:
     return 0, ""
 
 
-@pytest.mark.parametrize("cmd,argv", list(fuzz_cases.baselines().items()))
-def test_base_run_explains_every_null(cmd: str, argv: list[str]) -> None:
-    """Each subcommand's base run: one JSON object, every ``null`` with its reason."""
+# subcommands whose JSON no valid case below shows (every case of theirs is a bad value, or
+# may fail): their base run is checked on its own; ``figures`` runs for real in
+# test_fuzz_subprocess
+ONLY_IN_BASE_RUN = sorted({c.cmd for c in CASES} - {c.cmd for c in CASES if c.ok is True}
+                          - VALIDATE_ONLY)
+
+
+@pytest.mark.parametrize("cmd", ONLY_IN_BASE_RUN)
+def test_base_run_explains_every_null(cmd: str) -> None:
+    """The base run of a subcommand without a valid case: one JSON object, every ``null``
+    with its reason."""
     fuzz_cases.ensure_tiny_notebooks()
-    if cmd in VALIDATE_ONLY:
-        rc, out, err, _ = run_one(argv, str(ROOT), LIMIT_S)
-    else:
-        rc, out, err, _ = run_in_process(argv)
+    argv = fuzz_cases.baselines()[cmd]
+    rc, out, err, _ = run_in_process(argv)
     category, detail = classify(rc, out, err, True)
     assert category == "ok", f"{argv}: {category}: {detail}"
 
