@@ -96,10 +96,10 @@ def _wait_for_idle_kernel(page, seconds: float) -> None:
     pytest.fail("the chapter's kernel did not become idle", pytrace=False)
 
 
-# longer than the suite's 120 s: this test starts JupyterLab (up to 120 s), then chapter 7 runs
-# all its cells in the browser's kernel before the slider is moved; each wait has its own
-# deadline below, this is the bound on their sum
-@pytest.mark.timeout(300)
+# longer than the suite's 120 s: this test starts JupyterLab (deadline 120 s), runs all of
+# chapter 7 in the browser's kernel (deadline 300 s: 15 s on an idle machine, over 150 s on a
+# loaded one) and redraws after a slider move (120 s); this bounds their sum
+@pytest.mark.timeout(600)
 def test_chapter7_runs_and_a_slider_redraws(browser, lab):
     base, token = lab
     context = browser.new_context(viewport={"width": 1400, "height": 1000})
@@ -123,10 +123,10 @@ def _drive(page, base: str, token: str) -> None:
     page.locator(".lm-MenuBar-itemLabel", has_text="Run").first.click()
     page.locator(".lm-Menu-itemLabel", has_text="Run All Cells").first.click()
     slider = page.locator(".widget-slider .noUi-handle, .widget-slider input[type=range]").first
-    slider.wait_for(state="attached", timeout=150_000)
-    page.wait_for_function(f"({_OUTPUT_IMAGES})().length > 0", timeout=150_000)
+    slider.wait_for(state="attached", timeout=300_000)
+    page.wait_for_function(f"({_OUTPUT_IMAGES})().length > 0", timeout=300_000)
     page.locator(".jp-Notebook-ExecutionIndicator[data-status='idle']").first.wait_for(
-        timeout=150_000)
+        timeout=300_000)
     before = page.evaluate(_OUTPUT_IMAGES)
     slider.scroll_into_view_if_needed()
     page.screenshot(path=str(SHOTS / "lab_ch07_before_slider.png"))

@@ -140,6 +140,9 @@ GRADED_NOTEBOOKS = (f"notebooks/{WIDGET_CHAPTER}.ipynb",
                     f"notebooks/solutions/{WIDGET_CHAPTER}_solutions.ipynb")
 
 
+# longer than the suite's 120 s: one test executes all of chapter 7 (15-30 s on an idle
+# machine, over 100 s on a loaded one), with a grading budget of 240 s for the notebook
+@pytest.mark.timeout(300)
 @pytest.mark.parametrize("kind", ["handout", "solution"])
 def test_real_widget_chapter(kind, tmp_path):
     """Chapter 7 as a student hands it in: the hand-out copy (nothing solved) and the
@@ -150,7 +153,7 @@ def test_real_widget_chapter(kind, tmp_path):
                         chapter=WIDGET_CHAPTER if kind == "handout" else None)
     path = tmp_path / f"alice_{WIDGET_CHAPTER}.ipynb"
     nbformat.write(nb, path)
-    r = grade_file(path, chapters, ROOT, timeout=100)
+    r = grade_file(path, chapters, ROOT, timeout=240)
     assert r.chapter == WIDGET_CHAPTER and r.student == "alice"
     assert r.status == "ok", f"{source.name}: {r.detail}"
     verdicts = {k: e.verdict for k, e in r.exercises.items()}

@@ -107,6 +107,10 @@ def test_scenario_repeats_are_bit_identical_in_one_process_and_across_jobs():
     assert _same_bits(_without_timing(once), _without_timing(jobs2))
 
 
+# longer than the suite's 120 s: two fresh processes each import the library, plan the task and
+# run two seeds of scenario 1 (about 10 s each on an idle machine, over 50 s on a loaded one);
+# each has its own 140 s deadline
+@pytest.mark.timeout(300)
 def test_scenario_cli_gives_the_same_json_in_two_processes():
     import json
     import os
@@ -120,6 +124,6 @@ def test_scenario_cli_gives_the_same_json_in_two_processes():
     outs = []
     for jobs in ("1", "2"):
         res = subprocess.run(cmd + ["--jobs", jobs], capture_output=True, text=True, env=env,
-                             timeout=55, check=True)  # two runs within the 120 s test limit
+                             timeout=140, check=True)
         outs.append(json.loads(res.stdout))
     assert _same_bits(_without_timing(outs[0]), _without_timing(outs[1]))
