@@ -298,7 +298,20 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         params["H"] = None
         params["H_reason"] = ("no controller named 'acmpc' ran; the horizon of each one is "
                               "in params.horizons")
+    if config.seam == "exact":  # the exact seam has no weight: say so, do not report 0.8
+        params["seam_weight"] = None
+    for name, why in PARAM_REASONS.items():
+        if params.get(name, 0) is None:
+            params[f"{name}_reason"] = why
     return result
+
+
+#: why a scenario parameter can be ``null`` (``<name>_reason`` beside it in ``params``)
+PARAM_REASONS = {
+    "q0_sim": "the simulator starts at the plan's start",
+    "disturbance_force": "this scenario has no push on the end-effector",
+    "seam_weight": "the exact seam matches the next position only; it has no velocity weight",
+}
 
 
 def format_text(result: dict[str, Any]) -> None:

@@ -96,6 +96,10 @@ def _wait_for_idle_kernel(page, seconds: float) -> None:
     pytest.fail("the chapter's kernel did not become idle", pytrace=False)
 
 
+# longer than the suite's 120 s: this test starts JupyterLab (deadline 120 s), runs all of
+# chapter 7 in the browser's kernel (deadline 300 s: 15 s on an idle machine, over 150 s on a
+# loaded one) and redraws after a slider move (120 s); this bounds their sum
+@pytest.mark.timeout(600)
 def test_chapter7_runs_and_a_slider_redraws(browser, lab):
     base, token = lab
     context = browser.new_context(viewport={"width": 1400, "height": 1000})

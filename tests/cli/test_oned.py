@@ -75,3 +75,13 @@ def test_the_T_x_H_cap_admits_what_it_says():
 
     check_shooting_work(10000, 50)
     check_shooting_work(707, 707)
+
+
+def test_mu_and_nu_of_an_sqp_plan_are_null_with_their_reason(capsys):
+    out = _run(capsys, "--T", "2")
+    assert out["mu"] is None and out["nu"] is None
+    assert "SQP" in out["mu_reason"] and out["nu_reason"] == out["mu_reason"]
+    al = _run(capsys, "--T", "20", "--method", "al")
+    assert al["mu"] > 0 and al["nu"] > 0 and "mu_reason" not in al and "nu_reason" not in al
+    exact = _run(capsys, "--T", "20", "--cost-to-go", "exact")
+    assert exact["cost_to_go_nu"] is None and "equalities" in exact["cost_to_go_nu_reason"]
