@@ -28,6 +28,7 @@ LONGEST_FIRST = [
     "notebooks/06_forward_shooting.ipynb",
     "tests/browser/test_lab.py",
     "tests/studies/test_sweep.py",
+    "tests/studies/test_smooth_loop.py",
     "tests/course/test_grade.py",
     "tests/studies/test_shooting_task.py",
     "tests/cli/test_fuzz.py",
