@@ -9,13 +9,24 @@ JSON mime type :data:`FEEDBACK_MIME` next to markdown and plain text. Because ma
 ``print`` their feedback instead of displaying it, a feedback additionally publishes that JSON
 bundle (and only it) when it is created inside a kernel whose environment has
 ``ACMPC_GRADING=1``; the grader sets that variable, a student's JupyterLab does not.
+
+The grader does not believe those verdicts: a student's kernel can publish any JSON it likes.
+A check decorated with :func:`handover` adds the data it was called with (plain JSON, see
+:func:`encode_answer`) to its feedback's ``answer``; the grader decodes that payload in its own
+process and runs the course's own check on it (``acmpc_lib.course.grade``). The decorated
+check gives the student exactly the feedback it gave before.
 """
 
 from __future__ import annotations
 
+import contextvars
+import functools
+import inspect
+import math
 import os
 import re
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 #: the mime type of a verdict in a notebook output: ``{"exercise", "id", "solved", "message"}``
@@ -47,9 +58,11 @@ class ExerciseFeedback:
     exercise: str
     solved: bool
     message: str
+    #: the JSON payload of the call that produced this feedback (:func:`handover`), or None
+    answer: dict | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
-        if os.environ.get(GRADING_ENV) == "1":
+        if os.environ.get(GRADING_ENV) == "1" and not _IN_HANDOVER.get():
             _publish_for_grader(self)
 
     def __str__(self) -> str:
@@ -57,8 +70,11 @@ class ExerciseFeedback:
 
     def as_json(self) -> dict[str, Any]:
         """The JSON payload of :data:`FEEDBACK_MIME`."""
-        return {"exercise": self.exercise, "id": exercise_id(self.exercise),
-                "solved": bool(self.solved), "message": self.message}
+        out = {"exercise": self.exercise, "id": exercise_id(self.exercise),
+               "solved": bool(self.solved), "message": self.message}
+        if self.answer is not None:
+            out["answer"] = self.answer
+        return out
 
     def _repr_markdown_(self) -> str:
         icon = "✅" if self.solved else "⏳"
@@ -90,3 +106,133 @@ def correct(exercise: str, message: str) -> ExerciseFeedback:
 def not_yet(exercise: str, message: str, hint: str) -> ExerciseFeedback:
     """Feedback for an unsolved (or wrongly solved) exercise, with a hint."""
     return ExerciseFeedback(exercise, False, f"Not yet solved: {message} Hint: {hint}")
+
+
+# --- the answer hand-over: plain JSON, decoded by the grader in its own process -------------
+
+#: True while a :func:`handover` check runs: the feedbacks it builds are not published, the
+#: one it returns is (with its ``answer``)
+_IN_HANDOVER: contextvars.ContextVar[bool] = contextvars.ContextVar("acmpc_handover",
+                                                                      default=False)
+#: decoding limits: nesting depth, numbers and characters in one payload
+MAX_DEPTH, MAX_ITEMS, MAX_CHARS = 16, 200_000, 100_000
+
+
+class AnswerEncodingError(ValueError):
+    """A value with no plain-JSON form (the check's input cannot be handed to the grader),
+    or a payload that is not one :func:`encode_answer` could have written."""
+
+
+def encode_answer(value: Any) -> Any:
+    """``value`` as plain JSON: ``None``, booleans, numbers, strings and lists stay as they
+    are; a non-finite float becomes ``{"$float": "nan" | "inf" | "-inf"}``, a tuple
+    ``{"$tuple": [...]}``, a numpy array ``{"$array": nested list, "dtype": kind}`` and a
+    mapping ``{"$dict": [[key, value], ...]}`` (keys: strings or numbers). Anything else
+    (library objects, functions) raises :class:`AnswerEncodingError`."""
+    import numpy as np
+
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, np.generic) and not isinstance(value, np.complexfloating):
+        return encode_answer(value.item())
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        return value if math.isfinite(value) else {"$float": str(value)}
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "biuf":
+            raise AnswerEncodingError(f"an array of dtype {value.dtype} has no JSON form")
+        kind = {"b": "bool", "i": "int", "u": "int", "f": "float"}[value.dtype.kind]
+        data = value.astype(float).tolist() if kind == "float" else value.tolist()
+        return {"$array": _finite(data), "dtype": kind}
+    if isinstance(value, tuple):
+        return {"$tuple": [encode_answer(v) for v in value]}
+    if isinstance(value, list):
+        return [encode_answer(v) for v in value]
+    if isinstance(value, dict):
+        if not all(isinstance(k, (str, int, float)) for k in value):
+            raise AnswerEncodingError("a mapping whose keys are not strings or numbers")
+        return {"$dict": [[encode_answer(k), encode_answer(v)] for k, v in value.items()]}
+    raise AnswerEncodingError(f"a {type(value).__name__} has no JSON form")
+
+
+def _finite(data: Any) -> Any:
+    if isinstance(data, list):
+        return [_finite(d) for d in data]
+    if isinstance(data, float) and not math.isfinite(data):
+        return {"$float": str(data)}
+    return data
+
+
+def decode_answer(data: Any) -> Any:
+    """The value :func:`encode_answer` encoded; anything else (unknown forms, too deep, too
+    many items) raises :class:`AnswerEncodingError`. Only builds numbers, strings, lists,
+    tuples, dicts and numpy arrays: a payload can carry data, never code."""
+    import numpy as np
+
+    budget = [MAX_ITEMS]
+
+    def walk(d: Any, depth: int) -> Any:
+        budget[0] -= 1
+        if budget[0] < 0 or depth > MAX_DEPTH:
+            raise AnswerEncodingError("the answer payload is too large or too deeply nested")
+        if d is None or isinstance(d, (bool, int)):
+            return d
+        if isinstance(d, float):
+            return d
+        if isinstance(d, str):
+            if len(d) > MAX_CHARS:
+                raise AnswerEncodingError("a string in the answer payload is too long")
+            return d
+        if isinstance(d, list):
+            return [walk(v, depth + 1) for v in d]
+        if isinstance(d, dict) and set(d) == {"$float"} and d["$float"] in ("nan", "inf",
+                                                                             "-inf"):
+            return float(d["$float"])
+        if isinstance(d, dict) and set(d) == {"$tuple"} and isinstance(d["$tuple"], list):
+            return tuple(walk(v, depth + 1) for v in d["$tuple"])
+        if isinstance(d, dict) and set(d) == {"$dict"} and isinstance(d["$dict"], list):
+            pairs = [walk(p, depth + 1) for p in d["$dict"]]
+            if not all(isinstance(p, list) and len(p) == 2 and isinstance(p[0], (str, int, float))
+                       for p in pairs):
+                raise AnswerEncodingError("a $dict entry is not a [key, value] pair")
+            return {k: v for k, v in pairs}
+        if isinstance(d, dict) and set(d) == {"$array", "dtype"} and d["dtype"] in (
+                "bool", "int", "float"):
+            values = walk(d["$array"], depth + 1)
+            try:
+                return np.array(values, dtype={"bool": bool, "int": np.int64,
+                                               "float": float}[d["dtype"]])
+            except (TypeError, ValueError, OverflowError) as exc:
+                raise AnswerEncodingError(f"a ragged or mistyped $array: {exc}") from None
+        raise AnswerEncodingError(f"unknown form in the answer payload: {str(d)[:80]}")
+
+    return walk(data, 0)
+
+
+def handover(check: Callable[..., ExerciseFeedback]) -> Callable[..., ExerciseFeedback]:
+    """Decorate a check whose inputs are plain data: the returned feedback carries
+    ``answer = {"check": name, "args": [...], "kwargs": {...}}`` (see :func:`encode_answer`),
+    or ``{"check": name, "unencodable": why}`` when an input has no JSON form. The verdict
+    and message the student sees do not change. ``check.__wrapped__`` is the bare check,
+    which the grader runs on the decoded payload."""
+    signature = inspect.signature(check)
+
+    @functools.wraps(check)
+    def wrapper(*args: Any, **kwargs: Any) -> ExerciseFeedback:
+        token = _IN_HANDOVER.set(True)
+        try:
+            feedback = check(*args, **kwargs)
+        finally:
+            _IN_HANDOVER.reset(token)
+        try:
+            signature.bind(*args, **kwargs)
+            answer: dict = {"check": check.__name__,
+                            "args": [encode_answer(a) for a in args],
+                            "kwargs": {k: encode_answer(v) for k, v in kwargs.items()}}
+        except (AnswerEncodingError, TypeError, RecursionError) as exc:
+            answer = {"check": check.__name__, "unencodable": str(exc)[:200]}
+        return replace(feedback, answer=answer)
+
+    wrapper.handover = True  # type: ignore[attr-defined]
+    return wrapper

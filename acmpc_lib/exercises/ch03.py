@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
 from acmpc_lib.exercises.answers import AnswerError, parse_integer, parse_number, require_type
 from acmpc_lib.exercises.ch01 import task_switched_off
 from acmpc_lib.komo import KOMOProblem
@@ -37,6 +37,7 @@ def end_eigenvalue(nu: float, T: int = 50) -> float:
     return float(np.linalg.eigvalsh(ctg.V[T - 1])[-1])
 
 
+@handover
 def check_end_eigenvalue(nu: float | None, prediction: float | None) -> ExerciseFeedback:
     """Exercise 3.1: predict the largest eigenvalue of ``V_{T-1}`` for a penalty ``nu``.
 

@@ -15,7 +15,7 @@ import re
 import numpy as np
 
 from acmpc_lib.errors import ACMPCError
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
 from acmpc_lib.exercises.answers import AnswerError, parse_integer, parse_number
 
 #: 7.1: the settling time to reach [s] and the largest horizon that still counts as "short".
@@ -60,6 +60,7 @@ def _scenario3(name: str, horizon: int | None, **overrides):
     return _run3(name, horizon, **overrides)[0]
 
 
+@handover
 def check_compliant_horizon(H: int) -> ExerciseFeedback:
     """7.1: is ``H`` a short horizon (``<= 20``) with ``t_b >= 0.15 s`` in scenario 3?"""
     ex = "7.1 compliant horizon"
@@ -96,6 +97,7 @@ def check_compliant_horizon(H: int) -> ExerciseFeedback:
                    f"{m.cost:.4f}.{extra}")
 
 
+@handover
 def check_soft_pid(omega: float) -> ExerciseFeedback:
     """7.2: does the PID with bandwidth ``omega`` [rad/s] reach ``t_b >= 0.2 s``?"""
     ex = "7.2 soft PID"

@@ -13,13 +13,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
 from acmpc_lib.exercises.answers import AnswerError, describe, parse_array
 
 #: 8.2: the step at which the end-effector stiffness is inspected.
 SOFT_START_STEP = 5
 
 
+@handover
 def check_cartesian_stiffness(K_x: np.ndarray, K_q: np.ndarray, J: np.ndarray
                               ) -> ExerciseFeedback:
     """8.1: is ``K_x`` the end-effector stiffness of the joint stiffness ``K_q`` at ``J``?"""
