@@ -17,8 +17,11 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,11 +81,15 @@ def error_line(output: dict) -> str:
 
 def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
                      env: dict[str, str] | None = None, allow_errors: bool = True,
-                     store_widget_state: bool = False, hidden_cells: int = 0) -> Execution:
+                     store_widget_state: bool = False, hidden_cells: int = 0,
+                     kernel_prefix: Callable[[Path], list[str]] | None = None) -> Execution:
     """Execute ``nb`` (modified in place) with ``workdir`` as the kernel's cwd.
 
-    timeout: the whole notebook's budget [s] (kernel start-up excluded); each cell gets what
-    is left of it. env: the kernel's environment (default :func:`kernel_env`).
+    timeout: the whole notebook's budget [s] (kernel start-up excluded), a hard limit: each
+    cell gets what is left of it, and at the deadline the kernel's process group is killed
+    whatever the cells do. env: the kernel's environment (default :func:`kernel_env`).
+    kernel_prefix: given the folder of the kernel's sockets and connection file, the command
+    put in front of the kernel's own (the grader's sandbox, :mod:`acmpc_lib.course.sandbox`).
     With ``allow_errors=False`` execution stops at the first raising cell. hidden_cells: the
     number of set-up cells the caller put in front (and removes again): cell numbers in
     ``detail`` are counted without them.
@@ -93,12 +100,14 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
     deadline: list[float] = []
     current: list[int] = [-1]
 
-    def remaining(cell: dict) -> int:
+    def remaining(cell: dict) -> float:
         if not deadline:
             deadline.append(time.monotonic() + timeout)
         current[0] = next((i for i, c in enumerate(nb["cells"]) if c is cell),
                           current[0] + hidden_cells) - hidden_cells
-        return max(1, int(round(deadline[0] - time.monotonic())))
+        # nbclient reads 0 as "no timeout": past the deadline a cell gets 10 ms, and the
+        # watchdog below has killed the kernel by then anyway
+        return max(0.01, deadline[0] - time.monotonic())
 
     # The kernel talks over Unix sockets in a private folder, not TCP ports: with several
     # kernels starting at once (pytest workers, a class's submissions) a TCP port picked for
@@ -108,7 +117,10 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
 
     sockets = tempfile.mkdtemp(prefix="acmpc-kernel-")
     km = AsyncKernelManager(kernel_name="python3", transport="ipc",
-                            ip=str(Path(sockets) / "kernel"))
+                            ip=str(Path(sockets) / "kernel"),
+                            connection_file=str(Path(sockets) / "kernel.json"))
+    if kernel_prefix is not None:
+        km.kernel_spec_manager = _PrefixedSpecs(prefix=kernel_prefix(Path(sockets)))
     # The Output widget that nbclient mimics (``interact`` draws into one) writes its outputs
     # into nbclient's widget state; without that state every output of an interact raises
     # KeyError(<comm id>) inside nbclient. So the state is always kept, and dropped from the
@@ -119,13 +131,26 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
                             store_widget_state=True, record_timing=False,
                             resources={"metadata": {"path": str(workdir)}})
     process: list = []
+    killed: list[bool] = []
+
+    finished: list[bool] = []
+
+    def kill_at_deadline() -> None:
+        if process and not finished and process[0].poll() is None:
+            killed.append(True)
+            _killpg(process[0])
+
+    watchdog = threading.Timer(timeout, kill_at_deadline)
+    watchdog.daemon = True
 
     def started(**_):
         provisioner = getattr(km, "provisioner", None)
         if getattr(provisioner, "process", None) is not None:
             process.append(provisioner.process)
+            watchdog.start()
 
     client.on_notebook_start = started
+    client.on_notebook_complete = lambda **_: finished.append(True)
     start = time.perf_counter()
     status, detail, stopped = "ok", "every cell ran", None
     try:
@@ -149,8 +174,13 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
         status, stopped = "kernel died", current[0]
         detail = f"execution failed: {type(exc).__name__}: {exc}".splitlines()[0]
     finally:
+        watchdog.cancel()
         _stop_kernel(km, client, process[0] if process else None)
         shutil.rmtree(sockets, ignore_errors=True)
+    if killed:
+        status, stopped = "timeout", current[0]
+        detail = (f"did not finish within {timeout:g} s (killed at the deadline in cell "
+                  f"{stopped})")
     if not store_widget_state:
         nb.get("metadata", {}).pop("widgets", None)
     seconds = time.perf_counter() - start
@@ -193,11 +223,40 @@ def _stop_kernel(km, client, process: subprocess.Popen | None) -> None:
     if process is None:
         return
     if process.poll() is None:
-        try:
-            os.killpg(process.pid, signal.SIGKILL)  # the kernel leads its own session
-        except OSError:
-            process.kill()
+        _killpg(process)
     try:
         process.wait(timeout=SHUTDOWN_TIMEOUT)
     except subprocess.TimeoutExpired:
         pass
+
+
+def _killpg(process: subprocess.Popen) -> None:
+    try:
+        os.killpg(process.pid, signal.SIGKILL)  # the kernel leads its own session
+    except OSError:
+        process.kill()
+
+
+def _prefixed_specs():
+    from jupyter_client.kernelspec import KernelSpecManager
+
+    class PrefixedSpecs(KernelSpecManager):
+        """Kernel specs whose command starts with ``prefix`` (and names this Python)."""
+
+        def __init__(self, prefix: list[str], **kw) -> None:
+            super().__init__(**kw)
+            self.prefix = prefix
+
+        def get_kernel_spec(self, kernel_name: str):
+            spec = super().get_kernel_spec(kernel_name)
+            argv = list(spec.argv)
+            if argv and argv[0] in {"python", "python3", f"python3.{sys.version_info[1]}"}:
+                argv[0] = sys.executable
+            spec.argv = [*self.prefix, *argv]
+            return spec
+
+    return PrefixedSpecs
+
+
+def _PrefixedSpecs(prefix: list[str]):  # noqa: N802 - a class built on first use
+    return _prefixed_specs()(prefix)
