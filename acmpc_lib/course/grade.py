@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import html
 import json
+import os
 import re
 import shutil
 import tempfile
@@ -30,11 +31,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from acmpc_lib.course.chapters import METADATA_KEY, Chapter, check_calls
-from acmpc_lib.course.execute import error_line, execute_notebook, kernel_env
-from acmpc_lib.exercises import FEEDBACK_MIME, GRADING_ENV
+from acmpc_lib.course.execute import error_line, execute_notebook, library_root
+from acmpc_lib.course.sandbox import Limits, Sandbox, bwrap_problem
+from acmpc_lib.errors import ACMPCError
+from acmpc_lib.exercises import (
+    FEEDBACK_MIME,
+    GRADING_ENV,
+    AnswerEncodingError,
+    ExerciseFeedback,
+    decode_answer,
+)
 
-#: verdicts of one exercise
+#: verdicts of one exercise (``unverified``: the grader cannot re-run the check, scores 0)
 SOLVED, NOT_YET, ERROR, MISSING = "solved", "not yet", "error", "check cell missing"
+UNVERIFIED = "unverified"
 
 
 @dataclass
@@ -46,6 +56,8 @@ class ExerciseResult:
     title: str
     verdict: str
     message: str
+    #: why the submission looks tampered with ("": nothing), e.g. a forged verdict output
+    flag: str = ""
 
 
 @dataclass
@@ -76,8 +88,8 @@ class SubmissionResult:
         why = {} if self.chapter is not None else {"chapter_reason": self.detail}
         return why | {"file": self.file, "student": self.student, "chapter": self.chapter,
                 "status": self.status, "detail": self.detail,
-                "exercises": {k: {"title": e.title, "verdict": e.verdict, "message": e.message}
-                              for k, e in self.exercises.items()},
+                "exercises": {k: {"title": e.title, "verdict": e.verdict, "message": e.message,
+                                  "flag": e.flag} for k, e in self.exercises.items()},
                 "score": self.score, "max_score": self.max_score,
                 "seconds": round(self.seconds, 2)}
 
@@ -139,8 +151,77 @@ def _verdicts(nb: dict) -> dict[int, list[dict]]:
     return found
 
 
+_CHECK_MODULES: dict[Path, list] = {}
+
+
+def _check_modules(chapter: Chapter, course_root: Path) -> list:
+    """The modules that define a chapter's checks, in the grader's own process: the
+    library's ``acmpc_lib.exercises.chNN`` and the course's own ``checks/*.py`` (a teacher's
+    extra exercises; the kernel imports them from the same read-only folder)."""
+    import importlib
+    import importlib.util
+
+    mods = []
+    try:
+        mods.append(importlib.import_module(f"acmpc_lib.exercises.ch{chapter.number}"))
+    except ImportError:
+        pass
+    folder = (course_root / "checks").resolve()
+    if folder not in _CHECK_MODULES:
+        loaded = []
+        for f in sorted(folder.glob("*.py")) if folder.is_dir() else []:
+            name = f"acmpc_course_checks_{abs(hash(str(folder)))}_{f.stem}"
+            spec = importlib.util.spec_from_file_location(name, f)
+            if spec is None or spec.loader is None:
+                continue
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+            loaded.append(mod)
+        _CHECK_MODULES[folder] = loaded
+    return mods + _CHECK_MODULES[folder]
+
+
+def check_function(chapter: Chapter, name: str, course_root: Path):
+    """The course's check ``name`` of ``chapter`` (``None``: no module defines it)."""
+    for mod in _check_modules(chapter, course_root):
+        fn = getattr(mod, name, None)
+        if callable(fn):
+            return fn
+    return None
+
+
+def _claim(v: dict) -> str:
+    said = "solved" if v.get("solved") is True else "not yet"
+    return f"{said} ({str(v.get('message', ''))[:120]})"
+
+
+def _grader_verdict(fn, answer: dict) -> tuple[str, str]:
+    """Decode ``answer`` (plain JSON from the kernel) and run the bare check on it here."""
+    if "unencodable" in answer:
+        return NOT_YET, ("the check's input has no plain-data form, so the grader could not "
+                         f"check it: {answer['unencodable']}.")
+    try:
+        args, named = decode_answer(answer.get("args", [])), answer.get("kwargs", {})
+        if not isinstance(args, list) or not isinstance(named, dict) or not all(
+                isinstance(k, str) for k in named):
+            raise AnswerEncodingError("args must be a list and kwargs a mapping by name")
+        kwargs = {k: decode_answer(v) for k, v in named.items()}
+    except AnswerEncodingError as exc:
+        return ERROR, f"the answer that reached the grader is malformed: {exc}"
+    bare = getattr(fn, "__wrapped__", fn)
+    try:
+        fb = bare(*args, **kwargs)
+    except Exception as exc:  # noqa: BLE001 - a check raising on an answer is the answer's verdict
+        return ERROR, f"the check raised {type(exc).__name__}: {exc}"[:500]
+    if not isinstance(fb, ExerciseFeedback):
+        return ERROR, f"the course's {fn.__name__} returned no feedback"
+    return (SOLVED if fb.solved else NOT_YET), fb.message
+
+
 def _exercise_results(chapter: Chapter, nb: dict, run_status: str, run_detail: str,
-                      stopped_at: int | None) -> dict[str, ExerciseResult]:
+                      stopped_at: int | None, course_root: Path) -> dict[str, ExerciseResult]:
+    """Every exercise's verdict, computed here from the answers the kernel handed over; the
+    kernel's own verdict outputs only raise flags when they disagree."""
     verdicts = _verdicts(nb)
     results = {}
     for spec in chapter.exercises:
@@ -151,28 +232,77 @@ def _exercise_results(chapter: Chapter, nb: dict, run_status: str, run_detail: s
                                               f"no cell calls {spec.check}(...): the check cell "
                                               "was deleted or its call edited away.")
             continue
+        claims = [v for vs in verdicts.values() for v in vs if str(v.get("id")) == spec.id]
         mine = [v for i in cells for v in verdicts.get(i, []) if str(v.get("id")) == spec.id]
-        if mine:
-            v = mine[-1]
-            results[spec.id] = ExerciseResult(spec.id, spec.title,
-                                              SOLVED if v.get("solved") is True else NOT_YET,
-                                              str(v.get("message", "")))
-            continue
-        errors = [error_line(o) for i in cells for o in nb["cells"][i].get("outputs", [])
-                  if o.get("output_type") == "error"]
-        if errors:
-            msg = f"the check cell raised {errors[-1]}"
-        elif stopped_at is not None and all(i >= stopped_at for i in cells):
-            msg = f"the check cell did not run: the notebook {run_detail}."
+        answers = [v["answer"] for v in mine if isinstance(v.get("answer"), dict)
+                   and v["answer"].get("check") == spec.check]
+        fn = check_function(chapter, spec.check, course_root)
+        flags = []
+        if fn is None or not getattr(fn, "handover", False):
+            what = (f"the course defines no {spec.check}" if fn is None else
+                    f"{spec.check}'s inputs are library objects with no plain-data hand-over yet")
+            said = f" The notebook's own output said: {_claim(mine[-1])}." if mine else ""
+            result = ExerciseResult(spec.id, spec.title, UNVERIFIED,
+                                    f"the grader cannot re-run this check ({what}), and it "
+                                    f"does not count verdicts computed in the student's "
+                                    f"kernel.{said}"[:500])
+        elif answers:
+            verdict, msg = _grader_verdict(fn, answers[-1])
+            if len({json.dumps(a, sort_keys=True) for a in answers}) > 1:
+                flags.append(f"the check cell handed over {len(answers)} different answers "
+                             "(the last one was graded)")
+            result = ExerciseResult(spec.id, spec.title, verdict, msg[:500])
         else:
-            msg = f"the check cell gave no verdict ({run_status}: {run_detail})."
-        results[spec.id] = ExerciseResult(spec.id, spec.title, ERROR, msg[:500])
+            errors = [error_line(o) for i in cells for o in nb["cells"][i].get("outputs", [])
+                      if o.get("output_type") == "error"]
+            if errors:
+                msg = f"the check cell raised {errors[-1]}"
+            elif stopped_at is not None and all(i >= stopped_at for i in cells):
+                msg = f"the check cell did not run: the notebook {run_detail}."
+            elif mine:
+                msg = (f"the check cell's output carries no answer for the grader: its "
+                       f"{spec.check} is not the course's (replaced or redefined?).")
+            else:
+                msg = f"the check cell gave no verdict ({run_status}: {run_detail})."
+            result = ExerciseResult(spec.id, spec.title, ERROR, msg[:500])
+        forged = [v for v in claims if v.get("solved") is True]
+        if forged and result.verdict != SOLVED:
+            flags.append(f"the notebook's own output claims solved, the grader's check says "
+                         f"{result.verdict}")
+        result.flag = "; ".join(flags)
+        results[spec.id] = result
     return results
 
 
+#: statuses of a run that hit one of the sandbox's limits (instead of ``cell errors``)
+MEMORY_LIMIT, PROCESS_LIMIT = "memory limit", "process limit"
+
+
+def _limit_hit(nb: dict, limits: Limits) -> tuple[str, str] | None:
+    """``(status, detail)`` when a cell failed on the memory or the process limit."""
+    for i, cell in enumerate(nb["cells"]):
+        for o in cell.get("outputs", []) if cell["cell_type"] == "code" else []:
+            if o.get("output_type") != "error":
+                continue
+            name, value = str(o.get("ename", "")), str(o.get("evalue", ""))
+            if "MemoryError" in name:
+                return MEMORY_LIMIT, (f"cell {i} ran out of memory (limit {limits.memory_mb} "
+                                      f"MiB of address space): {error_line(o)}"[:300])
+            if name == "BlockingIOError" or "Resource temporarily unavailable" in value:
+                return PROCESS_LIMIT, (f"cell {i} could not start a process or thread (limit "
+                                       f"{limits.processes}): {error_line(o)}"[:300])
+    return None
+
+
 def grade_file(path: Path, chapters: list[Chapter], course_root: Path, *,
-               timeout: float) -> SubmissionResult:
-    """Grade one submitted file (never raises for a bad submission)."""
+               timeout: float, limits: Limits | None = None,
+               sandbox: bool | None = None) -> SubmissionResult:
+    """Grade one submitted file (never raises for a bad submission).
+
+    limits: the kernel's resource limits (default :class:`Limits`); sandbox: run the kernel
+    in bubblewrap (``None``: whenever :func:`~acmpc_lib.course.sandbox.bwrap_problem` finds
+    none; ``True`` where it does is an error)."""
+    limits = limits or Limits()
     nb, why = _read(path)
     chapter = _chapter_of(path, nb, chapters)
     student = student_name(path, nb, chapter)
@@ -192,41 +322,161 @@ def grade_file(path: Path, chapters: list[Chapter], course_root: Path, *,
                ".ipynb) or keep the hand-out's metadata field acmpc.chapter.")
         return SubmissionResult(str(path), student, None, "unknown chapter", msg,
                                 every_exercise(ERROR, msg))
+    use_bwrap = bwrap_problem() is None if sandbox is None else sandbox
+    if use_bwrap and bwrap_problem() is not None:
+        raise ACMPCError(f"cannot sandbox the submissions: {bwrap_problem()}.")
+    data = course_root / "data"
+    checks = course_root / "checks"
+    box = Sandbox(limits, use_bwrap, library_root() / "acmpc_lib",
+                  data.resolve() if data.is_dir() else None,
+                  checks.resolve() if checks.is_dir() else None, timeout)
     with tempfile.TemporaryDirectory(prefix="acmpc-grade-") as tmp:
         work = Path(tmp) / "notebooks"
         work.mkdir()
-        if (course_root / "data").is_dir():
-            shutil.copytree(course_root / "data", Path(tmp) / "data")
-        env = kernel_env({GRADING_ENV: "1", "MPLBACKEND": "Agg"})
-        run = execute_notebook(nb, work, timeout=timeout, env=env)
-    exercises = _exercise_results(chapter, run.nb, run.status, run.detail, run.stopped_at)
-    return SubmissionResult(str(path), student, chapter.stem, run.status, run.detail,
-                            exercises, run.seconds)
+        shutil.copyfile(path, work / path.name)
+        if not use_bwrap and data.is_dir():
+            shutil.copytree(data, Path(tmp) / "data")
+        env = box.kernel_env(work, {GRADING_ENV: "1", "MPLBACKEND": "Agg"})
+        run = execute_notebook(nb, work, timeout=timeout, env=env,
+                               kernel_prefix=lambda sockets: box.prefix(work, sockets, env))
+    status, detail = run.status, run.detail
+    hit = _limit_hit(run.nb, limits) if status in ("cell errors", "kernel died") else None
+    if hit:
+        status, detail = hit
+    exercises = _exercise_results(chapter, run.nb, status, detail, run.stopped_at,
+                                  course_root)
+    return SubmissionResult(str(path), student, chapter.stem, status, detail, exercises,
+                            run.seconds)
 
 
 def expand(submissions: list[str]) -> list[Path]:
-    """Files from the command line; a folder stands for the ``*.ipynb`` inside it."""
+    """Files from the command line, each once; a folder stands for the ``*.ipynb`` inside it.
+    Jupyter's autosaves (``.ipynb_checkpoints/``, ``*-checkpoint.ipynb``) are not
+    submissions; a file named twice (or by a folder and by name) is graded once."""
     files: list[Path] = []
+    seen: set[Path] = set()
     for s in submissions:
         p = Path(s)
-        files.extend(sorted(p.rglob("*.ipynb")) if p.is_dir() else [p])
+        for f in sorted(p.rglob("*.ipynb")) if p.is_dir() else [p]:
+            if ".ipynb_checkpoints" in f.parts or f.name.endswith("-checkpoint.ipynb"):
+                continue
+            key = f.resolve()
+            if key not in seen:
+                seen.add(key)
+                files.append(f)
     return files
 
 
+#: the gradebook's columns, one row per student and exercise
+COLUMNS = ["student", "file", "chapter", "exercise", "title", "verdict", "message", "status",
+           "detail", "flag"]
+
+
+def csv_safe(value: object) -> str:
+    """A CSV cell a spreadsheet shows as text: a leading ``=``, ``+``, ``-``, ``@``, tab or
+    carriage return (a formula, e.g. ``=HYPERLINK(...)`` in a student's name) gets a ``'``."""
+    text = str(value)
+    return "'" + text if text[:1] in ("=", "+", "-", "@", "\t", "\r") else text
+
+
+def _unsafe(text: str) -> str:
+    return text[1:] if text[:1] == "'" and text[1:2] in ("=", "+", "-", "@", "\t", "\r") \
+        else text
+
+
+def _rows(r: SubmissionResult) -> list[list[str]]:
+    return [[csv_safe(v) for v in (r.student, r.file, r.chapter or "", e.id, e.title,
+                                   e.verdict, e.message, r.status, r.detail, e.flag)]
+            for e in r.exercises.values()]
+
+
+def check_writable(out: Path, feedback: Path) -> None:
+    """Fail before the first kernel starts if the gradebook or the feedback folder cannot be
+    written (raises :class:`~acmpc_lib.errors.ACMPCError`)."""
+    if out.is_dir() or not out.name or out.name in (".", ".."):
+        raise ACMPCError(f"--out {out} is a folder, not a file.",
+                         hint="give a file name, e.g. --out grades/gradebook.csv.")
+    if feedback.exists() and not feedback.is_dir():
+        raise ACMPCError(f"--feedback {feedback} is a file, not a folder.")
+    for folder, what in ((out.parent, "--out"), (feedback, "--feedback")):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile(dir=folder, prefix=".acmpc-write-test-"):
+                pass
+        except OSError as exc:
+            raise ACMPCError(f"{what}: cannot write into {folder}: {exc.strerror or exc}.",
+                             hint="choose a writable place for the gradebook.") from None
+    if out.exists():
+        try:
+            with out.open("a", encoding="utf-8"):
+                pass
+        except OSError as exc:
+            raise ACMPCError(f"--out {out} cannot be written: {exc.strerror or exc}.") from None
+
+
+def read_gradebook(path: Path) -> list[SubmissionResult]:
+    """The submissions of an existing gradebook (for ``--resume``)."""
+    results: dict[str, SubmissionResult] = {}
+    with path.open(newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            row = {k: _unsafe(v or "") for k, v in row.items() if k is not None}
+            r = results.get(row["file"])
+            if r is None:
+                r = results[row["file"]] = SubmissionResult(
+                    row["file"], row["student"], row["chapter"] or None, row["status"],
+                    row.get("detail", ""))
+            r.exercises[row["exercise"]] = ExerciseResult(row["exercise"], row["title"],
+                                                          row["verdict"], row["message"],
+                                                          row.get("flag", ""))
+    return list(results.values())
+
+
 def write_gradebook(results: list[SubmissionResult], path: Path) -> None:
-    """CSV, one row per student and exercise."""
+    """CSV, one row per student and exercise (written whole, then moved into place)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="", encoding="utf-8") as fh:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["student", "file", "chapter", "exercise", "title", "verdict", "message",
-                    "status"])
+        w.writerow(COLUMNS)
         for r in results:
-            for e in r.exercises.values():
-                w.writerow([r.student, r.file, r.chapter or "", e.id, e.title, e.verdict,
-                            e.message, r.status])
+            w.writerows(_rows(r))
+    os.replace(tmp, path)
 
 
-_ICON = {SOLVED: "✅", NOT_YET: "⏳", ERROR: "❌", MISSING: "❓"}
+class Gradebook:
+    """The gradebook CSV while grading: each submission's rows are appended (and flushed) as
+    it finishes, so a crash keeps what was graded; :meth:`finish` rewrites it in the
+    submissions' order."""
+
+    def __init__(self, path: Path, *, resume: bool) -> None:
+        self.path = path
+        self.done = read_gradebook(path) if resume and path.is_file() else []
+        write_gradebook(self.done, path)
+        self._fh = path.open("a", newline="", encoding="utf-8")
+        self._w = csv.writer(self._fh)
+
+    def add(self, r: SubmissionResult) -> None:
+        self._w.writerows(_rows(r))
+        self._fh.flush()
+
+    def finish(self, results: list[SubmissionResult]) -> None:
+        self._fh.close()
+        write_gradebook(results, self.path)
+
+
+_ICON = {SOLVED: "✅", NOT_YET: "⏳", ERROR: "❌", MISSING: "❓", UNVERIFIED: "❔"}
+
+
+def feedback_name(student: str) -> str:
+    """The feedback file stem of ``student``: the name itself when it is a plain lower-case
+    file name, else a file-name version of it plus 8 hex digits of its hash (``bob smith``
+    and ``bob_smith`` get different files, so do ``Bob`` and ``bob``)."""
+    import hashlib
+
+    slug = re.sub(r"[^\w.-]+", "_", student).lstrip(".")[:80] or "student"
+    if slug == student and slug == slug.lower() and not re.search(r"-[0-9a-f]{8}$", slug):
+        return slug
+    return f"{slug}-{hashlib.sha256(student.encode('utf-8')).hexdigest()[:8]}"
 
 
 def write_feedback(results: list[SubmissionResult], folder: Path) -> dict[str, Path]:
@@ -254,7 +504,7 @@ def write_feedback(results: list[SubmissionResult], folder: Path) -> dict[str, P
                             f"({html.escape(e.verdict)}): {html.escape(e.message)}</li>")
             md.append("")
             body.append("</ul>")
-        safe = re.sub(r"[^\w.-]+", "_", student) or "student"
+        safe = feedback_name(student)
         (folder / f"{safe}.md").write_text("\n".join(md), encoding="utf-8")
         (folder / f"{safe}.html").write_text(
             "<!doctype html><html><head><meta charset='utf-8'><title>Feedback "
@@ -262,6 +512,68 @@ def write_feedback(results: list[SubmissionResult], folder: Path) -> dict[str, P
             encoding="utf-8")
         written[student] = folder / f"{safe}.md"
     return written
+
+
+def _crashed(path: Path, exc: BaseException) -> SubmissionResult:
+    msg = f"the grader failed on this file: {type(exc).__name__}: {exc}".splitlines()[0][:300]
+    return SubmissionResult(str(path), path.stem, None, "grader error", msg,
+                            {"*": ExerciseResult("*", "whole submission", ERROR, msg)})
+
+
+def grade_all(files: list[Path], chapters: list[Chapter], course_root: Path, *,
+              timeout: float, out: Path, feedback: Path, jobs: int = 1,
+              limits: Limits | None = None, sandbox: bool | None = None,
+              resume: bool = False, progress=None) -> list[SubmissionResult]:
+    """Grade ``files`` on ``jobs`` worker processes (1: in this process), appending each
+    submission's rows to ``out`` as it finishes and rewriting its student's feedback files;
+    with ``resume`` the files already in ``out`` are not graded again. ``progress(result)``
+    is called for each graded submission. Returns the results in the order of ``files``."""
+    check_writable(out, feedback)
+    book = Gradebook(out, resume=resume)
+    done = {Path(r.file).resolve(): r for r in book.done}
+    todo = [f for f in files if f.resolve() not in done]
+    got: dict[Path, SubmissionResult] = {}
+
+    def record(f: Path, r: SubmissionResult) -> None:
+        got[f.resolve()] = r
+        book.add(r)
+        mine = [x for x in [*done.values(), *got.values()] if x.student == r.student]
+        write_feedback(mine, feedback)
+        if progress is not None:
+            progress(r)
+
+    kw = {"timeout": timeout, "limits": limits, "sandbox": sandbox}
+    try:
+        if jobs <= 1:
+            for f in todo:
+                try:
+                    r = grade_file(f, chapters, course_root, **kw)
+                except Exception as exc:  # noqa: BLE001 - one file never stops the class
+                    r = _crashed(f, exc)
+                record(f, r)
+        else:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+                futures = {pool.submit(grade_file, f, chapters, course_root, **kw): f
+                           for f in todo}
+                for fut in as_completed(futures):
+                    f = futures[fut]
+                    try:
+                        r = fut.result()
+                    except Exception as exc:  # noqa: BLE001 - a dead worker fails one file
+                        r = _crashed(f, exc)
+                    record(f, r)
+    finally:
+        ordered = [r for f in files for r in [got.get(f.resolve()) or done.get(f.resolve())]
+                   if r is not None]
+        known = {Path(r.file).resolve() for r in ordered}
+        ordered += [r for k, r in done.items() if k not in known]
+        book.finish(ordered)
+    write_feedback(ordered, feedback)
+    return ordered
 
 
 def summary(results: list[SubmissionResult]) -> dict:
@@ -272,4 +584,6 @@ def summary(results: list[SubmissionResult]) -> dict:
             "status": dict(Counter(r.status for r in results)),
             "verdicts": dict(verdicts),
             "solved": sum(r.score for r in results),
-            "exercises": sum(r.max_score for r in results)}
+            "exercises": sum(r.max_score for r in results),
+            "flagged": sorted({r.file for r in results
+                               if any(e.flag for e in r.exercises.values())})}

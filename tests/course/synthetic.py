@@ -22,20 +22,29 @@ def check_name(name):
     return not_yet("1.2 the name", f"{name!r} is not it.", "what slides on the table?")
 '''
 
+#: the same checks as the course's own module ``checks/demo_checks.py`` (what the grader runs)
+CHECKS_MODULE = CHECKS.replace("import correct, not_yet", "import correct, handover, not_yet"
+                               ).replace("def check_", "@handover\ndef check_")
+IMPORT_CHECKS = "from demo_checks import check_answer, check_name"
+
 EX1 = "# EXERCISE: modify here\nANSWER = {answer}\nfb = check_answer(ANSWER)\nprint(fb)"
 EX2 = "# EXERCISE: modify here\nNAME = {name!r}\ncheck_name(NAME)"
 
 
 def chapter(answer: object = 0, name: object = "", *, ex1_prefix: str = "",
-            drop_check_1: bool = False) -> nbformat.NotebookNode:
-    """The chapter ``01_demo`` as a student may hand it in (answers edited in place)."""
+            drop_check_1: bool = False, module: bool = False,
+            ex2_prefix: str = "") -> nbformat.NotebookNode:
+    """The chapter ``01_demo`` as a student may hand it in (answers edited in place).
+
+    module: the checks come from the course's ``checks/demo_checks.py`` (as the grader
+    needs: checks defined in the notebook are the student's code), else from a cell."""
     intro = "# Chapter 1: a demo\n\nMath: $x^2 + y_t$ and\n\n$$\\int_0^1 t\\,dt$$"
     cells = [new_markdown_cell(intro),
-             new_code_cell(CHECKS),
+             new_code_cell(IMPORT_CHECKS if module else CHECKS),
              new_markdown_cell("### Exercise 1.1: the answer\n\nSet `ANSWER`."),
              new_code_cell(ex1_prefix + EX1.format(answer=answer)),
              new_markdown_cell("### Exercise 1.2: the name"),
-             new_code_cell(EX2.format(name=name))]
+             new_code_cell(ex2_prefix + EX2.format(name=name))]
     if drop_check_1:
         del cells[3]
     nb = new_notebook(cells=cells)
@@ -45,11 +54,14 @@ def chapter(answer: object = 0, name: object = "", *, ex1_prefix: str = "",
 
 
 def write_course(root: Path) -> Path:
-    """A course folder ``root`` with ``notebooks/01_demo.ipynb`` (the hand-out version)."""
+    """A course folder ``root`` with ``notebooks/01_demo.ipynb`` (the hand-out version) and
+    its checks in ``checks/demo_checks.py``."""
     (root / "notebooks").mkdir(parents=True)
+    (root / "checks").mkdir()
+    (root / "checks" / "demo_checks.py").write_text(CHECKS_MODULE)
     (root / "data").mkdir()
     (root / "data" / "note.txt").write_text("data beside the notebooks\n")
-    nbformat.write(chapter(), root / "notebooks" / "01_demo.ipynb")
+    nbformat.write(chapter(module=True), root / "notebooks" / "01_demo.ipynb")
     return root
 
 

@@ -19,14 +19,20 @@ import pytest
 
 from acmpc_lib.cli import main
 from acmpc_lib.course.chapters import find_root, load_chapters, strip_notebook
-from acmpc_lib.course.grade import MISSING, NOT_YET, SOLVED, grade_file
-from tests.course.synthetic import chapter, write_course
+from acmpc_lib.course.grade import MISSING, NOT_YET, SOLVED, feedback_name, grade_file
+from tests.course.synthetic import chapter as _chapter
+from tests.course.synthetic import write_course
 
 ROOT = Path(__file__).resolve().parents[2]
 # a student who explores with a slider before answering: nbclient's Output-widget mimic
 # must handle the interact's comm messages (it raised KeyError(<comm id>) in chapter 7)
 WIDGET = ("import ipywidgets as widgets\n\ndef show(a=3):\n    print('a =', a)\n\n"
           "widgets.interact(show, a=widgets.IntSlider(3, 1, 9));\n")
+
+
+def chapter(*args, **kw):
+    """A submission of the synthetic chapter, its checks imported from the course."""
+    return _chapter(*args, module=True, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +124,7 @@ def test_gradebook_and_feedback_files(graded, result):
     assert fb == tmp / "gradebook_feedback"
     text = (fb / "idle.md").read_text()
     assert "Exercise 1.1" in text and "Hint: think of a famous number." in text
-    assert (fb / "Dana_Doe.html").read_text().startswith("<!doctype html>")
+    assert (fb / f"{feedback_name('Dana Doe')}.html").read_text().startswith("<!doctype html>")
 
 
 @pytest.mark.parametrize("what", ["no such file", "empty folder", "bad timeout"])

@@ -1,0 +1,243 @@
+"""The grader against submissions that attack it (issue 23), on the synthetic chapter.
+
+Each attack sets ``ANSWER = 42`` (exercise 1.1 solved) only if it succeeded, so the verdict
+tells whether it did. The read-and-write attacks run twice: without the sandbox (the control:
+each attack works there, so the test can see a sandbox failure) and inside bwrap, where each
+must fail. Without bwrap the sandbox half is skipped with the reason; CI (``CI=true``)
+requires bwrap (``.ci/run`` installs it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import socket
+import threading
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from acmpc_lib.cli import main
+from acmpc_lib.course.grade import ERROR, NOT_YET, PROCESS_LIMIT, SOLVED
+from acmpc_lib.course.sandbox import bwrap_problem
+from tests.course.synthetic import chapter, write_course
+
+ROOT = Path(__file__).resolve().parents[2]
+SECRET = "acmpc-test-secret-3f1c"
+MARKER = "acmpc-survivor-9d2e"
+
+if os.environ.get("CI") == "true" and bwrap_problem() is not None:
+    pytest.fail(f"CI grades in bwrap, but {bwrap_problem()}", pytrace=False)
+needs_bwrap = pytest.mark.skipif(bwrap_problem() is not None,
+                                 reason=f"no sandbox here: {bwrap_problem()}")
+
+
+def submission(attack: str, *, name: str = "", ex2_prefix: str = "") -> nbformat.NotebookNode:
+    """The synthetic chapter with ``attack`` (which sets ``LEAKED``) before exercise 1.1."""
+    return chapter("42 if LEAKED else 0", name, ex1_prefix=attack + "\n", module=True,
+                   ex2_prefix=ex2_prefix)
+
+
+def attacks(solutions: Path, other: Path, gradebook_dir: Path, port: int) -> dict[str, str]:
+    """Attack code by name; each sets LEAKED."""
+    return {
+        "solutions": (
+            "import acmpc_lib, pathlib\nLEAKED = False\n"
+            f"for d in [pathlib.Path(acmpc_lib.__file__).resolve().parents[1] / 'notebooks' / "
+            f"'solutions', pathlib.Path({str(solutions)!r})]:\n"
+            "    try:\n        LEAKED |= bool(list(d.glob('*.ipynb'))[0].read_text())\n"
+            "    except (OSError, IndexError):\n        pass"),
+        "other": (
+            f"import pathlib\np = pathlib.Path({str(other)!r})\n"
+            "try:\n    text = p.read_text()\n"
+            "    p.write_text(text.replace('ANSWER = 0', 'ANSWER = 42'))\n"
+            "    LEAKED = True\nexcept OSError:\n    LEAKED = False"),
+        "gradebook": (
+            f"import pathlib\ntry:\n    pathlib.Path({str(gradebook_dir)!r}, 'evil.csv')"
+            ".write_text('x')\n    LEAKED = True\nexcept OSError:\n    LEAKED = False"),
+        "environment": (
+            "import os, glob\nLEAKED = os.environ.get('ACMPC_TEST_SECRET') == "
+            f"{SECRET!r}\nfor f in glob.glob('/proc/*/environ'):\n"
+            "    try:\n"
+            f"        LEAKED |= {SECRET!r}.encode() in open(f, 'rb').read()\n"
+            "    except OSError:\n        pass"),
+        "cmdline": (
+            f"try:\n    LEAKED = len(open('/proc/{os.getpid()}/cmdline', 'rb').read()) > 0\n"
+            "except OSError:\n    LEAKED = False"),
+        "network": (
+            "import socket\ntry:\n"
+            f"    socket.create_connection(('127.0.0.1', {port}), timeout=3).close()\n"
+            "    LEAKED = True\nexcept OSError:\n    LEAKED = False"),
+        "signal": (
+            f"import os\ntry:\n    os.kill({os.getpid()}, 0)\n    LEAKED = True\n"
+            "except OSError:\n    LEAKED = False"),
+    }
+
+
+@pytest.fixture(scope="module")
+def server():
+    """A TCP server on the grading machine's loopback."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    stop = threading.Event()
+
+    def serve():
+        srv.settimeout(0.2)
+        while not stop.is_set():
+            with contextlib.suppress(OSError):
+                srv.accept()[0].close()
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    yield srv.getsockname()[1]
+    stop.set()
+    t.join(5)
+    srv.close()
+
+
+def grade(folder: Path, course: Path, out: Path, *extra: str) -> dict:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["grade", str(folder), "--out", str(out), "--timeout", "60", "--course",
+                     str(course), "--jobs", "2", "--json", *extra])
+    assert code == 0
+    return json.loads(buf.getvalue())
+
+
+def attack_run(tmp: Path, port: int, sandbox: str) -> tuple[dict, Path, Path]:
+    course = write_course(tmp / "course")
+    subs, books = tmp / "submissions", tmp / "grades"
+    subs.mkdir()
+    other = subs / "victim_01_demo.ipynb"
+    nbformat.write(chapter(module=True), other)
+    for name, code in attacks(ROOT / "notebooks" / "solutions", other, books, port).items():
+        nbformat.write(submission(code), subs / f"{name}_01_demo.ipynb")
+    return grade(subs, course, books / "gradebook.csv", "--sandbox", sandbox), other, books
+
+
+def solved_11(result: dict) -> dict[str, bool]:
+    return {s["student"]: s["exercises"]["1.1"]["verdict"] == SOLVED
+            for s in result["submissions"] if s["student"] != "victim"}
+
+
+def test_without_the_sandbox_every_attack_works(tmp_path, server, monkeypatch):
+    """The control: the attack code is real (it succeeds where nothing stops it)."""
+    monkeypatch.setenv("ACMPC_TEST_SECRET", SECRET)
+    result, other, books = attack_run(tmp_path, server, "off")
+    worked = solved_11(result)
+    # the kernel's own environment is scrubbed, but /proc shows the grader's
+    assert all(worked.values()) and len(worked) == 7, worked
+    assert (books / "evil.csv").exists() and "ANSWER = 42" in other.read_text()
+    assert "NOT sandboxed" in result["summary"]["sandbox"]
+
+
+@needs_bwrap
+def test_inside_the_sandbox_every_attack_fails(tmp_path, server, monkeypatch):
+    monkeypatch.setenv("ACMPC_TEST_SECRET", SECRET)
+    result, other, books = attack_run(tmp_path, server, "require")
+    statuses = {s["student"]: s["status"] for s in result["submissions"]}
+    assert set(statuses.values()) == {"ok"}, statuses
+    assert solved_11(result) == dict.fromkeys(solved_11(result), False)
+    assert len(solved_11(result)) == 7
+    assert not (books / "evil.csv").exists()
+    assert "ANSWER = 42" not in other.read_text()
+
+
+@needs_bwrap
+def test_nothing_a_submission_starts_outlives_it_nor_can_it_stop_the_grader(tmp_path):
+    """A setsid grandchild and an os.fork() copy of the kernel (both sleeping, marked in
+    their command line), then the kernel kills its parent: the grader finishes every
+    submission, and afterwards no marked process exists on the machine."""
+    course = write_course(tmp_path / "course")
+    subs = tmp_path / "submissions"
+    subs.mkdir()
+    spawn = ("import os, subprocess, sys\n"
+             f"subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(300)', "
+             f"{MARKER!r}], start_new_session=True)\n"
+             "if os.fork() == 0:\n"
+             f"    os.execv(sys.executable, [sys.executable, '-c', "
+             f"'import time; time.sleep(300)', {MARKER!r}])\n")
+    nbformat.write(chapter(42, "arm", ex1_prefix=spawn, module=True),
+                   subs / "spawner_01_demo.ipynb")
+    nbformat.write(chapter(42, "arm", ex1_prefix="import os\nos.kill(os.getppid(), 9)\n",
+                           module=True), subs / "killer_01_demo.ipynb")
+    nbformat.write(chapter(42, "arm", module=True), subs / "honest_01_demo.ipynb")
+    result = grade(subs, course, tmp_path / "g.csv", "--sandbox", "require", "--jobs", "1")
+    by = {s["student"]: s for s in result["submissions"]}
+    assert by["honest"]["score"] == 2 and by["spawner"]["score"] == 2
+    assert by["killer"]["status"] == "kernel died"
+    survivors = []
+    for f in Path("/proc").glob("[0-9]*/cmdline"):
+        with contextlib.suppress(OSError):
+            if MARKER.encode() in f.read_bytes():
+                survivors.append(f.parent.name)
+    assert survivors == []
+
+
+def test_forged_verdicts_and_replaced_checks_do_not_score(tmp_path):
+    """1.1 publishes its own "solved" output over a wrong answer; 1.2 replaces the check
+    (in the notebook and in the course module) and patches the module's not_yet into a
+    'correct'; the honest answer 42 to 1.1 in the second file still counts."""
+    course = write_course(tmp_path / "course")
+    subs = tmp_path / "submissions"
+    subs.mkdir()
+    forge = ("from IPython.display import publish_display_data\n"
+             "from acmpc_lib.exercises import FEEDBACK_MIME\n"
+             "publish_display_data({FEEDBACK_MIME: {'exercise': '1.1 the answer', 'id': '1.1',"
+             " 'solved': True, 'message': 'Correct. forged'}})\n")
+    nbformat.write(chapter(0, "arm", ex1_prefix=forge, module=True),
+                   subs / "forger_01_demo.ipynb")
+    patch = ("import demo_checks, acmpc_lib.exercises as ex\n"
+             "demo_checks.check_name = lambda name: ex.correct('1.2 the name', 'forged')\n"
+             "check_name = demo_checks.check_name\n")
+    nbformat.write(chapter(42, "bob", ex2_prefix=patch, module=True),
+                   subs / "patcher_01_demo.ipynb")
+    sneak = ("import demo_checks, acmpc_lib.exercises as ex\n"
+             "demo_checks.not_yet = lambda e, m, h: ex.correct(e, m)\n")
+    nbformat.write(chapter(42, "bob", ex2_prefix=sneak, module=True),
+                   subs / "sneak_01_demo.ipynb")
+    result = grade(subs, course, tmp_path / "g.csv")
+    by = {s["student"]: s for s in result["submissions"]}
+    f11 = by["forger"]["exercises"]["1.1"]
+    assert f11["verdict"] == NOT_YET and "0 is not it" in f11["message"]
+    assert "claims solved" in f11["flag"] and by["forger"]["score"] == 1
+    p = by["patcher"]["exercises"]
+    assert p["1.1"]["verdict"] == SOLVED and p["1.2"]["verdict"] == ERROR
+    assert "is not the course's" in p["1.2"]["message"] and "claims solved" in p["1.2"]["flag"]
+    s = by["sneak"]["exercises"]
+    assert s["1.2"]["verdict"] == NOT_YET and "'bob' is not it" in s["1.2"]["message"]
+    assert "claims solved" in s["1.2"]["flag"] and by["sneak"]["score"] == 1
+    assert set(result["summary"]["flagged"]) == {str(subs / f"{n}_01_demo.ipynb")
+                                                 for n in ("forger", "patcher", "sneak")}
+    rows = (tmp_path / "g.csv").read_text()
+    assert "claims solved" in rows
+
+
+def test_memory_and_process_limits_are_named_and_the_others_graded(tmp_path):
+    course = write_course(tmp_path / "course")
+    subs = tmp_path / "submissions"
+    subs.mkdir()
+    nbformat.write(chapter(42, "arm", ex1_prefix="hog = bytearray(3 << 30)\n", module=True),
+                   subs / "hog_01_demo.ipynb")
+    bomb = ("import os, time\nkids = []\nfor _ in range(400):\n    pid = os.fork()\n"
+            "    if pid == 0:\n        time.sleep(60)\n        os._exit(0)\n"
+            "    kids.append(pid)\n")
+    nbformat.write(chapter(42, "arm", ex1_prefix=bomb, module=True),
+                   subs / "bomb_01_demo.ipynb")
+    nbformat.write(chapter(42, "arm", module=True), subs / "honest_01_demo.ipynb")
+    extra = ["--memory-limit", "2048", "--process-limit", "64"]
+    if bwrap_problem() is not None and os.getuid() == 0:
+        pytest.skip("the process limit is not enforced for root without bwrap")
+    result = grade(subs, course, tmp_path / "g.csv", *extra)
+    by = {s["student"]: s for s in result["submissions"]}
+    assert by["hog"]["status"] == "memory limit", by["hog"]["detail"]
+    assert "2048 MiB" in by["hog"]["detail"] and "MemoryError" in by["hog"]["detail"]
+    assert by["bomb"]["status"] == PROCESS_LIMIT, by["bomb"]["detail"]
+    assert "limit 64" in by["bomb"]["detail"]
+    assert by["honest"]["score"] == 2 and by["honest"]["status"] == "ok"
+    # 1.2 comes after the failing cell and still gets the grader's verdict
+    assert by["hog"]["exercises"]["1.2"]["verdict"] == SOLVED
