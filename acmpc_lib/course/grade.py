@@ -1,20 +1,25 @@
-"""``acmpc grade``: execute submitted notebooks and collect every exercise check's verdict.
+"""``acmpc grade``: execute submitted notebooks, each in its own sandbox, and grade every
+exercise with the grader's own copy of its check.
 
-Each submission runs in a fresh kernel in its own temporary folder (``TMP/notebooks/NB`` with
-a copy of the course's ``data/`` beside it, so relative paths work) with a per-notebook
-deadline. The kernel's environment has ``ACMPC_GRADING=1``, so every
-:class:`~acmpc_lib.exercises.ExerciseFeedback` publishes its verdict as the JSON mime type
-:data:`~acmpc_lib.exercises.FEEDBACK_MIME`; the grader reads only verdicts published by the
-exercise's check cell. The chapter notebooks of the course folder (the hand-out) define which
-exercises exist, so a deleted check cell is reported, not silently skipped.
+Each submission runs in a fresh kernel started by :mod:`acmpc_lib.course.sandbox`
+(bubblewrap where it works: no network, no view of the course, the other submissions, the
+gradebook or the grader; resource limits everywhere) in a private folder with a hard
+whole-notebook deadline. The kernel's environment has ``ACMPC_GRADING=1``, so every
+:class:`~acmpc_lib.exercises.ExerciseFeedback` publishes the JSON mime type
+:data:`~acmpc_lib.exercises.FEEDBACK_MIME`; a check decorated with
+:func:`~acmpc_lib.exercises.handover` adds its inputs as plain JSON. The grader never believes
+the kernel's verdict: it decodes the answer the check cell handed over and runs the course's
+check (``acmpc_lib.exercises.chNN`` or the course folder's ``checks/*.py``) on it in this
+process. A verdict output that disagrees with the grader's is flagged. The chapter notebooks
+of the course folder (the hand-out) define which exercises exist, so a deleted check cell is
+reported, not silently skipped.
 
 nbgrader and otter-grader were considered: nbgrader needs a course database (sqlalchemy,
 alembic), the notebook server and its own cell metadata; otter-grader pulls pandas, docker
 (python-on-whales) and nbconvert[webpdf] and wants its own question/test format. Both would
 replace the checks the chapters already have; nbclient alone runs them.
 
-Students' code runs with the rights of whoever runs the grader. The timeout and the temporary
-folder limit accidents, not malice: grade in a throw-away account or container.
+What the sandbox prevents and what it does not: README, "Grading".
 """
 
 from __future__ import annotations
