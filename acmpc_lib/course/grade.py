@@ -239,8 +239,15 @@ def _exercise_results(chapter: Chapter, nb: dict, run_status: str, run_detail: s
             continue
         claims = [v for vs in verdicts.values() for v in vs if str(v.get("id")) == spec.id]
         mine = [v for i in cells for v in verdicts.get(i, []) if str(v.get("id")) == spec.id]
-        answers = [v["answer"] for v in mine if isinstance(v.get("answer"), dict)
-                   and v["answer"].get("check") == spec.check]
+
+        def answers_of(i: int, spec=spec) -> list[dict]:
+            return [v["answer"] for v in verdicts.get(i, []) if str(v.get("id")) == spec.id
+                    and isinstance(v.get("answer"), dict)
+                    and v["answer"].get("check") == spec.check]
+
+        # the exercise's answer is the first check cell's (later cells may call the check on
+        # other inputs, e.g. a solution's asserts)
+        answers = next((a for a in map(answers_of, cells) if a), [])
         fn = check_function(chapter, spec.check, course_root)
         flags = []
         if fn is None or not getattr(fn, "handover", False):
@@ -270,8 +277,13 @@ def _exercise_results(chapter: Chapter, nb: dict, run_status: str, run_detail: s
             else:
                 msg = f"the check cell gave no verdict ({run_status}: {run_detail})."
             result = ExerciseResult(spec.id, spec.title, ERROR, msg[:500])
-        forged = [v for v in claims if v.get("solved") is True]
-        if forged and result.verdict != SOLVED:
+        # a "solved" output without an answer (published by hand, or by a replaced check), or
+        # with the graded answer (a patched check), disagrees; one on other inputs is a call
+        graded = json.dumps(answers[-1], sort_keys=True) if answers else None
+        forged = [v for v in claims if v.get("solved") is True and (
+            not isinstance(v.get("answer"), dict)
+            or json.dumps(v["answer"], sort_keys=True) == graded)]
+        if forged and result.verdict not in (SOLVED, UNVERIFIED):
             flags.append(f"the notebook's own output claims solved, the grader's check says "
                          f"{result.verdict}")
         result.flag = "; ".join(flags)
