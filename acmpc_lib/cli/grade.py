@@ -47,6 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                                     "this machine", what="--jobs"),
                         default=cpu_cap(),
                         help="submissions graded at once (default: one per CPU, %(default)s)")
+    parser.add_argument("--scheduler", type=_scheduler_address, default=None,
+                        metavar="ADDRESS",
+                        help="grade on a Dask cluster (e.g. tcp://host:8786) instead of --jobs "
+                             "local processes; the workers must see the same paths")
     parser.add_argument("--resume", action="store_true",
                         help="keep the submissions already in --out and grade only the others")
     parser.add_argument("--sandbox", choices=("auto", "require", "off"), default="auto",
@@ -72,6 +76,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=d.processes,
                         help="processes and threads per kernel (default: %(default)s: a kernel "
                              "runs about 20 threads; enforced for a root grader in bwrap)")
+
+
+def _scheduler_address(text: str) -> str:
+    from acmpc_lib.cli.scenario import scheduler_address
+
+    return scheduler_address(text)
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -110,7 +120,8 @@ def run(args: argparse.Namespace) -> dict:
     try:
         results = grade_all(files, chapters, root, timeout=args.timeout, out=out,
                             feedback=feedback, jobs=min(args.jobs, len(files)), limits=limits,
-                            sandbox=use_bwrap, resume=args.resume, progress=progress)
+                            sandbox=use_bwrap, resume=args.resume, progress=progress,
+                            scheduler=args.scheduler)
     except OSError as exc:
         raise ACMPCError(f"cannot write the gradebook: {exc}") from None
     summ = summary(results) | {"gradebook": str(out), "feedback_dir": str(feedback),

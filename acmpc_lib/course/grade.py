@@ -537,11 +537,52 @@ def _crashed(path: Path, exc: BaseException) -> SubmissionResult:
                             {"*": ExerciseResult("*", "whole submission", ERROR, msg)})
 
 
+def _grade_on_dask(todo: list[Path], chapters: list[Chapter], course_root: Path, kw: dict,
+                   record, scheduler: str, connect_timeout_s: float) -> None:
+    """Each submission a task on the Dask cluster at ``scheduler``; the whole class gets
+    (timeout + 2 min) per submission, as if graded one after the other."""
+    from acmpc_lib.course.execute import SHUTDOWN_TIMEOUT, STARTUP_TIMEOUT
+
+    try:
+        from distributed import Client, as_completed
+    except ImportError:  # pragma: no cover - environment.txt installs it
+        raise ACMPCError("--scheduler needs dask.distributed (pip install 'dask[distributed]')."
+                         ) from None
+    try:
+        client = Client(scheduler, timeout=f"{float(connect_timeout_s)}s",
+                        set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise ACMPCError(f"cannot reach the Dask scheduler at {scheduler}: {exc}",
+                         hint="start one with `dask scheduler` and `dask worker ADDRESS`."
+                         ) from None
+    budget = len(todo) * (kw["timeout"] + STARTUP_TIMEOUT + SHUTDOWN_TIMEOUT + 120)
+    try:
+        futures = {client.submit(grade_file, f, chapters, course_root, pure=False, **kw): f
+                   for f in todo}
+        try:
+            for fut in as_completed(list(futures), timeout=budget, loop=client.loop):
+                f = futures.pop(fut)
+                try:
+                    r = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a lost task fails one file
+                    r = _crashed(f, exc)
+                record(f, r)
+        except TimeoutError:
+            for fut, f in futures.items():
+                fut.cancel()
+                record(f, _crashed(f, TimeoutError(f"no result from the cluster within "
+                                                   f"{budget:g} s")))
+    finally:
+        client.close()
+
+
 def grade_all(files: list[Path], chapters: list[Chapter], course_root: Path, *,
               timeout: float, out: Path, feedback: Path, jobs: int = 1,
               limits: Limits | None = None, sandbox: bool | None = None,
-              resume: bool = False, progress=None) -> list[SubmissionResult]:
-    """Grade ``files`` on ``jobs`` worker processes (1: in this process), appending each
+              resume: bool = False, progress=None, scheduler: str | None = None,
+              connect_timeout_s: float = 10.0) -> list[SubmissionResult]:
+    """Grade ``files`` on ``jobs`` worker processes (1: in this process; ``scheduler``: on
+    the workers of that Dask scheduler, which must see the same paths), appending each
     submission's rows to ``out`` as it finishes and rewriting its student's feedback files;
     with ``resume`` the files already in ``out`` are not graded again. ``progress(result)``
     is called for each graded submission. Returns the results in the order of ``files``."""
@@ -561,7 +602,10 @@ def grade_all(files: list[Path], chapters: list[Chapter], course_root: Path, *,
 
     kw = {"timeout": timeout, "limits": limits, "sandbox": sandbox}
     try:
-        if jobs <= 1:
+        if scheduler is not None:
+            _grade_on_dask(todo, chapters, course_root, kw, record, scheduler,
+                           connect_timeout_s)
+        elif jobs <= 1:
             for f in todo:
                 try:
                     r = grade_file(f, chapters, course_root, **kw)

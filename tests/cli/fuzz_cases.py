@@ -179,6 +179,7 @@ OPTIONS: list[Opt] = [
     opt("grade", "--timeout", FLOAT, ok={"tiny"}),
     opt("grade", "--course", PATH),
     opt("grade", "--jobs", INT, extra={"one": (["1"], True)}),
+    opt("grade", "--scheduler", {"bogus": ["not an address"], "empty": [""], "none": []}),
     opt("grade", "--sandbox", CHOICE, extra={"off": (["off"], True)}),
     opt("grade", "--memory-limit", INT),
     opt("grade", "--cpu-limit", INT),

@@ -178,3 +178,28 @@ def test_rows_are_appended_as_graded_a_crash_keeps_them_and_resume_skips_them(
         (n, e) for n in ("ann", "ben", "cat") for e in ("1.1", "1.2")]
     scores = {s["student"]: s["score"] for s in res["submissions"]}
     assert scores == {"ann": 2, "ben": 1, "cat": 1}
+
+
+def test_a_dask_cluster_gives_the_same_gradebook(three):
+    """--scheduler ADDRESS: the submissions are tasks on a Dask cluster (here one in-process
+    worker thread), the gradebook is the local one."""
+    distributed = pytest.importorskip("distributed")
+    tmp, course, subs = three
+    base = tmp / "g1.csv"
+    if not base.exists():
+        grade_cli([str(subs), "--course", str(course), "--out", str(base), "--jobs", "1"])
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        res = grade_cli([str(subs), "--course", str(course), "--out", str(tmp / "gd.csv"),
+                         "--scheduler", cluster.scheduler_address])
+    assert [s["student"] for s in res["submissions"]] == ["ann", "ben", "cat"]
+    assert (tmp / "gd.csv").read_text() == base.read_text()
+
+
+def test_an_unreachable_scheduler_is_one_line_before_any_kernel(three, monkeypatch, capsys):
+    tmp, course, subs = three
+    monkeypatch.setattr(grade_mod, "grade_file", never)
+    code = main(["grade", str(subs), "--course", str(course), "--out", str(tmp / "gx.csv"),
+                 "--scheduler", "tcp://127.0.0.1:9"])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot reach the Dask scheduler" in err, err
