@@ -153,7 +153,28 @@ def encode_answer(value: Any) -> Any:
         if not all(isinstance(k, (str, int, float)) for k in value):
             raise AnswerEncodingError("a mapping whose keys are not strings or numbers")
         return {"$dict": [[encode_answer(k), encode_answer(v)] for k, v in value.items()]}
+    for name, (cls, fields, _) in _answer_types().items():
+        if isinstance(value, cls):
+            return {"$object": name, "fields": {k: encode_answer(v)
+                                                 for k, v in fields(value).items()}}
     raise AnswerEncodingError(f"a {type(value).__name__} has no JSON form")
+
+
+def _answer_types() -> dict[str, tuple[type, Callable[[Any], dict], Callable[..., Any]]]:
+    """The library objects an answer may contain, each by its parameters only (a subclass
+    with other methods arrives as the library's own class): name -> (class, its fields,
+    its constructor from those fields)."""
+    from dataclasses import asdict
+
+    from acmpc_lib.arm.contact import TableContact
+    from acmpc_lib.arm.robot import ArmParameters, TwoLinkArm
+
+    return {
+        "TwoLinkArm": (TwoLinkArm, lambda a: asdict(a.params),
+                       lambda **f: TwoLinkArm(ArmParameters(**f))),
+        "ArmParameters": (ArmParameters, asdict, ArmParameters),
+        "TableContact": (TableContact, asdict, TableContact),
+    }
 
 
 def _finite(data: Any) -> Any:
@@ -197,6 +218,15 @@ def decode_answer(data: Any) -> Any:
                        for p in pairs):
                 raise AnswerEncodingError("a $dict entry is not a [key, value] pair")
             return {k: v for k, v in pairs}
+        if isinstance(d, dict) and set(d) == {"$object", "fields"} and isinstance(
+                d["fields"], dict) and d["$object"] in _answer_types():
+            _, _, build = _answer_types()[d["$object"]]
+            fields = {str(k): walk(v, depth + 1) for k, v in d["fields"].items()}
+            try:
+                return build(**fields)
+            except Exception as exc:  # noqa: BLE001 - the class's own validation speaks
+                raise AnswerEncodingError(f"a {d['$object']} with these fields cannot be "
+                                          f"built: {type(exc).__name__}: {exc}") from None
         if isinstance(d, dict) and set(d) == {"$array", "dtype"} and d["dtype"] in (
                 "bool", "int", "float"):
             values = walk(d["$array"], depth + 1)

@@ -19,7 +19,7 @@ from acmpc_lib.arm.contact import TableContact, effective_mass, stable_step_size
 from acmpc_lib.arm.robot import TwoLinkArm
 from acmpc_lib.arm.simulator import simulate
 from acmpc_lib.errors import ACMPCError, SimulationDivergedError, SolverError
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
 from acmpc_lib.exercises.answers import AnswerError, parse_array, parse_number, require_type
 
 TOOL_MASS = 8.4
@@ -55,6 +55,7 @@ def exercise_41_pose(arm: TwoLinkArm, table: TableContact) -> np.ndarray:
     return pose_on_table(arm, TABLE_X, table.height - PRESS_FORCE / table.stiffness)
 
 
+@handover
 def check_static_torque(arm: TwoLinkArm, u_pred: np.ndarray,
                         table: TableContact | None = None) -> ExerciseFeedback:
     """Exercise 4.1: does ``u_pred`` [N m] hold the tool-carrying arm at rest on the table?"""
@@ -116,6 +117,7 @@ def max_stable_stiffness(arm: TwoLinkArm, q: np.ndarray, zeta: float, h: float) 
     return k_ref * (stable_step_size(arm, q, ref) / h) ** 2
 
 
+@handover
 def check_stiffness_for_step(arm: TwoLinkArm, table: TableContact,
                              h: float = 0.01) -> ExerciseFeedback:
     """Exercise 4.2: is ``table`` stable with one RK4 step of ``h`` [s], yet stiff enough?

@@ -70,3 +70,21 @@ def test_a_decorated_check_gives_the_same_feedback_and_carries_its_answer():
     odd = handover(check)(object())
     assert odd.solved is False and "has no JSON form" in odd.answer["unencodable"]
     assert check_soft_pid.__wrapped__.__name__ == "check_soft_pid"
+
+
+def test_an_arm_and_a_table_travel_as_their_parameters_only():
+    """A subclass with a forged model arrives as the library's own arm."""
+    from acmpc_lib.arm.contact import TableContact
+    from acmpc_lib.arm.robot import ArmParameters, TwoLinkArm
+
+    class Weightless(TwoLinkArm):
+        def gravity_torque(self, q):
+            return np.zeros(2)
+
+    arm, table = roundtrip([Weightless(ArmParameters(m_ee=7.0)), TableContact(stiffness=1e4)])
+    assert type(arm) is TwoLinkArm and arm.params.m_ee == 7.0
+    assert table == TableContact(stiffness=1e4)
+    with pytest.raises(AnswerEncodingError, match="cannot be built"):
+        decode_answer({"$object": "TableContact", "fields": {"stiffness": -1.0}})
+    with pytest.raises(AnswerEncodingError, match="unknown form"):
+        decode_answer({"$object": "os.system", "fields": {}})
