@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
 from acmpc_lib.exercises.answers import AnswerError, describe, parse_number
 
 #: Contact share of the planned sliding phase that counts as "sliding".
@@ -55,6 +55,7 @@ def _worst(runs: Sequence, offset: float) -> tuple[float, float] | None:
 TARGET_FORCE_MAX = 1.5e5
 
 
+@handover
 def check_lower_table_force(answer: Any, force_limit: float, *, extension: Any = None,
                             seeds: Sequence[int] = (0, 1, 2)) -> ExerciseFeedback:
     """9.1: slides on the table 3 cm lower, in-phase force below ``force_limit`` [N]?
