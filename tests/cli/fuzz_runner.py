@@ -8,10 +8,11 @@ repository), so the same enumeration measures an older checkout. Each case is cl
 * ``clean``: exit 2, exactly one stderr line, no traceback, within the timeout;
 * ``traceback``: a traceback on stderr, or an exit code other than 0/2 (a crash);
 * ``hang``: still running after the timeout (killed);
-* ``garbage``: exit 0 but not exactly one JSON object with finite numbers (a ``null`` where
-  the subcommand's base run has a number and no ``<key>_reason`` beside it counts as a
-  non-finite number), or exit 0 for a value that must be rejected (the input was ignored or
-  silently changed);
+* ``garbage``: a hand-out case that deleted a file of the fuzz's victim course or unrelated
+  folder (whatever its exit code); exit 0 but not exactly one JSON object with finite
+  numbers (a ``null`` where the subcommand's base run has a number and no ``<key>_reason``
+  beside it counts as a non-finite number), or exit 0 for a value that must be rejected (the
+  input was ignored or silently changed);
 * ``ok``: exit 0 with a good JSON object for a valid value;
 * ``unclean``: exit 2 but several stderr lines (usage dumps, warnings);
 * ``rejected_valid``: a clean error for a value listed as valid (reported, counted apart).
@@ -25,6 +26,7 @@ import math
 import os
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -154,9 +156,20 @@ def main() -> int:
             base_numbers[cmd] = set()
     cases = [c for c in fuzz_cases.cases() if a.only is None or a.only in c.id]
 
+    teacher = threading.Lock()  # hand-out cases one at a time: each checks the victims
+
     def work(case):
-        rc, out, err, secs = run_one(case.argv, root, a.timeout)
-        cat, detail = classify(rc, out, err, case.ok, base_numbers.get(case.cmd))
+        if case.cmd != "handout":
+            rc, out, err, secs = run_one(case.argv, root, a.timeout)
+            cat, detail = classify(rc, out, err, case.ok, base_numbers.get(case.cmd))
+        else:
+            with teacher:
+                rc, out, err, secs = run_one(case.argv, root, a.timeout)
+                cat, detail = classify(rc, out, err, case.ok, base_numbers.get(case.cmd))
+                gone = fuzz_cases.victim_intact()
+                if gone:  # whatever the exit code: it deleted what it did not write
+                    cat, detail = "garbage", f"rc={rc}, deleted {gone[:2]}"
+                    fuzz_cases.ensure_tiny_notebooks()  # put the victims back
         return {"id": case.id, "argv": case.argv, "expect_ok": case.ok, "category": cat,
                 "detail": detail, "seconds": round(secs, 2)}
 

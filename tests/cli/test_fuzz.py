@@ -92,6 +92,10 @@ def test_fuzz_case(case: fuzz_cases.Case, base_numbers: dict[str, set[str]]) -> 
     rc, out, err, secs = run_in_process(case.argv)
     category, detail = classify(rc, out, err, case.ok, base_numbers.get(case.cmd))
     assert secs < LIMIT_S, f"{case.argv} took {secs:.1f} s"
+    if case.cmd == "handout":  # never deletes what it did not write, whatever it exits with
+        gone = fuzz_cases.victim_intact()
+        fuzz_cases.ensure_tiny_notebooks()
+        assert not gone, f"{case.argv} deleted {gone}"
     if case.ok is True:
         assert category == "ok", f"{case.argv}: {category}: {detail}"
     elif case.ok is False:
