@@ -394,12 +394,13 @@ class ZeroOrderHoldSeam:
         ``beta``: default :attr:`weight`. ``table``: on the map with the nominal table
         (:meth:`trajectory`'s offline reference; the table is known there).
         ``(q1, dq1) = step(q, dq, u)`` on the free-motion map, smooth in ``u``, so the
-        forward-difference Jacobian ``(4, 2)``, kept while full steps descend (the chord
-        method), and two or three Gauss-Newton steps from :meth:`initial_guess_smooth` reach
+        central-difference Jacobian ``(4, 2)``, kept while full steps descend (the chord
+        method; it stops only after a step with a fresh Jacobian, since with a residual left the
+        chord's fixed point is not the minimiser), and two or three Gauss-Newton steps from :meth:`initial_guess_smooth` reach
         the minimiser. Converged when the Gauss-Newton
         step moves the next position by at most ``max(tol, SMOOTH_TOL)`` [rad]. A step
         that no halving makes decrease the objective stops at the best iterate: in free
-        motion that is the minimiser to the accuracy of the forward-difference Jacobian
+        motion that is the minimiser to the accuracy of the central-difference Jacobian
         (converged); with the table (whose map has kinks at contact) it, or running out of
         iterations, is ``at_discontinuity`` (counted, not warned, as in the exact mode).
         Running out of iterations in free motion is a fallback (warned). The returned
@@ -429,15 +430,19 @@ class ZeroOrderHoldSeam:
             fresh = J is None
             if J is None:  # the chord method: one Jacobian while full steps keep descending
                 J = np.empty((4, 2))
-                for j in range(2):
-                    du = np.zeros(2)
+                for j in range(2):  # central differences: Gauss-Newton's fixed point is the
+                    du = np.zeros(2)  # minimiser only as well as J is exact there
                     du[j] = self.fd_step
-                    qj, dqj = self.step(q, dq, u + du, table=table)
-                    J[:, j] = (residual(qj, dqj) - r) / self.fd_step
-                evals += 2
+                    qp, dqp = self.step(q, dq, u + du, table=table)
+                    qm, dqm = self.step(q, dq, u - du, table=table)
+                    J[:, j] = (residual(qp, dqp) - residual(qm, dqm)) / (2.0 * self.fd_step)
+                evals += 4
             it += 1
             step = np.linalg.lstsq(J, -r, rcond=None)[0]
             if float(np.max(np.abs(J[:2] @ step))) <= max(self.tol, SMOOTH_TOL):
+                if not fresh:  # a chord's fixed point: confirm it with the Jacobian there
+                    J = None
+                    continue
                 moved = 0.0  # at the minimiser: the step is below what the map resolves
                 break
             for _ in range(9 if fresh else 1):  # halve until it descends (a kink at contact)
@@ -455,6 +460,9 @@ class ZeroOrderHoldSeam:
                 continue
             moved = float(np.max(np.abs(J[:2] @ step)))
             u, q1, dq1, r, f = u + step, q_try, dq_try, r_try, float(r_try @ r_try)
+            if moved <= max(self.tol, SMOOTH_TOL) and not fresh:
+                moved, J = np.inf, None  # the chord (an old Jacobian) stops only where a fresh
+                # one agrees: with a residual left, its fixed point is not the minimiser
         # a Gauss-Newton direction that no halving makes descend: the minimiser to the
         # accuracy of the forward-difference Jacobian (the map is smooth in free motion)
         converged = moved <= max(self.tol, SMOOTH_TOL) or (stalled and not table)

@@ -188,7 +188,9 @@ def test_a_dask_cluster_gives_the_same_gradebook(three):
     base = tmp / "g1.csv"
     if not base.exists():
         grade_cli([str(subs), "--course", str(course), "--out", str(base), "--jobs", "1"])
+    # reached over TCP on loopback: the CLI takes tcp:// and host:port addresses only
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  protocol="tcp://", host="127.0.0.1",
                                   dashboard_address=None) as cluster:
         res = grade_cli([str(subs), "--course", str(course), "--out", str(tmp / "gd.csv"),
                          "--scheduler", cluster.scheduler_address])
