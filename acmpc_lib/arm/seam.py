@@ -396,8 +396,8 @@ class ZeroOrderHoldSeam:
         ``(q1, dq1) = step(q, dq, u)`` on the free-motion map, smooth in ``u``, so the
         central-difference Jacobian ``(4, 2)``, kept while full steps descend (the chord
         method; it stops only after a step with a fresh Jacobian, since with a residual left the
-        chord's fixed point is not the minimiser), and two or three Gauss-Newton steps from :meth:`initial_guess_smooth` reach
-        the minimiser. Converged when the Gauss-Newton
+        chord's fixed point is not the minimiser), and a few Gauss-Newton steps from
+        :meth:`initial_guess_smooth` reach the minimiser. Converged when the Gauss-Newton
         step moves the next position by at most ``max(tol, SMOOTH_TOL)`` [rad]. A step
         that no halving makes decrease the objective stops at the best iterate: in free
         motion that is the minimiser to the accuracy of the central-difference Jacobian
