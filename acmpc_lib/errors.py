@@ -97,3 +97,21 @@ class SimulationDivergedError(SolverError):
     """The arm simulation left its physical bounds or became non-finite (raised by
     :class:`acmpc_lib.arm.simulator.Simulator` inside the RK4 substeps, naming ``t``, the
     state and the likely cause: torque size, contact or step size)."""
+
+
+def require_real(value: object, name: str, *, term: str, hint: str = "",
+                 integer: bool = False) -> None:
+    """Raise :class:`ProblemDefinitionError` naming ``name`` unless ``value`` is a real
+    number (a whole number with ``integer=True``); booleans and strings are not numbers.
+
+    The range checks stay with each constructor; this only keeps a wrong type from
+    surfacing as a bare ``TypeError`` of an operator deep inside."""
+    import numbers
+
+    ok = isinstance(value, numbers.Integral if integer else numbers.Real) \
+        and not isinstance(value, bool)
+    if not ok:
+        kind = "a whole number" if integer else "a number"
+        raise ProblemDefinitionError(f"{name} must be {kind}, got {value!r}.", term=term,
+                                     hint=hint or f"pass {name} as {kind}.")
+

@@ -8,10 +8,13 @@ import sys
 import numpy as np
 import pytest
 
+from acmpc_lib.arm.robot import ArmParameters
+from acmpc_lib.controllers.pid import PIDGains
 from acmpc_lib.errors import InfeasibleProblemError, ProblemDefinitionError
 from acmpc_lib.komo import KOMOProblem, acceleration, cost, equality, inequality, position
 from acmpc_lib.solvers import solve, straight_line_guess
 from acmpc_lib.tasks.oned import oned_problem
+from acmpc_lib.tasks.sliding import TaskConfig
 
 
 def _base_terms(T=10):
@@ -126,3 +129,16 @@ def test_cli_bad_input_is_one_line(args):
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in res.stderr
     assert "error" in lines[0]
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda: PIDGains(omega="1"), "omega must be a number"),
+    (lambda: TaskConfig(xi="0.1"), "xi must be a number"),
+    (lambda: TaskConfig(T="50"), "T must be a whole number"),
+    (lambda: TaskConfig(T=50.0), "T must be a whole number"),
+    (lambda: ArmParameters(m_ee="5"), "m_ee must be a number"),
+    (lambda: ArmParameters(g=True), "g must be a number"),
+])
+def test_constructors_name_a_wrong_type(make, words):
+    with pytest.raises(ProblemDefinitionError, match=words):
+        make()

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.errors import ProblemDefinitionError, require_real
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,9 @@ class ArmParameters:
     com2: float | None = None
 
     def __post_init__(self) -> None:
+        for name in ("l1", "l2", "link_radius", "m1", "m2", "r_ee", "m_ee", "g"):
+            require_real(getattr(self, name), name, term="ArmParameters",
+                         hint="Use SI units: metres and kilograms.")
         for name in ("l1", "l2", "link_radius", "m1", "m2", "r_ee"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from acmpc_lib.controllers.base import StepStats
-from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.errors import ProblemDefinitionError, require_real
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,9 @@ class PIDGains:
     integral_time: float = 1.0
 
     def __post_init__(self) -> None:
+        for name in ("omega", "zeta", "integral_time"):
+            require_real(getattr(self, name), name, term="pid",
+                         hint="e.g. omega=31.4 rad/s, zeta=1, integral_time=1 s.")
         if not (self.omega > 0 and self.zeta >= 0 and self.integral_time > 0):
             raise ProblemDefinitionError(
                 f"need omega > 0, zeta >= 0, integral_time > 0; got {self.omega}, "

@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from acmpc_lib.arm.robot import TwoLinkArm
-from acmpc_lib.errors import ACMPCError, ProblemDefinitionError, SolverError
+from acmpc_lib.errors import ACMPCError, ProblemDefinitionError, SolverError, require_real
 from acmpc_lib.komo import (
     KOMOProblem,
     PointFeature,
@@ -78,6 +78,9 @@ class TaskConfig:
     arm: TwoLinkArm = field(default_factory=TwoLinkArm)
 
     def __post_init__(self) -> None:
+        require_real(self.xi, "xi", term="pull_to_table", hint="the thesis uses xi = 0.025.")
+        require_real(self.T, "T", term="TaskConfig", integer=True, hint="the thesis uses T = 50.")
+        require_real(self.tau, "tau", term="TaskConfig", hint="the thesis uses tau = 0.01 s.")
         if not (math.isfinite(self.xi) and self.xi >= 0):
             raise ProblemDefinitionError(
                 f"xi must be a finite number >= 0, got {self.xi}.", term="pull_to_table",
