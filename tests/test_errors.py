@@ -142,3 +142,12 @@ def test_cli_bad_input_is_one_line(args):
 def test_constructors_name_a_wrong_type(make, words):
     with pytest.raises(ProblemDefinitionError, match=words):
         make()
+
+
+def test_sliding_extension_config_names_a_wrong_type():
+    from acmpc_lib.controllers.sliding_extension import SlidingExtensionConfig
+
+    with pytest.raises(ProblemDefinitionError, match="target_force must be a number"):
+        SlidingExtensionConfig(target_force="strong")
+    with pytest.raises(ProblemDefinitionError, match="lead_steps must be a whole number"):
+        SlidingExtensionConfig(lead_steps=2.5)

@@ -83,7 +83,7 @@ import numpy as np
 
 from acmpc_lib.arm.robot import TwoLinkArm
 from acmpc_lib.controllers.base import Controller, StepStats
-from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.errors import ProblemDefinitionError, require_real
 
 MODES = ("project", "adapt")
 
@@ -127,6 +127,10 @@ class SlidingExtensionConfig:
         if self.mode not in MODES:
             raise ProblemDefinitionError(f"unknown mode {self.mode!r}.", term="sliding_extension",
                                          hint=f"use one of {MODES}.")
+        for name in ("target_force", "normal_damping", "contact_threshold"):
+            require_real(getattr(self, name), name, term="sliding_extension")
+        for name in ("lead_steps", "fade_steps"):
+            require_real(getattr(self, name), name, term="sliding_extension", integer=True)
         for name in ("target_force", "normal_damping", "contact_threshold"):
             val = getattr(self, name)
             if not np.isfinite(val) or val < 0:
