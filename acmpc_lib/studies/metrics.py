@@ -223,8 +223,7 @@ def contact_stats(steps: np.ndarray, tau: float, gap_instants: np.ndarray,
     gap_instants = np.asarray(gap_instants, float)
     in_contact = gap_instants[steps + 1] < 0
     t_fine = np.asarray(times_fine, float)
-    lo, hi = steps[0] * tau, (steps[-1] + 1) * tau
-    window = (t_fine >= lo - 1e-12) & (t_fine <= hi + 1e-12) & (np.asarray(gap_fine) < 0)
+    window = _sliding_window(steps, tau, t_fine) & (np.asarray(gap_fine) < 0)
     forces = np.asarray(force_fine, float)[window]
     if forces.size == 0:
         return ContactStats(float(np.mean(in_contact)), 0.0, 0.0)
@@ -250,9 +249,14 @@ def intersample_gap_max(steps: np.ndarray, tau: float, times_fine: np.ndarray,
     steps = np.asarray(steps, dtype=int)
     if steps.size == 0:
         return float("nan")
-    t_fine = np.asarray(times_fine, float)
-    window = (t_fine >= steps[0] * tau - 1e-12) & (t_fine <= (steps[-1] + 1) * tau + 1e-12)
+    window = _sliding_window(steps, tau, np.asarray(times_fine, float))
     return float(np.max(np.asarray(gap_fine, float)[window]))
+
+
+def _sliding_window(steps: np.ndarray, tau: float, t_fine: np.ndarray) -> np.ndarray:
+    """``(N,)`` bool: the substeps of the planned sliding periods ``[s_0 tau, (s_1+1) tau]``
+    (``steps`` non-empty)."""
+    return (t_fine >= steps[0] * tau - 1e-12) & (t_fine <= (steps[-1] + 1) * tau + 1e-12)
 
 
 def measured_prefix(q0: np.ndarray, dq0: np.ndarray, tau: float, k: int = 2) -> np.ndarray:

@@ -62,7 +62,7 @@ class ClosedLoopResult:
     plan_u: ``(T, n)`` the plan's torques ``u*_t`` [N m]: the smooth "centred" inverse
         dynamics of the plan (:func:`~acmpc_lib.arm.transcription.trajectory_torques`), the
         reference a torque plot draws (the exact seam's alternating torques that sample the
-        plan exactly are :func:`plan_torques`).
+        plan exactly are ``ZeroOrderHoldSeam(mode="exact").trajectory``).
     info: anything else (seed, scenario parameters).
     """
 
@@ -381,14 +381,6 @@ def make_seam(planned: PlannedTask, config: ScenarioConfig):
     return ZeroOrderHoldSeam(c.arm, TableContact(height=c.table_height,
                                                  clamp=config.clamp_contact), tau=c.tau,
                              mode=config.seam, weight=config.seam_weight)
-
-
-def plan_torques(planned: PlannedTask, config: ScenarioConfig) -> np.ndarray:
-    """``(T, n)`` torques [N m] whose zero-order hold makes the noise-free nominal simulator
-    sample the plan exactly (:meth:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam.trajectory`)."""
-    seam = make_seam(planned, config).setup()
-    prefix = planned.problem.prefix
-    return seam.trajectory(prefix[-1], np.zeros(prefix.shape[1]), planned.plan.x)[0]
 
 
 def _horizon_of(name: str, config: ScenarioConfig, T: int) -> int:
