@@ -8,11 +8,15 @@ current state", thesis 5.2.4):
     e_t = x*_{t-1} - q(t tau),   de_t = v*_t - dq(t tau),
 
 where ``x*_{t-1}`` is where the plan is at time ``t tau`` (``x*_{-1}`` is the plan's prefix).
-The feed-forward ``u*_t`` and the reference velocity ``v*_t`` come from the seam
-(:meth:`acmpc_lib.arm.seam.ZeroOrderHoldSeam.trajectory`): the torques whose zero-order hold
-makes the noise-free nominal simulator sample the plan exactly, and the velocities it has
-at the instants. So without noise and disturbance ``e = de = 0`` and either PID reproduces
-the plan; every deviation is pulled back to the plan whatever the task would prefer.
+The reference ``x*``, its velocity ``v*_t`` and the feed-forward ``u*_t`` are an
+*executable reference*: a torque sequence and the states the noise-free nominal simulator
+reaches under it, so that without noise and disturbance ``e = de = 0`` and either PID
+follows it exactly; every deviation is pulled back to it whatever the task would prefer.
+:meth:`PIDController.from_plan` takes it from the seam
+(:meth:`acmpc_lib.arm.seam.ZeroOrderHoldSeam.trajectory`: the plan itself with the exact
+seam; a smooth, slightly lagging copy with the smooth seam), :meth:`PIDController.from_reference`
+from any noise-free run (the scenarios use the plan's own LQR, ``aclqr``, which corrects the
+smooth seam's lag at the start: ``acmpc_lib.studies.scenarios.executable_reference``).
 
 The gains are error dynamics ``e'' + 2 zeta omega e' + omega^2 e = 0`` through an inertia
 matrix ``M_t`` (:meth:`PIDGains.matrices`: ``K_p = omega^2 M_t``, ``K_d = 2 zeta omega M_t``,
@@ -137,10 +141,6 @@ class PIDController:
         """
         from acmpc_lib.arm.seam import ZeroOrderHoldSeam
 
-        if schedule not in ("diagonal", "computed_torque"):
-            raise ProblemDefinitionError(
-                f"unknown gain schedule {schedule!r}.", term="pid",
-                hint="use 'diagonal' (plain PID) or 'computed_torque'.")
         prefix = np.asarray(prefix, float)
         plan_x = np.asarray(plan_x, float)
         if seam is None:
@@ -150,13 +150,29 @@ class PIDController:
         # open-loop torques (the plan itself with the exact seam, to its tolerance)
         ff, reference, velocity = seam.trajectory(prefix[-1], np.zeros(prefix.shape[1]),
                                                   plan_x)
+        return cls.from_reference(arm, ff, reference, velocity, tau, gains, name=name,
+                                  schedule=schedule)
+
+    @classmethod
+    def from_reference(cls, arm, u: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: float,
+                       gains: PIDGains | None = None, *, name: str = "pid",
+                       schedule: str = "diagonal") -> PIDController:
+        """PID around an executable reference: torques ``u`` ``(T, n)`` [N m] and the
+        positions ``q`` and velocities ``dq`` ``(T + 1, n)`` [rad, rad/s] the noise-free
+        nominal arm reaches with them at the instants ``0 .. T tau`` (for example a
+        noise-free closed-loop run's ``u``, ``q``, ``dq``). ``schedule``: as in
+        :meth:`from_plan`; the plain PID's gains are tuned at ``q[0]``."""
+        if schedule not in ("diagonal", "computed_torque"):
+            raise ProblemDefinitionError(
+                f"unknown gain schedule {schedule!r}.", term="pid",
+                hint="use 'diagonal' (plain PID) or 'computed_torque'.")
+        u, q, dq = (np.asarray(a, float) for a in (u, q, dq))
         if schedule == "computed_torque":
-            inertia = arm.mass_matrix(reference[:-1])
+            inertia = arm.mass_matrix(q[:-1])
         else:
-            m0 = np.diag(1.0 / np.diag(np.linalg.inv(arm.mass_matrix(prefix[-1]))))
-            inertia = np.repeat(m0[None], len(plan_x), axis=0)
-        return cls(reference, velocity, ff, inertia, PIDGains() if gains is None else gains,
-                   tau, name=name)
+            m0 = np.diag(1.0 / np.diag(np.linalg.inv(arm.mass_matrix(q[0]))))
+            inertia = np.repeat(m0[None], len(u), axis=0)
+        return cls(q, dq, u, inertia, PIDGains() if gains is None else gains, tau, name=name)
 
     @property
     def stats(self) -> StepStats:

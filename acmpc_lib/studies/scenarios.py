@@ -12,7 +12,7 @@ It records everything a plot or metric needs in a :class:`ClosedLoopResult`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -336,10 +336,10 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
     if name in PID_SCHEDULES:
         from acmpc_lib.controllers.pid import PIDController, PIDGains
 
-        gains = PIDGains(omega=config.pid_omega)
-        ctrl: Controller = PIDController.from_plan(
-            arm, plan.x, plan.problem.prefix, tau, gains, name=name,
-            schedule=PID_SCHEDULES[name], seam=make_seam(planned, config))
+        ref = executable_reference(planned, config)
+        ctrl: Controller = PIDController.from_reference(
+            arm, ref.u, ref.q, ref.dq, tau, PIDGains(omega=config.pid_omega), name=name,
+            schedule=PID_SCHEDULES[name])
     elif name == "acmpc_extended":  # ACMPC + the sliding extension (thesis 6.2)
         from acmpc_lib.controllers.sliding_extension import SlidingExtension
 
@@ -367,6 +367,29 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         ctrl = ACMPCController(mpc, arm, tau, name=name, seam=make_seam(planned, config))
     ctrl.setup()
     return ctrl
+
+
+def executable_reference(planned: PlannedTask, config: ScenarioConfig) -> ClosedLoopResult:
+    """The PIDs' reference and feed-forward: the plan's own LQR (``aclqr``, ACMPC with
+    ``H = 1``) run once noise-free on the nominal table from the plan's start, through the
+    seam of ``config``. Its ``u`` ``(T, n)``, ``q`` and ``dq`` ``(T + 1, n)`` are a torque
+    sequence and the states the nominal arm reaches under it, so a PID that tracks them has
+    zero error without noise. Why not the seam's open-loop ``trajectory`` of the plan: with
+    the smooth seam that copy lags the plan after the start from rest and never catches up
+    (about 2.3 % above the plan's cost, noise-free), while the LQR pulls the arm back onto the
+    plan (under 2 %, as ``tests/studies/test_smooth_loop.py`` checks for both PIDs). With the
+    exact seam both are the plan itself."""
+    nominal = replace(config, noise_sigma=0.0, disturbance_force=None, table_offset=0.0,
+                      q0_sim=None)
+    from acmpc_lib.arm.contact import TableContact
+    from acmpc_lib.arm.simulator import Simulator
+
+    c = planned.task.config
+    ctrl = make_controller("aclqr", planned, nominal)
+    sim = Simulator(c.arm, TableContact(height=c.table_height, clamp=config.clamp_contact),
+                    tau=c.tau, noise_sigma=0.0, seed=0, record_substeps=True).setup()
+    return run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix,
+                           info={"reference_of": "pid"})
 
 
 def make_seam(planned: PlannedTask, config: ScenarioConfig):

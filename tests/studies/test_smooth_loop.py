@@ -48,10 +48,28 @@ def test_noise_free_loop_is_smooth_between_the_samples(nominal, planned, plan_to
     inc = np.diff(res.u, axis=0)[1:]
     assert m.torque_increment_rms_nm == pytest.approx(np.sqrt(np.mean(inc**2)), rel=1e-12)
     assert m.contact_force_peak_n == pytest.approx(res.contact_force_fine.max(), rel=1e-12)
-    if not name.startswith("pid"):
-        # ACMPC pays at most 2 % of the plan's cost for it. (The PIDs track the seam's
-        # open-loop reference of the plan, which costs 2.3 % more: issue 21's closing note.)
-        assert m.cost <= 1.02 * planned.plan.cost
+    # every controller pays at most 2 % of the plan's cost for it
+    assert m.cost <= 1.02 * planned.plan.cost
+
+
+@pytest.mark.parametrize("name", ["pid", "pid_ct"])
+def test_pids_follow_their_executable_reference_exactly_without_noise(nominal, planned, name):
+    """The PIDs' reference is a noise-free nominal run (the plan's LQR): the same
+    simulator under the same torques, so the PID's error and feedback vanish."""
+    from acmpc_lib.studies.scenarios import executable_reference
+
+    ref = executable_reference(planned, scenario_config(1, noise_sigma=0.0))
+    res = nominal.runs[name][0]
+    np.testing.assert_allclose(res.q, ref.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.u, ref.u, rtol=0, atol=1e-6 * np.abs(ref.u).max())
+    # ... and that reference is not the seam's open-loop copy of the plan, which lags
+    from acmpc_lib.studies.metrics import closed_loop_cost
+    from acmpc_lib.studies.scenarios import make_seam
+
+    seam = make_seam(planned, scenario_config(1)).setup()
+    _, q_open, _ = seam.trajectory(planned.problem.prefix[-1], np.zeros(2), planned.plan.x)
+    open_cost = closed_loop_cost(planned.problem, q_open, np.zeros(2), planned.task.config.tau)
+    assert nominal.metrics[name][0].cost < open_cost
 
 
 def test_the_exact_seam_is_the_square_wave_the_smooth_one_removes(planned, nominal, plan_torque):
