@@ -13,8 +13,16 @@ GRADED_BY_TESTS = {ROOT / "notebooks" / "07_closed_loop.ipynb",
                    ROOT / "notebooks" / "solutions" / "07_closed_loop_solutions.ipynb"}
 
 
+# executed by tests/course/test_chapters.py in one kernel per chapter: the chapter's cells
+# once, each exercise as hand-out (stub + check says "not yet") and as solution (solved);
+# nbval runs every other notebook (a chapter without a solutions notebook, for example)
+MERGED_BY_TESTS = {p for c in (ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")
+                   if (s := ROOT / "notebooks" / "solutions" / f"{c.stem}_solutions.ipynb").exists()
+                   for p in (c, s)} - GRADED_BY_TESTS
+
+
 def pytest_ignore_collect(collection_path, config):
-    if collection_path in GRADED_BY_TESTS:
+    if collection_path in GRADED_BY_TESTS or collection_path in MERGED_BY_TESTS:
         return True
     return None
 
@@ -24,8 +32,12 @@ def pytest_ignore_collect(collection_path, config):
 # worker idle. Measured with ``pytest --durations=0`` (seconds summed per file, longest
 # first); a file not listed runs after these, in collection order.
 LONGEST_FIRST = [
-    "notebooks/solutions/06_forward_shooting_solutions.ipynb",
-    "notebooks/06_forward_shooting.ipynb",
+    "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[06_forward_shooting]",
+    "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[09_sliding_extension]",
+    "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[11_nonlinear_mpc]",
+    "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[10_solvers_and_speed]",
+    "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[08_stiffness_stability]",
+    "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[04_two_link_model]",
     "tests/browser/test_lab.py",
     "tests/studies/test_sweep.py",
     "tests/studies/test_smooth_loop.py",
@@ -34,31 +46,51 @@ LONGEST_FIRST = [
     "tests/cli/test_fuzz.py",
     "tests/course/test_figures.py",
     "tests/course/test_book.py",
-    "notebooks/solutions/09_sliding_extension_solutions.ipynb",
-    "notebooks/solutions/11_nonlinear_mpc_solutions.ipynb",
-    "notebooks/09_sliding_extension.ipynb",
-    "notebooks/11_nonlinear_mpc.ipynb",
     "tests/browser/test_site.py",
     "tests/course/test_handout.py",
-    "notebooks/solutions/10_solvers_and_speed_solutions.ipynb",
-    "notebooks/10_solvers_and_speed.ipynb",
     "tests/cli/test_student_mistakes.py",
     "tests/exercises/test_ch06.py",
     "tests/controllers/test_sliding_extension.py",
     "tests/mpc/test_nmpc.py",
-    "notebooks/04_two_link_model.ipynb",
     "tests/exercises/test_ch05.py",
     "tests/studies/test_scenarios.py",
     "tests/solvers/test_solvers.py",
     "tests/cli/test_shoot.py",
     "tests/studies/test_scenarios_nmpc.py",
-    "notebooks/08_stiffness_stability.ipynb",
-    "notebooks/solutions/04_two_link_model_solutions.ipynb",
     "tests/cli/test_bench.py",
-    "notebooks/solutions/08_stiffness_stability_solutions.ipynb",
 ]
 
 
 def pytest_collection_modifyitems(config, items):
     rank = {path: i for i, path in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))
+
+    def key(item) -> int:
+        for scope in (item.nodeid, item.nodeid.split("[")[0], item.nodeid.split("::")[0]):
+            if scope in rank:
+                return rank[scope]
+        return len(rank)
+
+    items.sort(key=key)
+
+
+# Tests whose parametrisations are independent units of work for xdist: ``--dist loadfile``
+# would give a whole file to one worker, and this one executes a chapter per parameter.
+OWN_SCOPE = (
+    "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer",
+)
+
+
+def pytest_xdist_make_scheduler(config, log):
+    if config.getoption("dist") != "loadfile":
+        return None  # another --dist asked for on the command line: xdist's own
+    from xdist.scheduler import LoadFileScheduling
+
+    class FileOrOwnScope(LoadFileScheduling):
+        """``--dist loadfile``, except each test of :data:`OWN_SCOPE` is its own unit."""
+
+        def _split_scope(self, nodeid: str) -> str:
+            if nodeid.startswith(OWN_SCOPE):
+                return nodeid
+            return super()._split_scope(nodeid)
+
+    return FileOrOwnScope(config, log)
