@@ -537,6 +537,10 @@ def _crashed(path: Path, exc: BaseException) -> SubmissionResult:
                             {"*": ExerciseResult("*", "whole submission", ERROR, msg)})
 
 
+#: seconds ``acmpc grade --scheduler`` waits for the scheduler to answer
+CONNECT_TIMEOUT_S = 10.0
+
+
 def _grade_on_dask(todo: list[Path], chapters: list[Chapter], course_root: Path, kw: dict,
                    record, scheduler: str, connect_timeout_s: float) -> None:
     """Each submission a task on the Dask cluster at ``scheduler``; the whole class gets
@@ -580,12 +584,14 @@ def grade_all(files: list[Path], chapters: list[Chapter], course_root: Path, *,
               timeout: float, out: Path, feedback: Path, jobs: int = 1,
               limits: Limits | None = None, sandbox: bool | None = None,
               resume: bool = False, progress=None, scheduler: str | None = None,
-              connect_timeout_s: float = 10.0) -> list[SubmissionResult]:
+              connect_timeout_s: float | None = None) -> list[SubmissionResult]:
     """Grade ``files`` on ``jobs`` worker processes (1: in this process; ``scheduler``: on
     the workers of that Dask scheduler, which must see the same paths), appending each
     submission's rows to ``out`` as it finishes and rewriting its student's feedback files;
     with ``resume`` the files already in ``out`` are not graded again. ``progress(result)``
-    is called for each graded submission. Returns the results in the order of ``files``."""
+    is called for each graded submission. ``connect_timeout_s``: the deadline for reaching
+    the scheduler [s] (default :data:`CONNECT_TIMEOUT_S`). Returns the results in the order
+    of ``files``."""
     check_writable(out, feedback)
     book = Gradebook(out, resume=resume)
     done = {Path(r.file).resolve(): r for r in book.done}
@@ -604,7 +610,7 @@ def grade_all(files: list[Path], chapters: list[Chapter], course_root: Path, *,
     try:
         if scheduler is not None:
             _grade_on_dask(todo, chapters, course_root, kw, record, scheduler,
-                           connect_timeout_s)
+                           CONNECT_TIMEOUT_S if connect_timeout_s is None else connect_timeout_s)
         elif jobs <= 1:
             for f in todo:
                 try:

@@ -201,6 +201,7 @@ def test_a_dask_cluster_gives_the_same_gradebook(three):
 def test_an_unreachable_scheduler_is_one_line_before_any_kernel(three, monkeypatch, capsys):
     tmp, course, subs = three
     monkeypatch.setattr(grade_mod, "grade_file", never)
+    monkeypatch.setattr(grade_mod, "CONNECT_TIMEOUT_S", 1.0)  # the same error, 9 s sooner
     code = main(["grade", str(subs), "--course", str(course), "--out", str(tmp / "gx.csv"),
                  "--scheduler", "tcp://127.0.0.1:9"])
     err = capsys.readouterr().err

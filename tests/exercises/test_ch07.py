@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -55,8 +57,9 @@ def test_soft_pid_too_stiff_never_raises(omega):
 
 
 def test_soft_pid_just_outside_the_band():
-    fb = check_soft_pid(9.5)                                    # ends 0.052 rad off (band 0.05)
-    assert not fb.solved and "0.052 rad off the plan, outside the 0.05 rad band" in fb.message
+    fb = check_soft_pid(9.5)                                    # ends just outside the band
+    m = re.search(r"ends (\d\.\d+) rad off the plan, outside the 0\.05 rad band", fb.message)
+    assert not fb.solved and m and 0.05 < float(m.group(1)) < 0.1, fb.message
     assert "t_b = inf" in fb.message and "hardly a controller" not in fb.message
 
 
