@@ -201,19 +201,24 @@ def _claim(v: dict) -> str:
 
 
 def _grader_verdict(fn, answer: dict) -> tuple[str, str]:
-    """Decode ``answer`` (plain JSON from the kernel) and run the bare check on it here."""
+    """Decode ``answer`` (plain JSON from the kernel) and run the bare check on it here (its
+    ``judge`` for a check split by :func:`~acmpc_lib.exercises.judged_by`). Decoding
+    rebuilds library objects and recomputes plans, trajectories and shooting curves in this
+    process, within the bounds of :mod:`acmpc_lib.exercises.objects`."""
     if "unencodable" in answer:
         return NOT_YET, ("the check's input has no plain-data form, so the grader could not "
                          f"check it: {answer['unencodable']}.")
     try:
-        args, named = decode_answer(answer.get("args", [])), answer.get("kwargs", {})
-        if not isinstance(args, list) or not isinstance(named, dict) or not all(
-                isinstance(k, str) for k in named):
+        named = answer.get("kwargs", {})
+        if not isinstance(answer.get("args", []), list) or not isinstance(named, dict) or \
+                not all(isinstance(k, str) for k in named):
             raise AnswerEncodingError("args must be a list and kwargs a mapping by name")
-        kwargs = {k: decode_answer(v) for k, v in named.items()}
+        # one decode for both: equal objects in args and kwargs become one object
+        args, kwargs = decode_answer([answer.get("args", []),
+                                      {"$dict": [[k, v] for k, v in named.items()]}])
     except AnswerEncodingError as exc:
         return ERROR, f"the answer that reached the grader is malformed: {exc}"
-    bare = getattr(fn, "__wrapped__", fn)
+    bare = getattr(fn, "judge", None) or getattr(fn, "__wrapped__", fn)
     try:
         fb = bare(*args, **kwargs)
     except Exception as exc:  # noqa: BLE001 - a check raising on an answer is the answer's verdict

@@ -14,7 +14,12 @@ The grader does not believe those verdicts: a student's kernel can publish any J
 A check decorated with :func:`handover` adds the data it was called with (plain JSON, see
 :func:`encode_answer`) to its feedback's ``answer``; the grader decodes that payload in its own
 process and runs the course's own check on it (``acmpc_lib.course.grade``). The decorated
-check gives the student exactly the feedback it gave before.
+check gives the student exactly the feedback it gave before. Library objects travel by their
+parameters (a problem, a task) or their values (a cost-to-go, a QP), and what is computed from
+them (a plan, a trajectory) is computed again by the grader: see
+:mod:`acmpc_lib.exercises.objects`. A check whose input is a student's *function* is split
+with :func:`judged_by`: the kernel calls the function on the check's own inputs and hands over
+the values, the grader runs the pure judgement on them.
 """
 
 from __future__ import annotations
@@ -126,9 +131,11 @@ class AnswerEncodingError(ValueError):
 def encode_answer(value: Any) -> Any:
     """``value`` as plain JSON: ``None``, booleans, numbers, strings and lists stay as they
     are; a non-finite float becomes ``{"$float": "nan" | "inf" | "-inf"}``, a tuple
-    ``{"$tuple": [...]}``, a numpy array ``{"$array": nested list, "dtype": kind}`` and a
-    mapping ``{"$dict": [[key, value], ...]}`` (keys: strings or numbers). Anything else
-    (library objects, functions) raises :class:`AnswerEncodingError`."""
+    ``{"$tuple": [...]}``, a ``range`` ``{"$range": [start, stop, step]}``, a numpy array
+    ``{"$array": nested list, "dtype": kind}``, a mapping ``{"$dict": [[key, value], ...]}``
+    (keys: strings or numbers) and a library object of :mod:`acmpc_lib.exercises.objects`
+    ``{"$object": name, "fields": {...}}``. Anything else (other objects, functions) raises
+    :class:`AnswerEncodingError`."""
     import numpy as np
 
     if value is None or isinstance(value, (bool, str)):
@@ -145,6 +152,8 @@ def encode_answer(value: Any) -> Any:
         kind = {"b": "bool", "i": "int", "u": "int", "f": "float"}[value.dtype.kind]
         data = value.astype(float).tolist() if kind == "float" else value.tolist()
         return {"$array": _finite(data), "dtype": kind}
+    if isinstance(value, range):
+        return {"$range": [value.start, value.stop, value.step]}
     if isinstance(value, tuple):
         return {"$tuple": [encode_answer(v) for v in value]}
     if isinstance(value, list):
@@ -161,20 +170,11 @@ def encode_answer(value: Any) -> Any:
 
 
 def _answer_types() -> dict[str, tuple[type, Callable[[Any], dict], Callable[..., Any]]]:
-    """The library objects an answer may contain, each by its parameters only (a subclass
-    with other methods arrives as the library's own class): name -> (class, its fields,
-    its constructor from those fields)."""
-    from dataclasses import asdict
+    """The library objects an answer may contain: name -> (class, its fields, its
+    constructor from those fields); see :func:`acmpc_lib.exercises.objects.answer_types`."""
+    from acmpc_lib.exercises.objects import answer_types
 
-    from acmpc_lib.arm.contact import TableContact
-    from acmpc_lib.arm.robot import ArmParameters, TwoLinkArm
-
-    return {
-        "TwoLinkArm": (TwoLinkArm, lambda a: asdict(a.params),
-                       lambda **f: TwoLinkArm(ArmParameters(**f))),
-        "ArmParameters": (ArmParameters, asdict, ArmParameters),
-        "TableContact": (TableContact, asdict, TableContact),
-    }
+    return answer_types()
 
 
 def _finite(data: Any) -> Any:
@@ -188,10 +188,16 @@ def _finite(data: Any) -> Any:
 def decode_answer(data: Any) -> Any:
     """The value :func:`encode_answer` encoded; anything else (unknown forms, too deep, too
     many items) raises :class:`AnswerEncodingError`. Only builds numbers, strings, lists,
-    tuples, dicts and numpy arrays: a payload can carry data, never code."""
+    tuples, ranges, dicts, numpy arrays and the library objects of
+    :mod:`acmpc_lib.exercises.objects` (with the library's own constructors): a payload can
+    carry data, never code. Within one call, equal object descriptions decode to one object
+    (a plan and the problem handed over next to it are the same problem, as in the kernel)."""
+    import json
+
     import numpy as np
 
     budget = [MAX_ITEMS]
+    built: dict[str, Any] = {}
 
     def walk(d: Any, depth: int) -> Any:
         budget[0] -= 1
@@ -218,15 +224,25 @@ def decode_answer(data: Any) -> Any:
                        for p in pairs):
                 raise AnswerEncodingError("a $dict entry is not a [key, value] pair")
             return {k: v for k, v in pairs}
+        if isinstance(d, dict) and set(d) == {"$range"} and isinstance(d["$range"], list) \
+                and len(d["$range"]) == 3 and all(type(v) is int for v in d["$range"]):
+            try:
+                return range(*d["$range"])
+            except ValueError as exc:
+                raise AnswerEncodingError(f"a bad $range: {exc}") from None
         if isinstance(d, dict) and set(d) == {"$object", "fields"} and isinstance(
                 d["fields"], dict) and d["$object"] in _answer_types():
+            key = json.dumps(d, sort_keys=True)
+            if key in built:
+                return built[key]
             _, _, build = _answer_types()[d["$object"]]
             fields = {str(k): walk(v, depth + 1) for k, v in d["fields"].items()}
             try:
-                return build(**fields)
+                built[key] = build(**fields)
             except Exception as exc:  # noqa: BLE001 - the class's own validation speaks
                 raise AnswerEncodingError(f"a {d['$object']} with these fields cannot be "
                                           f"built: {type(exc).__name__}: {exc}") from None
+            return built[key]
         if isinstance(d, dict) and set(d) == {"$array", "dtype"} and d["dtype"] in (
                 "bool", "int", "float"):
             values = walk(d["$array"], depth + 1)
@@ -266,3 +282,38 @@ def handover(check: Callable[..., ExerciseFeedback]) -> Callable[..., ExerciseFe
 
     wrapper.handover = True  # type: ignore[attr-defined]
     return wrapper
+
+
+def judged_by(judge: Callable[..., ExerciseFeedback]
+              ) -> Callable[[Callable[..., dict]], Callable[..., ExerciseFeedback]]:
+    """Split a check into the part that runs in the student's kernel and a pure judgement.
+
+    Decorate ``collect(*args, **kwargs) -> dict``: it calls what the student wrote (a
+    function) on the check's own inputs, catches its errors, and returns plain data (see
+    :func:`encode_answer`), the keyword arguments of ``judge(**data) -> ExerciseFeedback``.
+    The decorated check returns ``judge(**data)`` with ``answer = {"check": name, "args": [],
+    "kwargs": data}``; the grader runs its own ``check.judge`` on the decoded ``data``, so the
+    student and the grader see the same verdict. ``judge`` must decide everything that counts
+    (``collect`` only gathers values: whatever it returns is taken as the student's answer).
+    """
+    def decorate(collect: Callable[..., dict]) -> Callable[..., ExerciseFeedback]:
+        @functools.wraps(collect)
+        def check(*args: Any, **kwargs: Any) -> ExerciseFeedback:
+            token = _IN_HANDOVER.set(True)
+            try:
+                data = collect(*args, **kwargs)
+                feedback = judge(**data)
+            finally:
+                _IN_HANDOVER.reset(token)
+            try:
+                answer: dict = {"check": collect.__name__, "args": [],
+                                "kwargs": {k: encode_answer(v) for k, v in data.items()}}
+            except (AnswerEncodingError, RecursionError) as exc:
+                answer = {"check": collect.__name__, "unencodable": str(exc)[:200]}
+            return replace(feedback, answer=answer)
+
+        check.handover = True  # type: ignore[attr-defined]
+        check.judge = judge  # type: ignore[attr-defined]
+        return check
+
+    return decorate

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
 from acmpc_lib.exercises.answers import AnswerError, require_type
 from acmpc_lib.komo import Difference, KOMOProblem, TermKind
 from acmpc_lib.solvers import Plan, solve
@@ -63,6 +63,7 @@ def task_switched_off(problem: KOMOProblem, *, start: float | None = 0.0,
     return None
 
 
+@handover
 def check_jerk_penalty(problem: KOMOProblem) -> ExerciseFeedback:
     """Exercise 1.1: the 1D problem with a jerk (third difference) penalty, ``k = 3``.
 
@@ -96,6 +97,7 @@ def check_jerk_penalty(problem: KOMOProblem) -> ExerciseFeedback:
                    f"steps up to {band} apart (block half-bandwidth {band}).")
 
 
+@handover
 def check_velocity_penalty(problem: KOMOProblem, plan: Plan) -> ExerciseFeedback:
     """Exercise 1.2: add a positive-weight velocity cost at every step and re-solve.
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from acmpc_lib.errors import ACMPCError, NotPositiveDefiniteError
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
 from acmpc_lib.exercises.answers import AnswerError, parse_choice, parse_number, require_type
 from acmpc_lib.exercises.ch01 import _difference_costs, task_switched_off
 from acmpc_lib.komo import KOMOProblem
@@ -24,6 +24,7 @@ MAX_CONDITION = 1e10
 MIN_PENALTY = 1.0
 
 
+@handover
 def check_jerk_cost_to_go(problem: KOMOProblem, ctg: CostToGo) -> ExerciseFeedback:
     """Exercise 2.1: a jerk penalty (k = 3) makes the separator, and ``V_t``, 3n x 3n.
 
@@ -79,6 +80,7 @@ def check_jerk_cost_to_go(problem: KOMOProblem, ctg: CostToGo) -> ExerciseFeedba
                    f"(t = {problem.T // 2}): {np.linalg.eigvalsh(ctg.V[problem.T // 2])[-1]:.4g}.")
 
 
+@handover
 def check_definite_E(problem: KOMOProblem, *, mode: str,
                      nu: float | None = None) -> ExerciseFeedback:
     """Exercise 2.2: which ingredient keeps every ``E_t`` positive definite?

@@ -86,6 +86,7 @@ def check_end_eigenvalue(nu: float | None, prediction: float | None) -> Exercise
                    f"for nu = {nu:g}.", hint)
 
 
+@handover
 def check_other_start(problem: KOMOProblem, plan: Plan, ctg: CostToGo, *, H: int,
                       start: float = -0.5) -> ExerciseFeedback:
     """Exercise 3.2: shoot from another start at rest and meet that start's direct solution.
@@ -134,7 +135,9 @@ def check_other_start(problem: KOMOProblem, plan: Plan, ctg: CostToGo, *, H: int
                        "build the cost-to-go from the nominal problem and plan.")
     prefix = np.full((problem.k, problem.n), start)
     direct = solve(problem.with_terms(problem.terms, prefix=prefix), "sqp")
-    shot = forward_shoot(ACMPC(plan, ctg, MPCConfig(H=H, rho=0.0, backend="clarabel",
+    # shoot with the check's own cost-to-go (equal to ctg_ex in V_t and v_t, checked above):
+    # the student's other arrays (policy, theta) never enter the verdict
+    shot = forward_shoot(ACMPC(plan, ref, MPCConfig(H=H, rho=0.0, backend="clarabel",
                                                     tolerance=1e-12)), prefix)
     err = float(np.max(np.abs(shot.x - direct.x)))
     summary = (f"H={H}, mode='{ctg.mode}'" + (f", nu={ctg.nu:g}" if ctg.nu else "")

@@ -13,7 +13,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
 from acmpc_lib.exercises.answers import AnswerError, describe, require_type
 from acmpc_lib.komo import TermKind
 from acmpc_lib.solvers import Plan
@@ -44,6 +44,7 @@ def _changed_fields(config: TaskConfig, allowed: tuple[str, ...] = ("xi",)) -> l
     return out
 
 
+@handover
 def check_sliding_phase(result: TrajectoryResult,
                         min_time_s: float = SLIDING_TARGET_S) -> ExerciseFeedback:
     """Exercise 5.1: a plan whose sliding phase (first to last contact) lasts ``min_time_s``.
@@ -91,6 +92,7 @@ def check_sliding_phase(result: TrajectoryResult,
                    f"plan's cost is {plan.cost:.4g}.")
 
 
+@handover
 def check_forced_contact(plan: Plan, config: TaskConfig,
                          window: Iterable[int]) -> ExerciseFeedback:
     """Exercise 5.2: the table as an *equality* ``D_c(x_s) = 0`` on ``window``.

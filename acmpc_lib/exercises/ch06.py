@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
 from acmpc_lib.exercises.answers import AnswerError, parse_integer, parse_number, require_type
 from acmpc_lib.studies.shooting_task import ShootingCurve, shoot_task
 from acmpc_lib.tasks.sliding import TrajectoryResult
@@ -28,6 +28,7 @@ def _excess(curve: ShootingCurve, i: int) -> float:
     return (cost - curve.direct.plan.cost) / curve.direct.plan.cost
 
 
+@handover
 def check_tube_term(curve: ShootingCurve) -> ExerciseFeedback:
     """Exercise 6.1: from the perturbed start, a tube weight that lets ``H = 2`` come within
     1 % of the direct optimum (from the same start).
@@ -70,6 +71,7 @@ def check_tube_term(curve: ShootingCurve) -> ExerciseFeedback:
                    "tube acts far ahead and barely matters.")
 
 
+@handover
 def check_smallest_horizon(H_choice: int, plan_result: TrajectoryResult, *,
                            direct: TrajectoryResult | None = None, rho: float = 1.0,
                            ) -> ExerciseFeedback:

@@ -10,7 +10,7 @@ import numpy as np
 import qpsolvers
 
 from acmpc_lib.bench.qp_compare import as_qp_problem, qp_size, solve_clarabel_bare
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, judged_by, not_yet
 from acmpc_lib.exercises.answers import (
     AnswerError,
     call_student,
@@ -38,42 +38,39 @@ OSQP_FLAGS = ("polish", "polishing", "adaptive_rho", "warm_starting", "scaled_te
               "check_termination", "verbose")
 
 
-def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
-                  qps: Mapping[int, Any]) -> ExerciseFeedback:
-    """Exercise 10.1: predict the size of the step QP at ``t = 0`` from the horizon ``H < T``.
+def judge_qp_size(predictions: list, qps: Mapping[int, Any],
+                  error: list | None = None) -> ExerciseFeedback:
+    """Exercise 10.1, the judgement (pure: the grader runs it on the handed-over data).
 
-    ``predict(H)`` returns ``{"variables": ..., "inequalities": ..., "equalities": ...}``
-    (rows of ``G`` and of ``A``); ``qps`` maps each ``H`` to its step QP (a ``StepQP`` or a
-    ``qpsolvers.Problem``). Solved when every prediction matches.
+    ``predictions``: what :func:`check_qp_size` collected, per horizon of ``qps`` in
+    increasing order: ``[H, {"sizes": {...}}]`` (the three integers predicted) or
+    ``[H, {"error": [message, hint]}]`` for a prediction that could not be read (collection
+    stops there). ``qps``: the step QPs by horizon (their matrices); their sizes are computed
+    here. ``error``: ``[message, hint]`` when ``predict`` is not a function.
     """
     ex = "10.1 size of the step QP"
-    if not callable(predict):
-        return not_yet(ex, f"predicted_size is {describe(predict)}, not a function of H.",
-                       "keep the def predicted_size(H): ... and return the sizes from it.")
+    stub = "keep the def predicted_size(H): ... and return the sizes from it."
+    if error is not None:
+        return not_yet(ex, str(error[0]), str(error[1]))
     if not isinstance(qps, Mapping) or not qps:
         return not_yet(ex, "there are no step QPs to compare with.",
                        "pass the dict of step QPs by horizon built in the chapter.")
+    given = {e[0]: e[1] for e in predictions if isinstance(e, (list, tuple)) and len(e) == 2
+             and isinstance(e[1], Mapping)} if isinstance(predictions, list) else {}
     for H in sorted(qps):
+        entry = given.get(H)
+        if entry is None:
+            return not_yet(ex, f"there is no prediction for H = {H}.", stub)
+        if "error" in entry:
+            message, hint = (list(entry["error"]) + ["", ""])[:2]
+            return not_yet(ex, str(message), str(hint))
         try:
-            guess = call_student(predict, (H,), call=f"predict({H})", stub="predict(H)",
-                                 returns="a dict with the three sizes as integers",
-                                 default_hint="count what one step decides: H configurations "
-                                 "of n = 2 joint angles, plus what the table inequalities "
-                                 "need.")
-        except AnswerError as err:
-            return err.feedback(ex)
-        if not isinstance(guess, Mapping):
-            return not_yet(ex, f"predict({H}) returns {describe(guess)}, not a dict.",
-                           f"return a dict with the keys {list(SIZE_KEYS)}.")
-        missing = [k for k in SIZE_KEYS if k not in guess]
-        if missing:
-            return not_yet(ex, f"predict({H}) has no entry {missing}.",
-                           f"return the keys {list(SIZE_KEYS)}.")
-        try:
-            guess = {k: parse_integer(guess[k], f"predict({H})['{k}']", low=0)
+            guess = {k: parse_integer(entry["sizes"][k], f"predict({H})['{k}']", low=0)
                      for k in SIZE_KEYS}
         except AnswerError as err:
             return err.feedback(ex)
+        except (KeyError, TypeError):
+            return not_yet(ex, f"the prediction for H = {H} could not be read.", stub)
         size = qp_size(as_qp_problem(qps[H]))
         actual = {"variables": size.n, "inequalities": size.m_ineq,
                   "equalities": size.m_eq}
@@ -90,6 +87,48 @@ def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
                    "solver handles even H = T in milliseconds.")
 
 
+@judged_by(judge_qp_size)
+def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
+                  qps: Mapping[int, Any]) -> dict:
+    """Exercise 10.1: predict the size of the step QP at ``t = 0`` from the horizon ``H < T``.
+
+    ``predict(H)`` returns ``{"variables": ..., "inequalities": ..., "equalities": ...}``
+    (rows of ``G`` and of ``A``); ``qps`` maps each ``H`` to its step QP (a ``StepQP`` or a
+    ``qpsolvers.Problem``). Solved when every prediction matches.
+
+    This part runs in the student's kernel: it calls ``predict`` at the horizons of ``qps``
+    and hands the values (and the QPs' matrices) to :func:`judge_qp_size`, which decides.
+    """
+    qps = dict(qps) if isinstance(qps, Mapping) else {}
+    if not callable(predict):
+        return {"predictions": [], "qps": qps, "error": [
+            f"predicted_size is {describe(predict)}, not a function of H.",
+            "keep the def predicted_size(H): ... and return the sizes from it."]}
+    predictions: list = []
+    for H in sorted(qps):
+        try:
+            guess = call_student(predict, (H,), call=f"predict({H})", stub="predict(H)",
+                                 returns="a dict with the three sizes as integers",
+                                 default_hint="count what one step decides: H configurations "
+                                 "of n = 2 joint angles, plus what the table inequalities "
+                                 "need.")
+            if not isinstance(guess, Mapping):
+                raise AnswerError(f"predict({H}) returns {describe(guess)}, not a dict.",
+                                  f"return a dict with the keys {list(SIZE_KEYS)}.")
+            missing = [k for k in SIZE_KEYS if k not in guess]
+            if missing:
+                raise AnswerError(f"predict({H}) has no entry {missing}.",
+                                  f"return the keys {list(SIZE_KEYS)}.")
+            sizes = {k: parse_integer(guess[k], f"predict({H})['{k}']", low=0)
+                     for k in SIZE_KEYS}
+        except AnswerError as err:
+            predictions.append([H, {"error": [err.message, err.hint]}])
+            break
+        predictions.append([H, {"sizes": sizes}])
+    return {"predictions": predictions, "qps": qps}
+
+
+@handover
 def check_osqp_accuracy(problem: Any, settings: Mapping[str, Any], *,
                         tol: float = 1e-6) -> ExerciseFeedback:
     """Exercise 10.2: settings with which OSQP agrees with Clarabel to ``tol`` (inf-norm).

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -67,6 +67,8 @@ class ShootingCurve:
     direct_cost: the direct optimum of (5.5) from ``start``.
     direct: that direct solution (multistart result).
     sweep: the raw :class:`~acmpc_lib.studies.shooting.ShootingSweep` (trajectories, stats).
+    plan_result, solver, mpc_options: the rest of :func:`shoot_task`'s arguments, so that the
+        curve is described by its parameters (``plan_result`` ``None``: built by hand).
     """
 
     label: str
@@ -84,6 +86,9 @@ class ShootingCurve:
     direct_cost: float
     direct: TrajectoryResult
     sweep: ShootingSweep
+    plan_result: TrajectoryResult | None = None
+    solver: str = "clarabel"
+    mpc_options: dict[str, Any] = field(default_factory=dict)
 
     @property
     def relative_excess(self) -> np.ndarray:
@@ -171,7 +176,8 @@ def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, 
         label = rf"$\xi$ = {config.xi:g}, $\rho$ = {rho:g}"
     return ShootingCurve(label, config, (q0[0], q0[1]), float(rho), cost_to_go, linearization,
                          backend, sweep.Hs, cost, table, final, sweep.fallbacks,
-                         float(direct.plan.cost), direct, sweep)
+                         float(direct.plan.cost), direct, sweep, plan_result, solver,
+                         dict(mpc_options))
 
 
 @dataclass(frozen=True)

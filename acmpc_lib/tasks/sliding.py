@@ -108,8 +108,34 @@ class TaskConfig:
 
 
 # --------------------------------------------------------------------------- features
+class TableDistanceFeature(PointFeature):
+    """``sign * D_c(x_t)`` as a point feature (dim 1) [m], defined by its parameters.
+
+    ``arm`` (the robot model), ``table_height`` [m] and ``sign`` (``+1``: the distance,
+    ``-1``: the penetration) are kept as attributes, so the feature can be described (and
+    rebuilt) by them alone, e.g. when an exercise hands a problem to the grader.
+    """
+
+    def __init__(self, arm: TwoLinkArm, table_height: float, *, sign: float = 1.0,
+                 name: str = "table_distance") -> None:
+        s, height = float(sign), table_height
+
+        def fun(q: np.ndarray) -> np.ndarray:
+            return s * np.asarray(arm.table_distance(q, height), float).reshape(len(q), 1)
+
+        def jac(q: np.ndarray) -> np.ndarray:
+            return s * np.asarray(arm.table_distance_jacobian(q), float).reshape(len(q), 1, 2)
+
+        def hess(q: np.ndarray) -> np.ndarray:
+            return s * np.asarray(arm.table_distance_hessian(q), float).reshape(len(q), 1, 2,
+                                                                                2)
+
+        super().__init__(fun, jac, hess=hess, n=2, dim=1, name=name)
+        self.arm, self.table_height, self.sign = arm, table_height, s
+
+
 def table_distance_feature(arm: TwoLinkArm, table_height: float, *, sign: float = 1.0,
-                           name: str = "table_distance") -> PointFeature:
+                           name: str = "table_distance") -> TableDistanceFeature:
     """``sign * D_c(x_t)`` as a point feature (dim 1) [m].
 
     ``D_c(q) = p_y(q) - table_height`` is negative when the end-effector centre is below
@@ -117,18 +143,7 @@ def table_distance_feature(arm: TwoLinkArm, table_height: float, *, sign: float 
     ``-D_c <= 0``. Value, Jacobian and Hessian come from the robot's ``table_distance``,
     ``table_distance_jacobian`` and ``table_distance_hessian``.
     """
-    s = float(sign)
-
-    def fun(q: np.ndarray) -> np.ndarray:
-        return s * np.asarray(arm.table_distance(q, table_height), float).reshape(len(q), 1)
-
-    def jac(q: np.ndarray) -> np.ndarray:
-        return s * np.asarray(arm.table_distance_jacobian(q), float).reshape(len(q), 1, 2)
-
-    def hess(q: np.ndarray) -> np.ndarray:
-        return s * np.asarray(arm.table_distance_hessian(q), float).reshape(len(q), 1, 2, 2)
-
-    return PointFeature(fun, jac, hess=hess, n=2, dim=1, name=name)
+    return TableDistanceFeature(arm, table_height, sign=sign, name=name)
 
 
 def table_task(config: TaskConfig | None = None, *,
