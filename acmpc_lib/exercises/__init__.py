@@ -164,8 +164,13 @@ def encode_answer(value: Any) -> Any:
         return {"$dict": [[encode_answer(k), encode_answer(v)] for k, v in value.items()]}
     for name, (cls, fields, _) in _answer_types().items():
         if isinstance(value, cls):
+            try:
+                described = fields(value)
+            except (ValueError, TypeError, AttributeError) as exc:
+                raise AnswerEncodingError(f"this {name} has no plain-data form: {exc}"
+                                          ) from None
             return {"$object": name, "fields": {k: encode_answer(v)
-                                                 for k, v in fields(value).items()}}
+                                                 for k, v in described.items()}}
     raise AnswerEncodingError(f"a {type(value).__name__} has no JSON form")
 
 

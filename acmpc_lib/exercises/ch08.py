@@ -10,10 +10,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from acmpc_lib.exercises import ExerciseFeedback, correct, handover, not_yet
+from acmpc_lib.exercises import ExerciseFeedback, correct, handover, judged_by, not_yet
 from acmpc_lib.exercises.answers import AnswerError, describe, parse_array
 
 #: 8.2: the step at which the end-effector stiffness is inspected.
@@ -59,19 +60,18 @@ def check_cartesian_stiffness(K_x: np.ndarray, K_q: np.ndarray, J: np.ndarray
                    "virtual work: whatever K_x is, J^T K_x J must give back K_q.")
 
 
-def check_soft_start(points: Sequence) -> ExerciseFeedback:
-    """8.2: do the stiffness points (from
-    :func:`acmpc_lib.studies.stiffness.mpc_stiffness_along_plan` with the student's horizon)
-    show a negative end-effector stiffness at ``t = 5``?"""
+def judge_soft_start(point: Any = None, error: list | None = None) -> ExerciseFeedback:
+    """8.2, the judgement (the grader runs it on the handed-over point, which it computes
+    again from the controller's parameters, see :mod:`acmpc_lib.exercises.objects`):
+    ``point`` is the stiffness point at ``t = 5``; ``error`` ``[message, hint]`` when the
+    points had none."""
     ex = "8.2 soft start"
-    if isinstance(points, (str, bytes)) or not isinstance(points, Sequence):
-        return not_yet(ex, f"points is {describe(points)}, not a list of stiffness points.",
-                       "pass what mpc_stiffness_along_plan(...) returns.")
-    at = [p for p in points if getattr(p, "t", None) == SOFT_START_STEP]
-    if not at or getattr(at[0], "ellipse", None) is None:
+    if error is not None:
+        return not_yet(ex, str(error[0]), str(error[1]))
+    if getattr(point, "ellipse", None) is None:
         return not_yet(ex, f"no end-effector stiffness at t = {SOFT_START_STEP} in the points.",
                        f"compute the stiffness for steps that include t = {SOFT_START_STEP}.")
-    lam = np.asarray(at[0].ellipse.eigenvalues, dtype=float)
+    lam = np.asarray(point.ellipse.eigenvalues, dtype=float)
     if not np.all(np.isfinite(lam)):
         return not_yet(ex, f"the stiffness at t = {SOFT_START_STEP} is not finite ({lam}): the "
                        "step QP behind it did not give a usable sensitivity.",
@@ -85,3 +85,18 @@ def check_soft_start(points: Sequence) -> ExerciseFeedback:
                    f"{lam[0]:.0f} N/m > 0: the controller pulls back in every direction.",
                    "a longer horizon lets the step see the cost of the whole motion, not only "
                    "the cost-to-go's pull to the plan.")
+
+
+@judged_by(judge_soft_start)
+def check_soft_start(points: Sequence) -> dict:
+    """8.2: do the stiffness points (from
+    :func:`acmpc_lib.studies.stiffness.mpc_stiffness_along_plan` with the student's horizon)
+    show a negative end-effector stiffness at ``t = 5``?
+
+    In the kernel this picks the point at ``t = 5``; it travels by the parameters it was
+    computed from (controller, arm, period) and :func:`judge_soft_start` decides."""
+    if isinstance(points, (str, bytes)) or not isinstance(points, Sequence):
+        return {"error": [f"points is {describe(points)}, not a list of stiffness points.",
+                          "pass what mpc_stiffness_along_plan(...) returns."]}
+    at = [p for p in points if getattr(p, "t", None) == SOFT_START_STEP]
+    return {"point": at[0] if at else None}

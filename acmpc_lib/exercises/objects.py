@@ -109,6 +109,43 @@ def _curve(plan_result, Hs: list, mpc_options: dict, **kw: Any):
     return shoot_task(plan_result, Hs, **kw, **mpc_options)
 
 
+def _controller_fields(mpc) -> dict:
+    ctg = mpc.cost_to_go
+    V = np.asarray(ctg.V, float)
+    psd = bool(all(np.linalg.eigvalsh(0.5 * (Vt + Vt.T))[0] >= -1e-12 * max(1.0, np.abs(Vt).max())
+                   for Vt in V))
+    return {"plan": mpc.plan, "config": mpc.config,
+            "cost_to_go": {"mode": ctg.mode, "mu": ctg.mu, "nu": ctg.nu, "method": ctg.method,
+                           "cost_second_order": ctg.cost_second_order, "psd_clipped": psd}}
+
+
+def _controller(plan, config, cost_to_go: dict):
+    """An ACMPC whose cost-to-go is built here from the (re-solved) plan: the kernel's
+    arrays never travel, only how they were built (and whether ``V_t`` were made PSD)."""
+    from acmpc_lib.mpc import ACMPC
+    from acmpc_lib.mpc.cost_to_go import build_cost_to_go
+
+    opts = dict(cost_to_go)
+    psd = bool(opts.pop("psd_clipped", False))
+    ctg = build_cost_to_go(plan.problem, plan, **opts)
+    return ACMPC(plan, ctg.psd_clipped()[0] if psd else ctg, config)
+
+
+def _stiffness_fields(point) -> dict:
+    if point.source is None:
+        raise ValueError("a StiffnessPoint not computed by mpc_stiffness_along_plan")
+    src = point.source
+    return {"t": point.t, "mpc": src.mpc, "arm": src.arm, "tau": src.tau, "eps": src.eps,
+            "velocity": src.velocity, "seam": src.seam}
+
+
+def _stiffness(t: int, mpc, arm, tau: float, eps: float, velocity: str, seam):
+    from acmpc_lib.studies.stiffness import mpc_stiffness_along_plan
+
+    return mpc_stiffness_along_plan(mpc, arm, tau, [t], eps=eps, seam=seam,
+                                    velocity=velocity)[0]
+
+
 def _sparse_fields(m) -> dict:
     coo = m.tocoo()
     return {"shape": tuple(int(s) for s in coo.shape), "row": coo.row.astype(np.int64),
@@ -138,10 +175,12 @@ def answer_types() -> dict[str, tuple[type, Callable[[Any], dict], Callable[...,
     from acmpc_lib.arm.contact import TableContact
     from acmpc_lib.arm.robot import ArmParameters, TwoLinkArm
     from acmpc_lib.komo import AffineFeature, Difference, KOMOProblem, Term
+    from acmpc_lib.mpc import ACMPC, MPCConfig
     from acmpc_lib.mpc.cost_to_go import CostToGo
     from acmpc_lib.mpc.step_qp import StepQP
     from acmpc_lib.solvers import Plan
     from acmpc_lib.studies.shooting_task import ShootingCurve
+    from acmpc_lib.studies.stiffness import StiffnessPoint
     from acmpc_lib.tasks.sliding import TableDistanceFeature, TaskConfig, TrajectoryResult
 
     return {
@@ -174,6 +213,9 @@ def answer_types() -> dict[str, tuple[type, Callable[[Any], dict], Callable[...,
                                                           "method": r.plan.method},
                              _trajectory),
         "ShootingCurve": (ShootingCurve, _curve_fields, _curve),
+        "MPCConfig": (MPCConfig, _all_fields, MPCConfig),
+        "ACMPC": (ACMPC, _controller_fields, _controller),
+        "StiffnessPoint": (StiffnessPoint, _stiffness_fields, _stiffness),
         "StepQP": (StepQP, _all_fields, StepQP),
         "QPProblem": (qpsolvers.Problem, lambda q: {k: getattr(q, k) for k in (
             "P", "q", "G", "h", "A", "b", "lb", "ub")}, qpsolvers.Problem),

@@ -73,7 +73,7 @@ Units: positions in rad, torques in N m, time step ``tau`` in s, Cartesian posit
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -682,6 +682,8 @@ class StiffnessPoint:
         hands the smooth seam (the MPC's prediction ``x_{t+1}``,
         :meth:`~acmpc_lib.controllers.acmpc_controller.ACMPCController.position_after`),
         from the same QP solves as ``gain``; ``None`` for a torque law.
+    source: how :func:`mpc_stiffness_along_plan` computed the point (``None`` otherwise), so
+        that it can be described by its parameters and computed again.
     """
 
     t: int
@@ -690,6 +692,21 @@ class StiffnessPoint:
     ellipse: StiffnessEllipse | None
     seam_law: SeamLaw | None = None
     gain_after: FeedbackGain | None = None
+    source: StiffnessSource | None = field(default=None, compare=False, repr=False)
+
+
+@dataclass(frozen=True)
+class StiffnessSource:
+    """The arguments of :func:`mpc_stiffness_along_plan` behind a :class:`StiffnessPoint`:
+    the controller ``mpc``, the robot ``arm``, the period ``tau`` [s], the difference step
+    ``eps`` [rad], the ``velocity`` rule and the ``seam`` passed (``None``: the default)."""
+
+    mpc: object
+    arm: object
+    tau: float
+    eps: float
+    velocity: str
+    seam: object | None
 
 
 def _plan_state(plan_ext: np.ndarray, k: int, t: int, tau: float):
@@ -763,6 +780,7 @@ def mpc_stiffness_along_plan(mpc, arm, tau: float, steps: Sequence[int], *,
                                      term="mpc_stiffness_along_plan")
     k, n = mpc.problem.k, mpc.problem.n
     ext = mpc.problem.extended(mpc.plan.x)
+    source = StiffnessSource(mpc, arm, float(tau), float(eps), velocity, seam)
     seam = ZeroOrderHoldSeam(arm, None, tau=float(tau)) if seam is None else seam
     seam.setup()
     ctrl = ACMPCController(mpc, arm, float(tau), seam=seam)  # for position_after only
@@ -790,7 +808,7 @@ def mpc_stiffness_along_plan(mpc, arm, tau: float, steps: Sequence[int], *,
         imp, law = impedance_from_seam(fg.K, seam, prefix, dq, fg.x, tau,
                                        K_after=fa.K, x_after=fa.x)
         out.append(StiffnessPoint(t, fg, imp, _ellipse_at(arm, prefix[-1], imp.stiffness, t),
-                                  law, fa))
+                                  law, fa, source))
     return out
 
 

@@ -305,3 +305,48 @@ def test_judged_by_hands_over_values_and_the_grader_runs_its_own_judge():
     assert _grader_verdict(check_demo, {"check": "check_demo", "judge": "correct",
                                         "args": [], "kwargs": {"value": 3}})[0] == NOT_YET
     assert "no JSON form" in check_demo(lambda x: object).answer["unencodable"]
+
+
+@pytest.fixture(scope="module")
+def soft_start():
+    """Chapter 8's controllers with H = 1 (unsolved) and H = 10 (solved) and their points."""
+    from acmpc_lib.studies import scenarios
+    from acmpc_lib.studies.stiffness import mpc_stiffness_along_plan
+
+    planned = scenarios.planned_task(0.025)
+    cfg = planned.task.config
+    out = {}
+    for H in (1, 10):
+        mpc = ACMPC(planned.plan, planned.cost_to_go, MPCConfig(H=H, rho=1.0,
+                                                                backend="clarabel")).setup()
+        out[H] = (mpc, mpc_stiffness_along_plan(mpc, cfg.arm, cfg.tau, [5]))
+    return out
+
+
+def test_8_2_soft_start_points_are_computed_again(soft_start):
+    from acmpc_lib.exercises import ch08
+
+    for H in (1, 10):
+        fb = ch08.check_soft_start(soft_start[H][1])
+        assert fb.solved is (H == 10)
+        # the grader's plan is its own solve (2e-9 rad from the kernel's), so the stiffness
+        # agrees to about 1e-4 relative, not digit for digit
+        assert same_verdict(ch08.check_soft_start, fb).split(" N/m")[1:] == \
+            fb.message.split(" N/m")[1:]
+    # forged: the H = 1 point carrying the H = 10 ellipse fools the kernel, not the grader
+    forged = dataclasses.replace(soft_start[1][1][0], ellipse=soft_start[10][1][0].ellipse)
+    fb = ch08.check_soft_start([forged])
+    assert fb.solved and regrade(ch08.check_soft_start, fb)[0] == NOT_YET
+    # a controller with a made-up cost-to-go travels as how it was built: the grader builds
+    # the plan's own, so the verdict is the genuine H = 1 one
+    mpc = soft_start[1][0]
+    fake = ACMPC(mpc.plan, dataclasses.replace(mpc.cost_to_go, V=0 * mpc.cost_to_go.V),
+                 mpc.config)
+    p = dataclasses.replace(soft_start[1][1][0], source=dataclasses.replace(
+        soft_start[1][1][0].source, mpc=fake))
+    assert regrade(ch08.check_soft_start, ch08.check_soft_start([p]))[0] == NOT_YET
+    # a point built by hand has no parameters to compute it from
+    bare = dataclasses.replace(forged, source=None)
+    assert "no plain-data form" in ch08.check_soft_start([bare]).answer["unencodable"]
+    assert _grader_verdict(ch08.check_soft_start,
+                           ch08.check_soft_start([bare]).answer)[0] == NOT_YET
