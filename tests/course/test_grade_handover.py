@@ -36,6 +36,7 @@ from acmpc_lib.solvers import solve
 from acmpc_lib.studies.shooting_task import shoot_task
 from acmpc_lib.tasks.oned import oned_problem
 from acmpc_lib.tasks.sliding import (
+    TableDistanceFeature,
     TaskConfig,
     generate_trajectory,
     initial_guesses,
@@ -96,6 +97,10 @@ def test_a_problem_travels_as_its_terms_and_a_plan_is_solved_again():
     big = encode_answer(oned_problem(T=MAX_VARIABLES + 1))
     with pytest.raises(AnswerEncodingError, match="more than the grader rebuilds"):
         decode_answer(big)
+    assert roundtrip(range(15, 41, 2)) == range(15, 41, 2)
+    for bad in ({"$range": [1, 5, 0]}, {"$range": [1.5, 5, 1]}, {"$range": [1, 5]}):
+        with pytest.raises(AnswerEncodingError):
+            decode_answer(bad)
 
 
 def test_1_1_jerk_penalty():
@@ -196,6 +201,7 @@ def test_5_2_forced_contact_and_a_forged_trajectory(sliding):
     plan = solve(forced_problem(config, window), method="al", x0=start)
     back = roundtrip([plan.problem, window])
     assert encode_answer(back[0]) == encode_answer(plan.problem) and back[1] == window
+    assert type(back[0].term("table_contact").feature) is TableDistanceFeature
     same_verdict(ch05.check_forced_contact, ch05.check_forced_contact(plan, config, window))
     plain = solve(table_task(config), method="al", x0=start)
     unsolved = ch05.check_forced_contact(plain, config, window)
