@@ -226,16 +226,19 @@ def test_6_1_tube_term_and_a_forged_sweep(sliding):
 
 
 def test_6_2_smallest_horizon(sliding):
-    """About 2 s: the solved case shoots every horizon up to the answer three times (the scan
-    that finds it, the kernel's check, the grader's); nothing cheaper solves 6.2."""
+    """About 2 s on an idle machine: the solved case shoots every horizon up to the answer
+    three times (the scan that finds it, the kernel's check, the grader's); nothing cheaper
+    solves 6.2."""
     base, direct = sliding["base"], sliding["direct"]
     unsolved = ch06.check_smallest_horizon(2, base, direct=direct, rho=1.0)
     same_verdict(ch06.check_smallest_horizon, unsolved)
     assert regrade(ch06.check_smallest_horizon, unsolved,
                    claims_solved(wire(unsolved)))[0] == NOT_YET
-    # the solved H is the smallest within 1 %: found by scanning, never stored
-    scan = shoot_task(base, range(1, 21), rho=1.0, start=PERTURBED_START, direct=direct)
+    # the solved H is the smallest within 1 %: found by scanning (up to 10, where the chapter
+    # finds it), never stored
+    scan = shoot_task(base, range(1, 11), rho=1.0, start=PERTURBED_START, direct=direct)
     ok = np.nonzero((np.abs(scan.relative_excess) <= ch06.REL_TOL) & scan.feasible())[0]
+    assert ok.size, "no horizon up to 10 within 1 %: widen the scan"
     same_verdict(ch06.check_smallest_horizon,
                  ch06.check_smallest_horizon(int(scan.Hs[ok[0]]), base, direct=direct,
                                              rho=1.0))
