@@ -83,6 +83,15 @@ def test_base_run_explains_every_null(cmd: str) -> None:
     assert category == "ok", f"{argv}: {category}: {detail}"
 
 
+@pytest.fixture(autouse=True)
+def _quick_scheduler_deadline(monkeypatch):
+    """A scheduler that never answers is given 0.5 s instead of the CLI's 3 s: the same
+    one-line error, sooner (the cases run in this process, so the module constant is it)."""
+    import acmpc_lib.cli.scenario as scenario_cli
+
+    monkeypatch.setattr(scenario_cli, "SCHEDULER_TIMEOUT_S", 0.5)
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_fuzz_case(case: fuzz_cases.Case) -> None:
     fuzz_cases.ensure_tiny_notebooks()
