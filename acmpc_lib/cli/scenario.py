@@ -113,7 +113,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--space", choices=["joint", "ee"], default=None,
                         help="where t_b measures the distance to the plan (default joint)")
     parser.add_argument("--controllers", type=csv_words, default=None,
-                        help="comma-separated subset of the scenario's controllers")
+                        help="comma-separated controllers: the scenario's own, any of scenario 3's "
+                             "(aclqr, replanning, pid, pid_ct, ...) or acmpc_h<H>")
     parser.add_argument("--noise-sigma", type=finite_float(0.0, 1e4, what="--noise-sigma",
                                                            reason="the arm's torques are a few "
                                                            "kN m; 25 is the thesis's"),
@@ -208,12 +209,14 @@ def _controllers(args: argparse.Namespace) -> tuple[dict[str, int | None], dict[
             raise ProblemDefinitionError(
                 f"--controllers names {twice} more than once; each runs once.",
                 term="controllers", hint="list every controller once.")
-        unknown = [c[:40] for c in wanted
-                   if c not in controllers and not is_horizon_controller(c)]
+        # any scenario runs any named controller (scenario 3 has them all), e.g. the PIDs
+        # noise-free in scenario 1
+        named = {**scenario_controllers(3), **controllers}
+        unknown = [c[:40] for c in wanted if c not in named and not is_horizon_controller(c)]
         if unknown:
             raise ProblemDefinitionError(
                 f"scenario {n} has no controller {unknown}.", term="controllers",
-                hint=f"choose from {sorted(controllers)} or acmpc_h<H>, acmpc_exact_h<H>, "
+                hint=f"choose from {sorted(named)} or acmpc_h<H>, acmpc_exact_h<H>, "
                      "nmpc_h<H>.")
         if "acmpc_extended" in controllers and "acmpc_extended" not in wanted:
             raise ProblemDefinitionError(
@@ -221,7 +224,7 @@ def _controllers(args: argparse.Namespace) -> tuple[dict[str, int | None], dict[
                 f"{','.join(wanted)} leaves it out, so --extension would be ignored.",
                 term="extension", hint="add acmpc_extended to --controllers, or drop "
                 "--extension.")
-        controllers = {c: controllers.get(c) for c in wanted}
+        controllers = {c: named.get(c) for c in wanted}
     _check_used(args, controllers, overrides, PID_SCHEDULES)
     return controllers, overrides
 

@@ -72,3 +72,15 @@ def test_scenario_config_names_wrong_types(field, value):
 
     with pytest.raises(ProblemDefinitionError, match=f"{field} must be a finite number"):
         ScenarioConfig(**{field: value})
+
+
+def test_any_scenario_runs_the_named_controllers_noise_free(capsys):
+    """Scenario 1 without noise for the PIDs and the ACLQR (issue 21's table): the PIDs
+    follow the ACLQR's noise-free run, which is their reference, to round-off."""
+    assert main(["scenario", "1", "--noise-sigma", "0", "--controllers", "aclqr,pid",
+                 "--jobs", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    ctrl = out["controllers"]
+    assert set(ctrl) == {"aclqr", "pid"}
+    assert ctrl["pid"]["cost"] == pytest.approx(ctrl["aclqr"]["cost"], rel=1e-9)
+    assert ctrl["pid"]["cost"] <= 1.02 * out["plan_cost"]
