@@ -266,3 +266,59 @@ def handover(check: Callable[..., ExerciseFeedback]) -> Callable[..., ExerciseFe
 
     wrapper.handover = True  # type: ignore[attr-defined]
     return wrapper
+
+
+# --- checks whose input has no plain-data form: hand over what the check derives from it ---
+
+def evaluate_student(fn: Callable[..., Any], inputs: list[tuple]) -> list[dict[str, Any]]:
+    """``fn(*args)`` for every ``args`` of ``inputs`` (a student's function at the check's own
+    fixed inputs), each as a plain-JSON record: ``{"returned": value}`` (``value`` as
+    :func:`encode_answer` accepts it), ``{"unencodable": what}`` for a value with no plain
+    form (``what``: its type), ``{"raised": "TypeError: ..."}`` when the call raised. Never
+    raises."""
+    records: list[dict[str, Any]] = []
+    for args in inputs:
+        try:
+            got = fn(*args)
+        except Exception as exc:  # noqa: BLE001 - a student's function may raise anything
+            records.append({"raised": f"{type(exc).__name__}: {exc}"[:200]})
+            continue
+        try:
+            encode_answer(got)
+        except (AnswerEncodingError, RecursionError):
+            dtype = getattr(got, "dtype", None)
+            records.append({"unencodable": f"an array of dtype {dtype}" if dtype is not None
+                            else f"an instance of {type(got).__name__}"})
+            continue
+        records.append({"returned": got})
+    return records
+
+
+def handover_evaluations(judge: Callable[..., ExerciseFeedback]
+                         ) -> Callable[[Callable[..., tuple[tuple, dict]]],
+                                       Callable[..., ExerciseFeedback]]:
+    """Decorate the in-kernel half of a check whose input is a student's function: the
+    decorated ``prepare(*inputs)`` returns ``(args, kwargs)`` of plain data for ``judge``, a
+    pure check (e.g. the function's :func:`evaluate_student` records at the check's own fixed
+    inputs). The check returns ``judge``'s feedback with ``answer = {"check": prepare's name,
+    "args", "kwargs"}`` as :func:`handover` writes it; ``check.__wrapped__`` is ``judge``,
+    which the grader runs on the decoded payload."""
+    judged = handover(judge)
+
+    def decorate(prepare: Callable[..., tuple[tuple, dict]]) -> Callable[..., ExerciseFeedback]:
+        @functools.wraps(prepare)
+        def wrapper(*args: Any, **kwargs: Any) -> ExerciseFeedback:
+            token = _IN_HANDOVER.set(True)
+            try:
+                jargs, jkwargs = prepare(*args, **kwargs)
+                feedback = judged(*jargs, **jkwargs)
+            finally:
+                _IN_HANDOVER.reset(token)
+            return replace(feedback, answer={**(feedback.answer or {}),
+                                             "check": prepare.__name__})
+
+        wrapper.__wrapped__ = judge  # type: ignore[attr-defined]
+        wrapper.handover = True  # type: ignore[attr-defined]
+        return wrapper
+
+    return decorate

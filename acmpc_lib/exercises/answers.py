@@ -204,3 +204,23 @@ def require_type(value: Any, name: str, kind: type | tuple[type, ...], made_by: 
         raise AnswerError(f"{name} is {describe(value)}, not a {want}.",
                           f"pass the {want} that {made_by} returns.")
     return value
+
+
+def recorded_value(record: Any, *, call: str, stub: str, returns: str,
+                   default_hint: str) -> Any:
+    """The value a student's function returned, from its
+    :func:`~acmpc_lib.exercises.evaluate_student` record (as the grader decodes it), with
+    :func:`call_student`'s messages: raises :class:`AnswerError` when the call raised, returned
+    ``None`` (the unedited stub) or something with no plain-data form."""
+    if not isinstance(record, Mapping) or len(record) != 1 or not set(record) & {
+            "returned", "raised", "unencodable"}:
+        raise AnswerError(f"the result of {call} is missing from the check's data.",
+                          "run the check cell again, unchanged.")
+    if "raised" in record:
+        raise AnswerError(f"{call} raised {record['raised']}.", f"return {returns}.")
+    if "unencodable" in record:
+        raise AnswerError(f"{call} returns {record['unencodable']}: not {returns}.",
+                          f"return {returns}.")
+    if record["returned"] is None:
+        raise AnswerError(f"{stub} returns None (the default).", default_hint)
+    return record["returned"]
