@@ -1,18 +1,55 @@
-"""Exercise checks of chapter 11 (ACMPC against nonlinear MPC: what the linearisation drops)."""
+"""Exercise checks of chapter 11 (ACMPC against nonlinear MPC: what the linearisation drops).
+
+Both exercises ask for a function. Each check calls it at the check's own fixed inputs in the
+student's kernel and hands the returned values over (:func:`~acmpc_lib.exercises.
+handover_evaluations`); a pure ``judge_...`` function decides on those values, in the kernel
+for the student's feedback and again in the grader's process. Both are checked on the
+chapter's task: :class:`~acmpc_lib.tasks.sliding.TaskConfig` (its arm, table height and
+``xi``).
+
+* 11.1 :func:`check_dropped_curvature` - the part of the Hessian of ``xi D_c(q)^2`` that the
+  Gauss-Newton model leaves out, at :data:`CHECK_CONFIGURATIONS`.
+* 11.2 :func:`check_second_order_distance` - the table distance ``D_c(q)`` predicted to second
+  order from derivatives at ``q_bar``, at :data:`CHECK_PAIRS`.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from acmpc_lib.exercises import ExerciseFeedback, correct, not_yet
-from acmpc_lib.exercises.answers import AnswerError, call_student
+from acmpc_lib.exercises import (
+    ExerciseFeedback,
+    correct,
+    evaluate_student,
+    handover_evaluations,
+    not_yet,
+)
+from acmpc_lib.exercises.answers import AnswerError, parse_array, parse_number, recorded_value
 
 #: Configurations [rad] at which 11.1 is checked: above, on and below the table (default arm).
 CHECK_CONFIGURATIONS = np.array([[1.3, -0.26], [0.78, 0.2], [0.3, 0.9], [-0.4, 1.2],
                                  [0.05, 0.4]])
+#: ``(q_bar, q)`` pairs [rad] at which 11.2 is checked: four answers within 0.1 rad of the
+#: linearisation point and one 0.32 rad away (like ACMPC's first answers when the arm starts
+#: off the plan), where the third-order rest is a fifth of the second-order term.
+CHECK_PAIRS = np.array([[[1.3, -0.26], [1.33, -0.28]], [[0.78, 0.2], [0.73, 0.26]],
+                        [[0.3, 0.9], [0.38, 0.94]], [[-0.4, 1.2], [-0.34, 1.11]],
+                        [[0.78, 0.2], [1.03, 0.4]]])
+#: 11.2 tolerance: share of the second-order term by which an estimate may miss the model
+#: (rounding and finite-difference derivatives stay far below it; the true distance misses
+#: it at the far pair).
+TAYLOR_TOL = 0.02
+
+
+def _course_task() -> tuple[Any, float, float]:
+    """The chapter's arm, table height [m] and ``xi`` (a fresh default task config)."""
+    from acmpc_lib.tasks.sliding import TaskConfig
+
+    c = TaskConfig()
+    return c.arm, float(c.table_height), float(c.xi)
 
 
 def _full_hessian(arm: Any, table_height: float, xi: float, q: np.ndarray,
@@ -30,98 +67,145 @@ def _full_hessian(arm: Any, table_height: float, xi: float, q: np.ndarray,
     return 0.5 * (H + H.T)
 
 
-def check_dropped_curvature(dropped: Callable[[np.ndarray], np.ndarray | None], arm: Any,
-                            table_height: float, xi: float) -> ExerciseFeedback:
-    """Exercise 11.1: the part of the Hessian of ``xi D_c(q)^2`` that Gauss-Newton drops.
+def _evaluations(records: Any, n: int, ex: str) -> list | ExerciseFeedback:
+    if not isinstance(records, list) or len(records) != n:
+        got = len(records) if isinstance(records, list) else "no"
+        return not_yet(ex, f"the check's data holds {got} results of your function, not {n}.",
+                       "run the check cell again, unchanged.")
+    return records
 
-    ``dropped(q)`` returns a ``(2, 2)`` array for a configuration ``q (2,)`` [rad]. Checked
-    against (finite-difference Hessian of the cost) minus (the Gauss-Newton part
-    ``2 xi grad D_c grad D_c^T``) at :data:`CHECK_CONFIGURATIONS`.
-    """
+
+DROPPED_HINT = ("differentiate xi D_c(q)^2 twice (product rule) and compare with the Hessian "
+                "of its Gauss-Newton model, the residual sqrt(xi) D_c linearised (section 'Two "
+                "ways to solve one step'); arm.table_distance, table_distance_jacobian and "
+                "table_distance_hessian give D_c and its derivatives.")
+
+
+def judge_dropped_curvature(evaluations: list) -> ExerciseFeedback:
+    """11.1 on the returned values: ``evaluations`` are the
+    :func:`~acmpc_lib.exercises.evaluate_student` records of ``dropped(q)`` at
+    :data:`CHECK_CONFIGURATIONS`. Each must be a ``(2, 2)`` array equal (to ``1e-5`` of its
+    largest entry) to the finite-difference Hessian of ``xi D_c(q)^2`` minus the Gauss-Newton
+    part, on the chapter's task. Messages describe the student's matrix, never the expected
+    one."""
     ex = "11.1 the curvature Gauss-Newton drops"
-    for q in CHECK_CONFIGURATIONS:
+    records = _evaluations(evaluations, len(CHECK_CONFIGURATIONS), ex)
+    if isinstance(records, ExerciseFeedback):
+        return records
+    arm, table_height, xi = _course_task()
+    for q, record in zip(CHECK_CONFIGURATIONS, records, strict=True):
+        at = f"dropped({q.tolist()})"
         try:
-            got = call_student(dropped, (q.copy(),), call=f"dropped({q.tolist()})",
-                               stub="dropped(q)", returns="a 2x2 numpy array",
-                               default_hint="differentiate xi D_c(q)^2 twice: 2 xi (grad D "
-                               "grad D^T + D_c Hess D_c); Gauss-Newton keeps the first part "
-                               "only.")
+            got = parse_array(recorded_value(record, call=at, stub="dropped(q)",
+                                             returns="a 2x2 numpy array",
+                                             default_hint=DROPPED_HINT), at, (2, 2))
         except AnswerError as err:
             return err.feedback(ex)
-        got = np.asarray(got, float)
-        if got.shape != (2, 2):
-            return not_yet(ex, f"dropped(q) has shape {got.shape}.",
-                           "return the 2x2 matrix (one row and column per joint).")
         g = np.asarray(arm.table_distance_jacobian(q), float)
         gn = 2.0 * xi * np.outer(g, g)
         want = _full_hessian(arm, table_height, xi, q) - gn
-        scale = max(float(np.max(np.abs(want))), 1e-12)
-        err = float(np.max(np.abs(got - want)))
-        if err <= 1e-5 * scale + 1e-9:
+        tol = 1e-5 * max(float(np.max(np.abs(want))), 1e-12) + 1e-9
+        if float(np.max(np.abs(got - want))) <= tol:
             continue
-        if np.allclose(got, gn, atol=1e-5 * scale):
-            return not_yet(ex, f"at q = {q.tolist()} you return the Gauss-Newton part "
-                           "2 xi grad D grad D^T.", "that is the part the QP keeps; the "
-                           "exercise asks for the other one.")
-        if np.allclose(2 * got, want, atol=1e-5 * scale):
+        if np.allclose(got, gn, atol=tol):
+            return not_yet(ex, f"at q = {q.tolist()} you return the Gauss-Newton part.",
+                           "that is the part the QP keeps; the exercise asks for the other "
+                           "one.")
+        if np.allclose(2 * got, want, atol=tol):
             return not_yet(ex, f"at q = {q.tolist()} your matrix is half the dropped part.",
-                           "the cost is xi D_c^2, its second derivative carries a factor 2.")
-        if np.allclose(-got, want, atol=1e-5 * scale):
+                           "the cost is xi D_c^2: count the factors its second derivative "
+                           "carries.")
+        if np.allclose(-got, want, atol=tol):
             return not_yet(ex, f"at q = {q.tolist()} your matrix has the wrong sign.",
                            "D_c is the signed distance (negative below the table).")
-        return not_yet(ex, f"at q = {q.tolist()} your matrix is off by {err:.2e} (entries "
-                       f"up to {scale:.2e}).", "use arm.table_distance(q, table_height) and "
-                       "arm.table_distance_hessian(q).")
+        if np.allclose(got, want + gn, atol=tol):
+            return not_yet(ex, f"at q = {q.tolist()} you return the whole Hessian of "
+                           "xi D_c^2.", "remove the part Gauss-Newton keeps.")
+        if not np.allclose(got, got.T, atol=tol):
+            return not_yet(ex, f"at q = {q.tolist()} your matrix is not symmetric; a part "
+                           "of a Hessian is.", DROPPED_HINT)
+        return not_yet(ex, f"at q = {q.tolist()} your matrix is not the part Gauss-Newton "
+                       "drops.", DROPPED_HINT)
     return correct(ex, "2 xi D_c(q) grad^2 D_c(q) vanishes on the table (D_c = 0) and grows "
                    "with the distance: Gauss-Newton is exact during sliding and only "
-                   "approximate in free flight, which is why ACMPC and NMPC agree to second "
-                   "order in contact and to first order before it.")
+                   "approximate in free flight. So after a prefix disturbance eps the ACMPC "
+                   "and NMPC steps differ by O(eps) before contact and by O(eps^2) or less "
+                   "during sliding.")
 
 
-def check_second_order_distance(predict: Callable[[np.ndarray, np.ndarray], float | None],
-                                arm: Any, table_height: float,
-                                pairs: Sequence[tuple[np.ndarray, np.ndarray]]
-                                ) -> ExerciseFeedback:
-    """Exercise 11.2: predict the true table distance at an ACMPC answer ``q`` from the
-    linearisation point ``q_bar`` (second-order Taylor model).
+@handover_evaluations(judge_dropped_curvature)
+def check_dropped_curvature(dropped: Callable[[np.ndarray], np.ndarray | None]
+                            ) -> tuple[tuple, dict]:
+    """Exercise 11.1: ``dropped(q)`` returns the ``(2, 2)`` part of the Hessian of
+    ``xi D_c(q)^2`` that Gauss-Newton drops, for a configuration ``q (2,)`` [rad], on the
+    chapter's task (its arm, table height and ``xi``). Calls it at
+    :data:`CHECK_CONFIGURATIONS` and returns :func:`judge_dropped_curvature`'s feedback."""
+    return (evaluate_student(dropped, [(q.copy(),) for q in CHECK_CONFIGURATIONS]),), {}
 
-    ``predict(q_bar, q)`` returns ``D_c(q)`` estimated from derivatives at ``q_bar`` [m].
-    Solved when at every pair whose linear model is off by more than 1e-9 m the estimate
-    removes at least 75 % of the linear model's error (the rest is third order).
-    """
+
+TAYLOR_HINT = ("estimate D_c(q) by its Taylor expansion about q_bar, up to and including the "
+               "second-order term; arm.table_distance, table_distance_jacobian and "
+               "table_distance_hessian give D_c's derivatives at q_bar.")
+
+
+def judge_second_order_distance(evaluations: list) -> ExerciseFeedback:
+    """11.2 on the returned values: ``evaluations`` are the
+    :func:`~acmpc_lib.exercises.evaluate_student` records of ``predict(q_bar, q)`` [m] at
+    :data:`CHECK_PAIRS`. Each must equal the second-order Taylor model of ``D_c`` about
+    ``q_bar`` to :data:`TAYLOR_TOL` of its second-order term, on the chapter's task."""
     ex = "11.2 the true distance of a linearised answer"
-    if not pairs:
-        return not_yet(ex, "no (q_bar, q) pairs given.", "pass the pairs built in the "
-                       "notebook cell.")
-    checked = 0
-    for q_bar, q in pairs:
-        q_bar, q = np.asarray(q_bar, float), np.asarray(q, float)
+    records = _evaluations(evaluations, len(CHECK_PAIRS), ex)
+    if isinstance(records, ExerciseFeedback):
+        return records
+    arm, table_height, _ = _course_task()
+    removed = []
+    for (q_bar, q), record in zip(CHECK_PAIRS, records, strict=True):
+        d = q - q_bar
+        at = f"predict({q_bar.tolist()}, {q.tolist()})"
         try:
-            got = call_student(predict, (q_bar.copy(), q.copy()), call="predict",
-                               stub="predict", returns="one number (metres)",
-                               default_hint="D_c(q_bar) + grad D_c(q_bar) d + 1/2 d^T Hess "
-                               "D_c(q_bar) d with d = q - q_bar.")
+            got = parse_number(recorded_value(record, call=at, stub="predict(q_bar, q)",
+                                              returns="one number (metres)",
+                                              default_hint=TAYLOR_HINT), at, unit=" [m]")
         except AnswerError as err:
             return err.feedback(ex)
         true = float(arm.table_distance(q, table_height))
-        d = q - q_bar
         lin = float(arm.table_distance(q_bar, table_height)
                     + np.asarray(arm.table_distance_jacobian(q_bar), float) @ d)
-        if abs(true - lin) <= 1e-9:
+        quad = 0.5 * float(d @ np.asarray(arm.table_distance_hessian(q_bar), float) @ d)
+        tol = TAYLOR_TOL * abs(quad) + 1e-12
+        where = f"at q_bar = {q_bar.tolist()}, q = {q.tolist()} (|q - q_bar| = " \
+                f"{np.linalg.norm(d):.2f} rad)"
+        if abs(got - (lin + quad)) <= tol:
+            removed.append(1.0 - abs(got - true) / abs(true - lin))
             continue
-        checked += 1
-        err = abs(float(got) - true)
-        if err > 0.25 * abs(true - lin):
-            quad = float(d @ np.asarray(arm.table_distance_hessian(q_bar), float) @ d)
-            full = lin + quad
-            hint = ("the Taylor term is 1/2 d^T H d, not d^T H d." if
-                    abs(float(got) - full) < 0.05 * abs(quad) else
-                    "start from the linear model the QP used and add the curvature term.")
-            return not_yet(ex, f"at |d| = {np.linalg.norm(d):.1e} rad your estimate is off "
-                           f"by {err:.2e} m, the linear model by {abs(true - lin):.2e} m.", hint)
-    if checked == 0:
-        return not_yet(ex, "every pair is reproduced by the linear model already.",
-                       "use pairs where ACMPC's answer differs from the plan.")
-    return correct(ex, f"on {checked} answers the curvature term explains the gap between the "
-                   "table ACMPC saw and the true one: it is second order in the distance from "
-                   "the plan, so it matters after a push, not along the plan.")
+        if abs(got - true) <= tol:
+            return not_yet(ex, f"{where} your estimate is the true distance D_c(q) itself.",
+                           "the estimate may use only what is known at q_bar (the QP has "
+                           "the plan's derivatives, not the answer's distance).")
+        if abs(got - lin) <= tol:
+            return not_yet(ex, f"{where} your estimate is the linear model the QP used.",
+                           "add the second-order term of the expansion.")
+        if abs(got - (lin + 2 * quad)) <= tol:
+            return not_yet(ex, f"{where} your second-order term is twice too large.",
+                           "check the factor of the second-order term of a Taylor series.")
+        if abs(got - (lin - quad)) <= tol:
+            return not_yet(ex, f"{where} your second-order term has the wrong sign.",
+                           TAYLOR_HINT)
+        return not_yet(ex, f"{where} your estimate is not the second-order model about "
+                       "q_bar.", TAYLOR_HINT)
+    return correct(ex, f"on the {len(removed)} pairs the curvature term removes "
+                   f"{100 * min(removed):.0f}-{100 * max(removed):.0f} % of the linear "
+                   "model's error (the least at the far pair, where the third-order rest "
+                   "matters): the gap between the table ACMPC saw and the true one is second "
+                   "order in the distance from the plan, so it matters after a push, not "
+                   "along the plan.")
+
+
+@handover_evaluations(judge_second_order_distance)
+def check_second_order_distance(predict: Callable[[np.ndarray, np.ndarray], float | None]
+                                ) -> tuple[tuple, dict]:
+    """Exercise 11.2: ``predict(q_bar, q)`` estimates the true table distance ``D_c(q)`` [m]
+    of an answer ``q`` from derivatives at the linearisation point ``q_bar`` (second-order
+    Taylor model), both ``(2,)`` [rad], on the chapter's task. Calls it at
+    :data:`CHECK_PAIRS` and returns :func:`judge_second_order_distance`'s feedback."""
+    return (evaluate_student(predict, [(qb.copy(), q.copy()) for qb, q in CHECK_PAIRS]),), {}

@@ -1,40 +1,68 @@
-"""Chapter 11 exercise checks: the correct answer and typical wrong ones for each."""
+"""Chapter 11 exercise checks: the correct answer, typical wrong ones and malformed returns for
+each, and the hand-over by evaluations (the grader's judge decides on the returned values)."""
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 import pytest
 
-from acmpc_lib.arm.robot import TwoLinkArm
-from acmpc_lib.exercises.ch11 import check_dropped_curvature, check_second_order_distance
+from acmpc_lib.course.grade import NOT_YET, SOLVED, _grader_verdict
+from acmpc_lib.exercises.ch11 import (
+    CHECK_CONFIGURATIONS,
+    CHECK_PAIRS,
+    check_dropped_curvature,
+    check_second_order_distance,
+)
+from acmpc_lib.tasks.sliding import TaskConfig
 
-ARM = TwoLinkArm()
-Y0, XI = -0.65, 0.025
+TASK = TaskConfig()
+ARM, Y0, XI = TASK.arm, TASK.table_height, TASK.xi
 
 
 def _right(q):
     return 2 * XI * ARM.table_distance(q, Y0) * ARM.table_distance_hessian(q)
 
 
+def _gn(q):
+    g = ARM.table_distance_jacobian(q)
+    return 2 * XI * np.outer(g, g)
+
+
+def _fd_dropped(q, h=1e-5):
+    """The dropped part another way: central differences of the cost's gradient, minus the
+    Gauss-Newton part (a correct answer that is not the closed form)."""
+    def grad(p):
+        return 2 * XI * ARM.table_distance(p, Y0) * ARM.table_distance_jacobian(p)
+    H = np.column_stack([(grad(q + h * e) - grad(q - h * e)) / (2 * h) for e in np.eye(2)])
+    return 0.5 * (H + H.T) - _gn(q)
+
+
+class Opaque:
+    pass
+
+
 @pytest.mark.parametrize(("answer", "solved", "words"), [
     (_right, True, "Correct"),
+    (_fd_dropped, True, "Correct"),
     (lambda q: None, False, "None"),
     (lambda q: 0.5 * _right(q), False, "half"),
     (lambda q: -_right(q), False, "sign"),
-    (lambda q: 2 * XI * np.outer(ARM.table_distance_jacobian(q),
-                                 ARM.table_distance_jacobian(q)), False, "Gauss-Newton part"),
+    (_gn, False, "Gauss-Newton part"),
+    (lambda q: _right(q) + _gn(q), False, "whole Hessian"),
+    (lambda q: _right(q) + np.array([[0.0, 1e-3], [0.0, 0.0]]), False, "not symmetric"),
+    (lambda q: np.zeros((2, 2)), False, "not the part"),
     (lambda q: np.zeros(3), False, "shape"),
+    (lambda q: "the Hessian", False, "string"),
+    (lambda q: np.full((2, 2), np.nan), False, "non-finite"),
+    (lambda q: Opaque(), False, "instance of Opaque"),
+    (lambda q: np.eye(2) * 1j, False, "complex"),
     (lambda q: 1 / 0, False, "ZeroDivisionError"),
 ])
 def test_11_1(answer, solved, words):
-    fb = check_dropped_curvature(answer, ARM, Y0, XI)
+    fb = check_dropped_curvature(answer)
     assert fb.solved is solved and words in fb.message
-
-
-def _pairs():
-    rng = np.random.default_rng(2)
-    bars = np.array([[0.78, 0.2], [0.3, 0.9], [1.2, -0.1]])
-    return [(b, b + 0.05 * rng.standard_normal(2)) for b in bars]
 
 
 def _taylor(q_bar, q, half=0.5):
@@ -45,16 +73,53 @@ def _taylor(q_bar, q, half=0.5):
 
 @pytest.mark.parametrize(("answer", "solved", "words"), [
     (_taylor, True, "Correct"),
+    (lambda b, q: np.float32(_taylor(b, q)), True, "Correct"),
     (lambda b, q: None, False, "None"),
-    (lambda b, q: _taylor(b, q, half=1.0), False, "1/2"),
-    (lambda b, q: _taylor(b, q, half=0.0), False, "off by"),
+    (lambda b, q: _taylor(b, q, half=1.0), False, "twice too large"),
+    (lambda b, q: _taylor(b, q, half=-0.5), False, "wrong sign"),
+    (lambda b, q: _taylor(b, q, half=0.0), False, "linear model"),
+    (lambda b, q: float(ARM.table_distance(q, Y0)), False, "true distance"),
+    (lambda b, q: _taylor(b, q, half=0.4), False, "not the second-order model"),
+    (lambda b, q: "0.1", False, "string"),
+    (lambda b, q: np.nan, False, "not a finite"),
+    (lambda b, q: [1.0, 2.0], False, "one number"),
+    (lambda b, q: b[5], False, "IndexError"),
 ])
 def test_11_2(answer, solved, words):
-    fb = check_second_order_distance(answer, ARM, Y0, _pairs())
+    fb = check_second_order_distance(answer)
     assert fb.solved is solved and words in fb.message
 
 
-def test_11_2_needs_informative_pairs():
-    q = np.array([0.5, 0.5])
-    assert not check_second_order_distance(_taylor, ARM, Y0, [(q, q)]).solved
-    assert not check_second_order_distance(_taylor, ARM, Y0, []).solved
+@pytest.mark.parametrize("wrong", [lambda q: 1.25 * _right(q), lambda q: "x", lambda q: None])
+def test_11_1_messages_never_carry_the_expected_matrix(wrong):
+    msg = check_dropped_curvature(wrong).message
+    for q in CHECK_CONFIGURATIONS:
+        for value in _right(q).ravel():
+            assert f"{value:.2e}" not in msg and f"{value:.3g}" not in msg
+    assert "grad" not in msg and "D_c Hess" not in msg   # the hint points, it does not solve
+
+
+def test_11_2_the_truth_is_not_the_second_order_model():
+    # the check's far pair is where the two differ by more than the tolerance
+    gaps = [abs(ARM.table_distance(q, Y0) - _taylor(qb, q)) / abs(_taylor(qb, q) - _taylor(
+        qb, q, 0.0)) for qb, q in CHECK_PAIRS]
+    assert max(gaps) > 0.1
+
+
+@pytest.mark.parametrize(("check", "right", "wrong"), [
+    (check_dropped_curvature, _right, lambda q: 0.5 * _right(q)),
+    (check_second_order_distance, _taylor, lambda b, q: _taylor(b, q, 0.0))])
+def test_the_grader_judges_the_handed_over_values(check, right, wrong):
+    for fn, verdict in ((right, SOLVED), (wrong, NOT_YET)):
+        fb = check(fn)
+        answer = json.loads(json.dumps(fb.answer, allow_nan=False))   # what reaches the grader
+        assert answer["check"] == check.__name__
+        assert _grader_verdict(check, answer) == (verdict, fb.message)
+    # the grader judges the values in the payload, whatever verdict came with them: the right
+    # value at the first input and wrong ones after it do not pass
+    right_args = json.loads(json.dumps(check(right).answer))["args"][0]
+    mixed = json.loads(json.dumps(check(wrong).answer))
+    mixed["args"][0] = right_args[:1] + mixed["args"][0][1:]
+    assert _grader_verdict(check, mixed)[0] == NOT_YET
+    verdict, msg = _grader_verdict(check, dict(mixed, args=[right_args[:2]]))
+    assert verdict == NOT_YET and "results of your function" in msg
