@@ -50,12 +50,21 @@ class OffsetRun:
 
 def run_offset_study(offsets: Sequence[float], seeds: Sequence[int] = (0,), *,
                      extension: SlidingExtensionConfig | None = None, H: int = 5,
-                     noise_sigma: float = 25.0, xi: float = 0.025) -> list[OffsetRun]:
+                     noise_sigma: float = 25.0, xi: float = 0.025,
+                     controllers: Sequence[str] = CONTROLLERS) -> list[OffsetRun]:
     """Run plain ACMPC and the extension for every offset [m] and seed (sequentially).
 
     The extension's contact sensor (used by ``mode="adapt"``) reads the simulator's normal
-    force at the last control instant.
+    force at the last control instant. ``controllers``: which of :data:`CONTROLLERS` to run
+    (the exercise checks of chapter 9 run only ``"acmpc_extended"``).
     """
+    from acmpc_lib.errors import ProblemDefinitionError
+
+    unknown = [n for n in controllers if n not in CONTROLLERS]
+    if unknown or not controllers:
+        raise ProblemDefinitionError(f"controllers = {list(controllers)!r} must name some of "
+                                     f"{CONTROLLERS}.", term="controllers",
+                                     hint=f"pass a subset of {CONTROLLERS}.")
     from acmpc_lib.studies.scenarios import (
         evaluate,
         make_controller,
@@ -80,6 +89,8 @@ def run_offset_study(offsets: Sequence[float], seeds: Sequence[int] = (0,), *,
             contact_sensor=lambda current=current: float(current[0].log.contact_force[-1]))
         extended.setup()
         for name, ctrl in zip(CONTROLLERS, (plain, extended), strict=True):
+            if name not in controllers:
+                continue
             for seed in seeds:
                 sim = make_simulator(planned, config, int(seed))
                 current[0] = sim
