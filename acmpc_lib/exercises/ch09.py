@@ -50,10 +50,13 @@ NORMAL_DAMPING_MAX = 1e5
 def force_limit() -> float:
     """The force limit of chapter 9 [N]: the largest contact force the thesis reports in
     scenario 4 (``scenario4.table_up_0.05.contact_force_max`` of the course's
-    ``data/thesis_reference.json``, read on every call)."""
+    ``data/thesis_reference.json``, read on every call: beside the library's folder, else in
+    the current folder or a parent of it, as the chapters look for it)."""
     from acmpc_lib.errors import ACMPCError
 
-    path = Path(__file__).resolve().parents[2] / "data" / "thesis_reference.json"
+    name = Path("data") / "thesis_reference.json"
+    places = [Path(__file__).resolve().parents[2], Path.cwd(), *Path.cwd().parents]
+    path = next((d / name for d in places if (d / name).is_file()), places[0] / name)
     try:
         return float(json.loads(path.read_text())["scenario4"]["table_up_0.05"][
             "contact_force_max"])
@@ -85,7 +88,7 @@ def _study(offsets: list[float], **extension: Any) -> list:
 def _press_verdict(runs: Sequence, target_force: float, normal_damping: float,
                    limit: float) -> ExerciseFeedback:
     """9.1's verdict on the extension's runs at the lower table (see the module docstring)."""
-    ex = "9.1 target force"
+    ex = "9.1 press harder, land no harder"
     w = _worst(runs, LOWER_TABLE)
     if w is None or not all(np.isfinite(w)):
         return not_yet(ex, "the study at the lower table gave no finite contact share or force "
@@ -132,7 +135,7 @@ def check_lower_table_force(target_force: Any, normal_damping: Any = 800.0
     in-phase force below :func:`force_limit`. Any answer (a string, NaN, a huge or diverging
     push) gets a verdict in words.
     """
-    ex = "9.1 target force"
+    ex = "9.1 press harder, land no harder"
     try:
         target = parse_number(target_force, "target_force", low=0.0, low_open=True,
                               high=TARGET_FORCE_MAX, unit=" [N]", why="it is the normal force "

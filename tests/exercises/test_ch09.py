@@ -111,3 +111,29 @@ def test_the_grader_gets_settings_and_runs_the_study_itself():
     forged = {"check": "check_reconciliation_mode",
               "args": [{"$dict": [["mode", "project"], ["solved", True]]}], "kwargs": {}}
     assert _grader_verdict(check_reconciliation_mode, forged)[0] == NOT_YET
+
+
+def test_force_limit_is_found_where_a_sandboxed_kernel_sees_the_data(tmp_path, monkeypatch):
+    # the grader's sandbox mounts the library and data/ apart: the limit is then looked up
+    # from the current folder up, as the chapters look for their data
+    import acmpc_lib.exercises.ch09 as ch09
+    from acmpc_lib.errors import ACMPCError
+
+    monkeypatch.setattr(ch09, "__file__", str(tmp_path / "lib" / "acmpc_lib" / "exercises" /
+                                              "ch09.py"))
+    (tmp_path / "notebooks").mkdir()
+    monkeypatch.chdir(tmp_path / "notebooks")
+    with pytest.raises(ACMPCError, match="cannot be read"):
+        force_limit()
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "thesis_reference.json").write_text(json.dumps(
+        {"scenario4": {"table_up_0.05": {"contact_force_max": 1234.5}}}))
+    assert force_limit() == 1234.5
+
+
+@pytest.mark.parametrize("controllers", [("pid",), (), ("acmpc", "nmpc")])
+def test_run_offset_study_names_an_unknown_controller(controllers):
+    from acmpc_lib.errors import ProblemDefinitionError
+
+    with pytest.raises(ProblemDefinitionError, match="must name some of"):
+        run_offset_study([-0.03], (0,), controllers=controllers)
