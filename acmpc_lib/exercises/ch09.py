@@ -95,7 +95,8 @@ def _press_verdict(runs: Sequence, target_force: float, normal_damping: float,
                        "(the simulation failed).", "go back to the extension's defaults and "
                        "change one setting at a time.")
     frac, mean, fmax = w
-    speed = target_force / normal_damping if normal_damping > 0 else float("inf")
+    speed = (f"{target_force / normal_damping:.2g} m/s" if normal_damping > 0 else
+             "unbounded with D_n = 0")
     problems, hints = [], []
     if frac < MIN_FRACTION:
         problems.append(f"the arm touches the table in only {frac:.0%} of the planned phase")
@@ -105,7 +106,7 @@ def _press_verdict(runs: Sequence, target_force: float, normal_damping: float,
         problems.append(f"the largest force in the phase, {fmax:.0f} N, exceeds the limit "
                         f"{limit:.0f} N")
         hints.append("the peak is the impact of the arrival, and it grows with the approach "
-                     f"speed F_target / D_n (here {speed:.2g} m/s): approach more slowly "
+                     f"speed F_target / D_n (here {speed}): approach more slowly "
                      "without giving up the pressing force.")
     if mean < REQUIRED_MEAN_FORCE:
         problems.append(f"the mean pressing force in the phase is {mean:.0f} N, below the "
@@ -120,7 +121,7 @@ def _press_verdict(runs: Sequence, target_force: float, normal_damping: float,
                    f"{mean:.0f} N >= {REQUIRED_MEAN_FORCE:.0f} N and a largest force of "
                    f"{fmax:.0f} N < {limit:.0f} N (worst of seeds {list(CHECK_SEEDS)}): "
                    "F_target sets the pressing force, the approach speed F_target / D_n "
-                   f"(here {speed:.2g} m/s) the impact.")
+                   f"(here {speed}) the impact.")
 
 
 @handover
@@ -156,10 +157,10 @@ def check_lower_table_force(target_force: Any, normal_damping: Any = 800.0
         what = (f"the simulation diverges after {float(m.group(1)):.3g} s ({m.group(2)})" if m
                 else f"{type(err).__name__}: {err.bare_message}")
         return not_yet(ex, f"with F_target = {target:g} N and D_n = {damping:g} N s/m the "
-                       f"closed loop fails: {what}.", "a damper this stiff makes the sampled "
-                       "velocity feedback unstable (the stability bound is in the docstring "
-                       "of SlidingExtensionConfig), and a push this hard throws the arm off "
-                       "the table.")
+                       f"closed loop fails: {what}.", "either the damper is too stiff for a "
+                       "velocity feedback sampled once per control period (the stability "
+                       "bound is in the docstring of SlidingExtensionConfig), or the push is so "
+                       "hard that it throws the arm off the table.")
     return _press_verdict(runs, target, damping, limit)
 
 

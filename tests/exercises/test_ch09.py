@@ -137,3 +137,11 @@ def test_run_offset_study_names_an_unknown_controller(controllers):
 
     with pytest.raises(ProblemDefinitionError, match="must name some of"):
         run_offset_study([-0.03], (0,), controllers=controllers)
+
+
+def test_a_diverging_force_law_gets_a_verdict_in_words():
+    # a damper far past the sampled feedback's stability bound: the loop blows up in the
+    # first milliseconds (three short runs)
+    fb = check_lower_table_force(2000.0, 1e5)
+    assert not fb.solved and "closed loop fails" in fb.message and "diverges" in fb.message
+    assert "Traceback" not in fb.message
