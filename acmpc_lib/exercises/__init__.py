@@ -322,3 +322,27 @@ def judged_by(judge: Callable[..., ExerciseFeedback]
         return check
 
     return decorate
+
+
+def evaluate_student(fn: Callable[..., Any], inputs: list[tuple]) -> list[dict[str, Any]]:
+    """``fn(*args)`` for every ``args`` of ``inputs`` (a student's function at the check's own
+    fixed inputs), each as a plain-JSON record: ``{"returned": value}`` (``value`` as
+    :func:`encode_answer` accepts it), ``{"unencodable": what}`` for a value with no plain
+    form (``what``: its type), ``{"raised": "TypeError: ..."}`` when the call raised. Never
+    raises."""
+    records: list[dict[str, Any]] = []
+    for args in inputs:
+        try:
+            got = fn(*args)
+        except Exception as exc:  # noqa: BLE001 - a student's function may raise anything
+            records.append({"raised": f"{type(exc).__name__}: {exc}"[:200]})
+            continue
+        try:
+            encode_answer(got)
+        except (AnswerEncodingError, RecursionError):
+            dtype = getattr(got, "dtype", None)
+            records.append({"unencodable": f"an array of dtype {dtype}" if dtype is not None
+                            else f"an instance of {type(got).__name__}"})
+            continue
+        records.append({"returned": got})
+    return records
