@@ -1,0 +1,44 @@
+"""Every chapter's solution notebook, graded as a student's submission: all solved.
+
+Each chapter executes in full here (about 2.5 minutes on two cores for all of them), which is
+what the default ``pytest`` already does once per chapter (``tests/course/test_chapters.py``
+runs each chapter with its solutions in one kernel; chapter 7 is graded by
+``test_grade.py::test_real_widget_chapter``). So these run only with ``ACMPC_GRADE_ALL=1``:
+CI runs them after the suite (``.ci/run``), and a teacher runs them before handing out a
+course (``ACMPC_GRADE_ALL=1 pytest tests/course/test_grade_solutions.py``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from acmpc_lib.course.chapters import chapter_paths, find_root, load_chapters, strip_notebook
+from acmpc_lib.course.grade import SOLVED, grade_file
+
+ROOT = Path(__file__).resolve().parents[2]
+STEMS = [p.stem for p in chapter_paths(find_root(str(ROOT)))]
+
+pytestmark = pytest.mark.skipif(os.environ.get("ACMPC_GRADE_ALL") != "1",
+                                reason="set ACMPC_GRADE_ALL=1 to grade every solution notebook "
+                                       "(CI does, after the suite)")
+
+
+# longer than the suite's 120 s: one test executes a whole chapter inside the grader's
+# sandbox (chapter 6, the longest, about 40 s on an idle machine), budget 240 s
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("stem", STEMS)
+def test_every_solution_notebook_grades_all_solved(stem, tmp_path):
+    chapters = load_chapters(find_root(str(ROOT)), [stem[:3]])
+    source = ROOT / "notebooks" / "solutions" / f"{stem}_solutions.ipynb"
+    path = tmp_path / f"alice_{stem}.ipynb"
+    nbformat.write(strip_notebook(nbformat.read(source, as_version=4)), path)
+    r = grade_file(path, chapters, ROOT, timeout=240)
+    assert r.chapter == stem and r.status == "ok", f"{source.name}: {r.detail}"
+    verdicts = {k: e.verdict for k, e in r.exercises.items()}
+    assert set(verdicts) == {e.id for e in chapters[0].exercises} and len(verdicts) >= 2
+    assert set(verdicts.values()) == {SOLVED}, r.exercises
+    assert not any(e.flag for e in r.exercises.values()), r.exercises
