@@ -56,7 +56,8 @@ def graded(tmp_path_factory):
     nbformat.write(named, sub / "whatever.ipynb")
     nbformat.write(chapter(), sub / "mystery.ipynb")
     out = tmp / "gradebook.csv"
-    args = [str(sub), "--out", str(out), "--timeout", "10", "--course", str(course), "--json"]
+    # 6 s: the looper waits for it; every other synthetic submission runs in about 1 s
+    args = [str(sub), "--out", str(out), "--timeout", "6", "--course", str(course), "--json"]
     return tmp, out, args
 
 
@@ -105,7 +106,7 @@ def test_verdicts(result):
     assert "RuntimeError: boom" in subs["raiser"]["exercises"]["1.1"]["message"]
     assert "TypeError" in subs["raiser"]["exercises"]["1.2"]["message"]
     assert verdicts("looper") == {"1.1": "error", "1.2": "error"}
-    assert "did not finish within 10 s" in subs["looper"]["exercises"]["1.2"]["message"]
+    assert "did not finish within 6 s" in subs["looper"]["exercises"]["1.2"]["message"]
     assert verdicts("deleter") == {"1.1": MISSING, "1.2": SOLVED}
     assert verdicts("broken") == {"1.1": "error", "1.2": "error"}
     assert "not a notebook" in subs["broken"]["exercises"]["1.1"]["message"]
