@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from acmpc_lib.arm.model import JointLimits
 from acmpc_lib.errors import ProblemDefinitionError, require_real
 
 
@@ -152,6 +153,9 @@ def _as_pair(name: str, x: np.ndarray) -> np.ndarray:
 class TwoLinkArm:
     """Kinematics and dynamics of the two-link arm. All methods are batched over ``(..., 2)``.
 
+    Implements :class:`acmpc_lib.arm.model.ArmModel` with ``n = 2`` joints and a planar
+    contact point (``dim = 2``, the EE centre ``(x, y)``, ``y`` up).
+
     Parameters
     ----------
     params:
@@ -160,6 +164,7 @@ class TwoLinkArm:
     """
 
     n = 2
+    dim = 2
 
     def __init__(self, params: ArmParameters | None = None) -> None:
         self.params = ArmParameters() if params is None else params
@@ -167,6 +172,12 @@ class TwoLinkArm:
 
     def __repr__(self) -> str:
         return f"TwoLinkArm({self.params!r})"
+
+    @property
+    def joint_limits(self) -> JointLimits:
+        """No limits: the thesis states neither joint nor torque limits (both joints turn
+        freely; the plans stay within about one turn)."""
+        return JointLimits.unlimited(2)
 
     # ------------------------------------------------------------------ kinematics
     def _angles(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
