@@ -1,8 +1,9 @@
 """The table as a penalty contact: a spring-damper along the normal at the end-effector centre.
 
-The table surface (for the EE centre) is the line ``y = height``; its normal is ``+y``. With the
-signed distance ``D = p_y(q) - height`` (negative = penetration) and its rate
-``dD/dt = J_y(q) dq``, the normal force while penetrating is
+The table surface (for the EE centre) is the line ``y = height``; its normal is ``+y``. (For
+any :class:`~acmpc_lib.arm.model.ArmModel` ``y`` is the last, upward coordinate of the contact
+point: ``z`` of a 3-D arm.) With the signed distance ``D = p_y(q) - height`` (negative =
+penetration) and its rate ``dD/dt = J_y(q) dq``, the normal force while penetrating is
 
     f_raw = -k D - d dD/dt          (D < 0; zero otherwise)
 
@@ -28,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acmpc_lib.arm.robot import TwoLinkArm
+from acmpc_lib.arm.model import ArmModel
 from acmpc_lib.errors import ProblemDefinitionError
 
 DEFAULT_STIFFNESS = 2.0e6
@@ -81,9 +82,9 @@ class TableContact:
         f = self.raw_force(distance, normal_velocity)
         return np.maximum(f, 0.0) if self.clamp else f
 
-    def generalized_force(self, arm: TwoLinkArm, q: np.ndarray,
+    def generalized_force(self, arm: ArmModel, q: np.ndarray,
                           dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint torques of the contact ``(..., 2)`` [N m] and the normal force ``(...)`` [N]."""
+        """Joint torques of the contact ``(..., n)`` [N m] and the normal force ``(...)`` [N]."""
         grad = arm.table_distance_jacobian(q)
         dist = arm.table_distance(q, self.height)
         vel = np.einsum("...i,...i->...", grad, np.asarray(dq, dtype=float))
@@ -91,14 +92,14 @@ class TableContact:
         return f[..., None] * grad, f
 
 
-def effective_mass(arm: TwoLinkArm, q: np.ndarray) -> np.ndarray:
+def effective_mass(arm: ArmModel, q: np.ndarray) -> np.ndarray:
     """Mass [kg] the EE shows along the table normal, ``1 / (g^T M(q)^-1 g)``, ``-> (...)``."""
     g = arm.table_distance_jacobian(q)
     Mi_g = np.linalg.solve(arm.mass_matrix(q), g[..., None])[..., 0]
     return 1.0 / np.einsum("...i,...i->...", g, Mi_g)
 
 
-def contact_eigenvalues(arm: TwoLinkArm, q: np.ndarray, contact: TableContact) -> np.ndarray:
+def contact_eigenvalues(arm: ArmModel, q: np.ndarray, contact: TableContact) -> np.ndarray:
     """Eigenvalues [1/s] of the linearised contact mode ``m_eff s'' + d s' + k s = 0``.
 
     Returns a complex array ``(..., 2)``.
@@ -116,7 +117,7 @@ def rk4_amplification(z: np.ndarray) -> np.ndarray:
     return 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
 
 
-def stable_step_size(arm: TwoLinkArm, q: np.ndarray, contact: TableContact,
+def stable_step_size(arm: ArmModel, q: np.ndarray, contact: TableContact,
                      h_max: float = 1.0) -> float:
     """Largest RK4 step [s] for which the linearised contact mode at ``q`` does not grow.
 

@@ -266,7 +266,7 @@ class ZeroOrderHoldSeam:
             table = self.mode == "exact"
         if not table:
             sim = self._free
-        elif sim._depth(float(q[0]), float(q[1])) > PENETRATION_MAX:
+        elif sim._depth([float(v) for v in q]) > PENETRATION_MAX:
             self.outside_model += 1
             sim = self._free
         sim.reset(q, dq)

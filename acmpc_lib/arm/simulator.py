@@ -1,4 +1,10 @@
-"""RK4 simulation of the two-link arm with table contact, torque noise and a force disturbance.
+"""RK4 simulation of an arm with table contact, torque noise and a force disturbance.
+
+The arm is any :class:`~acmpc_lib.arm.model.ArmModel` (``n`` joints, a contact point in
+``dim`` = 2 or 3 coordinates, the last one up): the exact two-link arm runs on a hand-unrolled
+scalar path (the thesis's arm, the course's hot loop), every other model on a numpy path that
+asks the model for ``M``, the bias forces and the contact point's Jacobian. Both integrate the
+same equations; ``tests/arm/test_pinocchio_arm.py`` runs the two paths on the same arm.
 
 Lifecycle (like do-mpc's simulator)::
 
@@ -33,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from acmpc_lib.arm.contact import TableContact
+from acmpc_lib.arm.model import ArmModel
 from acmpc_lib.arm.robot import TwoLinkArm
 from acmpc_lib.errors import ProblemDefinitionError, SimulationDivergedError
 
@@ -49,18 +56,19 @@ default stiffness, thirty times the thesis's contact forces), checked after ever
 class ForceDisturbance:
     """A constant Cartesian force [N] on the EE centre during ``[t_start, t_end)`` [s].
 
-    Default: scenario 3 of the thesis, ``f = (3000, 4000) N`` during 0.07-0.08 s.
+    Default: scenario 3 of the thesis, ``f = (3000, 4000) N`` during 0.07-0.08 s. ``force``
+    has one entry per coordinate of the arm's contact point (``arm.dim``: 2 or 3).
     """
 
-    force: tuple[float, float] = (3000.0, 4000.0)
+    force: tuple[float, ...] = (3000.0, 4000.0)
     t_start: float = 0.07
     t_end: float = 0.08
 
-    def at(self, t: float) -> tuple[float, float]:
-        """The force [N] at time ``t`` [s]."""
+    def at(self, t: float) -> tuple[float, ...]:
+        """The force [N] at time ``t`` [s], ``len(force)`` entries."""
         if self.t_start <= t < self.t_end:
-            return float(self.force[0]), float(self.force[1])
-        return 0.0, 0.0
+            return tuple(float(f) for f in self.force)
+        return (0.0,) * len(self.force)
 
 
 @dataclass(frozen=True)
@@ -69,8 +77,8 @@ class StateLog:
 
     Attributes
     ----------
-    t: ``(N,)`` [s]; q: ``(N, 2)`` [rad]; dq: ``(N, 2)`` [rad/s];
-    ee: ``(N, 2)`` EE centre [m]; contact_force: ``(N,)`` normal force the table applies [N]
+    t: ``(N,)`` [s]; q: ``(N, n)`` [rad]; dq: ``(N, n)`` [rad/s];
+    ee: ``(N, dim)`` EE centre [m]; contact_force: ``(N,)`` normal force the table applies [N]
     (clamped if the contact clamps); contact_force_raw: ``(N,)`` the raw spring+damper value
     (can be negative; equals ``contact_force`` when not clamping). Zeros without a table.
     """
@@ -101,17 +109,17 @@ class SimulationLog:
 
     @property
     def q(self) -> np.ndarray:
-        """Joint angles at the control steps ``(K+1, 2)`` [rad]."""
+        """Joint angles at the control steps ``(K+1, n)`` [rad]."""
         return self.states.q
 
     @property
     def dq(self) -> np.ndarray:
-        """Joint velocities at the control steps ``(K+1, 2)`` [rad/s]."""
+        """Joint velocities at the control steps ``(K+1, n)`` [rad/s]."""
         return self.states.dq
 
     @property
     def ee(self) -> np.ndarray:
-        """EE centre at the control steps ``(K+1, 2)`` [m]."""
+        """EE centre at the control steps ``(K+1, dim)`` [m]."""
         return self.states.ee
 
     @property
@@ -125,8 +133,10 @@ class Simulator:
 
     Parameters
     ----------
-    arm: the model simulated (may differ from the controller's model).
-    contact: the simulator's table, or ``None`` for free motion.
+    arm: the model simulated (may differ from the controller's model), any
+        :class:`~acmpc_lib.arm.model.ArmModel`.
+    contact: the simulator's table (the plane ``p[-1] = height`` of the contact point), or
+        ``None`` for free motion.
     tau: control period [s]; substeps: RK4 steps per period (step ``tau/substeps``).
     noise_sigma: standard deviation [N m] of the torque noise per joint and period.
     seed: seed of the noise generator (``reset`` re-seeds it, so runs repeat exactly).
@@ -134,7 +144,7 @@ class Simulator:
     record_substeps: also log the state at every RK4 substep.
     """
 
-    def __init__(self, arm: TwoLinkArm, contact: TableContact | None = None, tau: float = 0.01,
+    def __init__(self, arm: ArmModel, contact: TableContact | None = None, tau: float = 0.01,
                  substeps: int = 10, noise_sigma: float = 0.0, seed: int | None = None,
                  disturbance: ForceDisturbance | None = None,
                  record_substeps: bool = False) -> None:
@@ -154,7 +164,19 @@ class Simulator:
                 and noise_sigma >= 0):
             raise ProblemDefinitionError(f"noise_sigma = {noise_sigma!r} must be >= 0.",
                                          term="Simulator", hint="The thesis uses 25 N m.")
+        n, dim = getattr(arm, "n", None), getattr(arm, "dim", None)
+        if not (isinstance(n, int) and n >= 1 and dim in (2, 3)):
+            raise ProblemDefinitionError(
+                f"arm {arm!r} has n = {n!r} joints and a dim = {dim!r} contact point.",
+                term="Simulator", hint="pass an ArmModel (TwoLinkArm or PinocchioArm).")
+        if disturbance is not None and len(disturbance.force) != dim:
+            raise ProblemDefinitionError(
+                f"the disturbance force {tuple(disturbance.force)} has {len(disturbance.force)} "
+                f"entries; the arm's contact point has {dim}.", term="Simulator",
+                hint=f"give ForceDisturbance.force {dim} components [N].")
         self.arm = arm
+        self.n, self.dim = n, dim
+        self._fast = isinstance(arm, TwoLinkArm)
         self.contact = contact
         self.tau = float(tau)
         self.substeps = int(substeps)
@@ -164,44 +186,47 @@ class Simulator:
         self.record_substeps = record_substeps
         self._ready = False
         self._state: list[float] | None = None
-        self._last_contact: tuple[float, float, float] | None = None  # (t, q1, q2)
+        self._last_contact: tuple[float, ...] | None = None  # (t, *q)
 
     # ------------------------------------------------------------------ lifecycle
     def setup(self) -> Simulator:
         """Precompute the constants of the hot loop. Returns ``self``."""
-        k, p = self.arm.constants, self.arm.params
-        self._c = (k.A, k.B, k.C, p.g * k.P1, p.g * k.P2, p.l1, p.l2)
+        if self._fast:
+            k, p = self.arm.constants, self.arm.params
+            self._c = (k.A, k.B, k.C, p.g * k.P1, p.g * k.P2, p.l1, p.l2)
         c = self.contact
         self._table = None if c is None else (c.height, c.stiffness, c.damping, c.clamp)
         self._ready = True
         return self
 
     def reset(self, q0: np.ndarray, dq0: np.ndarray | None = None) -> Simulator:
-        """Set the initial state ``q0, dq0`` ``(2,)`` at ``t = 0``, clear the log, re-seed."""
+        """Set the initial state ``q0, dq0`` ``(n,)`` at ``t = 0``, clear the log, re-seed."""
         if not self._ready:
             self.setup()
+        n = self.n
         q0 = np.asarray(q0, dtype=float)
-        dq0 = np.zeros(2) if dq0 is None else np.asarray(dq0, dtype=float)
-        if q0.shape != (2,) or dq0.shape != (2,) or not np.all(np.isfinite([*q0, *dq0])):
-            raise ProblemDefinitionError("q0 and dq0 must be finite arrays of shape (2,).",
-                                         term="Simulator.reset", hint="e.g. q0=[pi/2, 0].")
+        dq0 = np.zeros(n) if dq0 is None else np.asarray(dq0, dtype=float)
+        if q0.shape != (n,) or dq0.shape != (n,) or not np.all(np.isfinite([*q0, *dq0])):
+            raise ProblemDefinitionError(f"q0 and dq0 must be finite arrays of shape ({n},).",
+                                         term="Simulator.reset",
+                                         hint="e.g. q0=[pi/2, 0] for the two-link arm.")
         if np.max(np.abs(dq0)) > DQ_MAX:
             raise ProblemDefinitionError(
                 f"dq0 = {dq0.tolist()} rad/s exceeds the bound {DQ_MAX:g} rad/s ({DQ_REASON}).",
                 term="Simulator.reset", hint="start from a physical joint speed.")
-        depth = self._depth(float(q0[0]), float(q0[1]))
+        depth = self._depth(q0.tolist())
         if depth > PENETRATION_MAX:
             raise ProblemDefinitionError(
                 f"q0 = {q0.tolist()} puts the end-effector {depth:.3g} m inside the table "
                 f"(bound {PENETRATION_MAX:g} m).", term="Simulator.reset",
                 hint="start above the table or lower TableContact.height.")
         self._rng = np.random.default_rng(self.seed)
-        self._last_contact: tuple[float, float, float] | None = None
+        self._last_contact = None
         self._t = 0.0
-        self._state = [float(q0[0]), float(q0[1]), float(dq0[0]), float(dq0[1])]
+        self._state = [float(v) for v in (*q0, *dq0)]
         self._rows: list[list[float]] = []
         self._fine: list[list[float]] = []
-        self._inputs: list[tuple[float, float, float, float]] = []
+        self._inputs: list[tuple[float, ...]] = []
         self._rows.append(self._record(self._t, self._state))
         if self.record_substeps:
             self._fine.append(self._rows[-1])
@@ -216,7 +241,7 @@ class Simulator:
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Current ``(q, dq)``."""
         s = self._require_state()
-        return np.array(s[:2]), np.array(s[2:])
+        return np.array(s[:self.n]), np.array(s[self.n:])
 
     def _require_state(self) -> list[float]:
         if self._state is None:
@@ -224,47 +249,51 @@ class Simulator:
                                          hint="Call sim.reset(q0, dq0) before make_step(u).")
         return self._state
 
-    def _depth(self, q1: float, q2: float) -> float:
-        """How deep the EE centre is inside the table [m] (<= 0: above it; -inf: no table)."""
+    def _depth(self, q: list[float]) -> float:
+        """How deep the EE centre is inside the table [m] at the joint angles ``q[:n]`` (a
+        state ``[q, dq]`` will do) (<= 0: above it; -inf: no table)."""
         if self._table is None:
             return -math.inf
-        l1, l2 = self._c[5], self._c[6]
-        return self._table[0] + l1 * math.cos(q1) + l2 * math.cos(q1 + q2)
+        if self._fast:
+            l1, l2 = self._c[5], self._c[6]
+            return self._table[0] + l1 * math.cos(q[0]) + l2 * math.cos(q[0] + q[1])
+        qa = np.asarray(q[:self.n], float)
+        return self._table[0] - float(self.arm.forward_kinematics(qa)[-1])
 
     def _diverged(self, t: float, step: int, sub: int, good: list[float], bad: list[float],
-                  u1: float, u2: float, h: float) -> SimulationDivergedError:
+                  u: list[float], h: float) -> SimulationDivergedError:
         """The divergence error: what left its bound, the state, and the likely cause."""
-        d1, d2 = bad[2], bad[3]
+        n = self.n
+        speed = max(abs(v) for v in bad[n:])
         if not all(math.isfinite(v) for v in bad):
             what = "the state became non-finite"
-        elif max(abs(d1), abs(d2)) > DQ_MAX:
-            what = (f"a joint speed reached {max(abs(d1), abs(d2)):.3g} rad/s (bound "
-                    f"{DQ_MAX:g} rad/s)")
+        elif speed > DQ_MAX:
+            what = f"a joint speed reached {speed:.3g} rad/s (bound {DQ_MAX:g} rad/s)"
         else:
-            what = (f"the end-effector is {self._depth(bad[0], bad[1]):.4g} m inside the "
+            what = (f"the end-effector is {self._depth(bad[:n]):.4g} m inside the "
                     f"table (bound {PENETRATION_MAX:g} m)")
-        q1, q2, g1, g2 = good
-        state = (f"last finite state q = ({q1:.4g}, {q2:.4g}) rad, dq = ({g1:.4g}, {g2:.4g}) "
-                 f"rad/s, applied torque ({u1:.3g}, {u2:.3g}) N m")
+
+        def vec(v: list[float], fmt: str) -> str:
+            return "(" + ", ".join(format(x, fmt) for x in v) + ")"
+
+        state = (f"last finite state q = {vec(good[:n], '.4g')} rad, dq = "
+                 f"{vec(good[n:], '.4g')} rad/s, applied torque {vec(u, '.3g')} N m")
         # velocity the held torque alone adds in one control period
-        A, B, C = self._c[0], self._c[1], self._c[2]
-        c2 = math.cos(q2)
-        m11, m12, m22 = A + B + 2.0 * C * c2, B + C * c2, B
-        det = m11 * m22 - m12 * m12
-        kick = self.tau * max(abs(m22 * u1 - m12 * u2), abs(m11 * u2 - m12 * u1)) / det
+        M = np.asarray(self.arm.mass_matrix(np.asarray(good[:n], float)), float)
+        kick = self.tau * float(np.max(np.abs(np.linalg.solve(M, np.asarray(u, float)))))
         # touched the table within the last five control periods?
         recent = self._last_contact is not None and t - self._last_contact[0] <= 5 * self.tau
-        in_contact = recent or (all(math.isfinite(v) for v in bad[:2])
-                                and self._depth(bad[0], bad[1]) > 0)
+        in_contact = recent or (all(math.isfinite(v) for v in bad[:n])
+                                and self._depth(bad[:n]) > 0)
         if kick > 0.1 * DQ_MAX:
-            cause = (f"torque size: holding ({u1:.3g}, {u2:.3g}) N m for tau = {self.tau:g} s "
+            cause = (f"torque size: holding {vec(u, '.3g')} N m for tau = {self.tau:g} s "
                      f"alone adds ~{kick:.3g} rad/s")
             hint = ("limit the controller's torque (the planned torques of the sliding task "
                     "add at most ~5 rad/s per period).")
         elif in_contact:
             from acmpc_lib.arm.contact import stable_step_size
 
-            pose = self._last_contact[1:] if recent else (q1, q2)
+            pose = self._last_contact[1:] if recent else tuple(good[:n])
             h_max = stable_step_size(self.arm, np.array(pose), self.contact)
             if h > h_max:
                 cause = (f"step size: the RK4 step h = {h:.3g} s is above the stable step "
@@ -343,6 +372,8 @@ class Simulator:
                 d2 + s6 * (a2 + 2.0 * b2 + 2.0 * c2 + e2)]
 
     def _record(self, t: float, s: list[float]) -> list[float]:
+        if not self._fast:
+            return self._record_any(t, s)
         q1, q2, d1, d2 = s
         l1, l2 = self._c[5], self._c[6]
         raw, applied = self._contact(q1, q2, d1, d2)
@@ -350,72 +381,142 @@ class Simulator:
         ey = -l1 * math.cos(q1) - l2 * math.cos(q1 + q2)
         return [t, q1, q2, d1, d2, ex, ey, applied, raw]
 
+    # ------------------------------------------------------------------ physics (any model)
+    def _contact_any(self, p: np.ndarray, grad: np.ndarray,
+                     dq: np.ndarray) -> tuple[float, float]:
+        """Raw and applied normal force [N] from the contact point ``p`` ``(dim,)`` and the
+        gradient ``grad`` ``(n,)`` of its height (0, 0 without contact)."""
+        if self._table is None:
+            return 0.0, 0.0
+        height, k, d, clamp = self._table
+        dist = float(p[-1]) - height
+        if dist >= 0.0:
+            return 0.0, 0.0
+        raw = -k * dist - d * float(grad @ dq)
+        return raw, (max(raw, 0.0) if clamp else raw)
+
+    def _rhs_any(self, t: float, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Joint accelerations [rad/s^2] ``(n,)``: ``M^-1 (u + J^T (f e_up + f_ext) - F)``."""
+        arm = self.arm
+        force = np.zeros(self.dim)
+        if self._table is not None:
+            force[-1] = self._contact_any(arm.forward_kinematics(q), arm.jacobian(q)[-1],
+                                          dq)[1]
+        if self.disturbance is not None:
+            force += self.disturbance.at(t)
+        if not force.any():
+            return arm.forward_dynamics(q, dq, u)
+        return arm.forward_dynamics(q, dq, u, force)
+
+    def _rk4_any(self, t: float, s: list[float], h: float, u: np.ndarray) -> list[float]:
+        n = self.n
+        x = np.asarray(s, dtype=float)
+        q, dq = x[:n], x[n:]
+        f = self._rhs_any
+        hh = 0.5 * h
+        a1 = f(t, q, dq, u)
+        v2 = dq + hh * a1
+        a2 = f(t + hh, q + hh * dq, v2, u)
+        v3 = dq + hh * a2
+        a3 = f(t + hh, q + hh * v2, v3, u)
+        v4 = dq + h * a3
+        a4 = f(t + h, q + h * v3, v4, u)
+        s6 = h / 6.0
+        new_q = q + s6 * (dq + 2.0 * v2 + 2.0 * v3 + v4)
+        new_dq = dq + s6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        return [*new_q.tolist(), *new_dq.tolist()]
+
+    def _record_any(self, t: float, s: list[float]) -> list[float]:
+        n = self.n
+        q, dq = np.asarray(s[:n], float), np.asarray(s[n:], float)
+        p = self.arm.forward_kinematics(q)
+        raw, applied = (0.0, 0.0) if self._table is None else \
+            self._contact_any(p, self.arm.jacobian(q)[-1], dq)
+        return [t, *s, *np.asarray(p, float).tolist(), applied, raw]
+
     # ------------------------------------------------------------------ stepping
     def make_step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Hold ``u + noise`` [N m] ``(2,)`` for one period; return the new ``(q, dq)``."""
+        """Hold ``u + noise`` [N m] ``(n,)`` for one period; return the new ``(q, dq)``."""
         s = self._require_state()
+        n = self.n
         u = np.asarray(u, dtype=float)
-        if u.shape != (2,) or not np.all(np.isfinite(u)):
+        if u.shape != (n,) or not np.all(np.isfinite(u)):
             raise ProblemDefinitionError(
-                f"torque {u!r} must be a finite array of shape (2,).", term="Simulator.make_step",
-                time_step=len(self._inputs), hint="Check the controller's output.")
-        n1, n2 = ((self._rng.normal(0.0, self.noise_sigma, 2)) if self.noise_sigma > 0
-                  else (0.0, 0.0))
-        u1, u2 = float(u[0]) + float(n1), float(u[1]) + float(n2)
+                f"torque {u!r} must be a finite array of shape ({n},).",
+                term="Simulator.make_step", time_step=len(self._inputs),
+                hint="Check the controller's output.")
+        noise = (self._rng.normal(0.0, self.noise_sigma, n) if self.noise_sigma > 0
+                 else np.zeros(n))
+        applied = [float(a) + float(b) for a, b in zip(u, noise, strict=True)]
+        applied_arr = np.asarray(applied)
         h = self.tau / self.substeps
         step = len(self._inputs)
         fine: list[list[float]] = []
         for i in range(self.substeps):
             t_i = self._t + i * h
             try:
-                new = self._rk4(t_i, s, h, u1, u2)
+                if self._fast:
+                    new = self._rk4(t_i, s, h, applied[0], applied[1])
+                else:
+                    new = self._rk4_any(t_i, s, h, applied_arr)
             except (ValueError, OverflowError, ZeroDivisionError):  # cos(inf), overflow
-                new = [math.nan] * 4
+                new = [math.nan] * (2 * n)
             # physical bounds after every substep (NaN fails every comparison)
-            if not (abs(new[2]) <= DQ_MAX and abs(new[3]) <= DQ_MAX
-                    and math.isfinite(new[0]) and math.isfinite(new[1])):
-                raise self._diverged(t_i + h, step, i + 1, s, new, u1, u2, h)
-            depth = self._depth(new[0], new[1])
+            if self._fast:
+                ok = (abs(new[2]) <= DQ_MAX and abs(new[3]) <= DQ_MAX
+                      and math.isfinite(new[0]) and math.isfinite(new[1]))
+            else:
+                ok = (all(abs(v) <= DQ_MAX for v in new[n:])
+                      and all(math.isfinite(v) for v in new[:n]))
+            if not ok:
+                raise self._diverged(t_i + h, step, i + 1, s, new, applied, h)
+            depth = self._depth(new)
             if depth > 0.0:
                 if depth > PENETRATION_MAX:
-                    raise self._diverged(t_i + h, step, i + 1, s, new, u1, u2, h)
-                self._last_contact = (t_i + h, new[0], new[1])
+                    raise self._diverged(t_i + h, step, i + 1, s, new, applied, h)
+                self._last_contact = (t_i + h, *new[:n])
             s = new
             if self.record_substeps:
                 fine.append(self._record(step * self.tau + (i + 1) * h, s))
         self._fine.extend(fine)
         self._state = s
         self._t = (step + 1) * self.tau
-        self._inputs.append((float(u[0]), float(u[1]), float(n1), float(n2)))
+        self._inputs.append((*(float(v) for v in u), *(float(v) for v in noise)))
         self._rows.append(self._record(self._t, s))
-        return np.array(s[:2]), np.array(s[2:])
+        return np.array(s[:n]), np.array(s[n:])
 
     @property
     def log(self) -> SimulationLog:
         """The recorded run as arrays (a fresh copy on every access)."""
         self._require_state()
-        inp = np.array(self._inputs, dtype=float).reshape(-1, 4)
-        return SimulationLog(states=_state_log(self._rows), u=inp[:, :2], noise=inp[:, 2:],
-                             applied_torque=inp[:, :2] + inp[:, 2:],
-                             substeps=_state_log(self._fine) if self.record_substeps else None,
+        n = self.n
+        inp = np.array(self._inputs, dtype=float).reshape(-1, 2 * n)
+        return SimulationLog(states=_state_log(self._rows, n, self.dim), u=inp[:, :n],
+                             noise=inp[:, n:], applied_torque=inp[:, :n] + inp[:, n:],
+                             substeps=(_state_log(self._fine, n, self.dim)
+                                       if self.record_substeps else None),
                              tau=self.tau)
 
 
-def _state_log(rows: list[list[float]]) -> StateLog:
-    a = np.array(rows, dtype=float).reshape(-1, 9)
-    return StateLog(t=a[:, 0], q=a[:, 1:3].copy(), dq=a[:, 3:5].copy(), ee=a[:, 5:7].copy(),
-                    contact_force=a[:, 7].copy(), contact_force_raw=a[:, 8].copy())
+def _state_log(rows: list[list[float]], n: int, dim: int) -> StateLog:
+    """Rows ``[t, q (n), dq (n), ee (dim), applied, raw]`` as a :class:`StateLog`."""
+    a = np.array(rows, dtype=float).reshape(-1, 1 + 2 * n + dim + 2)
+    e = 1 + 2 * n + dim
+    return StateLog(t=a[:, 0], q=a[:, 1:1 + n].copy(), dq=a[:, 1 + n:1 + 2 * n].copy(),
+                    ee=a[:, 1 + 2 * n:e].copy(), contact_force=a[:, e].copy(),
+                    contact_force_raw=a[:, e + 1].copy())
 
 
-def simulate(arm: TwoLinkArm, q0: np.ndarray, dq0: np.ndarray, torques: np.ndarray,
+def simulate(arm: ArmModel, q0: np.ndarray, dq0: np.ndarray, torques: np.ndarray,
              contact: TableContact | None = None, tau: float = 0.01, substeps: int = 10,
              noise_sigma: float = 0.0, seed: int | None = None,
              disturbance: ForceDisturbance | None = None,
              record_substeps: bool = False) -> SimulationLog:
-    """Open-loop run: hold each row of ``torques`` ``(K, 2)`` [N m] for ``tau``; return the log."""
+    """Open-loop run: hold each row of ``torques`` ``(K, n)`` [N m] for ``tau``; return the log."""
     torques = np.asarray(torques, dtype=float)
-    if torques.ndim != 2 or torques.shape[1] != 2:
-        raise ProblemDefinitionError(f"torques has shape {torques.shape}, expected (K, 2).",
+    n = getattr(arm, "n", None)
+    if torques.ndim != 2 or torques.shape[1] != n:
+        raise ProblemDefinitionError(f"torques has shape {torques.shape}, expected (K, {n}).",
                                      term="simulate", hint="One row per control period.")
     sim = Simulator(arm, contact, tau=tau, substeps=substeps, noise_sigma=noise_sigma,
                     seed=seed, disturbance=disturbance, record_substeps=record_substeps)
