@@ -93,7 +93,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from acmpc_lib.arm.contact import TableContact
-from acmpc_lib.arm.robot import TwoLinkArm
+from acmpc_lib.arm.model import ArmModel
 from acmpc_lib.arm.simulator import PENETRATION_MAX, Simulator
 from acmpc_lib.arm.transcription import prefix_from_state
 from acmpc_lib.errors import ProblemDefinitionError
@@ -131,7 +131,7 @@ class SeamSolve:
 
     Attributes
     ----------
-    u: ``(2,)`` the torque [N m].
+    u: ``(n,)`` the torque [N m] (``n = arm.n`` joints).
     residual: ``|Phi_q(q, dq, u) - x_t|_inf`` [rad] at the returned torque.
     iterations: Newton iterations used.
     map_evaluations: one-step simulations run (Jacobian columns included).
@@ -181,7 +181,7 @@ class ZeroOrderHoldSeam:
     last: the :class:`SeamSolve` of the last :meth:`torque`.
     """
 
-    arm: TwoLinkArm
+    arm: ArmModel
     contact: TableContact | None = None
     tau: float = 0.01
     mode: str = "smooth"
@@ -255,7 +255,7 @@ class ZeroOrderHoldSeam:
              table: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The simulator's noise-free one-step map: ``(q, dq)`` held ``u`` for ``tau``.
 
-        ``q`` [rad], ``dq`` [rad/s], ``u`` [N m], all ``(2,)``; returns the next
+        ``q`` [rad], ``dq`` [rad/s], ``u`` [N m], all ``(n,)``; returns the next
         ``(q, dq)``. The time origin is irrelevant (no disturbance). ``table``: with the
         nominal table (default: the ``"exact"`` mode's map has it, the ``"smooth"`` mode's
         online map is free motion).
@@ -274,30 +274,32 @@ class ZeroOrderHoldSeam:
 
     def jacobian(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray,
                  q_next: np.ndarray | None = None) -> np.ndarray:
-        """Forward-difference ``d q_next / d u`` ``(2, 2)`` [rad/(N m)] of :meth:`step`.
+        """Forward-difference ``d q_next / d u`` ``(n, n)`` [rad/(N m)] of :meth:`step`.
 
         ``q_next``: the already computed ``step(q, dq, u)[0]`` (saves one simulation).
         """
         u = np.asarray(u, float)
         base = self.step(q, dq, u)[0] if q_next is None else np.asarray(q_next, float)
-        J = np.empty((2, 2))
-        for j in range(2):
-            du = np.zeros(2)
+        n = self.arm.n
+        J = np.empty((n, n))
+        for j in range(n):
+            du = np.zeros(n)
             du[j] = self.fd_step
             J[:, j] = (self.step(q, dq, u + du)[0] - base) / self.fd_step
         return J
 
     # ------------------------------------------------------------------ the three rules
     def prefix(self, t: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """The KOMO prefix ``[x_{t-2}; x_{t-1}]`` ``(2, 2)`` at control step ``t``.
+        """The KOMO prefix ``[x_{t-2}; x_{t-1}]`` ``(2, n)`` at control step ``t``.
 
         ``x_{t-1} = q``; ``x_{t-2}`` is the position measured at step ``t - 1`` if this seam
         saw it, else ``q - tau dq`` (step 0: the rest prefix when ``dq = 0``). Remembers ``q``.
         """
         q = np.asarray(q, float)
         dq = np.asarray(dq, float)
-        if q.shape != (2,) or dq.shape != (2,) or not np.all(np.isfinite([*q, *dq])):
-            raise ProblemDefinitionError("q and dq must be finite arrays of shape (2,).",
+        n = self.arm.n
+        if q.shape != (n,) or dq.shape != (n,) or not np.all(np.isfinite([*q, *dq])):
+            raise ProblemDefinitionError(f"q and dq must be finite arrays of shape ({n},).",
                                          term="seam.prefix", time_step=int(t))
         prev = self._previous
         self._starting = not (prev is not None and prev[0] == int(t) - 1)
@@ -309,7 +311,7 @@ class ZeroOrderHoldSeam:
         return out
 
     def initial_guess(self, q: np.ndarray, dq: np.ndarray, x_next: np.ndarray) -> np.ndarray:
-        """Constant-acceleration inverse dynamics ``M(q) a + F(q, dq)`` [N m] ``(2,)``."""
+        """Constant-acceleration inverse dynamics ``M(q) a + F(q, dq)`` [N m] ``(n,)``."""
         q, dq, x_next = (np.asarray(v, float) for v in (q, dq, x_next))
         acc = 2.0 * (x_next - q - self.tau * dq) / self.tau**2
         return np.asarray(self.arm.inverse_dynamics(q, dq, acc), float)
@@ -325,8 +327,9 @@ class ZeroOrderHoldSeam:
         non-convergence (see :meth:`torque`).
         """
         q, dq, x_next = (np.asarray(v, float) for v in (q, dq, x_next))
-        if x_next.shape != (2,) or not np.all(np.isfinite(x_next)):
-            raise ProblemDefinitionError(f"x_next {x_next!r} must be finite, shape (2,).",
+        n = self.arm.n
+        if x_next.shape != (n,) or not np.all(np.isfinite(x_next)):
+            raise ProblemDefinitionError(f"x_next {x_next!r} must be finite, shape ({n},).",
                                          term="seam.torque", hint="the controller's x_t.")
         u = self.initial_guess(q, dq, x_next) if u0 is None else np.asarray(u0, float)
         q_next = self.step(q, dq, u)[0]
@@ -360,7 +363,7 @@ class ZeroOrderHoldSeam:
 
     def reference_velocity(self, q: np.ndarray, x_next: np.ndarray,
                            x_after: np.ndarray | None = None) -> np.ndarray:
-        """The velocity ``(2,)`` [rad/s] wanted when ``x_next`` is reached, one period on.
+        """The velocity ``(n,)`` [rad/s] wanted when ``x_next`` is reached, one period on.
 
         The central difference ``(x_after - q) / (2 tau)`` of the positions on either side
         (``q`` measured now, ``x_after`` the position one period after ``x_next``): the
@@ -408,9 +411,10 @@ class ZeroOrderHoldSeam:
         trade-off, not a failure).
         """
         q, dq, x_next, v_next = (np.asarray(v, float) for v in (q, dq, x_next, v_next))
+        n = self.arm.n
         for name, v in (("x_next", x_next), ("v_next", v_next)):
-            if v.shape != (2,) or not np.all(np.isfinite(v)):
-                raise ProblemDefinitionError(f"{name} {v!r} must be finite, shape (2,).",
+            if v.shape != (n,) or not np.all(np.isfinite(v)):
+                raise ProblemDefinitionError(f"{name} {v!r} must be finite, shape ({n},).",
                                              term="seam.torque",
                                              hint="the controller's x_t and its velocity.")
         beta = self.weight if beta is None else float(beta)
@@ -429,9 +433,9 @@ class ZeroOrderHoldSeam:
         while it < self.max_iter and moved > max(self.tol, SMOOTH_TOL):
             fresh = J is None
             if J is None:  # the chord method: one Jacobian while full steps keep descending
-                J = np.empty((4, 2))
-                for j in range(2):  # central differences: Gauss-Newton's fixed point is the
-                    du = np.zeros(2)  # minimiser only as well as J is exact there
+                J = np.empty((2 * n, n))
+                for j in range(n):  # central differences: Gauss-Newton's fixed point is the
+                    du = np.zeros(n)  # minimiser only as well as J is exact there
                     du[j] = self.fd_step
                     qp, dqp = self.step(q, dq, u + du, table=table)
                     qm, dqm = self.step(q, dq, u - du, table=table)
@@ -439,7 +443,7 @@ class ZeroOrderHoldSeam:
                 evals += 4
             it += 1
             step = np.linalg.lstsq(J, -r, rcond=None)[0]
-            if float(np.max(np.abs(J[:2] @ step))) <= max(self.tol, SMOOTH_TOL):
+            if float(np.max(np.abs(J[:n] @ step))) <= max(self.tol, SMOOTH_TOL):
                 if not fresh:  # a chord's fixed point: confirm it with the Jacobian there
                     J = None
                     continue
@@ -458,7 +462,7 @@ class ZeroOrderHoldSeam:
                     break
                 J = None  # an old Jacobian's step failed: take a fresh one
                 continue
-            moved = float(np.max(np.abs(J[:2] @ step)))
+            moved = float(np.max(np.abs(J[:n] @ step)))
             u, q1, dq1, r, f = u + step, q_try, dq_try, r_try, float(r_try @ r_try)
             if moved <= max(self.tol, SMOOTH_TOL) and not fresh:
                 moved, J = np.inf, None  # the chord (an old Jacobian) stops only where a fresh
@@ -473,11 +477,11 @@ class ZeroOrderHoldSeam:
     def torque(self, q: np.ndarray, dq: np.ndarray, x_next: np.ndarray,
                u0: np.ndarray | None = None, v_next: np.ndarray | None = None, *,
                table: bool | None = None) -> np.ndarray:
-        """Torque ``(2,)`` [N m] whose zero-order hold from ``(q, dq)`` reaches ``x_next``.
+        """Torque ``(n,)`` [N m] whose zero-order hold from ``(q, dq)`` reaches ``x_next``.
 
         ``"exact"``: the next sampled position is ``x_next`` (Newton, :meth:`solve`).
         ``"smooth"``: least squares on the next position and the next velocity ``v_next``
-        ``(2,)`` [rad/s] (:meth:`solve_smooth`; default :meth:`reference_velocity` without a
+        ``(n,)`` [rad/s] (:meth:`solve_smooth`; default :meth:`reference_velocity` without a
         position after next, i.e. the mean velocity ``(x_next - q) / tau``). ``table``: the
         smooth mode on the map with the nominal table (default: free motion).
 
@@ -513,19 +517,19 @@ class ZeroOrderHoldSeam:
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Open-loop torques with which the noise-free simulator follows ``x``.
 
-        From ``(q0, dq0)`` at 0 s, ``x`` ``(T, 2)`` are the positions wanted at ``tau .. T
+        From ``(q0, dq0)`` at 0 s, ``x`` ``(T, n)`` are the positions wanted at ``tau .. T
         tau``. ``"exact"``: sampled exactly. ``"smooth"``: each period's least squares aims at
         ``x_s`` and the central difference ``(x_{s+1} - x_{s-1}) / (2 tau)`` of ``x`` (with
         ``x_{-1} = q0`` and ``x_T = x_{T-1}``, the arm at rest at the end): a reference the
         zero-order hold can execute, close to ``x`` (chapter 4 measures how close), on the map
         with the nominal table (offline, the table is known; the online torques ignore it).
         Returns
-        ``u`` ``(T, 2)`` [N m], and the positions ``(T+1, 2)`` [rad] and velocities
-        ``(T+1, 2)`` [rad/s] the map reaches at the instants ``0 .. T tau``.
+        ``u`` ``(T, n)`` [N m], and the positions ``(T+1, n)`` [rad] and velocities
+        ``(T+1, n)`` [rad/s] the map reaches at the instants ``0 .. T tau``.
         """
         x = np.asarray(x, float)
-        if x.ndim != 2 or x.shape[1] != 2:
-            raise ProblemDefinitionError(f"x has shape {x.shape}, expected (T, 2).",
+        if x.ndim != 2 or x.shape[1] != self.arm.n:
+            raise ProblemDefinitionError(f"x has shape {x.shape}, expected (T, {self.arm.n}).",
                                          term="seam.trajectory")
         q, dq = np.asarray(q0, float), np.asarray(dq0, float)
         u = np.empty_like(x)

@@ -192,7 +192,7 @@ class Simulator:
     def setup(self) -> Simulator:
         """Precompute the constants of the hot loop. Returns ``self``."""
         if self._fast:
-            k, p = self.arm.constants, self.arm.params
+            k, p = self.arm.constants, self.arm.params  # two-link only
             self._c = (k.A, k.B, k.C, p.g * k.P1, p.g * k.P2, p.l1, p.l2)
         c = self.contact
         self._table = None if c is None else (c.height, c.stiffness, c.damping, c.clamp)
@@ -256,7 +256,8 @@ class Simulator:
             return -math.inf
         if self._fast:
             l1, l2 = self._c[5], self._c[6]
-            return self._table[0] + l1 * math.cos(q[0]) + l2 * math.cos(q[0] + q[1])
+            return (self._table[0] + l1 * math.cos(q[0])
+                    + l2 * math.cos(q[0] + q[1]))  # two-link only
         qa = np.asarray(q[:self.n], float)
         return self._table[0] - float(self.arm.forward_kinematics(qa)[-1])
 
@@ -456,7 +457,7 @@ class Simulator:
             t_i = self._t + i * h
             try:
                 if self._fast:
-                    new = self._rk4(t_i, s, h, applied[0], applied[1])
+                    new = self._rk4(t_i, s, h, applied[0], applied[1])  # two-link only
                 else:
                     new = self._rk4_any(t_i, s, h, applied_arr)
             except (ValueError, OverflowError, ZeroDivisionError):  # cos(inf), overflow
@@ -464,7 +465,7 @@ class Simulator:
             # physical bounds after every substep (NaN fails every comparison)
             if self._fast:
                 ok = (abs(new[2]) <= DQ_MAX and abs(new[3]) <= DQ_MAX
-                      and math.isfinite(new[0]) and math.isfinite(new[1]))
+                      and math.isfinite(new[0]) and math.isfinite(new[1]))  # two-link only
             else:
                 ok = (all(abs(v) <= DQ_MAX for v in new[n:])
                       and all(math.isfinite(v) for v in new[:n]))

@@ -54,7 +54,7 @@ from typing import Literal
 
 import numpy as np
 
-from acmpc_lib.arm.robot import TwoLinkArm
+from acmpc_lib.arm.model import ArmModel
 from acmpc_lib.errors import ProblemDefinitionError
 
 Rule = Literal["thesis", "centred", "constant_acceleration"]
@@ -75,12 +75,12 @@ def _finite(name: str, x: np.ndarray, time_step: int | None = None) -> np.ndarra
     return arr
 
 
-def torque_from_positions(arm: TwoLinkArm, x_prev2: np.ndarray, x_prev: np.ndarray,
+def torque_from_positions(arm: ArmModel, x_prev2: np.ndarray, x_prev: np.ndarray,
                           x_next: np.ndarray, tau: float) -> np.ndarray:
     """Thesis 3.1.1: torque [N m] held while moving from ``x_prev`` to ``x_next``.
 
     ``u = M(x_prev) (x_next - 2 x_prev + x_prev2)/tau^2 + F(x_prev, (x_next - x_prev)/tau)``.
-    All positions [rad] have shape ``(..., 2)``; ``tau`` [s]; returns ``(..., 2)``.
+    All positions [rad] have shape ``(..., n)``; ``tau`` [s]; returns ``(..., n)``.
     """
     tau = _check_tau(tau)
     x2, x1, x0 = (_finite(n, v) for n, v in
@@ -90,12 +90,12 @@ def torque_from_positions(arm: TwoLinkArm, x_prev2: np.ndarray, x_prev: np.ndarr
     return arm.inverse_dynamics(x1, vel, acc)
 
 
-def centred_torque(arm: TwoLinkArm, x_prev2: np.ndarray, x_prev: np.ndarray,
+def centred_torque(arm: ArmModel, x_prev2: np.ndarray, x_prev: np.ndarray,
                    x_next: np.ndarray, x_after: np.ndarray, tau: float) -> np.ndarray:
-    """The "centred" rule: torque [N m] held from ``x_prev`` to ``x_next``, ``(..., 2)``.
+    """The "centred" rule: torque [N m] held from ``x_prev`` to ``x_next``, ``(..., n)``.
 
     ``u = M(m) (x_after - x_next - x_prev + x_prev2)/(2 tau^2) + F(m, (x_next - x_prev)/tau)``
-    with ``m = (x_prev + x_next)/2``. Positions [rad] ``(..., 2)``, ``tau`` [s].
+    with ``m = (x_prev + x_next)/2``. Positions [rad] ``(..., n)``, ``tau`` [s].
     """
     tau = _check_tau(tau)
     x2, x1, x0, xa = (_finite(n, v) for n, v in (("x_prev2", x_prev2), ("x_prev", x_prev),
@@ -105,7 +105,7 @@ def centred_torque(arm: TwoLinkArm, x_prev2: np.ndarray, x_prev: np.ndarray,
 
 
 def prefix_from_state(q: np.ndarray, dq: np.ndarray, tau: float) -> np.ndarray:
-    """Measured state -> controller prefix ``[x_{t-2}; x_{t-1}] = [q - tau dq; q]``, (2, 2)."""
+    """Measured state -> controller prefix ``[x_{t-2}; x_{t-1}] = [q - tau dq; q]``, (2, n)."""
     tau = _check_tau(tau)
     q, dq = _finite("q", q), _finite("dq", dq)
     return np.stack([q - tau * dq, q])
@@ -115,13 +115,13 @@ def state_from_prefix(prefix: np.ndarray, tau: float) -> tuple[np.ndarray, np.nd
     """Inverse of :func:`prefix_from_state`: ``q = x_{-1}``, ``dq = (x_{-1} - x_{-2}) / tau``."""
     tau = _check_tau(tau)
     prefix = _finite("prefix", prefix)
-    if prefix.shape != (2, 2):
-        raise ProblemDefinitionError(f"prefix has shape {prefix.shape}, expected (2, 2).",
+    if prefix.ndim != 2 or prefix.shape[0] != 2:
+        raise ProblemDefinitionError(f"prefix has shape {prefix.shape}, expected (2, n).",
                                      term="prefix", hint="Rows are x_{-2} and x_{-1}.")
     return prefix[1].copy(), (prefix[1] - prefix[0]) / tau
 
 
-def torque_for_next_position(arm: TwoLinkArm, q: np.ndarray, dq: np.ndarray,
+def torque_for_next_position(arm: ArmModel, q: np.ndarray, dq: np.ndarray,
                              x_next: np.ndarray, tau: float, x_after: np.ndarray | None = None,
                              rule: Rule | None = None) -> np.ndarray:
     """Torque [N m] to hold for the next ``tau`` so the arm at ``(q, dq)`` heads to ``x_next``.
@@ -129,7 +129,7 @@ def torque_for_next_position(arm: TwoLinkArm, q: np.ndarray, dq: np.ndarray,
     The measured state becomes the prefix :func:`prefix_from_state` ``(q, dq, tau)``. Rules:
     ``"centred"`` (the default when ``x_after``, the position one period after ``x_next``, is
     given), ``"thesis"`` (the default otherwise), ``"constant_acceleration"``
-    (``M(q) a + F(q, dq)``, ``a = 2 (x_next - q - tau dq) / tau^2``). Shapes ``(2,)``.
+    (``M(q) a + F(q, dq)``, ``a = 2 (x_next - q - tau dq) / tau^2``). Shapes ``(n,)``.
     """
     tau = _check_tau(tau)
     q, dq, x_next = _finite("q", q), _finite("dq", dq), _finite("x_next", x_next)
@@ -149,21 +149,22 @@ def torque_for_next_position(arm: TwoLinkArm, q: np.ndarray, dq: np.ndarray,
                                  hint="Use 'thesis', 'centred' or 'constant_acceleration'.")
 
 
-def trajectory_torques(arm: TwoLinkArm, prefix: np.ndarray, x: np.ndarray,
+def trajectory_torques(arm: ArmModel, prefix: np.ndarray, x: np.ndarray,
                        tau: float, rule: Rule = "centred") -> np.ndarray:
-    """Torques ``u_0 .. u_{T-1}`` [N m] of a whole trajectory, ``(T, 2)``.
+    """Torques ``u_0 .. u_{T-1}`` [N m] of a whole trajectory, ``(T, n)``.
 
-    ``prefix`` = ``[x_{-2}; x_{-1}]`` ``(2, 2)``, ``x`` = ``x_0 .. x_{T-1}`` ``(T, 2)`` [rad].
+    ``prefix`` = ``[x_{-2}; x_{-1}]`` ``(2, n)``, ``x`` = ``x_0 .. x_{T-1}`` ``(T, n)`` [rad].
     ``rule``: ``"centred"`` (default, ``x_T = x_{T-1}``), ``"thesis"`` or
     ``"constant_acceleration"`` (see the module docstring). Replay them from
     :func:`state_from_prefix` ``(prefix)``.
     """
     tau = _check_tau(tau)
     prefix, x = _finite("prefix", prefix), _finite("x", x)
-    if prefix.shape != (2, 2) or x.ndim != 2 or x.shape[1] != 2:
+    n = getattr(arm, "n", None)
+    if prefix.shape != (2, n) or x.ndim != 2 or x.shape[1] != n:
         raise ProblemDefinitionError(
             f"prefix {prefix.shape} / trajectory {x.shape} have the wrong shape.",
-            term="trajectory", hint="prefix is (2, 2), the trajectory (T, 2).")
+            term="trajectory", hint=f"prefix is (2, {n}), the trajectory (T, {n}).")
     if rule == "constant_acceleration":
         return constant_acceleration_torques(arm, prefix, x, tau)
     full = np.concatenate([prefix, x, x[-1:]])
@@ -175,9 +176,9 @@ def trajectory_torques(arm: TwoLinkArm, prefix: np.ndarray, x: np.ndarray,
                                  hint="Use 'thesis', 'centred' or 'constant_acceleration'.")
 
 
-def constant_acceleration_torques(arm: TwoLinkArm, prefix: np.ndarray, x: np.ndarray,
+def constant_acceleration_torques(arm: ArmModel, prefix: np.ndarray, x: np.ndarray,
                                   tau: float) -> np.ndarray:
-    """Open-loop torques ``(T, 2)`` of the "constant_acceleration" rule (for comparison).
+    """Open-loop torques ``(T, n)`` of the "constant_acceleration" rule (for comparison).
 
     The velocity at each grid point is propagated by the rule itself,
     ``v_s = 2 (x_s - x_{s-1}) / tau - v_{s-1}``, starting from the prefix's velocity.

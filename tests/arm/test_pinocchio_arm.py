@@ -268,3 +268,20 @@ def test_bad_file_robot_shape_and_disturbance_are_definition_errors(tmp_path):
         Simulator(THREE).reset(np.zeros(2))
     with pytest.raises(ProblemDefinitionError, match=r"expected \(K, 3\)"):
         simulate(THREE, np.zeros(3), np.zeros(3), np.zeros((4, 2)))
+
+
+def test_the_seam_reads_n_from_the_model():
+    """The zero-order-hold seam on the three-link arm: the exact mode's torque held for one
+    period (on an independent simulator) lands on the commanded position, and the prefix is
+    (2, 3)."""
+    from acmpc_lib.arm.seam import ZeroOrderHoldSeam
+
+    seam = ZeroOrderHoldSeam(THREE, None, tau=0.01, mode="exact")
+    seam.reset()
+    q, dq = np.array([0.4, 0.9, -0.3]), np.array([-3.0, 2.0, 1.0])
+    assert seam.prefix(0, q, dq).shape == (2, 3)
+    x_next = q + 0.01 * dq + np.array([0.01, -0.02, 0.005])
+    u = seam.torque(q, dq, x_next)
+    sim = Simulator(THREE, None, tau=0.01, substeps=10)
+    sim.reset(q, dq)
+    assert np.max(np.abs(sim.make_step(u)[0] - x_next)) < 1e-9
