@@ -139,6 +139,7 @@ class PinocchioArm:
         self._pin = pin
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self.data = self.model.createData()
+        self._lower = np.tril_indices(self.n, -1)
         if self.dim == 2:
             self._check_planar()
 
@@ -251,8 +252,11 @@ class PinocchioArm:
         return pin.getFrameJacobian(m, d, self.frame_id, self._lwa)
 
     def _mass_one(self, q: np.ndarray) -> np.ndarray:
-        M = np.triu(self._pin.crba(self.model, self.data, q))
-        return M + np.triu(M, 1).T
+        # pinocchio's CRBA fills the upper triangle (its Python binding mirrors it today);
+        # mirror it here too rather than rely on the binding
+        M = np.array(self._pin.crba(self.model, self.data, q), dtype=float)
+        M[self._lower] = M.T[self._lower]
+        return M
 
     def _position_one(self, q: np.ndarray) -> np.ndarray:
         pin, m, d = self._pin, self.model, self.data

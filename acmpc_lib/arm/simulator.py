@@ -383,31 +383,32 @@ class Simulator:
         return [t, q1, q2, d1, d2, ex, ey, applied, raw]
 
     # ------------------------------------------------------------------ physics (any model)
-    def _contact_any(self, p: np.ndarray, grad: np.ndarray,
-                     dq: np.ndarray) -> tuple[float, float]:
-        """Raw and applied normal force [N] from the contact point ``p`` ``(dim,)`` and the
-        gradient ``grad`` ``(n,)`` of its height (0, 0 without contact)."""
+    def _contact_any(self, q: np.ndarray, dq: np.ndarray,
+                     p: np.ndarray) -> tuple[float, float, np.ndarray | None]:
+        """Raw and applied normal force [N] at ``(q, dq)`` with the contact point ``p``
+        ``(dim,)``, and the gradient ``(n,)`` of its height (only evaluated in contact)."""
         if self._table is None:
-            return 0.0, 0.0
+            return 0.0, 0.0, None
         height, k, d, clamp = self._table
         dist = float(p[-1]) - height
         if dist >= 0.0:
-            return 0.0, 0.0
+            return 0.0, 0.0, None
+        grad = self.arm.jacobian(q)[-1]
         raw = -k * dist - d * float(grad @ dq)
-        return raw, (max(raw, 0.0) if clamp else raw)
+        return raw, (max(raw, 0.0) if clamp else raw), grad
 
     def _rhs_any(self, t: float, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Joint accelerations [rad/s^2] ``(n,)``: ``M^-1 (u + J^T (f e_up + f_ext) - F)``."""
         arm = self.arm
-        force = np.zeros(self.dim)
         if self._table is not None:
-            force[-1] = self._contact_any(arm.forward_kinematics(q), arm.jacobian(q)[-1],
-                                          dq)[1]
+            _, f, grad = self._contact_any(q, dq, arm.forward_kinematics(q))
+            if grad is not None:
+                u = u + f * grad
         if self.disturbance is not None:
-            force += self.disturbance.at(t)
-        if not force.any():
-            return arm.forward_dynamics(q, dq, u)
-        return arm.forward_dynamics(q, dq, u, force)
+            force = self.disturbance.at(t)
+            if any(force):
+                return arm.forward_dynamics(q, dq, u, np.asarray(force))
+        return arm.forward_dynamics(q, dq, u)
 
     def _rk4_any(self, t: float, s: list[float], h: float, u: np.ndarray) -> list[float]:
         n = self.n
@@ -431,8 +432,7 @@ class Simulator:
         n = self.n
         q, dq = np.asarray(s[:n], float), np.asarray(s[n:], float)
         p = self.arm.forward_kinematics(q)
-        raw, applied = (0.0, 0.0) if self._table is None else \
-            self._contact_any(p, self.arm.jacobian(q)[-1], dq)
+        raw, applied, _ = self._contact_any(q, dq, p)
         return [t, *s, *np.asarray(p, float).tolist(), applied, raw]
 
     # ------------------------------------------------------------------ stepping
