@@ -200,11 +200,15 @@ def _claim(v: dict) -> str:
     return f"{said} ({str(v.get('message', ''))[:120]})"
 
 
-def _grader_verdict(fn, answer: dict) -> tuple[str, str]:
+def _grader_verdict(fn, answer: dict, seed: int | None = None) -> tuple[str, str]:
     """Decode ``answer`` (plain JSON from the kernel) and run the bare check on it here (its
     ``judge`` for a check split by :func:`~acmpc_lib.exercises.judged_by`). Decoding
     rebuilds library objects and recomputes plans, trajectories and shooting curves in this
-    process, within the bounds of :mod:`acmpc_lib.exercises.objects`."""
+    process, within the bounds of :mod:`acmpc_lib.exercises.objects`.
+
+    ``seed``: the grader's seed of this submission (``None``: none was given to the kernel).
+    A check on a student's function with hidden inputs (``fn.seeded``) counts only an answer
+    computed for that seed, and its judge draws the inputs from ``seed`` itself."""
     if "unencodable" in answer:
         return NOT_YET, ("the check's input has no plain-data form, so the grader could not "
                          f"check it: {answer['unencodable']}.")
@@ -218,6 +222,15 @@ def _grader_verdict(fn, answer: dict) -> tuple[str, str]:
                                       {"$dict": [[k, v] for k, v in named.items()]}])
     except AnswerEncodingError as exc:
         return ERROR, f"the answer that reached the grader is malformed: {exc}"
+    if getattr(fn, "seeded", False):
+        claimed = kwargs.get("seed")
+        if not (claimed is None and seed is None or type(claimed) is int and claimed == seed):
+            said = ("the fixed inputs of the check (it ran outside a grading kernel)"
+                    if claimed is None else "inputs drawn from another seed")
+            return NOT_YET, (f"the answer was computed for other inputs than the grader chose: "
+                             f"for {said}. Run the check cell unchanged, and leave the "
+                             "environment of the kernel alone.")
+        kwargs["seed"] = seed
     bare = getattr(fn, "judge", None) or getattr(fn, "__wrapped__", fn)
     try:
         fb = bare(*args, **kwargs)

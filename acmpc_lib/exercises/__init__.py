@@ -20,6 +20,14 @@ them (a plan, a trajectory) is computed again by the grader: see
 :mod:`acmpc_lib.exercises.objects`. A check whose input is a student's *function* is split
 with :func:`judged_by`: the kernel calls the function on the check's own inputs and hands over
 the values, the grader runs the pure judgement on them.
+
+Hidden inputs: fixed inputs are constants of this library, which a student can read and
+answer by a table. The grader therefore draws a fresh secret seed per submission and passes it
+to the grading kernel in :data:`GRADER_SEED_ENV`; a check split with
+``judged_by(judge, seeded=True)`` reads it with :func:`grader_seed` and, in a grading kernel
+only, also calls the student's function at inputs drawn from that seed (a ``draw_...``
+function of its chapter's module) and hands the seed over with the values. The grader's judge
+draws those inputs again from the seed *it* chose, never from the payload's claim.
 """
 
 from __future__ import annotations
@@ -38,6 +46,21 @@ from typing import Any
 FEEDBACK_MIME = "application/vnd.acmpc.exercise+json"
 #: environment variable set by the grader's kernels: every feedback publishes its JSON bundle
 GRADING_ENV = "ACMPC_GRADING"
+#: environment variable of a grading kernel: the grader's secret seed of this submission (a
+#: decimal integer), from which the checks on a student's function draw their hidden inputs
+GRADER_SEED_ENV = "ACMPC_GRADER_SEED"
+
+
+def grader_seed() -> int | None:
+    """The grader's seed of this submission when running in a grading kernel (both
+    :data:`GRADING_ENV` ``= "1"`` and :data:`GRADER_SEED_ENV` set), else ``None`` (a student's
+    JupyterLab: the checks use their fixed inputs only). A seed that is not a non-negative
+    decimal integer also gives ``None``: the grader, which knows the seed it chose, then grades
+    the answer as computed for other inputs."""
+    raw = os.environ.get(GRADER_SEED_ENV, "")
+    if os.environ.get(GRADING_ENV) != "1" or not raw.isdigit() or not raw.isascii():
+        return None
+    return int(raw)
 
 
 def exercise_id(exercise: str) -> str:
@@ -289,7 +312,7 @@ def handover(check: Callable[..., ExerciseFeedback]) -> Callable[..., ExerciseFe
     return wrapper
 
 
-def judged_by(judge: Callable[..., ExerciseFeedback]
+def judged_by(judge: Callable[..., ExerciseFeedback], *, seeded: bool = False
               ) -> Callable[[Callable[..., dict]], Callable[..., ExerciseFeedback]]:
     """Split a check into the part that runs in the student's kernel and a pure judgement.
 
@@ -300,6 +323,12 @@ def judged_by(judge: Callable[..., ExerciseFeedback]
     "kwargs": data}``; the grader runs its own ``check.judge`` on the decoded ``data``, so the
     student and the grader see the same verdict. ``judge`` must decide everything that counts
     (``collect`` only gathers values: whatever it returns is taken as the student's answer).
+
+    ``seeded``: the check also evaluates the student's function at hidden inputs drawn from
+    :func:`grader_seed`; ``collect`` returns the seed it used as ``data["seed"]`` (``None``
+    outside grading) and ``judge(..., seed=...)`` draws the same inputs again. The grader
+    grades a payload whose seed is not the one it chose as not yet, and otherwise calls
+    ``judge`` with its own seed (``check.seeded`` is ``True``).
     """
     def decorate(collect: Callable[..., dict]) -> Callable[..., ExerciseFeedback]:
         @functools.wraps(collect)
@@ -319,6 +348,7 @@ def judged_by(judge: Callable[..., ExerciseFeedback]
 
         check.handover = True  # type: ignore[attr-defined]
         check.judge = judge  # type: ignore[attr-defined]
+        check.seeded = seeded  # type: ignore[attr-defined]
         return check
 
     return decorate

@@ -1,16 +1,29 @@
-"""Exercise checks of chapter 10 (solvers and speed: the QP of one ACMPC step)."""
+"""Exercise checks of chapter 10 (solvers and speed: the QP of one ACMPC step).
+
+10.1 asks for a function of the horizon. Outside grading its check calls it at the horizons of
+the step QPs the chapter hands in (which the student sees); in a grading kernel also at
+horizons drawn from the grader's seed between them (:func:`draw_horizons`), where the grader
+compares with the QPs' sizes, which grow affinely in ``H`` below the task's end.
+"""
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import qpsolvers
 
 from acmpc_lib.bench.qp_compare import as_qp_problem, qp_size, solve_clarabel_bare
-from acmpc_lib.exercises import ExerciseFeedback, correct, handover, judged_by, not_yet
+from acmpc_lib.exercises import (
+    ExerciseFeedback,
+    correct,
+    grader_seed,
+    handover,
+    judged_by,
+    not_yet,
+)
 from acmpc_lib.exercises.answers import (
     AnswerError,
     call_student,
@@ -21,6 +34,11 @@ from acmpc_lib.exercises.answers import (
 )
 
 SIZE_KEYS = ("variables", "inequalities", "equalities")
+#: 10.1: how many hidden horizons a grading kernel asks ``predict(H)`` for
+HIDDEN_HORIZONS = 3
+#: 10.1: fewest step QPs (horizons) from which the grader extrapolates the sizes at hidden
+#: horizons: two always lie on a line, the third shows that the sizes are affine in H
+MIN_HORIZONS_HIDDEN = 3
 #: 10.2: the accuracy the exercise asks for (inf-norm distance to Clarabel) [rad].
 OSQP_TOL = 1e-6
 #: 10.2: an iteration budget above this would run for minutes on a slow machine.
@@ -38,15 +56,60 @@ OSQP_FLAGS = ("polish", "polishing", "adaptive_rho", "warm_starting", "scaled_te
               "check_termination", "verbose")
 
 
+def _horizons(qps: Any) -> list[int]:
+    """The integer horizons (keys) of ``qps``, increasing (other keys are left out)."""
+    if not isinstance(qps, Mapping):
+        return []
+    return sorted({int(h) for h in qps
+                   if isinstance(h, (int, np.integer)) and not isinstance(h, bool)})
+
+
+def draw_horizons(seed: int, horizons: Sequence[int]) -> list[int]:
+    """10.1's hidden inputs: up to :data:`HIDDEN_HORIZONS` distinct horizons drawn from
+    ``seed``, uniformly among the integers between ``min(horizons)`` and ``max(horizons)`` that
+    are not in ``horizons`` (those of the step QPs, which the student sees), increasing. Empty
+    when there is no such integer. The same seed and horizons give the same draw."""
+    hs = sorted({int(h) for h in horizons})
+    candidates = [h for h in range(hs[0], hs[-1] + 1) if h not in hs] if hs else []
+    k = min(HIDDEN_HORIZONS, len(candidates))
+    if k == 0:
+        return []
+    rng = np.random.default_rng([int(seed), 101])
+    return sorted(int(h) for h in rng.choice(candidates, size=k, replace=False))
+
+
+def _affine_sizes(actual: dict[int, dict[str, int]], hidden: list[int]
+                  ) -> dict[int, dict[str, int]] | None:
+    """The sizes at ``hidden`` horizons on the line through the measured ``actual`` ones (by
+    horizon), or ``None`` when the measured sizes are not affine in ``H`` with integer values
+    in between (then the sizes at other horizons cannot be known from these QPs)."""
+    lo, hi = min(actual), max(actual)
+    out: dict[int, dict[str, int]] = {}
+    for H in sorted(set(actual) | set(hidden)):
+        sizes = {}
+        for k in SIZE_KEYS:
+            num = actual[lo][k] * (hi - H) + actual[hi][k] * (H - lo)
+            if num % (hi - lo):
+                return None
+            sizes[k] = num // (hi - lo)
+        if H in actual and sizes != actual[H]:
+            return None
+        out[H] = sizes
+    return {H: out[H] for H in hidden}
+
+
 def judge_qp_size(predictions: list, qps: Mapping[int, Any],
-                  error: list | None = None) -> ExerciseFeedback:
+                  error: list | None = None, seed: int | None = None) -> ExerciseFeedback:
     """Exercise 10.1, the judgement (pure: the grader runs it on the handed-over data).
 
     ``predictions``: what :func:`check_qp_size` collected, per horizon of ``qps`` in
     increasing order: ``[H, {"sizes": {...}}]`` (the three integers predicted) or
     ``[H, {"error": [message, hint]}]`` for a prediction that could not be read (collection
     stops there). ``qps``: the step QPs by horizon (their matrices); their sizes are computed
-    here. ``error``: ``[message, hint]`` when ``predict`` is not a function.
+    here. ``error``: ``[message, hint]`` when ``predict`` is not a function. ``seed``: the
+    grader's seed; the predictions must then also hold the :func:`draw_horizons` of it, which
+    are compared with the QPs' sizes extended affinely (the QPs must be of at least
+    :data:`MIN_HORIZONS_HIDDEN` horizons with a gap, and their sizes affine in ``H``).
     """
     ex = "10.1 size of the step QP"
     stub = "keep the def predicted_size(H): ... and return the sizes from it."
@@ -57,37 +120,66 @@ def judge_qp_size(predictions: list, qps: Mapping[int, Any],
                        "pass the dict of step QPs by horizon built in the chapter.")
     given = {e[0]: e[1] for e in predictions if isinstance(e, (list, tuple)) and len(e) == 2
              and isinstance(e[1], Mapping)} if isinstance(predictions, list) else {}
+    measured: dict[int, dict[str, int]] = {}
     for H in sorted(qps):
-        entry = given.get(H)
-        if entry is None:
-            return not_yet(ex, f"there is no prediction for H = {H}.", stub)
-        if "error" in entry:
-            message, hint = (list(entry["error"]) + ["", ""])[:2]
-            return not_yet(ex, str(message), str(hint))
-        try:
-            guess = {k: parse_integer(entry["sizes"][k], f"predict({H})['{k}']", low=0)
-                     for k in SIZE_KEYS}
-        except AnswerError as err:
-            return err.feedback(ex)
-        except (KeyError, TypeError):
-            return not_yet(ex, f"the prediction for H = {H} could not be read.", stub)
         size = qp_size(as_qp_problem(qps[H]))
-        actual = {"variables": size.n, "inequalities": size.m_ineq,
-                  "equalities": size.m_eq}
-        wrong = {k: (guess[k], actual[k]) for k in SIZE_KEYS if guess[k] != actual[k]}
-        if wrong:
-            what = ", ".join(f"{k}: you said {g}, the QP has {a}" for k, (g, a) in wrong.items())
-            return not_yet(ex, f"at H = {H}: {what}.",
-                           "each table inequality gets its own slack s, and s >= 0 is itself "
-                           "a row of G; equalities only enter once the horizon reaches the "
-                           "end of the task.")
+        measured[H] = {"variables": size.n, "inequalities": size.m_ineq,
+                       "equalities": size.m_eq}
+        wrong = _wrong_prediction(ex, given, H, measured[H], stub, "")
+        if wrong is not None:
+            return wrong
     hs = sorted(qps)
-    return correct(ex, f"your formula matches the QP for H = {hs}. The QP grows linearly in H "
-                   "and stays banded, which is why a sparse interior-point or an active-set "
-                   "solver handles even H = T in milliseconds.")
+    hidden_note = ""
+    if seed is not None:
+        hidden = draw_horizons(seed, _horizons(qps)) if len(_horizons(qps)) == len(qps) else []
+        extended = _affine_sizes(measured, hidden) if hidden else None
+        if len(qps) < MIN_HORIZONS_HIDDEN or not hidden:
+            return not_yet(ex, "the grader also checks your formula at horizons it chooses "
+                           "between those of the QPs, and these QPs leave none to choose.",
+                           f"pass the step QPs of at least {MIN_HORIZONS_HIDDEN} horizons "
+                           "with gaps between them, as the chapter's check cell does.")
+        if extended is None:
+            return not_yet(ex, f"the sizes of the QPs for H = {hs} do not grow affinely in H, "
+                           "so the grader cannot know the size at the horizons it chooses.",
+                           "pass the chapter's step QPs (all with H < T).")
+        for H in hidden:
+            wrong = _wrong_prediction(ex, given, H, extended[H], stub,
+                                      " (a horizon the grader chose)")
+            if wrong is not None:
+                return wrong
+        hidden_note = f" and for H = {hidden}, horizons the grader chose"
+    return correct(ex, f"your formula matches the QP for H = {hs}{hidden_note}. The QP grows "
+                   "linearly in H and stays banded, which is why a sparse interior-point or an "
+                   "active-set solver handles even H = T in milliseconds.")
 
 
-@judged_by(judge_qp_size)
+def _wrong_prediction(ex: str, given: Mapping, H: int, actual: dict[str, int], stub: str,
+                      where: str) -> ExerciseFeedback | None:
+    """The feedback on the prediction for horizon ``H`` against the QP's ``actual`` sizes, or
+    ``None`` when it matches."""
+    entry = given.get(H)
+    if entry is None:
+        return not_yet(ex, f"there is no prediction for H = {H}{where}.", stub)
+    if "error" in entry:
+        message, hint = (list(entry["error"]) + ["", ""])[:2]
+        return not_yet(ex, f"{message}{where}" if where else str(message), str(hint))
+    try:
+        guess = {k: parse_integer(entry["sizes"][k], f"predict({H})['{k}']", low=0)
+                 for k in SIZE_KEYS}
+    except AnswerError as err:
+        return err.feedback(ex)
+    except (KeyError, TypeError):
+        return not_yet(ex, f"the prediction for H = {H} could not be read.", stub)
+    wrong = {k: (guess[k], actual[k]) for k in SIZE_KEYS if guess[k] != actual[k]}
+    if not wrong:
+        return None
+    what = ", ".join(f"{k}: you said {g}, the QP has {a}" for k, (g, a) in wrong.items())
+    return not_yet(ex, f"at H = {H}{where}: {what}.",
+                   "each table inequality gets its own slack s, and s >= 0 is itself a row "
+                   "of G; equalities only enter once the horizon reaches the end of the task.")
+
+
+@judged_by(judge_qp_size, seeded=True)
 def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
                   qps: Mapping[int, Any]) -> dict:
     """Exercise 10.1: predict the size of the step QP at ``t = 0`` from the horizon ``H < T``.
@@ -97,15 +189,18 @@ def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
     ``qpsolvers.Problem``). Solved when every prediction matches.
 
     This part runs in the student's kernel: it calls ``predict`` at the horizons of ``qps``
-    and hands the values (and the QPs' matrices) to :func:`judge_qp_size`, which decides.
+    (in a grading kernel also at the hidden :func:`draw_horizons` of the grader's seed) and
+    hands the values (and the QPs' matrices) to :func:`judge_qp_size`, which decides.
     """
     qps = dict(qps) if isinstance(qps, Mapping) else {}
+    seed = grader_seed()
+    hidden = draw_horizons(seed, _horizons(qps)) if seed is not None else []
     if not callable(predict):
-        return {"predictions": [], "qps": qps, "error": [
+        return {"predictions": [], "qps": qps, "seed": seed, "error": [
             f"predicted_size is {describe(predict)}, not a function of H.",
             "keep the def predicted_size(H): ... and return the sizes from it."]}
     predictions: list = []
-    for H in sorted(qps):
+    for H in sorted(qps) + [h for h in hidden if h not in qps]:
         try:
             guess = call_student(predict, (H,), call=f"predict({H})", stub="predict(H)",
                                  returns="a dict with the three sizes as integers",
@@ -125,7 +220,7 @@ def check_qp_size(predict: Callable[[int], Mapping[str, int] | None],
             predictions.append([H, {"error": [err.message, err.hint]}])
             break
         predictions.append([H, {"sizes": sizes}])
-    return {"predictions": predictions, "qps": qps}
+    return {"predictions": predictions, "qps": qps, "seed": seed}
 
 
 @handover

@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import qpsolvers
 import scipy.sparse as sp
 
-from acmpc_lib.exercises.ch10 import check_osqp_accuracy, check_qp_size
+from acmpc_lib.course.grade import NOT_YET, SOLVED, _grader_verdict
+from acmpc_lib.exercises import GRADER_SEED_ENV, GRADING_ENV
+from acmpc_lib.exercises.ch10 import (
+    HIDDEN_HORIZONS,
+    check_osqp_accuracy,
+    check_qp_size,
+    draw_horizons,
+)
 
 
 def _step_like_qp(H: int, seed: int = 0) -> qpsolvers.Problem:
@@ -95,3 +104,60 @@ def test_osqp_settings_out_of_range_and_malformed():
         assert not fb.solved and words in fb.message and "OSQPException" not in fb.message
     fb = check_osqp_accuracy(pb, {"eps_abs": 1e-10, "eps_rel": 1e-10}, tol=1.0)
     assert not fb.solved and "agreement to 1e-06" in fb.message
+
+
+def _graded(predict, qps, monkeypatch, seed):
+    """``check_qp_size(predict, qps)`` in a grading kernel whose grader chose ``seed``, with
+    its payload as it reaches the grader (through JSON)."""
+    monkeypatch.setenv(GRADING_ENV, "1")
+    monkeypatch.setenv(GRADER_SEED_ENV, str(seed))
+    fb = check_qp_size(predict, qps)
+    monkeypatch.delenv(GRADER_SEED_ENV)
+    return fb, json.loads(json.dumps(fb.answer, allow_nan=False))
+
+
+def test_sizes_written_down_for_the_chapter_s_horizons_fail_at_the_grader_s(monkeypatch):
+    qps = {H: _step_like_qp(H) for H in (1, 2, 5, 10)}
+    def right(H):
+        return {"variables": 3 * H, "inequalities": 2 * H, "equalities": 0}
+    table = {H: right(H) for H in qps}           # read off the chapter's table of sizes
+    assert check_qp_size(table.__getitem__, qps).solved
+    seed = 7
+    hidden = draw_horizons(seed, list(qps))
+    fb, answer = _graded(right, qps, monkeypatch, seed)
+    assert fb.solved and f"H = {hidden}" in fb.message
+    assert _grader_verdict(check_qp_size, answer, seed) == (SOLVED, fb.message)
+    fb, answer = _graded(table.__getitem__, qps, monkeypatch, seed)
+    assert not fb.solved and "KeyError" in fb.message and "the grader chose" in fb.message
+    assert _grader_verdict(check_qp_size, answer, seed)[0] == NOT_YET
+    # a formula right at the given horizons only (H in qps) is wrong at the hidden ones
+    def patched(H):
+        return right(H) if H in qps else right(H + 1)
+    assert _grader_verdict(check_qp_size, _graded(patched, qps, monkeypatch, seed)[1],
+                           seed)[0] == NOT_YET
+    _, other = _graded(right, qps, monkeypatch, seed + 1)
+    assert "other inputs" in _grader_verdict(check_qp_size, other, seed)[1]
+
+
+def test_hidden_horizons_need_qps_with_gaps_whose_sizes_are_affine(monkeypatch):
+    def right(H):
+        return {"variables": 3 * H, "inequalities": 2 * H, "equalities": 0}
+    seed = 11
+    fb, answer = _graded(right, {H: _step_like_qp(H) for H in (1, 2, 3)}, monkeypatch, seed)
+    assert not fb.solved and "leave none to choose" in fb.message
+    # the QP handed in for H = 5 is one of another horizon: the sizes are not affine in H
+    odd = {1: _step_like_qp(1), 2: _step_like_qp(2), 5: _step_like_qp(6)}
+    fb, answer = _graded(lambda H: right(6 if H == 5 else H), odd, monkeypatch, seed)
+    assert not fb.solved and "do not grow affinely" in fb.message
+    assert _grader_verdict(check_qp_size, answer, seed)[0] == NOT_YET
+
+
+def test_draw_horizons_is_deterministic_and_hides_only_unseen_horizons_in_range():
+    given = [1, 2, 5, 10, 20]
+    draws = [draw_horizons(s, given) for s in range(60)]
+    assert draws[3] == draw_horizons(3, given)
+    for d in draws:
+        assert len(d) == HIDDEN_HORIZONS == len(set(d)) and d == sorted(d)
+        assert all(1 <= h <= 20 and h not in given for h in d)
+    assert {h for d in draws for h in d} == set(range(1, 21)) - set(given)
+    assert draw_horizons(0, [1, 2, 3]) == [] and draw_horizons(0, [1, 3]) == [2]

@@ -9,11 +9,19 @@ import numpy as np
 import pytest
 
 from acmpc_lib.course.grade import NOT_YET, SOLVED, _grader_verdict
+from acmpc_lib.exercises import GRADER_SEED_ENV, GRADING_ENV
 from acmpc_lib.exercises.ch11 import (
     CHECK_CONFIGURATIONS,
     CHECK_PAIRS,
+    DRAW_BOX,
+    DRAW_FAR,
+    DRAW_MIN_QUAD,
+    DRAW_NEAR,
+    DRAW_ON_TABLE,
     check_dropped_curvature,
     check_second_order_distance,
+    draw_configurations,
+    draw_pairs,
 )
 from acmpc_lib.tasks.sliding import TaskConfig
 
@@ -123,3 +131,74 @@ def test_the_grader_judges_the_handed_over_values(check, right, wrong):
     assert _grader_verdict(check, mixed)[0] == NOT_YET
     verdict, msg = _grader_verdict(check, dict(mixed, kwargs={"evaluations": right_ev[:2]}))
     assert verdict == NOT_YET and "results of your function" in msg
+
+
+# --- hidden inputs: the grader's seed ---------------------------------------------------------
+
+def _graded(check, fn, monkeypatch, seed):
+    """``check(fn)`` in a grading kernel whose grader chose ``seed``, through JSON."""
+    monkeypatch.setenv(GRADING_ENV, "1")
+    monkeypatch.setenv(GRADER_SEED_ENV, str(seed))
+    fb = check(fn)
+    monkeypatch.delenv(GRADER_SEED_ENV)
+    return fb, json.loads(json.dumps(fb.answer, allow_nan=False))
+
+
+def _table(fn, inputs):
+    """A function that hard-codes ``fn``'s outputs at ``inputs`` (the check's fixed ones, read
+    from the library) and returns zeros anywhere else."""
+    known = {np.asarray(x).tobytes(): fn(*x) for x in inputs}
+
+    def lookup(*x):
+        return known.get(np.concatenate([np.ravel(v) for v in x]).tobytes(),
+                         np.zeros_like(fn(*x)))
+    return lookup
+
+
+@pytest.mark.parametrize(("check", "right", "fixed"), [
+    (check_dropped_curvature, _right, [(q,) for q in CHECK_CONFIGURATIONS]),
+    (check_second_order_distance, _taylor, [(qb, q) for qb, q in CHECK_PAIRS])])
+def test_outputs_written_down_for_the_fixed_inputs_fail_at_the_grader_s(check, right, fixed,
+                                                                       monkeypatch):
+    table = _table(right, fixed)
+    assert check(table).solved and check(right).solved    # the student's feedback: fixed inputs
+    seed = 20261220
+    for fn, verdict in ((right, SOLVED), (table, NOT_YET)):
+        fb, answer = _graded(check, fn, monkeypatch, seed)
+        assert answer["kwargs"]["seed"] == seed
+        assert fb.solved is (verdict == SOLVED)
+        assert _grader_verdict(check, answer, seed) == (verdict, fb.message)
+    # computed for another seed, or outside grading (fixed inputs only): not the grader's inputs
+    _, other = _graded(check, right, monkeypatch, seed + 1)
+    verdict, msg = _grader_verdict(check, other, seed)
+    assert verdict == NOT_YET and "other inputs than the grader chose" in msg
+    outside = json.loads(json.dumps(check(right).answer))
+    assert _grader_verdict(check, outside, seed)[0] == NOT_YET
+    # the judge draws the inputs from the grader's seed, not from the payload's claim
+    other["kwargs"]["seed"] = seed
+    assert _grader_verdict(check, other, seed)[0] == NOT_YET
+
+
+def test_the_draws_are_deterministic_in_the_seed_and_cover_their_ranges():
+    confs = np.array([draw_configurations(s) for s in range(40)])        # (40, 5, 2)
+    pairs = np.array([draw_pairs(s) for s in range(40)])                 # (40, 5, 2, 2)
+    assert np.array_equal(confs[7], draw_configurations(7))
+    assert np.array_equal(pairs[7], draw_pairs(7))
+    assert len({c.tobytes() for c in confs}) == 40 and len({p.tobytes() for p in pairs}) == 40
+    low, high = DRAW_BOX[:, 0], DRAW_BOX[:, 1]
+    for points in (confs.reshape(-1, 2), pairs[:, :, 0].reshape(-1, 2)):
+        assert np.all(points >= low) and np.all(points <= high)
+        # spread over the box, not bunched in a corner of it
+        assert np.all(points.min(axis=0) < low + 0.2 * (high - low))
+        assert np.all(points.max(axis=0) > high - 0.2 * (high - low))
+    d = ARM.table_distance(confs, Y0)                                     # (40, 5)
+    on_low, on_high = DRAW_ON_TABLE
+    assert np.all(d[:, :2] > on_high) and np.all(d[:, 3:] < -on_high)
+    assert np.all((np.abs(d[:, 2]) >= on_low) & (np.abs(d[:, 2]) <= on_high))
+    r = np.linalg.norm(pairs[:, :, 1] - pairs[:, :, 0], axis=-1)         # (40, 5)
+    slack = 2e-3                                                          # rounding to 1 mrad
+    assert np.all((r[:, :4] > DRAW_NEAR[0] - slack) & (r[:, :4] < DRAW_NEAR[1] + slack))
+    assert np.all((r[:, 4] > DRAW_FAR[0] - slack) & (r[:, 4] < DRAW_FAR[1] + slack))
+    for qb, q in pairs.reshape(-1, 2, 2):
+        quad = abs(_taylor(qb, q) - _taylor(qb, q, 0.0))
+        assert quad >= DRAW_MIN_QUAD
