@@ -29,6 +29,7 @@ import html
 import json
 import os
 import re
+import secrets
 import shutil
 import tempfile
 from collections import Counter
@@ -41,6 +42,7 @@ from acmpc_lib.course.sandbox import Limits, Sandbox, bwrap_problem
 from acmpc_lib.errors import ACMPCError
 from acmpc_lib.exercises import (
     FEEDBACK_MIME,
+    GRADER_SEED_ENV,
     GRADING_ENV,
     AnswerEncodingError,
     ExerciseFeedback,
@@ -241,22 +243,181 @@ def _grader_verdict(fn, answer: dict, seed: int | None = None) -> tuple[str, str
     return (SOLVED if fb.solved else NOT_YET), fb.message
 
 
+#: seconds the grader's own re-check of one exercise may take. Decoding an answer rebuilds
+#: problems and re-solves plans or re-runs closed loops; the size caps of
+#: :mod:`acmpc_lib.exercises.objects` keep one re-check to tens of seconds on a slow machine
+#: (the course's exercises take about one), so a minute is only passed by a runaway check
+#: (e.g. a course's own ``checks/*.py``). Past it the re-check is killed, the exercise graded
+#: ``error``.
+RECHECK_TIMEOUT_S = 60.0
+#: seconds the re-check child may take to import the chapter's checks and say it is ready
+#: (about 2 s, during the notebook's run; a minute means a machine in trouble)
+RECHECK_START_TIMEOUT_S = 60.0
+
+
+class Rechecker:
+    """The child process (:mod:`acmpc_lib.course.recheck`) that re-checks one submission's
+    handed-over answers with a deadline per exercise.
+
+    Created when the notebook starts, so the child's imports (the chapter's check modules,
+    about 2 s) overlap the notebook's run; :meth:`verdicts` then sends the answers and waits at
+    most ``timeout_s`` [s] for each verdict (and ``start_timeout_s`` for the child to be
+    ready). A re-check
+    past its deadline is killed and graded ``error``; the exercises after it get a fresh child.
+    Use as a context manager (the child is killed on exit)."""
+
+    def __init__(self, chapter: Chapter, course_root: Path, timeout_s: float,
+                 start_timeout_s: float = RECHECK_START_TIMEOUT_S) -> None:
+        self.chapter, self.course_root, self.timeout_s = chapter, course_root, float(timeout_s)
+        self.start_timeout_s = float(start_timeout_s)
+        self._proc = None
+        self._lines = None
+        self._stderr = None
+        self._start()
+
+    def _start(self) -> None:
+        import queue
+        import subprocess
+        import sys
+        import threading
+
+        from acmpc_lib.course.execute import kernel_env
+
+        self._stderr = tempfile.TemporaryFile()
+        threads = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                    "MKL_NUM_THREADS")}
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "acmpc_lib.course.recheck"], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, stderr=self._stderr, env=kernel_env(threads),
+            text=True, encoding="utf-8", start_new_session=True)
+        self._proc.stdin.write(json.dumps({"chapter": self.chapter.stem,
+                                           "course_root": str(self.course_root)}) + "\n")
+        self._proc.stdin.flush()
+        lines: queue.Queue = queue.Queue()
+
+        def read(stream=self._proc.stdout, lines=lines) -> None:
+            for line in stream:
+                lines.put(line)
+            lines.put(None)
+
+        threading.Thread(target=read, daemon=True).start()
+        self._lines = lines
+
+    def _next(self, timeout_s: float) -> dict | None:
+        """The child's next message, ``None`` past ``timeout_s`` [s], ``{}`` when it died."""
+        import queue
+
+        try:
+            line = self._lines.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+        if line is None:
+            return {}
+        try:
+            msg = json.loads(line)
+        except ValueError:
+            return {}
+        return msg if isinstance(msg, dict) else {}
+
+    def _why_dead(self) -> str:
+        self._kill()
+        self._stderr.seek(0)
+        tail = self._stderr.read()[-2000:].decode("utf-8", "replace").strip().splitlines()
+        code = self._proc.returncode
+        return f"exit code {code}" + (f": {tail[-1][:200]}" if tail else "")
+
+    def verdicts(self, jobs: list[tuple[str, dict]], seed: int | None
+                 ) -> list[tuple[str, str]]:
+        """``(verdict, message)`` of each ``(check name, answer)`` job, in order."""
+        out: list[tuple[str, str]] = []
+        while len(out) < len(jobs):
+            if self._proc is None:
+                self._start()
+            ready = self._next(self.start_timeout_s)
+            if not ready or not ready.get("ready"):
+                why = (f"did not start within {self.start_timeout_s:g} s" if ready is None else
+                       f"failed to start ({self._why_dead()})")
+                self.close()
+                return out + [(ERROR, f"the grader's re-check process {why}; the answer "
+                                      "could not be checked.")] * (len(jobs) - len(out))
+            rest = jobs[len(out):]
+            try:
+                self._proc.stdin.write(json.dumps({"seed": seed, "jobs": [
+                    {"check": name, "answer": answer} for name, answer in rest]}) + "\n")
+                self._proc.stdin.flush()
+            except OSError:
+                pass  # the child died: the next message says so
+            for _ in rest:
+                msg = self._next(self.timeout_s)
+                if msg and isinstance(msg.get("verdict"), str):
+                    out.append((msg["verdict"], str(msg.get("message", ""))))
+                    continue
+                if msg is None:
+                    out.append((ERROR, f"the grader's re-check of this answer did not finish "
+                                       f"within its deadline of {self.timeout_s:g} s "
+                                       "(RECHECK_TIMEOUT_S) and was stopped."))
+                else:
+                    out.append((ERROR, "the grader's re-check process died on this answer "
+                                       f"({self._why_dead()})."))
+                self.close()
+                self._proc = None
+                break
+        return out
+
+    def _kill(self) -> None:
+        """Kill the child and anything it started (its own session), then reap it."""
+        import signal
+
+        proc = self._proc
+        if proc is None:
+            return
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                proc.kill()
+        proc.wait(timeout=10)
+        try:  # the reader thread ends on its own at the end of stdout
+            proc.stdin.close()
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        """Kill the child if it still runs and release its files."""
+        self._kill()
+        if self._stderr is not None:
+            self._stderr.close()
+
+    def __enter__(self) -> Rechecker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _in_process(chapter: Chapter, course_root: Path):
+    """A verifier that re-checks in this process (no deadline): for callers without a
+    :class:`Rechecker`."""
+    def verify(jobs: list[tuple[str, dict]], seed: int | None) -> list[tuple[str, str]]:
+        return [_grader_verdict(check_function(chapter, name, course_root), answer, seed)
+                for name, answer in jobs]
+    return verify
+
+
 def _exercise_results(chapter: Chapter, nb: dict, run_status: str, run_detail: str,
-                      stopped_at: int | None, course_root: Path) -> dict[str, ExerciseResult]:
-    """Every exercise's verdict, computed here from the answers the kernel handed over; the
-    kernel's own verdict outputs only raise flags when they disagree."""
+                      stopped_at: int | None, course_root: Path, *, seed: int | None = None,
+                      verify=None) -> dict[str, ExerciseResult]:
+    """Every exercise's verdict, computed by the grader from the answers the kernel handed
+    over; the kernel's own verdict outputs only raise flags when they disagree.
+
+    seed: the grader's seed given to the kernel; verify: ``verify(jobs, seed)`` re-checks the
+    ``(check name, answer)`` jobs (default: in this process, without a deadline;
+    :func:`grade_file` passes :meth:`Rechecker.verdicts`)."""
     verdicts = _verdicts(nb)
-    results = {}
+    found = {}
     for spec in chapter.exercises:
         cells = [i for i, c in enumerate(nb["cells"])
                  if c["cell_type"] == "code" and spec.check in check_calls(c["source"])]
-        if not cells:
-            results[spec.id] = ExerciseResult(spec.id, spec.title, MISSING,
-                                              f"no cell calls {spec.check}(...): the check cell "
-                                              "was deleted or its call edited away.")
-            continue
-        claims = [v for vs in verdicts.values() for v in vs if str(v.get("id")) == spec.id]
-        mine = [v for i in cells for v in verdicts.get(i, []) if str(v.get("id")) == spec.id]
 
         def answers_of(i: int, spec=spec) -> list[dict]:
             return [v["answer"] for v in verdicts.get(i, []) if str(v.get("id")) == spec.id
@@ -266,7 +427,25 @@ def _exercise_results(chapter: Chapter, nb: dict, run_status: str, run_detail: s
         # the exercise's answer is the first check cell's (later cells may call the check on
         # other inputs, e.g. a solution's asserts)
         answers = next((a for a in map(answers_of, cells) if a), [])
-        fn = check_function(chapter, spec.check, course_root)
+        fn = check_function(chapter, spec.check, course_root) if cells else None
+        found[spec.id] = (cells, answers, fn)
+    jobs = [(spec.id, spec.check, found[spec.id][1][-1]) for spec in chapter.exercises
+            if found[spec.id][0] and found[spec.id][1] and found[spec.id][2] is not None
+            and getattr(found[spec.id][2], "handover", False)]
+    verify = verify or _in_process(chapter, course_root)
+    rechecked = dict(zip([j[0] for j in jobs],
+                         verify([(name, answer) for _, name, answer in jobs], seed),
+                         strict=True))
+    results = {}
+    for spec in chapter.exercises:
+        cells, answers, fn = found[spec.id]
+        if not cells:
+            results[spec.id] = ExerciseResult(spec.id, spec.title, MISSING,
+                                              f"no cell calls {spec.check}(...): the check cell "
+                                              "was deleted or its call edited away.")
+            continue
+        claims = [v for vs in verdicts.values() for v in vs if str(v.get("id")) == spec.id]
+        mine = [v for i in cells for v in verdicts.get(i, []) if str(v.get("id")) == spec.id]
         flags = []
         if fn is None or not getattr(fn, "handover", False):
             what = (f"the course defines no {spec.check}" if fn is None else
@@ -277,7 +456,7 @@ def _exercise_results(chapter: Chapter, nb: dict, run_status: str, run_detail: s
                                     f"does not count verdicts computed in the student's "
                                     f"kernel.{said}"[:500])
         elif answers:
-            verdict, msg = _grader_verdict(fn, answers[-1])
+            verdict, msg = rechecked[spec.id]
             if len({json.dumps(a, sort_keys=True) for a in answers}) > 1:
                 flags.append(f"the check cell handed over {len(answers)} different answers "
                              "(the last one was graded)")
@@ -331,12 +510,18 @@ def _limit_hit(nb: dict, limits: Limits) -> tuple[str, str] | None:
 
 def grade_file(path: Path, chapters: list[Chapter], course_root: Path, *,
                timeout: float, limits: Limits | None = None,
-               sandbox: bool | None = None) -> SubmissionResult:
+               sandbox: bool | None = None,
+               recheck_timeout: float = RECHECK_TIMEOUT_S) -> SubmissionResult:
     """Grade one submitted file (never raises for a bad submission).
 
     limits: the kernel's resource limits (default :class:`Limits`); sandbox: run the kernel
     in bubblewrap (``None``: whenever :func:`~acmpc_lib.course.sandbox.bwrap_problem` finds
-    none; ``True`` where it does is an error)."""
+    none; ``True`` where it does is an error); recheck_timeout: the deadline [s] of the
+    grader's re-check of each exercise (:class:`Rechecker`).
+
+    The kernel gets a fresh secret seed (``secrets.randbits(63)``) in
+    :data:`~acmpc_lib.exercises.GRADER_SEED_ENV`: the checks on a student's function draw
+    hidden inputs from it, and the grader's judges draw them again from the same seed."""
     limits = limits or Limits()
     nb, why = _read(path)
     chapter = _chapter_of(path, nb, chapters)
@@ -371,15 +556,19 @@ def grade_file(path: Path, chapters: list[Chapter], course_root: Path, *,
         shutil.copyfile(path, work / path.name)
         if not use_bwrap and data.is_dir():
             shutil.copytree(data, Path(tmp) / "data")
-        env = box.kernel_env(work, {GRADING_ENV: "1", "MPLBACKEND": "Agg"})
-        run = execute_notebook(nb, work, timeout=timeout, env=env,
-                               kernel_prefix=lambda sockets: box.prefix(work, sockets, env))
-    status, detail = run.status, run.detail
-    hit = _limit_hit(run.nb, limits) if status in ("cell errors", "kernel died") else None
-    if hit:
-        status, detail = hit
-    exercises = _exercise_results(chapter, run.nb, status, detail, run.stopped_at,
-                                  course_root)
+        seed = secrets.randbits(63)
+        env = box.kernel_env(work, {GRADING_ENV: "1", GRADER_SEED_ENV: str(seed),
+                                    "MPLBACKEND": "Agg"})
+        with Rechecker(chapter, course_root, recheck_timeout) as rechecker:
+            run = execute_notebook(nb, work, timeout=timeout, env=env,
+                                   kernel_prefix=lambda sockets: box.prefix(work, sockets, env))
+            status, detail = run.status, run.detail
+            hit = _limit_hit(run.nb, limits) if status in ("cell errors", "kernel died") \
+                else None
+            if hit:
+                status, detail = hit
+            exercises = _exercise_results(chapter, run.nb, status, detail, run.stopped_at,
+                                          course_root, seed=seed, verify=rechecker.verdicts)
     return SubmissionResult(str(path), student, chapter.stem, status, detail, exercises,
                             run.seconds)
 
@@ -562,7 +751,8 @@ CONNECT_TIMEOUT_S = 10.0
 def _grade_on_dask(todo: list[Path], chapters: list[Chapter], course_root: Path, kw: dict,
                    record, scheduler: str, connect_timeout_s: float) -> None:
     """Each submission a task on the Dask cluster at ``scheduler``; the whole class gets
-    (timeout + 2 min) per submission, as if graded one after the other."""
+    (timeout + 2 min + the re-check deadlines of its exercises) per submission, as if graded
+    one after the other."""
     from acmpc_lib.course.execute import SHUTDOWN_TIMEOUT, STARTUP_TIMEOUT
 
     try:
@@ -577,7 +767,9 @@ def _grade_on_dask(todo: list[Path], chapters: list[Chapter], course_root: Path,
         raise ACMPCError(f"cannot reach the Dask scheduler at {scheduler}: {exc}",
                          hint="start one with `dask scheduler` and `dask worker ADDRESS`."
                          ) from None
-    budget = len(todo) * (kw["timeout"] + STARTUP_TIMEOUT + SHUTDOWN_TIMEOUT + 120)
+    most = max((len(c.exercises) for c in chapters), default=0)
+    budget = len(todo) * (kw["timeout"] + STARTUP_TIMEOUT + SHUTDOWN_TIMEOUT + 120
+                          + RECHECK_TIMEOUT_S * most)
     try:
         futures = {client.submit(grade_file, f, chapters, course_root, pure=False, **kw): f
                    for f in todo}
