@@ -1,6 +1,7 @@
 """The grader on synthetic submissions (solved, unsolved, raising, endless, broken, edited,
-with an ipywidgets ``interact``) and on a real widget chapter, chapter 7 (its hand-out:
-nothing solved; its solution: everything solved).
+with an ipywidgets ``interact``; for a chapter that asks for a function, the function and a
+table of its outputs at the check's fixed inputs) and on a real widget chapter, chapter 7 (its
+hand-out: nothing solved; its solution: everything solved).
 
 The two chapter 7 runs are also the suite's execution of ``07_closed_loop.ipynb`` and its
 solutions notebook (the root ``conftest.py`` leaves them out of nbval): a run with status
@@ -35,13 +36,42 @@ def chapter(*args, **kw):
     return _chapter(*args, module=True, **kw)
 
 
+#: a synthetic chapter ``11_func`` that asks for a function: the library's check of 11.2,
+#: which calls it at hidden inputs in a grading kernel
+TAYLOR = ("from acmpc_lib.tasks.sliding import TaskConfig\nTASK = TaskConfig()\n\n"
+          "def predict(q_bar, q):\n    arm, y0, d = TASK.arm, TASK.table_height, q - q_bar\n"
+          "    return float(arm.table_distance(q_bar, y0) + arm.table_distance_jacobian(q_bar) @ d"
+          "\n                 + 0.5 * d @ arm.table_distance_hessian(q_bar) @ d)\n")
+#: outputs written down for the check's fixed inputs (read from the library), else 0
+TABLE = (TAYLOR + "\nfrom acmpc_lib.exercises.ch11 import CHECK_PAIRS\n"
+         "KNOWN = {(*qb, *q): predict(qb, q) for qb, q in CHECK_PAIRS}\n"
+         "\ndef predict(q_bar, q):\n    return KNOWN.get((*q_bar, *q), 0.0)\n")
+
+
+def func_chapter(body: str = "def predict(q_bar, q):\n    return 0.0\n"
+                 ) -> nbformat.NotebookNode:
+    nb = nbformat.v4.new_notebook(cells=[
+        nbformat.v4.new_markdown_cell("# Chapter 11: a function"),
+        nbformat.v4.new_code_cell("from acmpc_lib.exercises.ch11 import "
+                                  "check_second_order_distance"),
+        nbformat.v4.new_markdown_cell("### Exercise 11.2: the second-order distance"),
+        nbformat.v4.new_code_cell("# EXERCISE: modify here\n" + body
+                                  + "fb = check_second_order_distance(predict)\nprint(fb)")])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    return nb
+
+
 @pytest.fixture(scope="module")
 def graded(tmp_path_factory):
     """Grade one folder of synthetic submissions through the CLI, once."""
     tmp = tmp_path_factory.mktemp("grade")
     course = write_course(tmp / "course")
+    nbformat.write(func_chapter(), course / "notebooks" / "11_func.ipynb")
     sub = tmp / "submissions"
     sub.mkdir()
+    nbformat.write(func_chapter(TAYLOR), sub / "taylor_11_func.ipynb")
+    nbformat.write(func_chapter(TABLE), sub / "table_11_func.ipynb")
     nbformat.write(chapter(42, "arm"), sub / "solver_01_demo.ipynb")
     nbformat.write(chapter(), sub / "idle_01_demo.ipynb")
     nbformat.write(chapter(42, 7, ex1_prefix="raise RuntimeError('boom')\n"),
@@ -77,14 +107,15 @@ def by_student(result):
 def test_every_submission_gets_a_status(result):
     subs = by_student(result)
     assert set(subs) == {"solver", "idle", "raiser", "looper", "deleter", "slider", "broken",
-                         "Dana Doe", "mystery"}
+                         "Dana Doe", "mystery", "taylor", "table"}
     assert subs["solver"]["status"] == "ok" and subs["idle"]["status"] == "ok"
     assert subs["slider"]["status"] == "ok", subs["slider"]["detail"]
     assert subs["raiser"]["status"] == "cell errors"
     assert subs["looper"]["status"] == "timeout"
     assert subs["broken"]["status"] == "not a notebook"
     assert subs["mystery"]["status"] == "unknown chapter"
-    assert result["summary"]["submissions"] == 9
+    assert subs["taylor"]["status"] == "ok" and subs["table"]["status"] == "ok"
+    assert result["summary"]["submissions"] == 11
 
 
 def test_verdicts(result):
@@ -111,14 +142,24 @@ def test_verdicts(result):
     assert "not a notebook" in subs["broken"]["exercises"]["1.1"]["message"]
 
 
+def test_a_function_is_graded_at_inputs_the_grader_chose(result):
+    """The table of outputs at the check's fixed inputs is right there, but not at the pairs
+    drawn from the grader's seed (outside grading it passes: tests/exercises/test_ch11.py)."""
+    subs = by_student(result)
+    assert subs["taylor"]["exercises"]["11.2"]["verdict"] == SOLVED
+    table = subs["table"]["exercises"]["11.2"]
+    assert table["verdict"] == NOT_YET, table
+    assert "at q_bar" in table["message"] and table["flag"] == ""
+
+
 def test_gradebook_and_feedback_files(graded, result):
     tmp, out, _ = graded
     rows = list(csv.DictReader(out.open()))
     # one row per student and exercise; the unknown chapter gets one row saying so
-    assert len(rows) == 8 * 2 + 1
+    assert len(rows) == 8 * 2 + 1 + 2
     assert {(r["student"], r["exercise"]) for r in rows if r["verdict"] == SOLVED} == {
         ("solver", "1.1"), ("solver", "1.2"), ("Dana Doe", "1.1"), ("Dana Doe", "1.2"),
-        ("deleter", "1.2"), ("slider", "1.1"), ("slider", "1.2")}
+        ("deleter", "1.2"), ("slider", "1.1"), ("slider", "1.2"), ("taylor", "11.2")}
     assert {r["status"] for r in rows if r["student"] == "looper"} == {"timeout"}
     fb = Path(result["summary"]["feedback_dir"])
     assert fb == tmp / "gradebook_feedback"
