@@ -16,6 +16,12 @@ Conventions every implementation follows
   points up**, against gravity. The table is the plane ``p[-1] = height`` and its normal is
   the last axis: ``table_distance(q, height) = p(q)[..., -1] - height`` (negative =
   penetration). For the two-link arm that is the thesis's ``D_c = p_y - y_table``.
+* The contact point is the *centre* of the end-effector's contact geometry (the thesis's
+  sphere), and every table height in the library is the height of that centre at contact
+  (the table surface plus the sphere's radius). So no stage needs a radius or an offset and
+  the protocol has none: a model's contact description is its contact point alone. Only
+  drawings use a radius (the two-link model's ``params.r_ee``); a URDF arm puts the contact
+  frame at the centre of its tool's sphere (``data/robots/*.urdf``, frame ``ee``).
 * Dynamics ``M(q) ddq + F(q, dq) = u + J(q)^T f_ext`` with ``F = C(q, dq) dq + G(q)``
   (Coriolis/centrifugal plus gravity), ``f_ext`` a force [N] ``(..., dim)`` on the contact
   point. No joint friction.

@@ -120,6 +120,7 @@ class PinocchioArm:
             raise ProblemDefinitionError(f"gravity = {gravity!r} must be a finite number >= 0.",
                                          term=self.name, hint="9.81 m/s^2 on Earth, 0 for none.")
         self.model = model.copy()
+        self._plane_axes, self._gravity = plane_axes, gravity  # for __reduce__
         self._check_joints()
         self.n = int(self.model.nv)
         self.axes = self._check_axes(plane_axes)
@@ -161,6 +162,12 @@ class PinocchioArm:
                 f"pinocchio could not read the URDF {path.name}: {exc}", term="PinocchioArm",
                 hint="check that the file is a valid URDF.") from exc
         return cls(model, contact_frame, plane_axes=plane_axes, gravity=gravity, name=path.stem)
+
+    def __reduce__(self) -> tuple[type, tuple[Any, ...]]:
+        """Pickle as the constructor's arguments (``pin.Model`` pickles; the workspace and
+        the pinocchio module do not): a parallel worker rebuilds its own workspace."""
+        return (type(self), (self.model, self.contact_frame, self._plane_axes, self._gravity,
+                             self.name))
 
     def __repr__(self) -> str:
         return (f"PinocchioArm({self.name!r}, n={self.n}, contact_frame={self.contact_frame!r}, "

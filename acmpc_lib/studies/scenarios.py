@@ -49,16 +49,16 @@ class ClosedLoopResult:
     q, dq: ``(T+1, n)`` measured positions [rad] and velocities [rad/s] at the instants.
     u: ``(T, n)`` torques commanded by the controller [N m] (before noise).
     plan_x: ``(T, n)`` the plan ``x*_{0:T-1}``; plan_prefix: ``(k, n)`` its prefix.
-    ee: ``(T+1, 2)`` end-effector centre at the instants [m].
+    ee: ``(T+1, dim)`` contact point (end-effector centre) at the instants [m].
     times_fine: ``(N,)`` simulation instants [s] (every RK4 substep).
-    q_fine: ``(N, n)`` positions there [rad]; ee_fine: ``(N, 2)`` [m].
+    q_fine: ``(N, n)`` positions there [rad]; ee_fine: ``(N, dim)`` [m].
     gap_fine: ``(N,)`` the simulator's table distance ``D_c`` [m] (negative: penetration).
     contact_force_fine: ``(N,)`` normal contact force [N] (positive pushes the arm out).
     u_applied: ``(T, n)`` torques the simulator applied, noise included [N m].
     step_time_s: ``(T,)`` wall time of each ``make_step`` [s].
     status: ``T`` solver statuses; fallback: ``(T,)`` bool.
     x_next: ``(T, n)`` positions the controller aimed for (NaN when it does not say).
-    plan_ee: ``(T+1, 2)`` the plan's end-effector centre at the instants [m].
+    plan_ee: ``(T+1, dim)`` the plan's contact point at the instants [m].
     plan_u: ``(T, n)`` the plan's torques ``u*_t`` [N m]: the smooth "centred" inverse
         dynamics of the plan (:func:`~acmpc_lib.arm.transcription.trajectory_torques`), the
         reference a torque plot draws (the exact seam's alternating torques that sample the
@@ -174,7 +174,7 @@ def _fine_log(simulator) -> dict[str, np.ndarray]:
     log = simulator.log
     fine = log.substeps if log.substeps is not None else log.states
     height = simulator.contact.height if simulator.contact is not None else -np.inf
-    return {"t": fine.t, "q": fine.q, "ee": fine.ee, "gap": fine.ee[:, 1] - height,
+    return {"t": fine.t, "q": fine.q, "ee": fine.ee, "gap": fine.ee[:, -1] - height,
             "force": fine.contact_force, "u_applied": log.applied_torque}
 
 
@@ -303,19 +303,32 @@ _PLANNED: dict[float, PlannedTask] = {}
 
 
 def planned_task(xi: float = 0.025) -> PlannedTask:
-    """Plan (5.5) for ``xi`` and build its cost-to-go (cached per process)."""
+    """Plan (5.5) for ``xi`` on the default task (the exact two-link arm) and build its
+    cost-to-go (cached per process). Any other task or arm: :func:`plan_task`."""
     key = float(xi)
     if key not in _PLANNED:
-        from acmpc_lib.mpc.cost_to_go import build_cost_to_go
-        from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
+        from acmpc_lib.tasks.sliding import TaskConfig
 
-        task = generate_trajectory(TaskConfig(xi=key))
-        ctg, clipped = psd_cost_to_go(build_cost_to_go(task.problem, task.plan))
-        c = task.contact
-        steps = (np.zeros(0, dtype=int) if c.first_contact_step is None
-                 else np.arange(c.first_contact_step, c.last_contact_step + 1))
-        _PLANNED[key] = PlannedTask(task, ctg, steps, clipped)
+        _PLANNED[key] = plan_task(TaskConfig(xi=key))
     return _PLANNED[key]
+
+
+def plan_task(config: Any, guesses: dict[str, np.ndarray] | None = None) -> PlannedTask:
+    """Plan the sliding task ``config`` (a :class:`~acmpc_lib.tasks.sliding.TaskConfig`, any
+    arm model) and build its PSD cost-to-go; nothing is cached (the caller owns the result).
+
+    ``guesses``: ``{name: (T, n)}`` initial trajectories [rad] for the multistart (default:
+    :func:`~acmpc_lib.tasks.sliding.initial_guesses`).
+    """
+    from acmpc_lib.mpc.cost_to_go import build_cost_to_go
+    from acmpc_lib.tasks.sliding import generate_trajectory
+
+    task = generate_trajectory(config, guesses=guesses)
+    ctg, clipped = psd_cost_to_go(build_cost_to_go(task.problem, task.plan))
+    c = task.contact
+    steps = (np.zeros(0, dtype=int) if c.first_contact_step is None
+             else np.arange(c.first_contact_step, c.last_contact_step + 1))
+    return PlannedTask(task, ctg, steps, clipped)
 
 
 def psd_cost_to_go(ctg):
@@ -609,9 +622,11 @@ def summarize(metrics: list[Metrics]) -> dict[str, Any]:
 
 
 def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: list[int],
-               scenario: int) -> tuple[list[ClosedLoopResult], list[Metrics]]:
-    """Worker: set one controller up once and run it for several seeds."""
-    planned = planned_task(config.xi)
+               scenario: int, planned: PlannedTask | None = None
+               ) -> tuple[list[ClosedLoopResult], list[Metrics]]:
+    """Worker: set one controller up once and run it for several seeds (on ``planned``, or
+    on this process's :func:`planned_task` of ``config.xi``)."""
+    planned = planned_task(config.xi) if planned is None else planned
     ctrl = make_controller(name, planned, config, horizon)
     runs, metrics, failures = [], [], {}
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
@@ -631,8 +646,8 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
 
 def run_scenario(scenario: int, controllers: dict[str, int | None], config: ScenarioConfig,
                  *, seed: int = 0, seeds: int = 1, n_jobs: int | None = None,
-                 scheduler: Any = None, connect_timeout_s: float | None = None
-                 ) -> ScenarioRun:
+                 scheduler: Any = None, connect_timeout_s: float | None = None,
+                 planned: PlannedTask | None = None) -> ScenarioRun:
     """Run every controller for seeds ``seed .. seed + seeds - 1``.
 
     ``controllers``: ``{name: horizon or None}``. With ``n_jobs > 1`` (default: one job
@@ -641,11 +656,22 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     ``scheduler`` (a Dask scheduler address or client) the same jobs run on that cluster
     (:func:`acmpc_lib.studies.sweep.run_jobs`, ``connect_timeout_s`` its deadline for the
     scheduler's answer); results are identical either way.
+
+    ``planned``: the offline part to run on (:func:`plan_task`: another arm or task; it is
+    sent to the workers); default :func:`planned_task` of ``config.xi`` (the two-link task).
+    Its ``xi`` must be ``config.xi``.
     """
     if int(seeds) < 1:
         raise ProblemDefinitionError(f"need at least one seed, got {seeds}.", term="seeds")
     seed_list = [int(seed) + i for i in range(int(seeds))]
-    planned = planned_task(config.xi)
+    shipped = planned  # None: each worker plans (and caches) the default task itself
+    if planned is None:
+        planned = planned_task(config.xi)
+    elif float(planned.task.config.xi) != float(config.xi):
+        raise ProblemDefinitionError(
+            f"the planned task has xi = {planned.task.config.xi:g} but the scenario asks for "
+            f"xi = {config.xi:g}.", term="xi", hint="plan with the scenario's xi, or set the "
+            "scenario's xi to the plan's.")
     jobs = []
     if n_jobs is None:
         import os
@@ -659,7 +685,8 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
                 jobs.append((name, horizon, part))
     from acmpc_lib.studies.sweep import run_jobs
 
-    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario) for name, h, part in jobs],
+    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, shipped)
+                                 for name, h, part in jobs],
                     n_jobs=n_jobs, scheduler=scheduler,
                     **({} if connect_timeout_s is None else
                        {"connect_timeout_s": connect_timeout_s}))

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.optimize import brentq
 
+from acmpc_lib.arm.model import ArmModel
 from acmpc_lib.arm.robot import TwoLinkArm
 from acmpc_lib.errors import ACMPCError, ProblemDefinitionError, SolverError, require_real
 from acmpc_lib.komo import (
@@ -66,7 +67,9 @@ class TaskConfig:
     table_height: height of the table surface for the end-effector centre [m].
     start: ``(q1, q2)`` [rad] of the prefix ``x_{-2} = x_{-1}``.
     target: ``(q1, q2)`` [rad] of ``x_{T-2} = x_{T-1}``.
-    arm: the robot model providing ``table_distance`` and its derivatives.
+    arm: the robot model (any :class:`~acmpc_lib.arm.model.ArmModel`; default the exact
+        two-link arm) providing ``table_distance`` and its derivatives; the stages after the
+        plan (cost-to-go, seam, simulator, controllers) use the same model.
     """
 
     xi: float = 0.025
@@ -75,7 +78,7 @@ class TaskConfig:
     table_height: float = -0.65
     start: tuple[float, float] = (math.pi / 2, 0.0)
     target: tuple[float, float] = (-math.pi / 2, math.pi / 2)
-    arm: TwoLinkArm = field(default_factory=TwoLinkArm)
+    arm: ArmModel = field(default_factory=TwoLinkArm)
 
     def __post_init__(self) -> None:
         require_real(self.xi, "xi", term="pull_to_table", hint="the thesis uses xi = 0.025.")
@@ -116,7 +119,7 @@ class TableDistanceFeature(PointFeature):
     rebuilt) by them alone, e.g. when an exercise hands a problem to the grader.
     """
 
-    def __init__(self, arm: TwoLinkArm, table_height: float, *, sign: float = 1.0,
+    def __init__(self, arm: ArmModel, table_height: float, *, sign: float = 1.0,
                  name: str = "table_distance") -> None:
         s, height = float(sign), table_height
 
@@ -134,7 +137,7 @@ class TableDistanceFeature(PointFeature):
         self.arm, self.table_height, self.sign = arm, table_height, s
 
 
-def table_distance_feature(arm: TwoLinkArm, table_height: float, *, sign: float = 1.0,
+def table_distance_feature(arm: ArmModel, table_height: float, *, sign: float = 1.0,
                            name: str = "table_distance") -> TableDistanceFeature:
     """``sign * D_c(x_t)`` as a point feature (dim 1) [m].
 

@@ -285,3 +285,18 @@ def test_the_seam_reads_n_from_the_model():
     sim = Simulator(THREE, None, tau=0.01, substeps=10)
     sim.reset(q, dq)
     assert np.max(np.abs(sim.make_step(u)[0] - x_next)) < 1e-9
+
+
+def test_a_pickled_arm_is_the_same_model_with_its_own_workspace():
+    """Parallel scenario workers receive the arm pickled (issue 27): the copy computes the
+    same dynamics and does not share the original's pinocchio workspace."""
+    import pickle
+
+    copy = pickle.loads(pickle.dumps(THREE))
+    q, dq, u, _ = _states(THREE, 3, seed=7)
+    assert copy.n == THREE.n and copy.dim == THREE.dim and copy.name == THREE.name
+    assert copy.data is not THREE.data
+    np.testing.assert_array_equal(copy.mass_matrix(q), THREE.mass_matrix(q))
+    np.testing.assert_array_equal(copy.forward_dynamics(q, dq, u),
+                                  THREE.forward_dynamics(q, dq, u))
+    np.testing.assert_array_equal(copy.joint_limits.upper, THREE.joint_limits.upper)
