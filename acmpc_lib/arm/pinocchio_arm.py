@@ -238,11 +238,15 @@ class PinocchioArm:
 
     # ------------------------------------------------------------------ helpers
     def _q(self, name: str, x: np.ndarray) -> np.ndarray:
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim and x.shape[-1] == self.n:
+            return x  # already valid (the simulator's hot path): skip building the message
         return check_vector(name, x, self.n, model=repr(self))
 
     def _map(self, fn: Callable[..., np.ndarray], out: tuple[int, ...],
              *args: np.ndarray) -> np.ndarray:
         """Apply the single-state ``fn`` over the broadcast leading dimensions of ``args``."""
+        if all(a.ndim == 1 for a in args):  # one state (the simulator's hot path)
+            return np.array(fn(*args), dtype=float).reshape(out)
         lead = np.broadcast_shapes(*(a.shape[:-1] for a in args))
         if not lead:
             return np.array(fn(*args), dtype=float).reshape(out)
