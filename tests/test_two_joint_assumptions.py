@@ -77,8 +77,6 @@ TODO = {
     ("mpc/nmpc.py", "q[0], q[1]"): 1,
     ("plots/task.py", "arm.params/constants/elbow"): 1,
     ("studies/shooting_task.py", "q[0], q[1]"): 1,
-    ("tasks/sliding.py", "reshape(.., 2)"): 2,
-    ("tasks/sliding.py", "shape (2,)/(2, 2)"): 1,
 }
 
 

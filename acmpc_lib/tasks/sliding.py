@@ -65,8 +65,9 @@ class TaskConfig:
     T: number of time steps (decision variables ``x_0 .. x_{T-1}``).
     tau: time step [s]; ``x_s`` is reached at ``(s + 1) tau``.
     table_height: height of the table surface for the end-effector centre [m].
-    start: ``(q1, q2)`` [rad] of the prefix ``x_{-2} = x_{-1}``.
-    target: ``(q1, q2)`` [rad] of ``x_{T-2} = x_{T-1}``.
+    start: ``(n,)`` joint angles [rad] of the prefix ``x_{-2} = x_{-1}`` (``n = arm.n``;
+        the default is the two-link arm's ``(q1, q2)``).
+    target: ``(n,)`` joint angles [rad] of ``x_{T-2} = x_{T-1}``.
     arm: the robot model (any :class:`~acmpc_lib.arm.model.ArmModel`; default the exact
         two-link arm) providing ``table_distance`` and its derivatives; the stages after the
         plan (cost-to-go, seam, simulator, controllers) use the same model.
@@ -76,8 +77,8 @@ class TaskConfig:
     T: int = 50
     tau: float = 0.01
     table_height: float = -0.65
-    start: tuple[float, float] = (math.pi / 2, 0.0)
-    target: tuple[float, float] = (-math.pi / 2, math.pi / 2)
+    start: tuple[float, ...] = (math.pi / 2, 0.0)
+    target: tuple[float, ...] = (-math.pi / 2, math.pi / 2)
     arm: ArmModel = field(default_factory=TwoLinkArm)
 
     def __post_init__(self) -> None:
@@ -93,11 +94,19 @@ class TaskConfig:
                 f"T must be at least 3 (two final steps plus one free step), got {self.T}.")
         if not (math.isfinite(self.tau) and self.tau > 0):
             raise ProblemDefinitionError(f"tau must be positive, got {self.tau} s.")
+        n = int(self.arm.n)
+        if n < 2:
+            raise ProblemDefinitionError(
+                f"the sliding task needs an arm of at least two joints, {self.arm!r} has {n}.",
+                term="TaskConfig", hint="one joint swings the contact point on a circle: it "
+                "can touch the table, not slide along it.")
         for name in ("start", "target"):
             q = np.asarray(getattr(self, name), dtype=float)
-            if q.shape != (2,) or not np.all(np.isfinite(q)):
+            if q.shape != (n,) or not np.all(np.isfinite(q)):
                 raise ProblemDefinitionError(
-                    f"{name} must be two finite joint angles [rad], got {getattr(self, name)}.")
+                    f"{name} must be {n} finite joint angles [rad] (one per joint of "
+                    f"{self.arm!r}), got {getattr(self, name)}.", term="TaskConfig",
+                    hint="pass start and target with arm.n entries each.")
 
     @property
     def times_s(self) -> np.ndarray:
@@ -106,7 +115,7 @@ class TaskConfig:
 
     @property
     def prefix(self) -> np.ndarray:
-        """``x_{-2:-1}``, shape ``(2, 2)`` (the arm rests at ``start``)."""
+        """``x_{-2:-1}``, shape ``(k, n) = (2, n)`` (the arm rests at ``start``)."""
         return np.tile(np.asarray(self.start, dtype=float), (2, 1))
 
 
@@ -121,19 +130,19 @@ class TableDistanceFeature(PointFeature):
 
     def __init__(self, arm: ArmModel, table_height: float, *, sign: float = 1.0,
                  name: str = "table_distance") -> None:
-        s, height = float(sign), table_height
+        s, height, n = float(sign), table_height, int(arm.n)
 
         def fun(q: np.ndarray) -> np.ndarray:
             return s * np.asarray(arm.table_distance(q, height), float).reshape(len(q), 1)
 
         def jac(q: np.ndarray) -> np.ndarray:
-            return s * np.asarray(arm.table_distance_jacobian(q), float).reshape(len(q), 1, 2)
+            return s * np.asarray(arm.table_distance_jacobian(q), float).reshape(len(q), 1, n)
 
         def hess(q: np.ndarray) -> np.ndarray:
-            return s * np.asarray(arm.table_distance_hessian(q), float).reshape(len(q), 1, 2,
-                                                                                2)
+            return s * np.asarray(arm.table_distance_hessian(q), float).reshape(len(q), 1, n,
+                                                                                n)
 
-        super().__init__(fun, jac, hess=hess, n=2, dim=1, name=name)
+        super().__init__(fun, jac, hess=hess, n=n, dim=1, name=name)
         self.arm, self.table_height, self.sign = arm, table_height, s
 
 
@@ -151,7 +160,7 @@ def table_distance_feature(arm: ArmModel, table_height: float, *, sign: float = 
 
 def table_task(config: TaskConfig | None = None, *,
                table_times: Iterable[int] | None = None) -> KOMOProblem:
-    """Problem (5.5) as a :class:`KOMOProblem` with ``T`` steps, ``k = 2``, ``n = 2``.
+    """Problem (5.5) as a :class:`KOMOProblem` with ``T`` steps, ``k = 2``, ``n = arm.n``.
 
     ``table_times`` restricts the table inequality to some steps (default: all ``0..T-1``),
     e.g. to replace it by an equality during a window (Exercise 5.2).
@@ -165,26 +174,27 @@ def table_task(config: TaskConfig | None = None, *,
     * ``"final_velocity"`` equality ``x_{T-1} - x_{T-2} = 0``.
     """
     c = TaskConfig() if config is None else config
-    T, steps = int(c.T), np.arange(int(c.T))
+    T, steps, n = int(c.T), np.arange(int(c.T)), int(c.arm.n)
     terms = [
-        cost("acceleration", acceleration(2), steps),
+        cost("acceleration", acceleration(n), steps),
         cost("pull_to_table", table_distance_feature(c.arm, c.table_height), steps,
              weight=c.xi),
         inequality("table", table_distance_feature(c.arm, c.table_height, sign=-1.0,
                                                    name="table_penetration"),
                    steps if table_times is None else np.asarray(list(table_times), int)),
-        equality("final_position", position(2), T - 1, target=np.asarray(c.target, float)),
-        equality("final_velocity", velocity(2), T - 1),
+        equality("final_position", position(n), T - 1, target=np.asarray(c.target, float)),
+        equality("final_velocity", velocity(n), T - 1),
     ]
     return KOMOProblem(T, c.prefix, terms, name=f"sliding task (xi={c.xi:g})")
 
 
 # --------------------------------------------------------------------------- guesses
 def _contact_elbow_angle(config: TaskConfig, q1: float, q2_range: tuple[float, float]) -> float:
-    """``q2`` in ``q2_range`` with ``D_c(q1, q2) = 0``; the range midpoint if none exists."""
+    """``q2`` in ``q2_range`` with ``D_c(q1, q2, 0, .., 0) = 0`` (joints after the second
+    stretched); the range midpoint if none exists."""
     def dist(q2: float) -> float:
-        q = np.array([[q1, q2]])
-        return float(np.asarray(config.arm.table_distance(q, config.table_height)).ravel()[0])
+        return float(np.asarray(config.arm.table_distance(_pose(config, q1, q2),
+                                                          config.table_height)).ravel()[0])
 
     a, b = q2_range
     if dist(a) * dist(b) < 0:
@@ -192,8 +202,15 @@ def _contact_elbow_angle(config: TaskConfig, q1: float, q2_range: tuple[float, f
     return 0.5 * (a + b)
 
 
+def _pose(config: TaskConfig, q1: float, q2: float) -> np.ndarray:
+    """``(n,)`` the pose ``(q1, q2, 0, .., 0)``: joints after the second stretched."""
+    q = np.zeros(int(config.arm.n))
+    q[:2] = q1, q2
+    return q
+
+
 def _through(config: TaskConfig, via: np.ndarray) -> np.ndarray:
-    """Piecewise-linear joint path ``start -> via (at T/2) -> target``, shape ``(T, 2)``."""
+    """Piecewise-linear joint path ``start -> via (at T/2) -> target``, shape ``(T, n)``."""
     T = int(config.T)
     s = np.arange(1, T + 1) / T
     start, target = np.asarray(config.start, float), np.asarray(config.target, float)
@@ -203,7 +220,10 @@ def _through(config: TaskConfig, via: np.ndarray) -> np.ndarray:
 
 
 def initial_guesses(config: TaskConfig | None = None) -> dict[str, np.ndarray]:
-    """The documented initial guesses of the multistart, each ``(T, 2)`` [rad].
+    """The documented initial guesses of the multistart, each ``(T, n)`` [rad].
+
+    Written for the two-link arm; on an arm with more joints the via points below bend
+    joint 2 (the "elbow") and keep every later joint stretched (angle 0).
 
     * ``"straight_line"``: linear interpolation from ``start`` to ``target`` in joint
       space. It passes *through* the table (near ``q = (0, pi/4)`` the arm points down),
@@ -223,22 +243,22 @@ def initial_guesses(config: TaskConfig | None = None) -> dict[str, np.ndarray]:
     q2_up = _contact_elbow_angle(c, 0.0, (-math.pi, 0.0))
     return {
         "straight_line": start + (target - start) * s,
-        "elbow_down": _through(c, np.array([0.0, q2_down])),
-        "elbow_up": _through(c, np.array([0.0, q2_up])),
-        "winding": _through(c, np.array([0.0, q2_up + 2 * math.pi])),
+        "elbow_down": _through(c, _pose(c, 0.0, q2_down)),
+        "elbow_up": _through(c, _pose(c, 0.0, q2_up)),
+        "winding": _through(c, _pose(c, 0.0, q2_up + 2 * math.pi)),
     }
 
 
 def classify_optimum(config: TaskConfig, x: np.ndarray) -> str:
-    """Which kind of local optimum ``x (T, 2)`` is: one of :data:`OPTIMA`.
+    """Which kind of local optimum ``x (T, n)`` is: one of :data:`OPTIMA`.
 
     The arm must swing link 1 through ``q1 = 0`` (pointing down) to go from ``start`` to
     ``target``; the table forbids doing so with a nearly stretched elbow. The label is read
     from the elbow angle when ``q1`` crosses zero:
 
     * ``"winding"``: link 2 swings past a half turn somewhere (``|q2| >= pi``, it folds
-      over link 1), or link 1 swings down more than once (``q1`` crosses zero 3+ times), or
-      never;
+      over link 1; on a longer arm: any joint after the first), or link 1 swings down more
+      than once (``q1`` crosses zero 3+ times), or never;
     * otherwise ``"elbow-down"`` if ``q2 > 0`` at the crossing (bent as at the target),
       ``"elbow-up"`` if ``q2 < 0``.
     """
@@ -246,7 +266,7 @@ def classify_optimum(config: TaskConfig, x: np.ndarray) -> str:
     q1 = X[:, 0]
     above = q1 > 0
     cross = np.nonzero(above[:-1] != above[1:])[0]
-    if cross.size != 1 or np.max(np.abs(X[:, 1])) >= math.pi:
+    if cross.size != 1 or np.max(np.abs(X[:, 1:])) >= math.pi:
         return "winding"
     i = int(cross[0])
     w = q1[i] / (q1[i] - q1[i + 1]) if q1[i] != q1[i + 1] else 0.0

@@ -1,0 +1,81 @@
+"""The sliding task (5.5) for the course's three-link planar arm (issue 27's n-joint check).
+
+The two-link task (:class:`~acmpc_lib.tasks.sliding.TaskConfig`'s defaults) is left as it
+is; this module chooses a start, a target and a table that the three-link arm
+(``data/robots/three_link_planar.urdf``: links 0.40, 0.35, 0.25 m, reach 1.0 m like the
+thesis's arm, joint limits +-170 degrees, ``q = 0`` hanging straight down) can reach, as the
+same kind of motion:
+
+* ``start = (pi/2, 0, 0)`` [rad]: the arm stretched horizontally to the right, the contact
+  point at ``(1.0, 0.0)`` m (the two-link task's start).
+* ``target = (-pi/2, pi/2, 0)`` [rad]: link 1 pointing left, links 2 and 3 hanging straight
+  down, the contact point at ``(-0.40, -0.60)`` m (the two-link target's "link 1 left, the
+  rest down").
+* ``table_height = -0.65`` m for the contact point (the two-link task's table): 0.35 m above
+  the lowest point the arm can reach, 5 cm below the target. Swinging from start to target
+  needs link 1 to pass straight down, where the stretched arm would be 0.35 m into the
+  table: the plan bends the arm and slides along the table, as on the two-link arm.
+
+Every angle of the start and target lies inside the joint limits, and so does the plan the
+multistart finds (the tests check it). ``T``, ``tau`` and ``xi`` are the thesis's.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from acmpc_lib.arm.model import ArmModel
+from acmpc_lib.errors import ProblemDefinitionError
+from acmpc_lib.tasks.sliding import TaskConfig
+
+#: The three-link task's start and target [rad] and table height [m] (module docstring).
+START = (math.pi / 2, 0.0, 0.0)
+TARGET = (-math.pi / 2, math.pi / 2, 0.0)
+TABLE_HEIGHT = -0.65
+
+
+def three_link_task(arm: ArmModel | None = None, **overrides: Any) -> TaskConfig:
+    """The sliding task for a three-joint planar arm (module docstring), as a
+    :class:`~acmpc_lib.tasks.sliding.TaskConfig`.
+
+    Parameters
+    ----------
+    arm: a model with ``n = 3`` and ``dim = 2``; default a fresh
+        ``course_robot("three-link-planar")`` (needs pinocchio). The caller owns it.
+    overrides: any other :class:`TaskConfig` field (``xi``, ``T``, ``tau``, ``start``...).
+
+    Raises
+    ------
+    ProblemDefinitionError: the arm is not a planar three-joint arm, or the start or the
+        target puts the contact point below the table or outside the joint limits.
+    """
+    if arm is None:
+        from acmpc_lib.arm.pinocchio_arm import course_robot
+
+        arm = course_robot("three-link-planar")
+    if int(arm.n) != 3 or int(arm.dim) != 2:
+        raise ProblemDefinitionError(
+            f"the three-link task needs a planar arm of three joints, got n = {arm.n}, "
+            f"dim = {arm.dim} ({arm!r}).", term="three_link_task",
+            hint="pass course_robot('three-link-planar'), or build your own TaskConfig.")
+    fields: dict[str, Any] = {"start": START, "target": TARGET, "table_height": TABLE_HEIGHT}
+    fields.update(overrides)
+    config = TaskConfig(arm=arm, **fields)
+    limits = arm.joint_limits
+    for name in ("start", "target"):
+        q = np.asarray(getattr(config, name), float)
+        gap = float(np.asarray(arm.table_distance(q, config.table_height)))
+        if gap < 0:
+            raise ProblemDefinitionError(
+                f"the {name} {np.round(q, 4).tolist()} rad puts the contact point "
+                f"{-gap:.3f} m below the table (height {config.table_height} m).",
+                term="three_link_task", hint=f"choose another {name} or a lower table.")
+        if np.any(limits.violation(q) > 0):
+            raise ProblemDefinitionError(
+                f"the {name} {np.round(q, 4).tolist()} rad is outside the joint limits "
+                f"[{limits.lower.tolist()}, {limits.upper.tolist()}] rad.",
+                term="three_link_task", hint=f"choose a {name} inside the limits.")
+    return config
