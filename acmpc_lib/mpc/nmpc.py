@@ -129,6 +129,13 @@ def sliding_symbolic(task_config: Any) -> dict[str, SymbolicFeature]:
     ``D_c(q) = -l_1 cos(q_1) - l_2 cos(q_1 + q_2) - table_height`` (the end-effector centre's
     height above the table); ``task_config`` is a :class:`~acmpc_lib.tasks.sliding.TaskConfig`.
     """
+    from acmpc_lib.arm.robot import TwoLinkArm
+
+    if not isinstance(task_config.arm, TwoLinkArm):
+        raise ProblemDefinitionError(
+            f"nonlinear MPC's CasADi features are written for the two-link arm, not "
+            f"{task_config.arm!r}.", term="nmpc",
+            hint="use acmpc_h<H> (any arm model), or the exact two-link arm for nmpc_h<H>.")
     l1, l2 = float(task_config.arm.params.l1), float(task_config.arm.params.l2)
     y0 = float(task_config.table_height)
 
