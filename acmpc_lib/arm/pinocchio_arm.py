@@ -44,7 +44,11 @@ with a message saying which joint and why.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -78,6 +82,48 @@ def _pinocchio() -> Any:
             term="PinocchioArm", hint="pip install pin==4.1.0 (pinned in environment.txt)."
         ) from exc
     return pinocchio
+
+
+@contextmanager
+def _stderr_captured() -> Iterator[list[str]]:
+    """Capture what C++ code writes to file descriptor 2 during the block (urdfdom prints its
+    parse errors there, several lines each): the lines are appended to the yielded list."""
+    lines: list[str] = []
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(tmp.read().decode(errors="replace").splitlines())
+
+
+def read_urdf(path: str | Path) -> Any:
+    """The ``pin.Model`` of the URDF file at ``path`` (kinematics and inertias; meshes are not
+    read). A missing file or one pinocchio cannot read raises :class:`ProblemDefinitionError`
+    with the parser's own reason (urdfdom's messages, which it would print to stderr)."""
+    pin = _pinocchio()
+    path = Path(path)
+    if not path.is_file():
+        raise ProblemDefinitionError(f"no URDF file at {str(path)!r}.", term="PinocchioArm",
+                                     hint="pass the path of a .urdf file.")
+    with _stderr_captured() as said:
+        try:
+            model, exc = pin.buildModelFromUrdf(str(path)), None
+        except (RuntimeError, ValueError) as err:
+            model, exc = None, err
+    if exc is not None:
+        why = [ln.strip().removeprefix("Error:").strip() for ln in said
+               if ln.strip() and not ln.strip().startswith("at line ")]
+        raise ProblemDefinitionError(
+            f"pinocchio could not read the URDF {path.name}: "
+            + ("; ".join(why) if why else str(exc)), term="PinocchioArm",
+            hint="check that the file is a valid URDF.") from exc
+    return model
 
 
 def course_robot(name: str) -> PinocchioArm:
@@ -150,18 +196,9 @@ class PinocchioArm:
                   gravity: float = 9.81) -> PinocchioArm:
         """Build the arm from the URDF file at ``path`` (kinematics and inertias; meshes are
         not read). Arguments as in the class docstring."""
-        pin = _pinocchio()
         path = Path(path)
-        if not path.is_file():
-            raise ProblemDefinitionError(f"no URDF file at {str(path)!r}.", term="PinocchioArm",
-                                         hint="pass the path of a .urdf file.")
-        try:
-            model = pin.buildModelFromUrdf(str(path))
-        except (RuntimeError, ValueError) as exc:
-            raise ProblemDefinitionError(
-                f"pinocchio could not read the URDF {path.name}: {exc}", term="PinocchioArm",
-                hint="check that the file is a valid URDF.") from exc
-        return cls(model, contact_frame, plane_axes=plane_axes, gravity=gravity, name=path.stem)
+        return cls(read_urdf(path), contact_frame, plane_axes=plane_axes, gravity=gravity,
+                   name=path.stem)
 
     def __reduce__(self) -> tuple[type, tuple[Any, ...]]:
         """Pickle as the constructor's arguments (``pin.Model`` pickles; the workspace and

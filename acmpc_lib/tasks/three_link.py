@@ -79,3 +79,23 @@ def three_link_task(arm: ArmModel | None = None, **overrides: Any) -> TaskConfig
                 f"[{limits.lower.tolist()}, {limits.upper.tolist()}] rad.",
                 term="three_link_task", hint=f"choose a {name} inside the limits.")
     return config
+
+
+def course_task(arm: ArmModel, **overrides: Any) -> TaskConfig:
+    """The sliding task for ``arm``: the thesis's task (:class:`TaskConfig`'s defaults) on a
+    planar arm of two joints, :func:`three_link_task` on one of three.
+
+    Raises
+    ------
+    ProblemDefinitionError: for any other arm (no start, target and table are chosen for it).
+    """
+    n, dim = int(arm.n), int(arm.dim)
+    if dim == 2 and n == 2:
+        return TaskConfig(arm=arm, **overrides)
+    if dim == 2 and n == 3:
+        return three_link_task(arm, **overrides)
+    raise ProblemDefinitionError(
+        f"no sliding task is chosen for {arm!r} ({n} joints, a {dim}-D contact point): the "
+        "course has tasks for planar arms of 2 and 3 joints.", term="robot",
+        hint="use two-link, three-link-planar or a planar URDF of 2 or 3 joints, or build a "
+        "TaskConfig with your own start, target and table.")
