@@ -1,4 +1,11 @@
-"""``acmpc plan``: trajectory generation for the sliding task (5.5) with multistart."""
+"""``acmpc plan``: trajectory generation for the sliding task (5.5) with multistart.
+
+``--robot`` picks the arm: ``two-link`` (default, the exact model of the thesis),
+``three-link-planar`` (the course's URDF, with the task of
+:func:`acmpc_lib.tasks.three_link.three_link_task`) or the path of a URDF of a planar arm of
+2 or 3 joints (:func:`acmpc_lib.arm.robots.urdf_robot`, :func:`~acmpc_lib.tasks.three_link.
+course_task`). The file is read, and the task checked, before any solve.
+"""
 
 from __future__ import annotations
 
@@ -13,13 +20,15 @@ from acmpc_lib.cli.validation import (
     HEIGHT_REASON,
     finite_float,
     positive_int,
+    robot_type,
     tau_type,
     xi_type,
 )
 from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
 
 NAME = "plan"
-HELP = "solve the two-link sliding task (5.5) for a pull-to-table weight xi (multistart)"
+HELP = ("solve the sliding task (5.5) for a pull-to-table weight xi (multistart) on the "
+        "two-link arm or --robot")
 
 T_MAX = 200  # the multistart solve grows steeply with T: T = 200 ~10 s, T = 500 ~35 s
 T_REASON = "the multistart solve grows steeply with T: T = 200 takes ~10 s, T = 500 ~35 s"
@@ -39,18 +48,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="table height for the end-effector centre [m] (default -0.65)")
     parser.add_argument("--method", choices=("al", "sqp"), default="al",
                         help="offline solver (default al)")
+    parser.add_argument("--robot", type=robot_type, default="two-link",
+                        help="two-link (default, the exact model), three-link-planar, or the "
+                        "path of a URDF of a planar arm of 2 or 3 joints (pinocchio)")
+
+
+def validate(args: argparse.Namespace) -> None:
+    """Build the arm (reads a URDF) and its task before any solve: a broken file, an arm
+    without a task, or a start/target below the table is one line and exit 2."""
+    from acmpc_lib.arm.robots import robot_model
+    from acmpc_lib.tasks.three_link import course_task
+
+    args.task_config = course_task(robot_model(args.robot), xi=args.xi, T=args.T,
+                                   tau=args.tau, table_height=args.table_height)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Solve and return the plan: x (T x 2) [rad], its torques u (T x 2) [N m] at the time
-    step tau, lambda_table (T), contact, KKT residual."""
-    config = TaskConfig(xi=args.xi, T=args.T, tau=args.tau, table_height=args.table_height)
+    """Solve and return the plan: x (T x n) [rad], its torques u (T x n) [N m] at the time
+    step tau, lambda_table (T), contact, KKT residual (n: the robot's joints)."""
+    config: TaskConfig = getattr(args, "task_config", None) or TaskConfig(
+        xi=args.xi, T=args.T, tau=args.tau, table_height=args.table_height)
     result = generate_trajectory(config, method=args.method)
     plan, contact = result.plan, result.contact
     u = trajectory_torques(config.arm, plan.problem.prefix, plan.x, config.tau)
     no_contact = ({"first_contact_step_reason": "the plan never touches the table"}
                   if contact.first_contact_step is None else {})
     return {
+        "robot": getattr(args, "robot", "two-link"),
+        "n_joints": int(config.arm.n),
         "xi": config.xi,
         "T": config.T,
         "tau": config.tau,
@@ -78,7 +103,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def format_text(result: dict[str, Any]) -> None:
     """Human-readable summary."""
-    print(f"sliding task, xi = {result['xi']:g} ({result['method']}): cost {result['cost']:.6g}, "
+    print(f"sliding task on {result['robot']} ({result['n_joints']} joints), xi = "
+          f"{result['xi']:g} ({result['method']}): cost {result['cost']:.6g}, "
           f"KKT residual {result['kkt_residual']:.1e}, optimum {result['optimum']} "
           f"(from guess '{result['best_guess']}')")
     steps = result["active_steps"]

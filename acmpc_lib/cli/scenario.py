@@ -14,12 +14,18 @@ Between the samples each controller reports ``torque_max_nm``, ``torque_incremen
 ``contact_force_peak_n`` (whole run, substeps); ``--seam exact|smooth`` and
 ``--seam-weight W`` choose how positions become held torques
 (:class:`acmpc_lib.arm.seam.ZeroOrderHoldSeam`).
+
+``--robot`` runs the scenario on another arm (as ``acmpc plan --robot``): the plan and its
+cost-to-go are built for that arm's task once and every controller and the simulator use
+the same model. Scenario 2's start (1.3, -0.26) and the CasADi features of ``nmpc_h<H>`` are
+the two-link arm's, so they are refused on another robot.
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+from dataclasses import replace
 from typing import Any
 
 from acmpc_lib.arm.seam import SMOOTH_WEIGHT, WEIGHT_MAX
@@ -36,6 +42,7 @@ from acmpc_lib.cli.validation import (
     horizon_type,
     integer,
     positive_int,
+    robot_type,
 )
 from acmpc_lib.errors import ProblemDefinitionError
 
@@ -144,6 +151,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None, metavar="W",
                         help=f"the smooth seam's velocity weight beta in periods (default "
                              f"{SMOOTH_WEIGHT}); only with --seam smooth")
+    parser.add_argument("--robot", type=robot_type, default="two-link",
+                        help="two-link (default, the exact model), three-link-planar, or the "
+                        "path of a URDF of a planar arm of 2 or 3 joints (pinocchio)")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
                              "extension of thesis 6.2) beside 'acmpc'")
@@ -164,11 +174,34 @@ def validate(args: argparse.Namespace) -> None:
             term="seam-weight", hint="drop --seam-weight or use --seam smooth.")
     if args.H:
         check_horizons(args.H, _task_T())
-    _controllers(args)
+    controllers, _ = _controllers(args)
+    args.task_config = None
+    if args.robot != "two-link":
+        _check_robot(args, controllers)
     if args.scheduler is not None:  # reachable, with a worker, before the plan is solved
         from acmpc_lib.studies.sweep import check_scheduler
 
         check_scheduler(args.scheduler, SCHEDULER_TIMEOUT_S)
+
+
+def _check_robot(args: argparse.Namespace, controllers: dict[str, int | None]) -> None:
+    """Build the robot and its task (``args.task_config``); refuse what only the two-link
+    arm has."""
+    from acmpc_lib.arm.robots import robot_model
+    from acmpc_lib.tasks.three_link import course_task
+
+    nmpc = [c[:40] for c in controllers if c.startswith("nmpc_h")]
+    if nmpc:
+        raise ProblemDefinitionError(
+            f"{nmpc} use CasADi features written for the two-link arm, not --robot "
+            f"{args.robot}.", term="robot", hint="use acmpc_h<H> controllers on this robot.")
+    config = course_task(robot_model(args.robot))
+    if args.number == 2 and int(config.arm.n) != 2:
+        raise ProblemDefinitionError(
+            f"scenario 2 starts the simulator at the two-link pose (1.3, -0.26) rad; --robot "
+            f"{args.robot} has {config.arm.n} joints.", term="robot",
+            hint="run scenario 1, 3 or 4 on this robot.")
+    args.task_config = config
 
 
 def _task_T() -> int:
@@ -278,7 +311,12 @@ def _check_used(args: argparse.Namespace, controllers: dict[str, int | None],
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from acmpc_lib.studies.scenarios import horizon_of, run_scenario, scenario_config
+    from acmpc_lib.studies.scenarios import (
+        horizon_of,
+        plan_task,
+        run_scenario,
+        scenario_config,
+    )
 
     n = args.number
     overrides: dict[str, Any] = {"rho": args.rho, "tolerance": args.tolerance,
@@ -289,12 +327,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     controllers, h_override = _controllers(args)
     overrides.update(h_override)
     config = scenario_config(n, **overrides)
+    task = getattr(args, "task_config", None)  # another robot (validate built its task)
+    planned = None if task is None else plan_task(replace(task, xi=config.xi))
     result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
                           n_jobs=args.jobs, scheduler=args.scheduler,
-                          connect_timeout_s=SCHEDULER_TIMEOUT_S).to_json()
+                          connect_timeout_s=SCHEDULER_TIMEOUT_S, planned=planned).to_json()
     # params says what ran: the horizon of every MPC controller; config.H only if used
     T = _task_T()
     params = result["params"]
+    params["robot"] = getattr(args, "robot", "two-link")
     params["horizons"] = {c: (h if h is not None else horizon_of(c, config.H, T))
                           for c, h in controllers.items() if horizon_of(c, config.H, T)}
     if not any(c in controllers for c in ("acmpc", "acmpc_extended")):

@@ -54,6 +54,18 @@ REPEATS_MAX = 100
 REPEATS_REASON = "each repeat redoes the whole timed work; 100 repeats already take minutes"
 
 
+def robot_type(text: str) -> str:
+    """``type=`` for ``--robot``: a robot name or the path of an existing ``.urdf`` file
+    (:func:`acmpc_lib.arm.robots.check_robot_spec`; the file itself is read by the
+    subcommand's ``validate``, so a broken URDF is also rejected before any work)."""
+    from acmpc_lib.arm.robots import check_robot_spec
+
+    try:
+        return check_robot_spec(text)
+    except ProblemDefinitionError as exc:
+        raise argparse.ArgumentTypeError(f"{exc.bare_message} {exc.hint}") from None
+
+
 def _fmt(x: float) -> str:
     return f"{x:g}"
 

@@ -40,6 +40,12 @@ UNRELATED_DIR = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_unrelated")
 EMPTY_COURSE = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_empty_course")
 EMPTY_COURSE_OUT = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_empty_course_out")
 
+# issue 27: URDFs for `plan --robot` (a broken file, an arm of one joint that has no task),
+# and the course's own two-link URDF (a valid path)
+BROKEN_URDF = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_broken.urdf")
+ONE_JOINT_URDF = str(Path(tempfile.gettempdir()) / "acmpc_fuzz_one_joint.urdf")
+COURSE_URDF = str(Path(__file__).resolve().parents[2] / "data" / "robots" / "two_link.urdf")
+
 _SILENT: list[str] = []
 
 
@@ -88,6 +94,15 @@ def ensure_tiny_notebooks() -> str:
     Path(UNRELATED_DIR).mkdir(parents=True, exist_ok=True)
     (Path(UNRELATED_DIR) / "thesis.tex").write_text("someone's work, not a hand-out")
     (Path(EMPTY_COURSE) / "notebooks").mkdir(parents=True, exist_ok=True)
+    Path(BROKEN_URDF).write_text('<robot name="r"><link name="a"/><joint name="j" '
+                                 'type="revolute"><parent link="a"/><child link="b"/>'
+                                 "</joint></robot>")  # no limit, no child link
+    Path(ONE_JOINT_URDF).write_text(
+        '<robot name="pendulum"><link name="base"/><joint name="j" type="revolute">'
+        '<parent link="base"/><child link="ee"/><axis xyz="0 -1 0"/>'
+        '<limit lower="-3" upper="3" effort="10" velocity="1"/></joint><link name="ee">'
+        '<inertial><origin xyz="0 0 -0.5"/><mass value="1"/><inertia ixx="0.01" ixy="0" '
+        'ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link></robot>')
     return str(folder)
 
 
@@ -175,6 +190,19 @@ OPTIONS: list[Opt] = [
     opt("plan", "--tau", FLOAT, extra={"coarse": (["0.02"], True)}),
     opt("plan", "--table-height", FLOAT, ok={"neg"}, extra={"zero": (["0"], None)}),
     opt("plan", "--method", CHOICE),
+    opt("plan", "--robot", CHOICE | {"missing": ["/proc/acmpc_no_such/arm.urdf"],
+                                     "not_urdf": [NOT_A_NOTEBOOK], "broken": [BROKEN_URDF],
+                                     "one_joint": [ONE_JOINT_URDF]},
+        base=("--T", "20"), extra={"three": (["three-link-planar"], True),
+                                   "urdf": ([COURSE_URDF], True)}),
+    # one real run on the three-link arm (its multistart plan, ~1.5 s, is most of it)
+    opt("scenario", "--robot", CHOICE | {"missing": ["/proc/acmpc_no_such/arm.urdf"],
+                                         "broken": [BROKEN_URDF], "one_joint": [ONE_JOINT_URDF]},
+        base=("1", "--controllers", "aclqr"), extra={"three": (["three-link-planar"], True)}),
+    opt("scenario", "--robot", {}, base=("2",),
+        extra={"scenario2_three": (["three-link-planar"], False)}),
+    opt("scenario", "--robot", {}, base=("1", "--controllers", "nmpc_h5"),
+        extra={"nmpc_three": (["three-link-planar"], False)}),
     # ---- shoot
     opt("shoot", "--xi", FLOAT, ok={"zero", "tiny"}),
     opt("shoot", "--rho", FLOAT, ok={"zero", "tiny"}),

@@ -140,6 +140,7 @@ SUBPROCESS_CASES = [
     (["oned", "--T", "1.7", "--json"], 2),                       # argparse type check
     (["simulate", "--duration", "0.015", "--json"], 2),          # cross-option check
     (["model", "--q", "0.3", "0.2", "--json"], 0),               # a valid run
+    (["plan", "--robot", fuzz_cases.BROKEN_URDF, "--json"], 2),  # urdfdom's C++ stderr
     (["figures", "--notebooks", fuzz_cases.TINY_NOTEBOOKS, "--only", "00", "--out",
       fuzz_cases.FIGURES_OUT, "--json"], 0),                     # a kernel, for real
 ]
