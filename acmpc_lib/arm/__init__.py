@@ -8,6 +8,8 @@ Knows nothing of optimisation; every later stage may import it.
 * :mod:`~acmpc_lib.arm.robot`: kinematics and Lagrange dynamics (:class:`TwoLinkArm`).
 * :mod:`~acmpc_lib.arm.pinocchio_arm`: :class:`PinocchioArm`, any serial arm from a URDF
   through pinocchio (imported when an arm is built); the course's URDFs in ``data/robots``.
+* :mod:`~acmpc_lib.arm.robots`: :func:`~acmpc_lib.arm.robots.robot_model`, a robot by name
+  (``"two-link"``, ``"three-link-planar"``) or URDF path (the command line's ``--robot``).
 * :mod:`~acmpc_lib.arm.lagrange`: the sympy derivation the numpy model is tested against.
 * :mod:`~acmpc_lib.arm.contact`: the table as a spring-damper (:class:`TableContact`).
 * :mod:`~acmpc_lib.arm.transcription`: positions <-> torques, measured state -> prefix.
