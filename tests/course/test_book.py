@@ -29,10 +29,14 @@ def site(tmp_path_factory):
     nbformat.write(demo, tmp / "notebooks" / "01_demo.ipynb")
     nbformat.write(figure_chapter(), tmp / "notebooks" / "03_plots.ipynb")
     out = tmp / "site"
-    proc = subprocess.run([sys.executable, "-m", "acmpc_lib", "book", "--course", str(tmp),
+    # the build dumps every thread's stack and exits 1 if it is still running after 80 s
+    # (alone it takes about 10 s), so a stall says where it is instead of timing out mutely
+    watchdog = ("import faulthandler, sys; faulthandler.dump_traceback_later(80, exit=True); "
+                "from acmpc_lib.cli import main; sys.exit(main(sys.argv[1:]))")
+    proc = subprocess.run([sys.executable, "-c", watchdog, "book", "--course", str(tmp),
                            "--out", str(out), "--json"], capture_output=True, text=True,
                           timeout=100, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.returncode == 0, proc.stderr[-6000:]
     return out, json.loads(proc.stdout)
 
 
