@@ -521,6 +521,48 @@ class CvxpyStep:
         return _checked(y, float(self.problem.value) + constant, status, iters, dt)
 
 
+class CompiledSteps:
+    """Compiled cvxpy step problems shared by the controllers one caller builds.
+
+    Compiling a step structure (cvxpy's ``get_problem_data``) costs 0.02-0.2 s, and a
+    controller has one structure per distinct (horizon length, active terms): 11 at
+    ``H = 10``, 50 at ``H = 50`` (the horizon shrinks near the end). A study that builds
+    many controllers of one task (horizons, seeds, scenarios) creates one ``CompiledSteps``
+    and passes it to each (``ACMPC(plan, ctg, config, compiled=steps)``), so every distinct
+    structure is compiled once and the shrinking tails are shared between horizons.
+
+    Keyed by the structure's key (the problem's structural signature, the horizon length,
+    which term is active in which slot, the terminal blocks; see
+    :func:`~acmpc_lib.mpc.controller.problem_signature`) and the student's ``extra_cost``
+    function (by identity: a new function is a new problem). What is shared is immutable
+    after compilation and independent of the numbers the Parameters held while cvxpy
+    compiled, so a controller gives the same bits whatever the object was used for before;
+    every solver object stays in the controller's own workspaces. Owned by the caller, never
+    module state. ``compiled``/``reused`` count the look-ups.
+    """
+
+    def __init__(self) -> None:
+        self._steps: dict[tuple, tuple[Any, CvxpyStep]] = {}
+        self.compiled = 0
+        self.reused = 0
+
+    def __len__(self) -> int:
+        return len(self._steps)
+
+    def step(self, structure: StepStructure, extra_cost=None, t: int | None = None
+             ) -> CvxpyStep:
+        """The compiled :class:`CvxpyStep` of ``structure`` (+ ``extra_cost``), built once."""
+        key = (structure.key, None if extra_cost is None else id(extra_cost))
+        hit = self._steps.get(key)
+        if hit is not None and hit[0] is extra_cost:
+            self.reused += 1
+            return hit[1]
+        step = CvxpyStep(structure, extra_cost, t)
+        self._steps[key] = (extra_cost, step)  # the reference keeps the id from reuse
+        self.compiled += 1
+        return step
+
+
 def _cvxpy_iterations(problem: cp.Problem) -> int | None:
     stats = problem.solver_stats
     return None if stats is None or stats.num_iters is None else int(stats.num_iters)
@@ -682,8 +724,35 @@ class Reduction:
         S.sort_indices()
         self.P_indices = S.indices.astype(np.int64)
         self.P_indptr = S.indptr.astype(np.int64)
-        self._P_keys = np.repeat(np.arange(len(self.K)), np.diff(S.indptr)) * len(self.K) \
-            + S.indices
+        nk = len(self.K)
+        keys = np.repeat(np.arange(nk), np.diff(S.indptr)) * nk + S.indices
+
+        def slot(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+            """Positions in P' of upper entries (row <= col), K numbering."""
+            return np.searchsorted(keys, np.maximum(rows, cols) * nk + np.minimum(rows, cols))
+
+        # the numbers, as index maps over the data vectors (no sparse algebra per step):
+        # P_KK from P's upper data; diag(P_EE); M's entries, the K entries of the rows R
+        kk = (pos_k[maps.P_indices] >= 0) & (pos_k[p_cols] >= 0)
+        self._pkk_src = np.nonzero(kk)[0]
+        self._pkk_dst = slot(pos_k[maps.P_indices[kk]], pos_k[p_cols[kk]])
+        diag = {int(c): i for i, c in enumerate(p_cols) if maps.P_indices[i] == c}
+        self._pe_src = np.array([diag.get(int(j), -1) for j in self.E], dtype=np.int64)
+        e_of_row = np.full(m, -1)
+        e_of_row[self.R] = np.arange(len(self.R))
+        ent = np.nonzero((e_of_row[a_idx] >= 0) & (pos_k[a_cols] >= 0))[0]
+        self._ent, self._ent_e, self._ent_k = ent, e_of_row[a_idx[ent]], pos_k[a_cols[ent]]
+        pa, pb = [], []
+        for e in range(len(self.E)):  # pairs of M entries in one row: M^T diag(P_EE) M
+            mine = np.nonzero(self._ent_e == e)[0]
+            a, b = np.meshgrid(mine, mine, indexing="ij")
+            keep = self._ent_k[a] <= self._ent_k[b]
+            pa.append(a[keep])
+            pb.append(b[keep])
+        self._pair_a = np.concatenate(pa) if pa else np.zeros(0, dtype=np.int64)
+        self._pair_b = np.concatenate(pb) if pb else np.zeros(0, dtype=np.int64)
+        self._pair_dst = slot(self._ent_k[self._pair_a], self._ent_k[self._pair_b])
+        self.nnz_P = len(keys)
 
     @staticmethod
     def _full_P(maps: CompiledMaps, data: np.ndarray) -> sp.csc_matrix:
@@ -692,19 +761,26 @@ class Reduction:
         up = sp.csc_matrix((data, maps.P_indices, maps.P_indptr), shape=(n, n))
         return (up + sp.triu(up, k=1).T).tocsc()
 
-    def matrices(self, maps: CompiledMaps, P_data: np.ndarray, A_data: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, sp.csr_matrix, np.ndarray]:
-        """Data of ``P'`` (upper, fixed pattern) and ``A'``; ``M`` and ``diag(P_EE)``."""
-        P = self._full_P(maps, P_data)
-        A = sp.csc_matrix((A_data, maps.A_indices, maps.A_indptr), shape=(maps.m, maps.n_var))
-        pe = P.diagonal()[self.E]
-        M = sp.csr_matrix(-(sp.diags(1.0 / self.D) @ A[self.R][:, self.K]))
-        red = sp.triu(P[self.K][:, self.K] + (M.T @ sp.diags(pe) @ M)).tocoo()
-        nk = len(self.K)
-        data = np.zeros(len(self._P_keys))
-        pos = np.searchsorted(self._P_keys, red.col.astype(np.int64) * nk + red.row)
-        np.add.at(data, pos, red.data)
-        return data, A_data[self.A_keep], M, pe
+    def matrices(self, P_data: np.ndarray, A_data: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Data of ``P'`` (upper, fixed pattern) and ``A'`` from those of cvxpy's ``P``
+        (upper) and ``A_c``; the entries of ``M`` (at ``_ent``) and ``diag(P_EE)``."""
+        pe = np.where(self._pe_src >= 0, P_data[self._pe_src], 0.0)
+        mw = -A_data[self._ent] / self.D[self._ent_e]
+        w = pe[self._ent_e[self._pair_a]]
+        P = np.bincount(self._pkk_dst, P_data[self._pkk_src], minlength=self.nnz_P) \
+            + np.bincount(self._pair_dst, w * mw[self._pair_a] * mw[self._pair_b],
+                          minlength=self.nnz_P)
+        return P, A_data[self.A_keep], mw, pe
+
+    def linear(self, q: np.ndarray, b: np.ndarray, mw: np.ndarray, pe: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``q'``, ``b'``, ``m`` and ``q_E`` from cvxpy's ``q``, ``b_c``."""
+        m = b[self.R] / self.D
+        qE = q[self.E]
+        v = pe * m + qE
+        qK = q[self.K] + np.bincount(self._ent_k, mw * v[self._ent_e], minlength=len(self.K))
+        return qK, b[self.O], m, qE
 
 
 class CvxpyWorkspace:
@@ -725,7 +801,8 @@ class CvxpyWorkspace:
                  options: dict[str, Any]) -> None:
         self.step = step
         self.slack_weight, self.slack_quadratic = slack_weight, slack_quadratic
-        step.set_values(values, q_lin, slack_weight, slack_quadratic)
+        if step.compiled is None:  # cvxpy compiles with the Parameters holding values
+            step.set_values(values, q_lin, slack_weight, slack_quadratic)
         maps = self.maps = step.compile()
         red = self.reduction = maps.reduction
         # the (column, size) of each block's parameters, to write p directly
@@ -737,7 +814,7 @@ class CvxpyWorkspace:
                          ((step.w1, slack_weight), (step.w2, np.sqrt(slack_quadratic)))
                          if w.id in maps.cols]
         p = self._parameters(values, q_lin)
-        P, A, self._M, self._pe = red.matrices(maps, *maps.matrices(p))
+        P, A, self._mw, self._pe = red.matrices(*maps.matrices(p))
         nk, no, ne = len(red.K), len(red.O), len(red.E)
         self._sizes = (nk, no, ne)
         u = self._reduced(p, extra)
@@ -774,12 +851,9 @@ class CvxpyWorkspace:
         return p
 
     def _reduced(self, p: np.ndarray, extra: float) -> np.ndarray:
-        red, M, pe = self.reduction, self._M, self._pe
         q, b, d = self.maps.vectors(p)
-        m = b[red.R] / red.D
-        qE = q[red.E]
-        qK = q[red.K] + M.T @ (pe * m + qE)
-        return np.concatenate([qK, b[red.O], m, qE, [d, extra]])
+        qK, bO, m, qE = self.reduction.linear(q, b, self._mw, self._pe)
+        return np.concatenate([qK, bO, m, qE, [d, extra]])
 
     def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                ) -> np.ndarray:
@@ -807,12 +881,12 @@ class CvxpyWorkspace:
     def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                    ) -> RawSolution:
         p = self._parameters(values, q_lin)
-        P, A, M, pe = self.reduction.matrices(self.maps, *self.maps.matrices(p))
-        base = (self._M, self._pe)
-        self._M, self._pe = M, pe
+        P, A, mw, pe = self.reduction.matrices(*self.maps.matrices(p))
+        base = (self._mw, self._pe)
+        self._mw, self._pe = mw, pe
         u = self._reduced(p, extra)
         constant = self._constant(u)
-        self._M, self._pe = base
+        self._mw, self._pe = base
         nk, no, _ = self._sizes
         t0 = time.perf_counter()
         self._dirty = True

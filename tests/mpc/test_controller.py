@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from acmpc_lib.errors import FallbackWarning, NonConvexTermError, ProblemDefinitionError
-from acmpc_lib.mpc import ACMPC, MPCConfig
+from acmpc_lib.mpc import ACMPC, CompiledSteps, MPCConfig
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 from acmpc_lib.solvers import solve
 from tests.lq_reference import kkt_plan, random_lq_problem
@@ -139,6 +139,28 @@ def test_clarabel_sees_the_direct_size_after_eliminating_cvxpys_residuals(curve)
         assert len(red.O) == direct._work[t].structure.K.shape[0]
         L = min(4, plan.problem.T - t)
         assert len(with_term._work[t].reduction.K) >= len(red.K) + L
+
+
+def test_shared_compiled_steps_give_the_same_bits_whatever_ran_before(curve):
+    """A caller's CompiledSteps compiles each structure once for all its controllers (the
+    shrinking tails of H = 2 are H = 6's too); a controller sharing it after another one
+    solved other prefixes answers bit for bit like one that compiled everything itself."""
+    plan, ctg = curve
+    T = plan.problem.T
+    shared = CompiledSteps()
+    other = ACMPC(plan, ctg, MPCConfig(H=2, rho=0.3), compiled=shared)
+    for t in range(T):
+        other.make_step(t, _plan_prefix(plan, t) + 0.03)
+    own = ACMPC(plan, ctg, MPCConfig(H=6))
+    after = ACMPC(plan, ctg, MPCConfig(H=6), compiled=shared).setup()
+    keys = {ws.step.structure.key for ws in other._work + own.setup()._work}
+    assert len(shared) == len(keys) and shared.reused > 0
+    for t in range(T):
+        prefix = _plan_prefix(plan, t) + np.array([0.02, -0.01])
+        a, b = own.make_step(t, prefix), after.make_step(t, prefix)
+        assert np.array_equal(a.prediction, b.prediction) and a.objective == b.objective
+    with pytest.raises(ProblemDefinitionError, match="CompiledSteps"):
+        ACMPC(plan, ctg, MPCConfig(H=2), compiled={})
 
 
 def test_extra_cost_changes_the_step(curve):
