@@ -87,8 +87,17 @@ def plans():
     return {xi: generate_trajectory(TaskConfig(xi=xi)) for xi in XIS}
 
 
+@pytest.fixture(scope="module")
+def compiled():
+    """The compiled cvxpy step problems of the sliding task, shared by this module's sweeps
+    (xi and rho are numbers in the steps, not structure: every curve reuses them)."""
+    from acmpc_lib.mpc import CompiledSteps
+
+    return CompiledSteps()
+
+
 @pytest.mark.parametrize("xi,rho", NOT_IN_CHAPTER_6)
-def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, xi, rho):
+def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, compiled, xi, rho):
     """The plan is a fixed point of every step QP, also where V_{t+H} is indefinite and had
     to be projected (re-centred at the plan): shooting with H = 1 .. 50 reproduces the
     direct optimum (to the interior-point solver's precision)."""
@@ -97,8 +106,8 @@ def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, xi, rho)
     res = plans[xi]
     ctg = build_cost_to_go(res.problem, res.plan)
     assert any(ctg.eigvals(t)[0] < 0 for t in range(ctg.T)), "needs a projected V_t"
-    curve = shoot_task(res, ALL_HORIZONS, rho=rho)
-    assert list(curve.Hs) == list(range(1, 51))
+    curve = shoot_task(res, ALL_HORIZONS, rho=rho, compiled=compiled)
+    assert list(curve.Hs) == list(range(1, 51)) and curve.backend == "cvxpy"
     assert np.max(np.abs(curve.relative_excess)) < 1e-6, curve.relative_excess
     dx = [np.max(np.abs(r.x - res.plan.x)) for r in curve.sweep.results]
     assert max(dx) < 1e-4, dx
