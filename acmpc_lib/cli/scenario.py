@@ -39,6 +39,8 @@ from acmpc_lib.cli.validation import (
 )
 from acmpc_lib.errors import ProblemDefinitionError
 
+#: --backend (the same names as ScenarioConfig.backend; kept here so parsing needs no solver)
+SCENARIO_BACKENDS = ("cvxpy", "clarabel", "daqp")
 TABLE_OFFSET_MAX = 1.0  # [m] the arm reaches l1 + l2 = 1 m
 TOLERANCE_MAX = 10.0  # [rad or m] wider than any distance in the arm's workspace
 
@@ -143,6 +145,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None, metavar="W",
                         help=f"the smooth seam's velocity weight beta in periods (default "
                              f"{SMOOTH_WEIGHT}); only with --seam smooth")
+    parser.add_argument("--backend", choices=SCENARIO_BACKENDS, default=None,
+                        help="the ACMPC step's QP back-end: cvxpy (default, the cvxpy + "
+                             "Clarabel teaching path, each step structure compiled once per "
+                             "process), clarabel (the direct QP) or daqp (the fast path)")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
                              "extension of thesis 6.2) beside 'acmpc'")
@@ -250,6 +256,11 @@ def _check_used(args: argparse.Namespace, controllers: dict[str, int | None],
             f"--pid-omega sets the PIDs' gains, but scenario {args.number} runs no PID here "
             f"({names}), so it would be ignored.", term="pid_omega",
             hint="drop --pid-omega, or run scenario 3 (--controllers pid or pid_ct).")
+    if getattr(args, "backend", None) is not None and not mpcs:
+        raise ProblemDefinitionError(
+            f"--backend chooses the MPC step's QP solver, but only PIDs run here ({names}), "
+            "so it would be ignored.", term="backend",
+            hint="drop --backend, or add an MPC controller.")
     if args.rho is not None and not mpcs:
         raise ProblemDefinitionError(
             f"--rho is the MPC's tube weight, but only PIDs run here ({names}), so it would "
@@ -282,7 +293,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                                  "tolerance_space": args.space,
                                  "table_offset": args.table_offset,
                                  "noise_sigma": args.noise_sigma, "pid_omega": args.pid_omega,
-                                 "seam": args.seam, "seam_weight": args.seam_weight}
+                                 "seam": args.seam, "seam_weight": args.seam_weight,
+                                 "backend": args.backend}
     controllers, h_override = _controllers(args)
     overrides.update(h_override)
     config = scenario_config(n, **overrides)
@@ -311,6 +323,8 @@ PARAM_REASONS = {
     "q0_sim": "the simulator starts at the plan's start",
     "disturbance_force": "this scenario has no push on the end-effector",
     "seam_weight": "the exact seam matches the next position only; it has no velocity weight",
+    "extra_cost": "no student cost term was added to the ACMPC step (ScenarioConfig.extra_cost "
+                  "is a Python function; the command line runs the library's step)",
 }
 
 
