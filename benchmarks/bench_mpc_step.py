@@ -141,6 +141,10 @@ def quick_step_benchmark(horizons=(1, 10, 50), repeats: int = 1) -> dict[str, An
             "fast_ms": [r["fast"]["median_ms"] for r in rows],
             "fast_bare_ms": [r["fast"]["bare_median_ms"] for r in rows],
             "fast_solver": "daqp",
+            "ratios": {"cvxpy_to_clarabel_bare": [r["cvxpy"]["median_ms"]
+                                                  / r["clarabel"]["bare_median_ms"]
+                                                  for r in rows],
+                       "fast_to_daqp_bare": [r["fast"]["ratio_to_bare"] for r in rows]},
             "solvers_ms": {"daqp": [r["fast"]["median_ms"] for r in rows],
                            **{s: [r["qpsolvers"][s]["median_ms"] for r in rows]
                               for s in solvers}},
