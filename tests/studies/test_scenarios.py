@@ -311,7 +311,7 @@ def test_a_students_extra_cost_reaches_every_acmpc_step_of_a_scenario(planned):
     import cvxpy as cp
 
     def pull_down(x):
-        return 2.0 * cp.sum(x[:, 1])
+        return 0.01 * cp.sum(x[:, 1])
 
     plain = run_scenario(1, {"acmpc_h2": 2}, scenario_config(1, noise_sigma=0.0), n_jobs=1)
     pulled = run_scenario(1, {"acmpc_h2": 2},

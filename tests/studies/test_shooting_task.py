@@ -31,17 +31,17 @@ def test_table_penetration_is_minus_the_height_from_kinematics(plan_result):
     assert np.allclose(table_penetration(config, q), config.table_height - y, atol=1e-14)
 
 
-def test_full_replanning_from_the_plan_reproduces_the_plan(plan_result):
+def test_full_replanning_from_the_plan_reproduces_the_plan(plan_result, compiled):
     """The plan is a KKT point of every step QP, so shooting must stay on it."""
-    curve = shoot_task(plan_result, [plan_result.config.T])
+    curve = shoot_task(plan_result, [plan_result.config.T], compiled=compiled)
     run = curve.sweep.results[0]
     assert np.max(np.abs(run.x - plan_result.plan.x)) < 1e-5
     assert curve.relative_excess[0] == pytest.approx(0.0, abs=1e-8)
     assert curve.feasible()[0]
 
 
-def test_lower_bound_check_holds_and_can_fail(plan_result):
-    curve = shoot_task(plan_result, [1, 3, 8])
+def test_lower_bound_check_holds_and_can_fail(plan_result, compiled):
+    curve = shoot_task(plan_result, [1, 3, 8], compiled=compiled)
     check = check_direct_is_lower_bound(curve)
     assert check.holds and check.cost_tol > 0
     # a feasible run cheaper than the optimum must make the check fail ...
