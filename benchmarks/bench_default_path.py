@@ -6,7 +6,8 @@ figure the median over ``--repeats`` rounds:
 
 * ``scenario3``: scenario 3 (Table 5.1: replanning, ACMPC H = 10 and 2, ACLQR, the two
   PIDs) for ``--seeds`` seeds (default 8) through :func:`acmpc_lib.studies.scenarios.run_scenario`
-  (``--n-jobs`` processes, default one per core), the plan solved once beforehand;
+  (``--n-jobs`` processes, default one per core), after one untimed run that starts the
+  worker processes and plans the task in each (both back-ends then find it planned);
 * ``sweep``: the forward-shooting sweep of Fig 5.4 (H = 1 .. 50, rho = 0, xi = 0.025)
   through :func:`acmpc_lib.studies.shooting.shooting_sweep`.
 
@@ -61,6 +62,11 @@ def run_benchmark(repeats: int = 3, seeds: int = 8, n_jobs: int | None = None,
                            "loadavg_before": list(os.getloadavg())}
     task = generate_trajectory(TaskConfig(xi=0.025))
     ctg = build_cost_to_go(task.problem, task.plan)
+    if "scenario3" in only:  # untimed: start the worker processes and plan there once
+        from acmpc_lib.studies.scenarios import run_scenario, scenario_config
+
+        run_scenario(3, {"pid": None}, scenario_config(3), seeds=max(2, n_jobs or 2),
+                     n_jobs=n_jobs)
     for name in only:
         times: dict[str, list[float]] = {b: [] for b in BACKENDS}
         for r in range(repeats):
