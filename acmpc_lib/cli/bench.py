@@ -332,12 +332,12 @@ def format_text(result: dict[str, Any]) -> None:
             if vals:
                 print(f"  {name:8s} " + " ".join("    n/a" if v is None else f"{v:7.2f}"
                                                  for v in vals))
-    if result.get("sweep_s") is not None:
-        print(f"shooting sweep: {result['sweep_s']:.2f} s")
-        ratios = step.get("ratios", {})
-        for name, vals in ratios.items():
+        print("  ratio to the bare solver:")
+        for name, vals in step.get("ratios", {}).items():
             print(f"  {name:26s} " + " ".join("    n/a" if v is None else f"{v:7.2f}"
                                                for v in vals))
+    if result.get("sweep_s") is not None:
+        print(f"shooting sweep: {result['sweep_s']:.2f} s")
     if result.get("closed_loop_realtime_factor") is not None:
         print(f"closed loop: {result['closed_loop_realtime_factor']:.2f} x real time (cvxpy); "
               f"wall time cvxpy / clarabel {result['closed_loop_cvxpy_over_clarabel']:.2f}")
