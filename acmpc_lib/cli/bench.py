@@ -12,14 +12,10 @@ a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
                      "komo_s": [...], "ratio_to_ipopt": {...}, "iterations": {...},
                      "kkt_scaled": {...}, ...},   # null entries: peer not installed
      "step": {"H": [...], "cvxpy_ms": [...], "clarabel_bare_ms": [...], "fast_ms": [...],
-              "fast_bare_ms": [...], "fast_solver": str, "solvers_ms": {NAME: [...]},
-              "ratios": {"cvxpy_to_clarabel_bare": [...], "fast_to_daqp_bare": [...]}},
+              "fast_solver": str, "solvers_ms": {NAME: [...]}},
      "sweep_s": float,                      # shooting sweep H = 1..50 at one xi
-     "closed_loop_realtime_factor": float,  # scenario 1, H = 10, cvxpy: 0.5 s / wall time
-     "closed_loop_cvxpy_over_clarabel": float,  # the same run's wall time, cvxpy / direct
+     "closed_loop_realtime_factor": float,  # scenario 1, H = 10: 0.5 s / wall time
      "nmpc_step_ms": {"H": [...], "median": [...], "p99": [...], "acmpc_median": [...]},
-     "studies": {"scenario3": {"cvxpy_s", "clarabel_s", "ratio"},   # 8 seeds, one run
-                 "sweep": {"cvxpy_s", "clarabel_s", "ratio"}},      # Fig 5.4, H = 1..50
      "skipped": {what: why}, "machine": {...}}
 
 The peers (CasADi + IPOPT, rai KOMO) are optional: ``pip install -r
@@ -40,8 +36,6 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-import numpy as np
-
 from acmpc_lib.cli.validation import (
     REPEATS_MAX,
     REPEATS_REASON,
@@ -55,7 +49,7 @@ from acmpc_lib.cli.validation import (
 NAME = "bench"
 HELP = "quick benchmarks: offline solve vs IPOPT/KOMO, one MPC step per QP solver, sweep, loop"
 
-SECTIONS = ("ocp", "step", "sweep", "closed_loop", "nmpc", "studies")
+SECTIONS = ("ocp", "step", "sweep", "closed_loop", "nmpc")
 QUICK_HORIZONS = (1, 2, 5, 10, 20, 50)
 QUICK_SWEEP_HMAX = 50
 
@@ -158,10 +152,8 @@ def _sweep(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
         return None
 
 
-def closed_loop_realtime_factor(H: int = 10, repeats: int = 1, backend: str = "cvxpy"
-                                ) -> float:
-    """``duration / wall time`` of scenario 1 (ACMPC on ``backend``, default the cvxpy +
-    Clarabel step), median.
+def closed_loop_realtime_factor(H: int = 10, repeats: int = 1) -> float:
+    """``duration / wall time`` of scenario 1 (ACMPC, direct Clarabel back-end), median.
 
     Uses the public scenario API (``acmpc_lib.studies.scenarios``) the same way as
     ``benchmarks/bench_closed_loop.py``; one untimed warm-up run first.
@@ -176,7 +168,7 @@ def closed_loop_realtime_factor(H: int = 10, repeats: int = 1, backend: str = "c
     )
 
     planned = planned_task(0.025)
-    cfg = scenario_config(1, H=H, backend=backend)
+    cfg = scenario_config(1, H=H, backend="clarabel")
     plan = planned.plan
     ctrl = make_controller("acmpc", planned, cfg)
     duration = plan.problem.T * planned.task.config.tau
@@ -188,33 +180,15 @@ def closed_loop_realtime_factor(H: int = 10, repeats: int = 1, backend: str = "c
     return duration / measure(once, repeats=repeats, warmup=1).median_s
 
 
-def _closed_loop(args: argparse.Namespace, skipped: dict[str, str]
-                 ) -> tuple[float | None, float | None]:
-    """Realtime factor on the default cvxpy path, and its wall time over the direct
-    back-end's (both measured here, alternating)."""
+def _closed_loop(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
+    mod = load_benchmark("bench_closed_loop")
+    fn = getattr(mod, "realtime_factor", None) if mod is not None else None
     try:
-        rf = {b: [] for b in ("cvxpy", "clarabel")}
-        for r in range(args.repeats):
-            for b in (("cvxpy", "clarabel") if r % 2 == 0 else ("clarabel", "cvxpy")):
-                rf[b].append(closed_loop_realtime_factor(repeats=1, backend=b))
+        return float(fn() if fn is not None else closed_loop_realtime_factor(
+            repeats=args.repeats))
     except ImportError as exc:
         skipped["closed_loop_realtime_factor"] = f"skipped: {exc}"
-        return None, None
-    cv, cl = float(np.median(rf["cvxpy"])), float(np.median(rf["clarabel"]))
-    return cv, cl / cv
-
-
-def _studies(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any] | None:
-    """Scenario 3 (8 seeds) and the Fig 5.4 shooting sweep on cvxpy vs clarabel, one run
-    each (``benchmarks/bench_default_path.py``)."""
-    mod = load_benchmark("bench_default_path")
-    fn = getattr(mod, "run_benchmark", None) if mod is not None else None
-    if fn is None:
-        skipped["studies"] = "skipped: benchmarks/bench_default_path.py not available"
         return None
-    res = fn(repeats=1, seeds=8)
-    return {name: {k: res[name][k] for k in ("cvxpy_s", "clarabel_s", "ratio")}
-            for name in ("scenario3", "sweep")}
 
 
 def _nmpc(args: argparse.Namespace) -> dict[str, Any]:
@@ -230,9 +204,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     sections = set(args.only or SECTIONS)
     skipped: dict[str, str] = {}
     result: dict[str, Any] = {"ocp": None, "ocp_scaling": None, "step": None, "sweep_s": None,
-                              "closed_loop_realtime_factor": None,
-                              "closed_loop_cvxpy_over_clarabel": None, "nmpc_step_ms": None,
-                              "studies": None}
+                              "closed_loop_realtime_factor": None, "nmpc_step_ms": None}
     if "ocp" in sections:
         result["ocp"] = _ocp(args, skipped)
         result["ocp_scaling"] = _ocp_scaling(args, skipped)
@@ -241,12 +213,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if "sweep" in sections:
         result["sweep_s"] = _sweep(args, skipped)
     if "closed_loop" in sections:
-        (result["closed_loop_realtime_factor"],
-         result["closed_loop_cvxpy_over_clarabel"]) = _closed_loop(args, skipped)
+        result["closed_loop_realtime_factor"] = _closed_loop(args, skipped)
     if "nmpc" in sections:
         result["nmpc_step_ms"] = _nmpc(args)
-    if "studies" in sections:
-        result["studies"] = _studies(args, skipped)
     explain_nulls(result, lambda path: _why_null(path, sections, skipped))
     result["skipped"] = skipped
     result["machine"] = _machine()
@@ -255,9 +224,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 #: the section of each top-level key of the result
 _SECTION_OF = {"ocp": "ocp", "ocp_scaling": "ocp", "step": "step", "sweep_s": "sweep",
-               "closed_loop_realtime_factor": "closed_loop",
-               "closed_loop_cvxpy_over_clarabel": "closed_loop", "nmpc_step_ms": "nmpc",
-               "studies": "studies"}
+               "closed_loop_realtime_factor": "closed_loop", "nmpc_step_ms": "nmpc"}
 
 
 def _why_null(path: str, sections: set[str], skipped: dict[str, str]) -> str:
@@ -332,20 +299,10 @@ def format_text(result: dict[str, Any]) -> None:
             if vals:
                 print(f"  {name:8s} " + " ".join("    n/a" if v is None else f"{v:7.2f}"
                                                  for v in vals))
-        print("  ratio to the bare solver:")
-        for name, vals in step.get("ratios", {}).items():
-            print(f"  {name:26s} " + " ".join("    n/a" if v is None else f"{v:7.2f}"
-                                               for v in vals))
     if result.get("sweep_s") is not None:
         print(f"shooting sweep: {result['sweep_s']:.2f} s")
     if result.get("closed_loop_realtime_factor") is not None:
-        print(f"closed loop: {result['closed_loop_realtime_factor']:.2f} x real time (cvxpy); "
-              f"wall time cvxpy / clarabel {result['closed_loop_cvxpy_over_clarabel']:.2f}")
-    studies = result.get("studies")
-    if studies:
-        for name, r in studies.items():
-            print(f"{name}: cvxpy {r['cvxpy_s']:.2f} s, clarabel {r['clarabel_s']:.2f} s, "
-                  f"ratio {r['ratio']:.2f}")
+        print(f"closed loop: {result['closed_loop_realtime_factor']:.2f} x real time")
     nm = result.get("nmpc_step_ms")
     if nm:
         print("one NMPC step (CasADi + IPOPT) vs ACMPC (Clarabel) [ms, median]:")

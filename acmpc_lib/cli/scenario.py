@@ -46,8 +46,6 @@ from acmpc_lib.cli.validation import (
 )
 from acmpc_lib.errors import ProblemDefinitionError
 
-#: --backend (the same names as ScenarioConfig.backend; kept here so parsing needs no solver)
-SCENARIO_BACKENDS = ("cvxpy", "clarabel", "daqp")
 TABLE_OFFSET_MAX = 1.0  # [m] the arm reaches l1 + l2 = 1 m
 TOLERANCE_MAX = 10.0  # [rad or m] wider than any distance in the arm's workspace
 
@@ -156,10 +154,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", type=robot_type, default="two-link",
                         help="two-link (default, the exact model), three-link-planar, or the "
                         "path of a URDF of a planar arm of 2 or 3 joints (pinocchio)")
-    parser.add_argument("--backend", choices=SCENARIO_BACKENDS, default=None,
-                        help="the ACMPC step's QP back-end: cvxpy (default, the cvxpy + "
-                             "Clarabel teaching path, each step structure compiled once per "
-                             "process), clarabel (the direct QP) or daqp (the fast path)")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
                              "extension of thesis 6.2) beside 'acmpc'")
@@ -292,11 +286,6 @@ def _check_used(args: argparse.Namespace, controllers: dict[str, int | None],
             f"--pid-omega sets the PIDs' gains, but scenario {args.number} runs no PID here "
             f"({names}), so it would be ignored.", term="pid_omega",
             hint="drop --pid-omega, or run scenario 3 (--controllers pid or pid_ct).")
-    if getattr(args, "backend", None) is not None and not mpcs:
-        raise ProblemDefinitionError(
-            f"--backend chooses the MPC step's QP solver, but only PIDs run here ({names}), "
-            "so it would be ignored.", term="backend",
-            hint="drop --backend, or add an MPC controller.")
     if args.rho is not None and not mpcs:
         raise ProblemDefinitionError(
             f"--rho is the MPC's tube weight, but only PIDs run here ({names}), so it would "
@@ -334,8 +323,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                                  "tolerance_space": args.space,
                                  "table_offset": args.table_offset,
                                  "noise_sigma": args.noise_sigma, "pid_omega": args.pid_omega,
-                                 "seam": args.seam, "seam_weight": args.seam_weight,
-                                 "backend": args.backend}
+                                 "seam": args.seam, "seam_weight": args.seam_weight}
     controllers, h_override = _controllers(args)
     overrides.update(h_override)
     config = scenario_config(n, **overrides)
@@ -367,8 +355,6 @@ PARAM_REASONS = {
     "q0_sim": "the simulator starts at the plan's start",
     "disturbance_force": "this scenario has no push on the end-effector",
     "seam_weight": "the exact seam matches the next position only; it has no velocity weight",
-    "extra_cost": "no student cost term was added to the ACMPC step (ScenarioConfig.extra_cost "
-                  "is a Python function; the command line runs the library's step)",
 }
 
 

@@ -23,10 +23,6 @@ from acmpc_lib.mpc.cost_to_go import MODES
 from acmpc_lib.studies.shooting_task import check_direct_is_lower_bound, shoot_task
 from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
 
-#: --backend: MPCConfig's back-ends and "daqp" (backend qpsolvers, solver daqp)
-SHOOT_BACKENDS = ("cvxpy", "clarabel", "daqp", *(b for b in BACKENDS
-                                                 if b not in ("cvxpy", "clarabel")))
-
 NAME = "shoot"
 HELP = "forward-shoot the sliding task (5.5) with the ACMPC step for several horizons H"
 
@@ -38,10 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="tube weight rho (default 0, as in the thesis's Fig 5.4)")
     parser.add_argument("--H", type=horizon_type(), nargs="+", default=[1, 2, 5, 10, 20, 50],
                         help="horizons to shoot with (default 1 2 5 10 20 50)")
-    parser.add_argument("--backend", choices=SHOOT_BACKENDS, default="cvxpy",
-                        help="the step's QP back-end: cvxpy (default, the cvxpy + Clarabel "
-                             "teaching path), clarabel (the direct QP), daqp (the fast "
-                             "path) or qpsolvers (any --solver)")
+    parser.add_argument("--backend", choices=BACKENDS, default="clarabel",
+                        help="QP back-end (default clarabel, the fast direct path)")
     parser.add_argument("--solver", type=nonempty, default=None,
                         help="qpsolvers solver for --backend qpsolvers (default daqp)")
     parser.add_argument("--cost-to-go", choices=[m for m in MODES if m != "fixed"],
@@ -74,16 +68,13 @@ def validate(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Shoot for every H; return costs, worst true table violations, direct cost, fallbacks."""
     plan_result = generate_trajectory(TaskConfig(xi=args.xi))
-    fast = args.backend == "daqp"
-    solver = ("daqp" if fast else (args.solver or "daqp") if args.backend == "qpsolvers"
-              else "clarabel")
+    solver = (args.solver or "daqp") if args.backend == "qpsolvers" else "clarabel"
     curve = shoot_task(plan_result, args.H, rho=args.rho, cost_to_go=args.cost_to_go,
                        linearization=args.linearization,
                        start=None if args.start is None else tuple(args.start),
-                       backend="qpsolvers" if fast else args.backend, solver=solver)
+                       backend=args.backend, solver=solver)
     check = check_direct_is_lower_bound(curve)
     out = curve.as_dict()
-    out["backend"] = args.backend  # "daqp" runs MPCConfig(backend="qpsolvers", solver="daqp")
     out["solver"] = solver
     out["lower_bound_holds"] = check.holds
     return out

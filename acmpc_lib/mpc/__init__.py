@@ -11,7 +11,6 @@ controller and step: cvxpy / Clarabel / DAQP / qpsolvers), :mod:`~acmpc_lib.mpc.
 (ACMPC, StepResult, MPCStats).
 """
 
-from acmpc_lib.mpc.backends import CompiledSteps
 from acmpc_lib.mpc.config import BACKENDS, LINEARIZATIONS, MPCConfig
 from acmpc_lib.mpc.controller import (
     ACMPC,
@@ -23,7 +22,7 @@ from acmpc_lib.mpc.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.mpc.step_qp import StepQP, StepStructure
 
 __all__ = [
-    "ACMPC", "BACKENDS", "CompiledSteps", "CostToGo", "LINEARIZATIONS", "MPCConfig",
-    "MPCStats", "StepQP", "StepResult", "build_cost_to_go",
+    "ACMPC", "BACKENDS", "CostToGo", "LINEARIZATIONS", "MPCConfig", "MPCStats", "StepQP",
+    "StepResult", "build_cost_to_go",
     "StepStructure", "problem_signature",
 ]

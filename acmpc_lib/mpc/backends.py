@@ -521,48 +521,6 @@ class CvxpyStep:
         return _checked(y, float(self.problem.value) + constant, status, iters, dt)
 
 
-class CompiledSteps:
-    """Compiled cvxpy step problems shared by the controllers one caller builds.
-
-    Compiling a step structure (cvxpy's ``get_problem_data``) costs 0.02-0.2 s, and a
-    controller has one structure per distinct (horizon length, active terms): 11 at
-    ``H = 10``, 50 at ``H = 50`` (the horizon shrinks near the end). A study that builds
-    many controllers of one task (horizons, seeds, scenarios) creates one ``CompiledSteps``
-    and passes it to each (``ACMPC(plan, ctg, config, compiled=steps)``), so every distinct
-    structure is compiled once and the shrinking tails are shared between horizons.
-
-    Keyed by the structure's key (the problem's structural signature, the horizon length,
-    which term is active in which slot, the terminal blocks; see
-    :func:`~acmpc_lib.mpc.controller.problem_signature`) and the student's ``extra_cost``
-    function (by identity: a new function is a new problem). What is shared is immutable
-    after compilation and independent of the numbers the Parameters held while cvxpy
-    compiled, so a controller gives the same bits whatever the object was used for before;
-    every solver object stays in the controller's own workspaces. Owned by the caller, never
-    module state. ``compiled``/``reused`` count the look-ups.
-    """
-
-    def __init__(self) -> None:
-        self._steps: dict[tuple, tuple[Any, CvxpyStep]] = {}
-        self.compiled = 0
-        self.reused = 0
-
-    def __len__(self) -> int:
-        return len(self._steps)
-
-    def step(self, structure: StepStructure, extra_cost=None, t: int | None = None
-             ) -> CvxpyStep:
-        """The compiled :class:`CvxpyStep` of ``structure`` (+ ``extra_cost``), built once."""
-        key = (structure.key, None if extra_cost is None else id(extra_cost))
-        hit = self._steps.get(key)
-        if hit is not None and hit[0] is extra_cost:
-            self.reused += 1
-            return hit[1]
-        step = CvxpyStep(structure, extra_cost, t)
-        self._steps[key] = (extra_cost, step)  # the reference keeps the id from reuse
-        self.compiled += 1
-        return step
-
-
 def _cvxpy_iterations(problem: cp.Problem) -> int | None:
     stats = problem.solver_stats
     return None if stats is None or stats.num_iters is None else int(stats.num_iters)
@@ -622,9 +580,6 @@ class CompiledMaps:
         self.Q = sp.csr_matrix(prog.q)
         self.x_cols = self._cols(prog, step.x)
         self.slack_cols = None if step.slack is None else self._cols(prog, step.slack)
-        self.y_cols = np.concatenate([self.x_cols] + ([] if self.slack_cols is None
-                                                      else [self.slack_cols]))
-        self.reduction = Reduction(self, int(data["dims"].zero))
 
     @staticmethod
     def _cols(prog, var: cp.Variable) -> np.ndarray:
@@ -645,155 +600,13 @@ class CompiledMaps:
         return qd[:-1], b, float(qd[-1])
 
 
-class Reduction:
-    """Which of cvxpy's auxiliary variables are eliminated before Clarabel sees the step.
-
-    cvxpy writes ``sum_squares(J w + c)`` as ``t^T t`` with a new variable ``t`` and the
-    equality rows ``t - J w = c`` (Clarabel's zero cone). Such a column ``e`` appears in
-    exactly one zero-cone row ``r(e)`` with a constant coefficient ``D_e`` (no Parameter in
-    it), nowhere else in ``A``, and in ``P`` only on the diagonal. Eliminating it is exact:
-    with ``K`` the kept columns, ``R`` those rows and ``O`` the other rows,
-
-        z_E = M z_K + m,   M = -D^{-1} A_RK,   m = D^{-1} b_R,
-        P' = P_KK + M^T diag(P_EE) M,   q' = q_K + M^T (P_EE m + q_E),   A' = A_OK,
-        b' = b_O,   constant' = q_E^T m + 1/2 m^T diag(P_EE) m,
-
-    the QP of the step on the columns cvxpy's own variables (and any auxiliary variable a
-    student's term needs) keep, the size of the directly assembled one. Structural only
-    (built once per compiled problem): the numbers are the workspace's. ``x`` and the
-    slacks are never eliminated (the answer is read from them).
-    """
-
-    def __init__(self, maps: CompiledMaps, zero_rows: int) -> None:
-        n, m = maps.n_var, maps.m
-        keep_cols = np.zeros(n, dtype=bool)
-        keep_cols[maps.x_cols] = True
-        if maps.slack_cols is not None:
-            keep_cols[maps.slack_cols] = True
-        a_ptr, a_idx = maps.A_indptr, maps.A_indices
-        counts = np.diff(a_ptr)
-        # P (upper pattern): columns with an off-diagonal entry, as a row or as a column
-        p_cols = np.repeat(np.arange(n), np.diff(maps.P_indptr))
-        off = maps.P_indices != p_cols
-        coupled = np.zeros(n, dtype=bool)
-        coupled[maps.P_indices[off]] = True
-        coupled[p_cols[off]] = True
-        # coefficients that are constants: their row of the parameter map is the constant
-        RA = sp.csr_matrix(maps.RA_mat)
-        single = np.diff(RA.indptr) == 1
-        first = RA.indptr[:-1][single]
-        const_only = np.zeros(len(a_idx), dtype=bool)
-        const_only[single] = RA.indices[first] == maps.constant_col
-        coef = np.zeros(len(a_idx))
-        coef[single] = RA.data[first]
-        eliminated, rows = [], []
-        used = np.zeros(m, dtype=bool)
-        for j in np.nonzero(~keep_cols & (counts == 1) & ~coupled)[0]:
-            e = a_ptr[j]
-            r = int(a_idx[e])
-            if r < zero_rows and const_only[e] and coef[e] != 0.0 and not used[r]:
-                used[r] = True
-                eliminated.append(int(j))
-                rows.append(r)
-        self.E = np.asarray(eliminated, dtype=np.int64)
-        self.R = np.asarray(rows, dtype=np.int64)
-        self.D = coef[a_ptr[self.E]]  # in Clarabel's A_c (the maps' sign)
-        keep_cols[:] = True
-        keep_cols[self.E] = False
-        self.K = np.nonzero(keep_cols)[0]
-        keep_rows = np.ones(m, dtype=bool)
-        keep_rows[self.R] = False
-        self.O = np.nonzero(keep_rows)[0]
-        self.zero_rows = zero_rows - len(self.R)
-        pos_k = np.full(n, -1)
-        pos_k[self.K] = np.arange(len(self.K))
-        pos_o = np.full(m, -1)
-        pos_o[self.O] = np.arange(len(self.O))
-        self.y_cols = pos_k[maps.y_cols]
-        # A' = A_OK: the entries of A's fixed pattern in kept rows and columns
-        a_cols = np.repeat(np.arange(n), counts)
-        self.A_keep = keep_rows[a_idx] & keep_cols[a_cols]
-        self.A_indices = pos_o[a_idx[self.A_keep]].astype(np.int64)
-        self.A_indptr = np.concatenate([[0], np.cumsum(np.bincount(
-            pos_k[a_cols[self.A_keep]], minlength=len(self.K)))]).astype(np.int64)
-        # P' pattern: structural union of P_KK and M^T M (ones: no cancellation)
-        ones = self._full_P(maps, np.ones(len(maps.P_indices)))
-        A1 = sp.csc_matrix((np.ones(len(a_idx)), a_idx, a_ptr), shape=(m, n))
-        M1 = A1[self.R][:, self.K]
-        S = sp.triu(ones[self.K][:, self.K] + (M1.T @ M1).tocsc()).tocsc()
-        S.sort_indices()
-        self.P_indices = S.indices.astype(np.int64)
-        self.P_indptr = S.indptr.astype(np.int64)
-        nk = len(self.K)
-        keys = np.repeat(np.arange(nk), np.diff(S.indptr)) * nk + S.indices
-
-        def slot(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-            """Positions in P' of upper entries (row <= col), K numbering."""
-            return np.searchsorted(keys, np.maximum(rows, cols) * nk + np.minimum(rows, cols))
-
-        # the numbers, as index maps over the data vectors (no sparse algebra per step):
-        # P_KK from P's upper data; diag(P_EE); M's entries, the K entries of the rows R
-        kk = (pos_k[maps.P_indices] >= 0) & (pos_k[p_cols] >= 0)
-        self._pkk_src = np.nonzero(kk)[0]
-        self._pkk_dst = slot(pos_k[maps.P_indices[kk]], pos_k[p_cols[kk]])
-        diag = {int(c): i for i, c in enumerate(p_cols) if maps.P_indices[i] == c}
-        self._pe_src = np.array([diag.get(int(j), -1) for j in self.E], dtype=np.int64)
-        e_of_row = np.full(m, -1)
-        e_of_row[self.R] = np.arange(len(self.R))
-        ent = np.nonzero((e_of_row[a_idx] >= 0) & (pos_k[a_cols] >= 0))[0]
-        self._ent, self._ent_e, self._ent_k = ent, e_of_row[a_idx[ent]], pos_k[a_cols[ent]]
-        pa, pb = [], []
-        for e in range(len(self.E)):  # pairs of M entries in one row: M^T diag(P_EE) M
-            mine = np.nonzero(self._ent_e == e)[0]
-            a, b = np.meshgrid(mine, mine, indexing="ij")
-            keep = self._ent_k[a] <= self._ent_k[b]
-            pa.append(a[keep])
-            pb.append(b[keep])
-        self._pair_a = np.concatenate(pa) if pa else np.zeros(0, dtype=np.int64)
-        self._pair_b = np.concatenate(pb) if pb else np.zeros(0, dtype=np.int64)
-        self._pair_dst = slot(self._ent_k[self._pair_a], self._ent_k[self._pair_b])
-        self.nnz_P = len(keys)
-
-    @staticmethod
-    def _full_P(maps: CompiledMaps, data: np.ndarray) -> sp.csc_matrix:
-        """The symmetric ``P`` from the data of its upper triangle."""
-        n = maps.n_var
-        up = sp.csc_matrix((data, maps.P_indices, maps.P_indptr), shape=(n, n))
-        return (up + sp.triu(up, k=1).T).tocsc()
-
-    def matrices(self, P_data: np.ndarray, A_data: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Data of ``P'`` (upper, fixed pattern) and ``A'`` from those of cvxpy's ``P``
-        (upper) and ``A_c``; the entries of ``M`` (at ``_ent``) and ``diag(P_EE)``."""
-        pe = np.where(self._pe_src >= 0, P_data[self._pe_src], 0.0)
-        mw = -A_data[self._ent] / self.D[self._ent_e]
-        w = pe[self._ent_e[self._pair_a]]
-        P = np.bincount(self._pkk_dst, P_data[self._pkk_src], minlength=self.nnz_P) \
-            + np.bincount(self._pair_dst, w * mw[self._pair_a] * mw[self._pair_b],
-                          minlength=self.nnz_P)
-        return P, A_data[self.A_keep], mw, pe
-
-    def linear(self, q: np.ndarray, b: np.ndarray, mw: np.ndarray, pe: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``q'``, ``b'``, ``m`` and ``q_E`` from cvxpy's ``q``, ``b_c``."""
-        m = b[self.R] / self.D
-        qE = q[self.E]
-        v = pe * m + qE
-        qK = q[self.K] + np.bincount(self._ent_k, mw * v[self._ent_e], minlength=len(self.K))
-        return qK, b[self.O], m, qE
-
-
 class CvxpyWorkspace:
     """The teaching path of one step ``t``: the cvxpy problem, solved by Clarabel.
 
     The Parameters of the structure's :class:`CvxpyStep` are the interface: a step's
     numbers are written into the parameter vector exactly where cvxpy puts each
-    Parameter's value, then :class:`CompiledMaps` turn it into Clarabel's data, from which
-    the :class:`Reduction` eliminates cvxpy's auxiliary residual variables (exactly); one
-    Clarabel solver per step is kept alive and updated.
-    ``u = [q' (n_K); b' (m_O); m (n_E); q_E (n_E); d; extra]``, affine in the parameters
-    while the matrices stay those of set-up (``linearization="plan"``); the objective
-    constant ``d + extra + q_E^T m + 1/2 m^T diag(P_EE) m`` is formed per solve.
+    Parameter's value, then :class:`CompiledMaps` turn it into Clarabel's data; one
+    Clarabel solver per step is kept alive and updated. ``u = [p; extra]``.
     """
 
     def __init__(self, step: CvxpyStep, values: list[BlockValues], q_lin: np.ndarray,
@@ -801,11 +614,10 @@ class CvxpyWorkspace:
                  options: dict[str, Any]) -> None:
         self.step = step
         self.slack_weight, self.slack_quadratic = slack_weight, slack_quadratic
-        if step.compiled is None:  # cvxpy compiles with the Parameters holding values
-            step.set_values(values, q_lin, slack_weight, slack_quadratic)
+        step.set_values(values, q_lin, slack_weight, slack_quadratic)
         maps = self.maps = step.compile()
-        red = self.reduction = maps.reduction
-        # the (column, size) of each block's parameters, to write p directly
+        s = step.structure
+        # the (column, size, shape) of each block's parameters, to write p directly
         self._c_slots = [maps.cols[C.id] for C in step.c_params]
         self._j_slots = [[maps.cols[J.id] for J in jps] for jps in step.j_params]
         self._q_slot = maps.cols[step.q_lin.id][0]
@@ -813,89 +625,69 @@ class CvxpyWorkspace:
         self._w_slots = [(maps.cols[w.id][0], v) for w, v in
                          ((step.w1, slack_weight), (step.w2, np.sqrt(slack_quadratic)))
                          if w.id in maps.cols]
-        p = self._parameters(values, q_lin)
-        P, A, self._mw, self._pe = red.matrices(*maps.matrices(p))
-        nk, no, ne = len(red.K), len(red.O), len(red.E)
-        self._sizes = (nk, no, ne)
-        u = self._reduced(p, extra)
+        u = self.vector(values, q_lin, extra)
+        p = u[:-1]
+        P, A = maps.matrices(p)
+        q, b, _ = maps.vectors(p)
+        n = maps.n_var
         self.solver = clarabel.DefaultSolver(
-            sp.csc_matrix((P, red.P_indices, red.P_indptr), shape=(nk, nk)), u[:nk],
-            sp.csc_matrix((A, red.A_indices, red.A_indptr), shape=(no, nk)), u[nk:nk + no],
-            self._cones(maps.cones, red.zero_rows), _clarabel_settings(options))
+            sp.csc_matrix((P, maps.P_indices, maps.P_indptr), shape=(n, n)), q,
+            sp.csc_matrix((A, maps.A_indices, maps.A_indptr), shape=(maps.m, n)), b,
+            maps.cones, _clarabel_settings(options))
         self._base = (P, A)  # the matrices solve_vector assumes (restored after solve_full)
         self._dirty = False
-
-    @staticmethod
-    def _cones(cones: list, zero_rows: int) -> list:
-        """cvxpy's cones with the zero cone shrunk by the eliminated rows."""
-        rest = [c for c in cones if not isinstance(c, clarabel.ZeroConeT)]
-        return ([clarabel.ZeroConeT(zero_rows)] if zero_rows else []) + rest
-
-    def _parameters(self, values: list[BlockValues], q_lin: np.ndarray) -> np.ndarray:
-        """cvxpy's parameter vector ``p``: every Parameter's value at its column
-        (Fortran order), then the constant 1."""
-        p = np.zeros(self.maps.param_size)
-        for (col, size), jslots, val in zip(self._c_slots, self._j_slots, values,
-                                            strict=True):
-            p[col:col + size] = val.c.ravel(order="F")
-            if len(jslots) == 1 and val.J.shape[0] == 1:
-                jc, js = jslots[0]
-                p[jc:jc + js] = val.J[0].ravel(order="F")
-            else:
-                for a, (jc, js) in enumerate(jslots):
-                    p[jc:jc + js] = val.J[:, a, :].ravel(order="F")
-        p[self._q_slot:self._q_slot + len(q_lin)] = q_lin
-        for col, value in self._w_slots:
-            p[col] = value
-        p[self.maps.constant_col] = 1.0
-        return p
-
-    def _reduced(self, p: np.ndarray, extra: float) -> np.ndarray:
-        q, b, d = self.maps.vectors(p)
-        qK, bO, m, qE = self.reduction.linear(q, b, self._mw, self._pe)
-        return np.concatenate([qK, bO, m, qE, [d, extra]])
+        y_cols = [maps.x_cols] + ([] if maps.slack_cols is None else [maps.slack_cols])
+        self._y_cols = np.concatenate(y_cols)
+        self._n_slack = s.n_slack
 
     def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                ) -> np.ndarray:
-        """The reduced vectors of the step (see the class docstring)."""
-        return self._reduced(self._parameters(values, q_lin), extra)
-
-    def _constant(self, u: np.ndarray) -> float:
-        nk, no, ne = self._sizes
-        m, qE = u[nk + no:nk + no + ne], u[nk + no + ne:nk + no + 2 * ne]
-        return float(u[-2] + u[-1] + qE @ m + 0.5 * m @ (self._pe * m))
+        """``[p; extra]``: every Parameter's value at its column of ``p`` (Fortran order)."""
+        u = np.zeros(self.maps.param_size + 1)
+        for (col, size), jslots, val in zip(self._c_slots, self._j_slots, values,
+                                            strict=True):
+            u[col:col + size] = val.c.ravel(order="F")
+            if len(jslots) == 1 and val.J.shape[0] == 1:
+                jc, js = jslots[0]
+                u[jc:jc + js] = val.J[0].ravel(order="F")
+            else:
+                for a, (jc, js) in enumerate(jslots):
+                    u[jc:jc + js] = val.J[:, a, :].ravel(order="F")
+        u[self._q_slot:self._q_slot + len(q_lin)] = q_lin
+        for col, value in self._w_slots:
+            u[col] = value
+        u[self.maps.constant_col] = 1.0
+        u[-1] = extra
+        return u
 
     def solve_vector(self, u: np.ndarray) -> RawSolution:
         t0 = time.perf_counter()
-        nk, no, _ = self._sizes
+        p = u[:-1]
+        q, b, d = self.maps.vectors(p)
         mats = {}
         if self._dirty:
             mats, self._dirty = {"P": self._base[0], "A": self._base[1]}, False
         try:
-            self.solver.update(q=u[:nk], b=u[nk:nk + no], **mats)
+            self.solver.update(q=q, b=b, **mats)
         except Exception as exc:  # noqa: BLE001
             return _failed(f"clarabel update raised {type(exc).__name__}: {exc}",
                            time.perf_counter() - t0)
-        return _clarabel_solve(self.solver, self.reduction.y_cols, self._constant(u), t0)
+        return _clarabel_solve(self.solver, self._y_cols, d + float(u[-1]), t0)
 
     def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                    ) -> RawSolution:
-        p = self._parameters(values, q_lin)
-        P, A, mw, pe = self.reduction.matrices(*self.maps.matrices(p))
-        base = (self._mw, self._pe)
-        self._mw, self._pe = mw, pe
-        u = self._reduced(p, extra)
-        constant = self._constant(u)
-        self._mw, self._pe = base
-        nk, no, _ = self._sizes
+        u = self.vector(values, q_lin, extra)
         t0 = time.perf_counter()
+        p = u[:-1]
+        P, A = self.maps.matrices(p)
+        q, b, d = self.maps.vectors(p)
         self._dirty = True
         try:
-            self.solver.update(P=P, q=u[:nk], A=A, b=u[nk:nk + no])
+            self.solver.update(P=P, q=q, A=A, b=b)
         except Exception as exc:  # noqa: BLE001
             return _failed(f"clarabel update raised {type(exc).__name__}: {exc}",
                            time.perf_counter() - t0)
-        return _clarabel_solve(self.solver, self.reduction.y_cols, constant, t0)
+        return _clarabel_solve(self.solver, self._y_cols, d + extra, t0)
 
 
 #: largest constant (weight, target) in a student's extra_cost term

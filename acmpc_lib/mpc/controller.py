@@ -17,10 +17,8 @@ constrained LQR, ``H = T`` complete replanning, through the same class.
 Workspaces: ``setup()`` builds, per step ``t``, the step's structure and a persistent solver
 (:mod:`acmpc_lib.mpc.backends`) owned by this controller alone, from the plan's own data;
 with ``linearization="plan"`` only the prefix-dependent vectors change per step (an affine
-map of the prefix extracted at set-up). No solver state is shared between controllers or kept
-at module level, so the same run gives the same bits whatever ran before; the compiled cvxpy
-problems (immutable) may be shared through a caller's
-:class:`~acmpc_lib.mpc.backends.CompiledSteps`.
+map of the prefix extracted at set-up). Nothing is shared between controllers or kept at
+module level, so the same run gives the same bits whatever ran before.
 
 Fallback: if the solver gives no usable answer (a non-optimal status, an exception, a NaN or
 inf answer) the controller returns the cost-to-go policy ``x_t = -E_t^{-1} (C_t^T z + e_t)``
@@ -54,7 +52,7 @@ from acmpc_lib.komo.problem import KOMOProblem
 from acmpc_lib.komo.terms import Term, TermKind
 from acmpc_lib.mpc.backends import (
     ClarabelWorkspace,
-    CompiledSteps,
+    CvxpyStep,
     CvxpyWorkspace,
     DaqpWorkspace,
     QpsolversWorkspace,
@@ -242,20 +240,10 @@ class ACMPC:
         separator constraints ``A z = b``).
     config: an :class:`MPCConfig`; keyword ``overrides`` replace its fields (or build one:
         ``ACMPC(plan, ctg, H=5, rho=1.0)``).
-    compiled: a :class:`~acmpc_lib.mpc.backends.CompiledSteps` owned by the caller and
-        shared by the controllers it builds (``backend="cvxpy"``): each distinct step
-        structure is then compiled once for all of them. ``None``: the controller compiles
-        its own structures.
     """
 
     def __init__(self, plan: Plan, cost_to_go: CostToGo, config: MPCConfig | None = None,
-                 *, compiled: CompiledSteps | None = None, **overrides: Any) -> None:
-        if compiled is not None and not isinstance(compiled, CompiledSteps):
-            raise ProblemDefinitionError(
-                f"compiled must be a CompiledSteps, got {type(compiled).__name__}.",
-                term="compiled", hint="steps = CompiledSteps(); ACMPC(plan, ctg, config, "
-                "compiled=steps) for every controller that shares it, or leave it out.")
-        self.compiled = compiled
+                 **overrides: Any) -> None:
         if config is None:
             if "H" not in overrides:
                 raise ProblemDefinitionError("no horizon given.", term="H",
@@ -339,7 +327,7 @@ class ACMPC:
         depend on what this or any other controller solved before.
         """
         k, n, kn = self.k, self.n, self.k * self.n
-        self._cvxpy_steps = self.compiled if self.compiled is not None else CompiledSteps()
+        self._cvxpy_steps: dict[tuple, CvxpyStep] = {}
         self._affine = self.config.linearization == "plan"
         self._work, self._u0, self._U = [], [], []
         ext = self._ext_plan
@@ -367,7 +355,11 @@ class ACMPC:
         args = (values, q_lin, extra, self.slack_weight, cfg.slack_quadratic,
                 self._solver_options)
         if cfg.backend == "cvxpy":
-            return CvxpyWorkspace(self._cvxpy_steps.step(structure, cfg.extra_cost, t), *args)
+            step = self._cvxpy_steps.get(structure.key)
+            if step is None:
+                step = self._cvxpy_steps[structure.key] = CvxpyStep(structure,
+                                                                    cfg.extra_cost, t)
+            return CvxpyWorkspace(step, *args)
         if cfg.backend == "clarabel":
             return ClarabelWorkspace(structure, *args)
         if cfg.solver == "daqp":

@@ -12,9 +12,8 @@ It records everything a plot or metric needs in a :class:`ClosedLoopResult`.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -36,9 +35,6 @@ from acmpc_lib.studies.metrics import (
     torque_stats,
     tracking_error,
 )
-
-if TYPE_CHECKING:
-    from acmpc_lib.mpc.backends import CompiledSteps
 
 
 @dataclass
@@ -190,8 +186,6 @@ PID_SCHEDULES: dict[str, str] = {"pid": "diagonal", "pid_ct": "computed_torque"}
 SCENARIO3_CONTROLLERS: dict[str, int | None] = {
     "replanning": 50, "acmpc_h10": 10, "acmpc_h2": 2, "aclqr": 1, "pid": None,
     "pid_ct": None}
-#: Back-ends of the ACMPC step a scenario can use (``"daqp"``: MPCConfig's qpsolvers + daqp).
-SCENARIO_BACKENDS: tuple[str, ...] = ("cvxpy", "clarabel", "daqp")
 #: Horizons of scenario 2 (Fig 5.7).
 SCENARIO2_HORIZONS: tuple[int, ...] = (1, 2, 5, 10, 20, 50)
 
@@ -215,12 +209,7 @@ class ScenarioConfig:
     clamp_contact: clamp the contact force at zero (``False``: the thesis's raw force).
     tolerance: tolerance band for ``t_b`` [rad in joint space, m in end-effector space].
     tolerance_space: ``"joint"`` or ``"ee"``.
-    backend: the ACMPC step's back-end: ``"cvxpy"`` (default: the cvxpy + Clarabel
-        teaching path of :class:`acmpc_lib.mpc.MPCConfig`, each step structure compiled once
-        per run and shared by its controllers), ``"clarabel"`` (the directly assembled QP)
-        or ``"daqp"`` (the DAQP fast path).
-    extra_cost: a student's cvxpy cost term ``x -> expression`` added to every ACMPC step
-        (:attr:`acmpc_lib.mpc.MPCConfig.extra_cost`; needs ``backend="cvxpy"``), or ``None``.
+    backend: ACMPC QP backend (see :class:`acmpc_lib.mpc.MPCConfig`).
     pid_omega: natural frequency of the PID's error dynamics [rad/s].
     seam: the controllers' seam mode, ``"smooth"`` or ``"exact"``
         (:class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam`).
@@ -238,22 +227,12 @@ class ScenarioConfig:
     clamp_contact: bool = False
     tolerance: float = 0.05
     tolerance_space: str = "joint"
-    backend: str = "cvxpy"
+    backend: str = "clarabel"
     pid_omega: float = 2 * np.pi * 5.0
     seam: str = "smooth"
     seam_weight: float = SMOOTH_WEIGHT
-    extra_cost: Callable[[Any], Any] | None = None
 
     def __post_init__(self) -> None:
-        if self.backend not in SCENARIO_BACKENDS:
-            raise ProblemDefinitionError(
-                f"backend must be one of {SCENARIO_BACKENDS}, got {self.backend!r}.",
-                term="backend", hint="'cvxpy' (default, the teaching path), 'clarabel' (the "
-                "direct QP) or 'daqp' (the fast path).")
-        if self.extra_cost is not None and self.backend != "cvxpy":
-            raise ProblemDefinitionError(
-                f"a cvxpy extra_cost needs backend='cvxpy', got {self.backend!r}.",
-                term="extra_cost", hint="use backend='cvxpy' (the default).")
         for name in ("xi", "H", "rho", "noise_sigma", "table_offset", "tolerance", "pid_omega"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
@@ -286,14 +265,10 @@ class ScenarioConfig:
         return self.disturbance_window[0] if self.disturbance_force is not None else 0.0
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain dict of the parameters (for the CLI's ``params``); ``extra_cost`` by name."""
+        """Plain dict of the parameters (for the CLI's ``params``)."""
         from dataclasses import asdict
 
-        out = asdict(self)
-        if self.extra_cost is not None:
-            out["extra_cost"] = getattr(self.extra_cost, "__name__",
-                                        type(self.extra_cost).__name__)
-        return out
+        return asdict(self)
 
 
 @dataclass
@@ -362,14 +337,11 @@ def psd_cost_to_go(ctg):
 
 
 def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
-                    horizon: int | None = None, compiled: CompiledSteps | None = None
-                    ) -> Controller:
+                    horizon: int | None = None) -> Controller:
     """Build the controller called ``name`` (``pid``, ``pid_ct``, ``acmpc``, ``acmpc_h<H>``,
     ``acmpc_exact_h<H>``, ``nmpc_h<H>``, ``aclqr``, ``replanning``, ``acmpc_extended``) for
     a planned task; ``horizon`` overrides the name's ``H``. Every controller sees the plant
-    through :func:`make_seam`. ``compiled``: the caller's
-    :class:`~acmpc_lib.mpc.backends.CompiledSteps`, shared by the controllers it builds
-    (cvxpy back-end; ``None``: the controller compiles its own step structures).
+    through :func:`make_seam`.
     """
     arm = planned.task.config.arm
     tau = planned.task.config.tau
@@ -384,7 +356,7 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
     elif name == "acmpc_extended":  # ACMPC + the sliding extension (thesis 6.2)
         from acmpc_lib.controllers.sliding_extension import SlidingExtension
 
-        inner = make_controller("acmpc", planned, config, horizon, compiled)
+        inner = make_controller("acmpc", planned, config, horizon)
         c = planned.task.config
         ctrl = SlidingExtension(inner, arm, plan.x, plan.problem.prefix, c.table_height, tau)
     else:
@@ -392,23 +364,19 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         from acmpc_lib.controllers.acmpc_controller import ACMPCController
         from acmpc_lib.mpc import ACMPC, MPCConfig
 
-        fast = config.backend == "daqp"
         mpc_config = MPCConfig(H=check_horizon(name, H, plan.problem.T), rho=config.rho,
-                               backend="qpsolvers" if fast else config.backend,
-                               solver="daqp" if fast else "clarabel",
-                               extra_cost=config.extra_cost)
+                               backend=config.backend)
         if name.startswith("nmpc_h"):  # nonlinear MPC, same step problem (chapter 11)
             from acmpc_lib.mpc.nmpc import NMPC, sliding_symbolic
 
             mpc = NMPC(plan, planned.cost_to_go, mpc_config,
-                       symbolic=sliding_symbolic(planned.task.config), compiled=compiled)
+                       symbolic=sliding_symbolic(planned.task.config))
         elif name.startswith("acmpc_exact_h"):  # equality-constrained cost-to-go
             from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 
-            mpc = ACMPC(plan, build_cost_to_go(plan.problem, plan, mode="exact"), mpc_config,
-                        compiled=compiled)
+            mpc = ACMPC(plan, build_cost_to_go(plan.problem, plan, mode="exact"), mpc_config)
         else:
-            mpc = ACMPC(plan, planned.cost_to_go, mpc_config, compiled=compiled)
+            mpc = ACMPC(plan, planned.cost_to_go, mpc_config)
         ctrl = ACMPCController(mpc, arm, tau, name=name, seam=make_seam(planned, config))
     ctrl.setup()
     return ctrl
@@ -423,11 +391,9 @@ def executable_reference(planned: PlannedTask, config: ScenarioConfig) -> Closed
     the smooth seam that copy lags the plan after the start from rest and never catches up
     (about 2.3 % above the plan's cost, noise-free), while the LQR pulls the arm back onto the
     plan (under 2 %, as ``tests/studies/test_smooth_loop.py`` checks for both PIDs). With the
-    exact seam both are the plan itself. The LQR steps are the direct Clarabel QP (the same
-    answer as the cvxpy path to round-off, without compiling it) and carry no student
-    ``extra_cost``: the PIDs' reference is the plan's, whatever the ACMPC step is given."""
+    exact seam both are the plan itself."""
     nominal = replace(config, noise_sigma=0.0, disturbance_force=None, table_offset=0.0,
-                      q0_sim=None, backend="clarabel", extra_cost=None)
+                      q0_sim=None)
     from acmpc_lib.arm.contact import TableContact
     from acmpc_lib.arm.simulator import Simulator
 
@@ -655,72 +621,41 @@ def summarize(metrics: list[Metrics]) -> dict[str, Any]:
     return out
 
 
-def _run_chunk(items: list[tuple[str, int | None, list[int]]], config: ScenarioConfig,
-               scenario: int, compiled: CompiledSteps | None = None,
-               planned: PlannedTask | None = None
-               ) -> list[tuple[list[ClosedLoopResult], list[Metrics], dict[int, str]]]:
-    """Worker: for each ``(controller, horizon, seeds)`` set the controller up once and run
-    it for its seeds (on ``planned``, or on this process's :func:`planned_task` of
-    ``config.xi``); the controllers of a chunk share one
-    :class:`~acmpc_lib.mpc.backends.CompiledSteps` (each step structure compiled once):
-    ``compiled`` (the caller's, in this process) or a new one."""
-    from acmpc_lib.mpc import CompiledSteps
-
+def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: list[int],
+               scenario: int, planned: PlannedTask | None = None
+               ) -> tuple[list[ClosedLoopResult], list[Metrics]]:
+    """Worker: set one controller up once and run it for several seeds (on ``planned``, or
+    on this process's :func:`planned_task` of ``config.xi``)."""
     planned = planned_task(config.xi) if planned is None else planned
-    compiled = CompiledSteps() if compiled is None else compiled
+    ctrl = make_controller(name, planned, config, horizon)
+    runs, metrics, failures = [], [], {}
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
-    out = []
-    for name, horizon, seeds in items:
-        ctrl = make_controller(name, planned, config, horizon, compiled)
-        runs, metrics, failures = [], [], {}
-        for seed in seeds:
-            try:  # one diverging seed must not take the others with it (issue 17.4)
-                sim = make_simulator(planned, config, seed)
-                res = run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix,
-                                      q0=q0, info={"seed": seed, "scenario": scenario})
-                m = evaluate(res, planned, config)
-            except ACMPCError as exc:
-                failures[seed] = f"{type(exc).__name__}: {exc}"
-                continue
-            runs.append(res)
-            metrics.append(m)
-        out.append((runs, metrics, failures))
-    return out
-
-
-def chunk_runs(controllers: dict[str, int | None], seeds: list[int], chunks: int
-               ) -> list[list[tuple[str, int | None, list[int]]]]:
-    """Split the runs (controller x seed) into at most ``chunks`` jobs.
-
-    With at least as many seeds as chunks, chunk ``c`` runs every controller for the seeds
-    ``seeds[c::chunks]``; with fewer seeds, the controllers are dealt round-robin to the
-    chunks, each with every seed. A chunk's controllers share their compiled step problems.
-    """
-    chunks = max(1, min(int(chunks), len(controllers) * len(seeds)))
-    names = list(controllers.items())
-    if len(seeds) >= chunks:
-        parts = [[(n, h, seeds[c::chunks]) for n, h in names] for c in range(chunks)]
-    else:
-        parts = [[(n, h, list(seeds)) for n, h in names[c::chunks]] for c in range(chunks)]
-    return [p for p in parts if p]
+    for seed in seeds:
+        try:  # one diverging seed must not take the others with it (issue 17.4)
+            sim = make_simulator(planned, config, seed)
+            res = run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix, q0=q0,
+                                  info={"seed": seed, "scenario": scenario})
+            m = evaluate(res, planned, config)
+        except ACMPCError as exc:
+            failures[seed] = f"{type(exc).__name__}: {exc}"
+            continue
+        runs.append(res)
+        metrics.append(m)
+    return runs, metrics, failures
 
 
 def run_scenario(scenario: int, controllers: dict[str, int | None], config: ScenarioConfig,
                  *, seed: int = 0, seeds: int = 1, n_jobs: int | None = None,
                  scheduler: Any = None, connect_timeout_s: float | None = None,
-                 compiled: CompiledSteps | None = None,
                  planned: PlannedTask | None = None) -> ScenarioRun:
     """Run every controller for seeds ``seed .. seed + seeds - 1``.
 
     ``controllers``: ``{name: horizon or None}``. With ``n_jobs > 1`` (default: one job
     per core when there is more than one run) the runs go to parallel processes
-    (joblib/loky, :func:`chunk_runs`); each process plans once, sets each controller up once
-    and compiles each step structure once. With ``scheduler`` (a Dask scheduler address or
-    client) the same jobs run on that cluster (:func:`acmpc_lib.studies.sweep.run_jobs`,
-    ``connect_timeout_s`` its deadline for the scheduler's answer); results are identical
-    either way. ``compiled``: a :class:`~acmpc_lib.mpc.backends.CompiledSteps` of the
-    caller's, shared with other runs of this process (``n_jobs=1`` only: other processes
-    compile their own).
+    (joblib/loky); each process plans once and sets each controller up once. With
+    ``scheduler`` (a Dask scheduler address or client) the same jobs run on that cluster
+    (:func:`acmpc_lib.studies.sweep.run_jobs`, ``connect_timeout_s`` its deadline for the
+    scheduler's answer); results are identical either way.
 
     ``planned``: the offline part to run on (:func:`plan_task`: another arm or task; it is
     sent to the workers); default :func:`planned_task` of ``config.xi`` (the two-link task).
@@ -728,11 +663,6 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     """
     if int(seeds) < 1:
         raise ProblemDefinitionError(f"need at least one seed, got {seeds}.", term="seeds")
-    if compiled is not None and (n_jobs != 1 or scheduler is not None):
-        raise ProblemDefinitionError(
-            "compiled is shared within this process; with n_jobs != 1 or a scheduler every "
-            "job compiles its own, so it would be ignored.", term="compiled",
-            hint="pass n_jobs=1 (and no scheduler), or drop compiled.")
     seed_list = [int(seed) + i for i in range(int(seeds))]
     shipped = planned  # None: each worker plans (and caches) the default task itself
     if planned is None:
@@ -742,27 +672,32 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
             f"the planned task has xi = {planned.task.config.xi:g} but the scenario asks for "
             f"xi = {config.xi:g}.", term="xi", hint="plan with the scenario's xi, or set the "
             "scenario's xi to the plan's.")
+    jobs = []
     if n_jobs is None:
         import os
 
         n_jobs = min(os.cpu_count() or 1, len(controllers) * len(seed_list))
-    jobs = chunk_runs(controllers, seed_list, n_jobs)
+    chunks = max(1, min(len(seed_list), int(n_jobs)))
+    for name, horizon in controllers.items():
+        for c in range(chunks):
+            part = seed_list[c::chunks]
+            if part:
+                jobs.append((name, horizon, part))
     from acmpc_lib.studies.sweep import run_jobs
 
-    outs = run_jobs(_run_chunk, [(items, config, scenario, compiled, shipped)
-                                 for items in jobs],
+    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, shipped)
+                                 for name, h, part in jobs],
                     n_jobs=n_jobs, scheduler=scheduler,
                     **({} if connect_timeout_s is None else
                        {"connect_timeout_s": connect_timeout_s}))
     runs: dict[str, list[ClosedLoopResult]] = {name: [] for name in controllers}
     metrics: dict[str, list[Metrics]] = {name: [] for name in controllers}
     failures: dict[str, dict[int, str]] = {}
-    for items, out in zip(jobs, outs, strict=True):
-        for (name, _, _), (r, m, f) in zip(items, out, strict=True):
-            runs[name].extend(r)
-            metrics[name].extend(m)
-            if f:
-                failures.setdefault(name, {}).update(f)
+    for (name, _, _), (r, m, f) in zip(jobs, outs, strict=True):
+        runs[name].extend(r)
+        metrics[name].extend(m)
+        if f:
+            failures.setdefault(name, {}).update(f)
     if failures and not any(runs.values()):  # nothing succeeded: that is the answer
         name = next(iter(failures))
         seed0 = min(failures[name])

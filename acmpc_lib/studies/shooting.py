@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from acmpc_lib.errors import ProblemDefinitionError
-from acmpc_lib.mpc import ACMPC, CompiledSteps, MPCConfig, MPCStats
+from acmpc_lib.mpc import ACMPC, MPCConfig, MPCStats
 from acmpc_lib.mpc.cost_to_go import CostToGo
 from acmpc_lib.solvers.plan import Plan
 
@@ -103,49 +103,34 @@ class ShootingSweep:
                 "fallbacks": self.fallbacks.tolist(), "plan_cost": self.plan_cost}
 
 
-def _shoot_chunk(plan: Plan, cost_to_go: CostToGo, configs: list[MPCConfig],
-                 prefix: np.ndarray | None, compiled: CompiledSteps | None = None
-                 ) -> list[ShootingResult]:
-    """Shoot every config; the controllers share one :class:`CompiledSteps`."""
-    compiled = CompiledSteps() if compiled is None else compiled
-    return [forward_shoot(ACMPC(plan, cost_to_go, c, compiled=compiled), prefix)
-            for c in configs]
+def _shoot_one(plan: Plan, cost_to_go: CostToGo, config: MPCConfig,
+               prefix: np.ndarray | None) -> ShootingResult:
+    return forward_shoot(ACMPC(plan, cost_to_go, config), prefix)
 
 
 def shooting_sweep(plan: Plan, cost_to_go: CostToGo, Hs: Iterable[int], rho: float = 0.0, *,
                    prefix: np.ndarray | None = None, n_jobs: int = 1,
-                   compiled: CompiledSteps | None = None, **config: Any) -> ShootingSweep:
+                   **config: Any) -> ShootingSweep:
     """Forward-shoot for every horizon in ``Hs`` (chapter 6 / Fig. 5.4).
 
     ``rho`` is the tube weight (the thesis neglects it in 5.2.3: default 0). Other keyword
-    arguments go to :class:`MPCConfig` (default back-end: the cvxpy + Clarabel teaching
-    path; ``extra_cost`` adds a student's term to every step). The controllers share one
-    :class:`~acmpc_lib.mpc.backends.CompiledSteps`, so every step structure is compiled
-    once and the horizons reuse each other's shrinking tails; pass ``compiled`` to share it
-    with other sweeps of the same task (one process). ``n_jobs > 1`` splits the horizons
-    into that many joblib jobs, each with its own compiled problems (results identical).
+    arguments go to :class:`MPCConfig`; the default back-end here is the fast direct
+    ``"clarabel"`` path (same QP as the cvxpy teaching path). Step structures are cached and
+    shared, so the horizons reuse each other's tail problems. ``n_jobs > 1`` runs horizons
+    in parallel with joblib (each worker builds its own caches).
     """
     Hs = np.asarray(list(Hs), dtype=int)
     if Hs.size == 0:
         raise ProblemDefinitionError("no horizons given.", term="Hs", hint="e.g. range(1, 51).")
-    if compiled is not None and n_jobs != 1:
-        raise ProblemDefinitionError(
-            "compiled is shared within one process; with n_jobs > 1 each job compiles its "
-            "own, so it would be ignored.", term="compiled",
-            hint="drop compiled, or use n_jobs=1.")
-    config.setdefault("backend", "cvxpy")
+    config.setdefault("backend", "clarabel")
     configs = [MPCConfig(H=int(H), rho=rho, **config) for H in Hs]
     if n_jobs == 1:
-        results = _shoot_chunk(plan, cost_to_go, configs, prefix, compiled)
+        results = [_shoot_one(plan, cost_to_go, c, prefix) for c in configs]
     else:
         from joblib import Parallel, delayed
 
-        parts = [configs[i::n_jobs] for i in range(min(n_jobs, len(configs)))]
-        outs = Parallel(n_jobs=n_jobs)(delayed(_shoot_chunk)(plan, cost_to_go, part, prefix)
-                                       for part in parts)
-        results = [None] * len(configs)
-        for i, out in enumerate(outs):
-            results[i::len(parts)] = out
+        results = Parallel(n_jobs=n_jobs)(delayed(_shoot_one)(plan, cost_to_go, c, prefix)
+                                          for c in configs)
     return ShootingSweep(Hs, np.array([r.cost for r in results]),
                          np.array([r.max_constraint_violation for r in results]),
                          np.array([r.fallbacks for r in results]), float(plan.cost), results)

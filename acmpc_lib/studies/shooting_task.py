@@ -122,7 +122,7 @@ class ShootingCurve:
 def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, *,
                rho: float = 0.0, cost_to_go: str = "penalised", linearization: str = "plan",
                start: tuple[float, float] | None = None,
-               direct: TrajectoryResult | None = None, backend: str = "cvxpy",
+               direct: TrajectoryResult | None = None, backend: str = "clarabel",
                solver: str = "clarabel", label: str | None = None,
                **mpc_options: Any) -> ShootingCurve:
     """Forward-shoot the sliding task for every horizon in ``Hs`` and score each run.
@@ -139,11 +139,9 @@ def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, 
     start: ``(q1, q2)`` [rad] to start from at rest; default the plan's own start.
     direct: the direct solution from ``start`` (solved here with the multistart if not
         given and ``start`` differs from the plan's).
-    backend, solver: QP back-end (default the cvxpy + Clarabel teaching path; ``"clarabel"``
-        the direct QP) and the qpsolvers solver name for ``backend="qpsolvers"``.
-    mpc_options: further :class:`~acmpc_lib.mpc.MPCConfig` fields (e.g. ``extra_cost``), or
-        ``compiled`` (a :class:`~acmpc_lib.mpc.backends.CompiledSteps` shared with other
-        curves of the same task).
+    backend, solver: QP back-end (default the fast direct Clarabel path) and the
+        qpsolvers solver name for ``backend="qpsolvers"``.
+    mpc_options: further :class:`~acmpc_lib.mpc.MPCConfig` fields.
     """
     if cost_to_go not in MODES:
         raise ProblemDefinitionError(f"unknown cost-to-go mode {cost_to_go!r}.",

@@ -198,18 +198,9 @@ class SweepRow:
     metrics: dict[str, float]
 
 
-def _scenario_group(jobs: list[tuple]) -> list[list[SweepRow]]:
-    """Worker: several :func:`scenario_jobs` jobs whose controllers share one
-    :class:`~acmpc_lib.mpc.backends.CompiledSteps` (each step structure compiled once)."""
-    from acmpc_lib.mpc import CompiledSteps
-
-    compiled = CompiledSteps()
-    return [_scenario_chunk(*job, compiled=compiled) for job in jobs]
-
-
 def _scenario_chunk(scenario: int, controller: str, H: int, table_offset: float,
-                    seeds: tuple[int, ...], overrides: tuple[tuple[str, Any], ...],
-                    compiled: Any = None) -> list[SweepRow]:
+                    seeds: tuple[int, ...], overrides: tuple[tuple[str, Any], ...]
+                    ) -> list[SweepRow]:
     """Worker: one controller set up once, run for several seeds on one table offset."""
     from acmpc_lib.studies.scenarios import (
         evaluate,
@@ -222,7 +213,7 @@ def _scenario_chunk(scenario: int, controller: str, H: int, table_offset: float,
 
     config = scenario_config(scenario, table_offset=table_offset, H=H, **dict(overrides))
     planned = planned_task(config.xi)
-    ctrl = make_controller(controller, planned, config, H, compiled)
+    ctrl = make_controller(controller, planned, config, H)
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
     rows = []
     for seed in seeds:
@@ -259,23 +250,9 @@ def scenario_sweep(scenario: int, *, offsets: Iterable[float] = (0.0,),
     """Closed-loop runs of ``scenario`` for every (table offset, H, seed), in that order.
 
     ``overrides`` are further :class:`~acmpc_lib.studies.scenarios.ScenarioConfig` fields
-    (e.g. ``rho=2.0``). Runs go through :func:`run_jobs` (``n_jobs`` / ``scheduler``):
-    the jobs are dealt round-robin to ``n_jobs`` groups (default one per core; on a
-    scheduler, twice the jobs' count of cores here), each group's controllers sharing their
-    compiled step problems.
+    (e.g. ``rho=2.0``). Runs go through :func:`run_jobs` (``n_jobs`` / ``scheduler``).
     """
-    import os
-
     jobs = scenario_jobs(scenario, offsets=offsets, seeds=seeds, horizons=horizons,
                          controller=controller, seeds_per_job=seeds_per_job, **overrides)
-    wanted = n_jobs if isinstance(n_jobs, int) and not isinstance(n_jobs, bool) else 1
-    if n_jobs is None:
-        wanted = (os.cpu_count() or 1) * (2 if scheduler is not None else 1)
-    groups = max(1, min(len(jobs), wanted))  # a bad n_jobs is run_jobs' to reject
-    parts = [jobs[g::groups] for g in range(groups)]
-    outs = run_jobs(_scenario_group, [(part,) for part in parts], n_jobs=n_jobs,
-                    scheduler=scheduler)
-    ordered: list[list[SweepRow]] = [[] for _ in jobs]
-    for g, out in enumerate(outs):
-        ordered[g::groups] = out
-    return [row for rows in ordered for row in rows]
+    return [row for rows in run_jobs(_scenario_chunk, jobs, n_jobs=n_jobs,
+                                     scheduler=scheduler) for row in rows]

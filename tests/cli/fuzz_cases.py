@@ -225,7 +225,6 @@ OPTIONS: list[Opt] = [
     opt("scenario", "--rho", FLOAT, ok={"zero", "tiny"}),
     opt("scenario", "--tolerance", FLOAT, ok={"tiny"}),
     opt("scenario", "--space", CHOICE),
-    opt("scenario", "--backend", CHOICE | {"qpsolvers": ["qpsolvers"]}),
     opt("scenario", "--controllers", CSV_INT, extra={"known": (["acmpc"], True),
                                                      "named": (["pid"], True),
                                                      "unknown": (["pidd"], False)}),

@@ -43,7 +43,6 @@ def test_horizon_helpers():
     (["1", "--H", "5", "--controllers", "acmpc_h10"], "--H 5"),
     (["2", "--H", "5", "10", "--controllers", "acmpc_h10"], "--H 5"),
     (["1", "--jobs", "1", "--scheduler", "127.0.0.1:1"], "--jobs"),
-    (["3", "--controllers", "pid", "--backend", "clarabel"], "--backend"),
 ])
 def test_an_option_the_selection_would_ignore_is_rejected_with_why(argv, word, capsys):
     err = _error(argv, capsys)
@@ -85,15 +84,3 @@ def test_any_scenario_runs_the_named_controllers_noise_free(capsys):
     assert set(ctrl) == {"aclqr", "pid"}
     assert ctrl["pid"]["cost"] == pytest.approx(ctrl["aclqr"]["cost"], rel=1e-9)
     assert ctrl["pid"]["cost"] <= 1.02 * out["plan_cost"]
-
-def test_backend_names_match_the_library_and_bad_ones_are_named():
-    """--backend offers exactly ScenarioConfig's back-ends (default cvxpy, the teaching
-    path); a wrong name or an extra_cost off the cvxpy path is refused with its term."""
-    from acmpc_lib.cli.scenario import SCENARIO_BACKENDS as CLI_BACKENDS
-    from acmpc_lib.studies.scenarios import SCENARIO_BACKENDS, ScenarioConfig
-
-    assert CLI_BACKENDS == SCENARIO_BACKENDS and ScenarioConfig().backend == "cvxpy"
-    with pytest.raises(ProblemDefinitionError, match="backend must be one of"):
-        ScenarioConfig(backend="qpsolvers")
-    with pytest.raises(ProblemDefinitionError, match="extra_cost needs backend='cvxpy'"):
-        ScenarioConfig(backend="daqp", extra_cost=lambda x: x)

@@ -39,10 +39,9 @@ def test_json_shape_and_direct_cost(capsys, plan_result):
 
 
 def test_cost_and_violation_match_an_independent_shooting(capsys, plan_result):
-    """The CLI (its default, the cvxpy step) against forward_shoot through qpsolvers/DAQP,
-    scored here with the problem's objective and the robot's kinematics."""
+    """The CLI (direct Clarabel) against forward_shoot through qpsolvers/DAQP, scored here
+    with the problem's objective and the robot's kinematics."""
     out = _run(capsys, "--xi", "0", "--rho", "1", "--H", "3", "10")
-    assert out["backend"] == "cvxpy"
     ctg = build_cost_to_go(plan_result.problem, plan_result.plan)
     config = plan_result.config
     for H, cost, viol in zip(out["H"], out["cost"], out["max_table_violation"], strict=True):
@@ -54,9 +53,7 @@ def test_cost_and_violation_match_an_independent_shooting(capsys, plan_result):
 
 
 def test_feasible_runs_never_beat_the_direct_optimum(capsys):
-    # a property of the step QP, not of its back-end: the direct one spares compiling H = 50's
-    # 50 structures (the cvxpy default is the other tests')
-    out = _run(capsys, "--xi", "0.025", "--H", "1", "4", "50", "--backend", "clarabel")
+    out = _run(capsys, "--xi", "0.025", "--H", "1", "4", "50")
     cost, direct = np.array(out["cost"]), out["direct_cost"]
     feasible = np.array(out["feasible"])
     assert out["lower_bound_holds"]
@@ -82,10 +79,3 @@ def test_a_horizon_listed_twice_is_refused_not_run_twice(capsys):
     assert main(["shoot", "--H", "5", "10", "5", "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "[5] more than once" in err[0]
-
-
-def test_backend_daqp_is_the_fast_path_and_reported_by_its_name(capsys):
-    out = _run(capsys, "--xi", "0", "--H", "2", "--backend", "daqp")
-    assert out["backend"] == "daqp" and out["solver"] == "daqp"
-    ref = _run(capsys, "--xi", "0", "--H", "2", "--backend", "clarabel")
-    assert out["cost"][0] == pytest.approx(ref["cost"][0], rel=1e-8)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from acmpc_lib.errors import FallbackWarning, NonConvexTermError, ProblemDefinitionError
-from acmpc_lib.mpc import ACMPC, CompiledSteps, MPCConfig
+from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 from acmpc_lib.solvers import solve
 from tests.lq_reference import kkt_plan, random_lq_problem
@@ -108,10 +108,10 @@ def test_compiled_maps_equal_cvxpys_problem_data(curve):
     prefix = _plan_prefix(plan, t) + 0.05
     ws = ctrl._work[t]
     _, values, q_lin, extra = ctrl._prepare(t, prefix, None)
-    p = ws._parameters(values, q_lin)
+    u = ws.vector(values, q_lin, extra)
     maps = ws.maps
-    P, A = maps.matrices(p)
-    q, b, d = maps.vectors(p)
+    P, A = maps.matrices(u[:-1])
+    q, b, d = maps.vectors(u[:-1])
     ws.step.set_values(values, q_lin, ctrl.slack_weight, ctrl.config.slack_quadratic)
     data, _, inv = ws.step.problem.get_problem_data(cp.CLARABEL)
     n = maps.n_var
@@ -122,45 +122,6 @@ def test_compiled_maps_equal_cvxpys_problem_data(curve):
     assert np.max(np.abs(A_ours - data["A"].toarray())) < 1e-12
     assert np.max(np.abs(q - data["c"])) < 1e-12 and np.max(np.abs(b - data["b"])) < 1e-12
     assert abs(d - inv[-1]["offset"]) < 1e-12
-
-
-def test_clarabel_sees_the_direct_size_after_eliminating_cvxpys_residuals(curve):
-    """cvxpy's auxiliary residual variables (t = J w + c of each sum_squares) are
-    eliminated exactly: Clarabel gets as many variables and rows as the direct QP; a
-    student's norm1 keeps its own auxiliary variables (2 per term entry, in inequalities)."""
-    plan, ctg = curve
-    direct = ACMPC(plan, ctg, MPCConfig(H=4, backend="clarabel")).setup()
-    plain = ACMPC(plan, ctg, MPCConfig(H=4)).setup()
-    with_term = ACMPC(plan, ctg, MPCConfig(H=4, extra_cost=lambda x: cp.norm1(x[:, 1])))
-    with_term.setup()
-    for t in (0, 5, plan.problem.T - 1):
-        red = plain._work[t].reduction
-        assert len(red.K) == direct._work[t].structure.n_y
-        assert len(red.O) == direct._work[t].structure.K.shape[0]
-        L = min(4, plan.problem.T - t)
-        assert len(with_term._work[t].reduction.K) >= len(red.K) + L
-
-
-def test_shared_compiled_steps_give_the_same_bits_whatever_ran_before(curve):
-    """A caller's CompiledSteps compiles each structure once for all its controllers (the
-    shrinking tails of H = 2 are H = 6's too); a controller sharing it after another one
-    solved other prefixes answers bit for bit like one that compiled everything itself."""
-    plan, ctg = curve
-    T = plan.problem.T
-    shared = CompiledSteps()
-    other = ACMPC(plan, ctg, MPCConfig(H=2, rho=0.3), compiled=shared)
-    for t in range(T):
-        other.make_step(t, _plan_prefix(plan, t) + 0.03)
-    own = ACMPC(plan, ctg, MPCConfig(H=6))
-    after = ACMPC(plan, ctg, MPCConfig(H=6), compiled=shared).setup()
-    keys = {ws.step.structure.key for ws in other._work + own.setup()._work}
-    assert len(shared) == len(keys) and shared.reused > 0
-    for t in range(T):
-        prefix = _plan_prefix(plan, t) + np.array([0.02, -0.01])
-        a, b = own.make_step(t, prefix), after.make_step(t, prefix)
-        assert np.array_equal(a.prediction, b.prediction) and a.objective == b.objective
-    with pytest.raises(ProblemDefinitionError, match="CompiledSteps"):
-        ACMPC(plan, ctg, MPCConfig(H=2), compiled={})
 
 
 def test_extra_cost_changes_the_step(curve):

@@ -115,21 +115,13 @@ def test_pid_stiffer_gains_track_tighter(planned):
     assert worst[0] > worst[1] > worst[2]
 
 
-@pytest.fixture(scope="module")
-def compiled():
-    """The compiled cvxpy step problems, shared by this module's runs (one process)."""
-    from acmpc_lib.mpc import CompiledSteps
-
-    return CompiledSteps()
-
-
 @pytest.mark.parametrize("name", ["aclqr", "acmpc_h2", "acmpc_h5", "acmpc_h10", "replanning",
                                   "pid", "pid_ct"])
-def test_noise_free_undisturbed_closed_loop_is_the_plan(planned, compiled, name):
+def test_noise_free_undisturbed_closed_loop_is_the_plan(planned, name):
     # issue 13.1, on the exact seam: noise 0, no push, nominal table -> cost within 0.1 % of
     # the plan's and the arm within 5e-3 rad of the plan at every control instant
     cfg = scenario_config(1, noise_sigma=0.0, seam="exact")
-    run = run_scenario(1, {name: None}, cfg, seed=0, n_jobs=1, compiled=compiled)
+    run = run_scenario(1, {name: None}, cfg, seed=0, n_jobs=1)
     res, m = run.runs[name][0], run.metrics[name][0]
     assert m.cost == pytest.approx(planned.plan.cost, rel=1e-3)
     assert np.abs(res.q - res.plan_at_instants).max() <= 5e-3
@@ -287,34 +279,3 @@ def test_undefined_settling_time_is_null_with_a_reason_in_the_json(capsys):
     assert "never within the band" in m["eta_c_reason"]
     assert all(v is not None for k, v in m.items()
                if k not in ("t_b", "eta_c") and not k.endswith("_reason"))
-
-
-def test_a_run_after_a_different_run_gives_identical_torques(planned):
-    """On the default cvxpy path the controllers of one job share their compiled step
-    problems: ACMPC H = 3 after H = 2 (which compiled the shrinking tails H = 3 reuses and
-    solved other prefixes) commands bit for bit the torques of H = 3 run alone."""
-    from acmpc_lib.studies.scenarios import chunk_runs
-
-    cfg = scenario_config(1)
-    assert cfg.backend == "cvxpy"
-    assert chunk_runs({"acmpc_h2": 2, "acmpc_h3": 3}, [0], 2) == [
-        [("acmpc_h2", 2, [0])], [("acmpc_h3", 3, [0])]]
-    alone = run_scenario(1, {"acmpc_h3": 3}, cfg, seed=1, n_jobs=1)
-    after = run_scenario(1, {"acmpc_h2": 2, "acmpc_h3": 3}, cfg, seed=1, n_jobs=1)
-    assert np.array_equal(alone.runs["acmpc_h3"][0].u, after.runs["acmpc_h3"][0].u)
-    assert not np.array_equal(after.runs["acmpc_h2"][0].u, after.runs["acmpc_h3"][0].u)
-
-
-def test_a_students_extra_cost_reaches_every_acmpc_step_of_a_scenario(planned):
-    """ScenarioConfig.extra_cost is the student's cvxpy term on the default path: pulling
-    x[:, 1] down changes the commanded torques; the JSON names the term."""
-    import cvxpy as cp
-
-    def pull_down(x):
-        return 0.01 * cp.sum(x[:, 1])
-
-    plain = run_scenario(1, {"acmpc_h2": 2}, scenario_config(1, noise_sigma=0.0), n_jobs=1)
-    pulled = run_scenario(1, {"acmpc_h2": 2},
-                          scenario_config(1, noise_sigma=0.0, extra_cost=pull_down), n_jobs=1)
-    assert np.max(np.abs(plain.runs["acmpc_h2"][0].u - pulled.runs["acmpc_h2"][0].u)) > 1e-3
-    assert pulled.to_json()["params"]["extra_cost"] == "pull_down"

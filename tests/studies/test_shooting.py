@@ -83,26 +83,3 @@ def test_shooting_errors(lq):
         forward_shoot(ACMPC(plan, ctg, H=2), np.zeros((5, 5)))
     with pytest.raises(ProblemDefinitionError, match="no horizons"):
         shooting_sweep(plan, ctg, [])
-
-
-def test_a_sweep_runs_the_cvxpy_step_with_a_students_term_and_shares_its_compilation(lq):
-    """The default sweep is the cvxpy path: equal to the direct back-end to solver precision,
-    each structure compiled once for all horizons (the shrinking tails are shared), and a
-    student's extra_cost reaches the steps (pulling x[:, 0] down lowers the trajectory)."""
-    import cvxpy as cp
-
-    from acmpc_lib.mpc import CompiledSteps
-
-    plan, ctg = lq
-    Hs = [1, 2, 3]
-    shared = CompiledSteps()
-    default = shooting_sweep(plan, ctg, Hs, compiled=shared)
-    direct = shooting_sweep(plan, ctg, Hs, backend="clarabel")
-    assert all(r.stats.t.size == plan.problem.T for r in default.results)
-    assert np.max(np.abs(default.cost - direct.cost)) < 1e-8 * max(1.0, plan.cost)
-    alone = [len(ACMPC(plan, ctg, H=H, backend="clarabel").setup()._structures) for H in Hs]
-    assert shared.compiled == len(shared) < sum(alone)
-    pulled = shooting_sweep(plan, ctg, [2], extra_cost=lambda x: 10.0 * cp.sum(x[:, 0]))
-    assert pulled.results[0].x[:, 0].sum() < default.results[1].x[:, 0].sum() - 1e-3
-    with pytest.raises(ProblemDefinitionError, match="n_jobs"):
-        shooting_sweep(plan, ctg, Hs, compiled=shared, n_jobs=2)

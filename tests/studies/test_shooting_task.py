@@ -31,17 +31,17 @@ def test_table_penetration_is_minus_the_height_from_kinematics(plan_result):
     assert np.allclose(table_penetration(config, q), config.table_height - y, atol=1e-14)
 
 
-def test_full_replanning_from_the_plan_reproduces_the_plan(plan_result, compiled):
+def test_full_replanning_from_the_plan_reproduces_the_plan(plan_result):
     """The plan is a KKT point of every step QP, so shooting must stay on it."""
-    curve = shoot_task(plan_result, [plan_result.config.T], compiled=compiled)
+    curve = shoot_task(plan_result, [plan_result.config.T])
     run = curve.sweep.results[0]
     assert np.max(np.abs(run.x - plan_result.plan.x)) < 1e-5
     assert curve.relative_excess[0] == pytest.approx(0.0, abs=1e-8)
     assert curve.feasible()[0]
 
 
-def test_lower_bound_check_holds_and_can_fail(plan_result, compiled):
-    curve = shoot_task(plan_result, [1, 3, 8], compiled=compiled)
+def test_lower_bound_check_holds_and_can_fail(plan_result):
+    curve = shoot_task(plan_result, [1, 3, 8])
     check = check_direct_is_lower_bound(curve)
     assert check.holds and check.cost_tol > 0
     # a feasible run cheaper than the optimum must make the check fail ...
@@ -87,17 +87,8 @@ def plans():
     return {xi: generate_trajectory(TaskConfig(xi=xi)) for xi in XIS}
 
 
-@pytest.fixture(scope="module")
-def compiled():
-    """The compiled cvxpy step problems of the sliding task, shared by this module's sweeps
-    (xi and rho are numbers in the steps, not structure: every curve reuses them)."""
-    from acmpc_lib.mpc import CompiledSteps
-
-    return CompiledSteps()
-
-
 @pytest.mark.parametrize("xi,rho", NOT_IN_CHAPTER_6)
-def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, compiled, xi, rho):
+def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, xi, rho):
     """The plan is a fixed point of every step QP, also where V_{t+H} is indefinite and had
     to be projected (re-centred at the plan): shooting with H = 1 .. 50 reproduces the
     direct optimum (to the interior-point solver's precision)."""
@@ -106,8 +97,8 @@ def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, compiled
     res = plans[xi]
     ctg = build_cost_to_go(res.problem, res.plan)
     assert any(ctg.eigvals(t)[0] < 0 for t in range(ctg.T)), "needs a projected V_t"
-    curve = shoot_task(res, ALL_HORIZONS, rho=rho, compiled=compiled)
-    assert list(curve.Hs) == list(range(1, 51)) and curve.backend == "cvxpy"
+    curve = shoot_task(res, ALL_HORIZONS, rho=rho)
+    assert list(curve.Hs) == list(range(1, 51))
     assert np.max(np.abs(curve.relative_excess)) < 1e-6, curve.relative_excess
     dx = [np.max(np.abs(r.x - res.plan.x)) for r in curve.sweep.results]
     assert max(dx) < 1e-4, dx

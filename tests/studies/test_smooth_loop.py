@@ -29,17 +29,9 @@ def plan_torque(planned):
 
 
 @pytest.fixture(scope="module")
-def compiled():
-    """The compiled cvxpy step problems, shared by this module's runs (one process)."""
-    from acmpc_lib.mpc import CompiledSteps
-
-    return CompiledSteps()
-
-
-@pytest.fixture(scope="module")
-def nominal(planned, compiled):
+def nominal(planned):
     cfg = scenario_config(1, noise_sigma=0.0)
-    return run_scenario(1, dict.fromkeys(NOMINAL), cfg, seed=0, n_jobs=1, compiled=compiled)
+    return run_scenario(1, dict.fromkeys(NOMINAL), cfg, seed=0, n_jobs=1)
 
 
 @pytest.mark.parametrize("name", NOMINAL)
@@ -80,11 +72,9 @@ def test_pids_follow_their_executable_reference_exactly_without_noise(nominal, p
     assert nominal.metrics[name][0].cost < open_cost
 
 
-def test_the_exact_seam_is_the_square_wave_the_smooth_one_removes(planned, nominal, plan_torque,
-                                                                  compiled):
+def test_the_exact_seam_is_the_square_wave_the_smooth_one_removes(planned, nominal, plan_torque):
     exact = run_scenario(1, {"acmpc_h10": None}, scenario_config(1, noise_sigma=0.0,
-                                                                  seam="exact"), n_jobs=1,
-                         compiled=compiled)
+                                                                  seam="exact"), n_jobs=1)
     m_exact = exact.metrics["acmpc_h10"][0]
     m_smooth = nominal.metrics["acmpc_h10"][0]
     assert m_exact.max_plan_error_rad < 1e-3 < m_smooth.max_plan_error_rad
@@ -98,10 +88,10 @@ TABLE_CASES = {-0.03: 0.04, 0.03: 0.05, 0.05: 0.055}
 
 
 @pytest.mark.parametrize("offset", sorted(TABLE_CASES))
-def test_robust_to_the_table_height(planned, compiled, offset):
+def test_robust_to_the_table_height(planned, offset):
     run = run_scenario(4, {"acmpc": None, "replanning": None},
                        scenario_config(4, table_offset=offset, H=10), seed=0, seeds=8,
-                       n_jobs=1, compiled=compiled)
+                       n_jobs=1)
     for name in ("acmpc", "replanning"):
         ms = run.metrics[name]
         assert len(ms) == 8 and not run.failures

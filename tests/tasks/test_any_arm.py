@@ -57,10 +57,7 @@ def test_the_pinocchio_two_link_arm_gives_the_exact_models_chain():
     for name in ("V", "v", "theta"):
         assert _close(getattr(exact.cost_to_go, name), getattr(urdf.cost_to_go, name)) <= TOL
 
-    # the direct QP back-end: this compares the two arm models, and the contact force (a
-    # 2 MN/m spring) amplifies the step QP's round-off, which the cvxpy path's elimination
-    # adds to (both paths agree to ~1e-10, tests/mpc)
-    cfg = scenario_config(3, backend="clarabel")
+    cfg = scenario_config(3)
     runs = [run_scenario(3, {"acmpc_h10": 10}, cfg, seed=0, n_jobs=1, planned=p)
             for p in (exact, urdf)]
     (ra,), (rb,) = (r.runs["acmpc_h10"] for r in runs)
