@@ -83,7 +83,9 @@ def bare_calls(ctrl: ACMPC) -> list[Callable[[], Any]]:
     """One fresh solver call per step on the matrices of ``ctrl``'s workspaces.
 
     ``qpsolvers``/``daqp``: ``daqp.solve`` on the dense matrices; ``cvxpy``: Clarabel on
-    cvxpy's compiled matrices; ``clarabel``: Clarabel on the directly assembled ones.
+    cvxpy's compiled matrices after the workspace's elimination of cvxpy's auxiliary
+    variables (:class:`~acmpc_lib.mpc.backends.Reduction`); ``clarabel``: Clarabel on the
+    directly assembled ones.
     Needs ``linearization="plan"`` (the matrices of a step are then fixed).
     """
     import daqp
@@ -99,14 +101,14 @@ def bare_calls(ctrl: ACMPC) -> list[Callable[[], Any]]:
             args = (H, u[sf].copy(), A, u[su].copy(), u[sl].copy(), ws._sense0.copy())
             calls.append(lambda args=args: daqp.solve(*args, **opts))
         elif backend == "cvxpy":
-            maps = ws.maps
-            Pd, Ad = maps.matrices(u[:-1])
-            q, b, _ = maps.vectors(u[:-1])
-            n = maps.n_var
+            red = ws.reduction
+            Pd, Ad = ws._base
+            nk, no, _ = ws._sizes
             calls.append(_clarabel_call(
-                sp.csc_matrix((Pd, maps.P_indices, maps.P_indptr), shape=(n, n)), q,
-                sp.csc_matrix((Ad, maps.A_indices, maps.A_indptr), shape=(maps.m, n)), b,
-                maps.cones, opts))
+                sp.csc_matrix((Pd, red.P_indices, red.P_indptr), shape=(nk, nk)),
+                u[:nk].copy(),
+                sp.csc_matrix((Ad, red.A_indices, red.A_indptr), shape=(no, nk)),
+                u[nk:nk + no].copy(), ws._cones(ws.maps.cones, red.zero_rows), opts))
         elif backend == "clarabel":
             s = ws.structure
             P, K = ws._base

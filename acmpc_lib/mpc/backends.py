@@ -580,6 +580,9 @@ class CompiledMaps:
         self.Q = sp.csr_matrix(prog.q)
         self.x_cols = self._cols(prog, step.x)
         self.slack_cols = None if step.slack is None else self._cols(prog, step.slack)
+        self.y_cols = np.concatenate([self.x_cols] + ([] if self.slack_cols is None
+                                                      else [self.slack_cols]))
+        self.reduction = Reduction(self, int(data["dims"].zero))
 
     @staticmethod
     def _cols(prog, var: cp.Variable) -> np.ndarray:
@@ -600,13 +603,121 @@ class CompiledMaps:
         return qd[:-1], b, float(qd[-1])
 
 
+class Reduction:
+    """Which of cvxpy's auxiliary variables are eliminated before Clarabel sees the step.
+
+    cvxpy writes ``sum_squares(J w + c)`` as ``t^T t`` with a new variable ``t`` and the
+    equality rows ``t - J w = c`` (Clarabel's zero cone). Such a column ``e`` appears in
+    exactly one zero-cone row ``r(e)`` with a constant coefficient ``D_e`` (no Parameter in
+    it), nowhere else in ``A``, and in ``P`` only on the diagonal. Eliminating it is exact:
+    with ``K`` the kept columns, ``R`` those rows and ``O`` the other rows,
+
+        z_E = M z_K + m,   M = -D^{-1} A_RK,   m = D^{-1} b_R,
+        P' = P_KK + M^T diag(P_EE) M,   q' = q_K + M^T (P_EE m + q_E),   A' = A_OK,
+        b' = b_O,   constant' = q_E^T m + 1/2 m^T diag(P_EE) m,
+
+    the QP of the step on the columns cvxpy's own variables (and any auxiliary variable a
+    student's term needs) keep, the size of the directly assembled one. Structural only
+    (built once per compiled problem): the numbers are the workspace's. ``x`` and the
+    slacks are never eliminated (the answer is read from them).
+    """
+
+    def __init__(self, maps: CompiledMaps, zero_rows: int) -> None:
+        n, m = maps.n_var, maps.m
+        keep_cols = np.zeros(n, dtype=bool)
+        keep_cols[maps.x_cols] = True
+        if maps.slack_cols is not None:
+            keep_cols[maps.slack_cols] = True
+        a_ptr, a_idx = maps.A_indptr, maps.A_indices
+        counts = np.diff(a_ptr)
+        # P (upper pattern): columns with an off-diagonal entry, as a row or as a column
+        p_cols = np.repeat(np.arange(n), np.diff(maps.P_indptr))
+        off = maps.P_indices != p_cols
+        coupled = np.zeros(n, dtype=bool)
+        coupled[maps.P_indices[off]] = True
+        coupled[p_cols[off]] = True
+        # coefficients that are constants: their row of the parameter map is the constant
+        RA = sp.csr_matrix(maps.RA_mat)
+        single = np.diff(RA.indptr) == 1
+        first = RA.indptr[:-1][single]
+        const_only = np.zeros(len(a_idx), dtype=bool)
+        const_only[single] = RA.indices[first] == maps.constant_col
+        coef = np.zeros(len(a_idx))
+        coef[single] = RA.data[first]
+        eliminated, rows = [], []
+        used = np.zeros(m, dtype=bool)
+        for j in np.nonzero(~keep_cols & (counts == 1) & ~coupled)[0]:
+            e = a_ptr[j]
+            r = int(a_idx[e])
+            if r < zero_rows and const_only[e] and coef[e] != 0.0 and not used[r]:
+                used[r] = True
+                eliminated.append(int(j))
+                rows.append(r)
+        self.E = np.asarray(eliminated, dtype=np.int64)
+        self.R = np.asarray(rows, dtype=np.int64)
+        self.D = coef[a_ptr[self.E]]  # in Clarabel's A_c (the maps' sign)
+        keep_cols[:] = True
+        keep_cols[self.E] = False
+        self.K = np.nonzero(keep_cols)[0]
+        keep_rows = np.ones(m, dtype=bool)
+        keep_rows[self.R] = False
+        self.O = np.nonzero(keep_rows)[0]
+        self.zero_rows = zero_rows - len(self.R)
+        pos_k = np.full(n, -1)
+        pos_k[self.K] = np.arange(len(self.K))
+        pos_o = np.full(m, -1)
+        pos_o[self.O] = np.arange(len(self.O))
+        self.y_cols = pos_k[maps.y_cols]
+        # A' = A_OK: the entries of A's fixed pattern in kept rows and columns
+        a_cols = np.repeat(np.arange(n), counts)
+        self.A_keep = keep_rows[a_idx] & keep_cols[a_cols]
+        self.A_indices = pos_o[a_idx[self.A_keep]].astype(np.int64)
+        self.A_indptr = np.concatenate([[0], np.cumsum(np.bincount(
+            pos_k[a_cols[self.A_keep]], minlength=len(self.K)))]).astype(np.int64)
+        # P' pattern: structural union of P_KK and M^T M (ones: no cancellation)
+        ones = self._full_P(maps, np.ones(len(maps.P_indices)))
+        A1 = sp.csc_matrix((np.ones(len(a_idx)), a_idx, a_ptr), shape=(m, n))
+        M1 = A1[self.R][:, self.K]
+        S = sp.triu(ones[self.K][:, self.K] + (M1.T @ M1).tocsc()).tocsc()
+        S.sort_indices()
+        self.P_indices = S.indices.astype(np.int64)
+        self.P_indptr = S.indptr.astype(np.int64)
+        self._P_keys = np.repeat(np.arange(len(self.K)), np.diff(S.indptr)) * len(self.K) \
+            + S.indices
+
+    @staticmethod
+    def _full_P(maps: CompiledMaps, data: np.ndarray) -> sp.csc_matrix:
+        """The symmetric ``P`` from the data of its upper triangle."""
+        n = maps.n_var
+        up = sp.csc_matrix((data, maps.P_indices, maps.P_indptr), shape=(n, n))
+        return (up + sp.triu(up, k=1).T).tocsc()
+
+    def matrices(self, maps: CompiledMaps, P_data: np.ndarray, A_data: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, sp.csr_matrix, np.ndarray]:
+        """Data of ``P'`` (upper, fixed pattern) and ``A'``; ``M`` and ``diag(P_EE)``."""
+        P = self._full_P(maps, P_data)
+        A = sp.csc_matrix((A_data, maps.A_indices, maps.A_indptr), shape=(maps.m, maps.n_var))
+        pe = P.diagonal()[self.E]
+        M = sp.csr_matrix(-(sp.diags(1.0 / self.D) @ A[self.R][:, self.K]))
+        red = sp.triu(P[self.K][:, self.K] + (M.T @ sp.diags(pe) @ M)).tocoo()
+        nk = len(self.K)
+        data = np.zeros(len(self._P_keys))
+        pos = np.searchsorted(self._P_keys, red.col.astype(np.int64) * nk + red.row)
+        np.add.at(data, pos, red.data)
+        return data, A_data[self.A_keep], M, pe
+
+
 class CvxpyWorkspace:
     """The teaching path of one step ``t``: the cvxpy problem, solved by Clarabel.
 
     The Parameters of the structure's :class:`CvxpyStep` are the interface: a step's
     numbers are written into the parameter vector exactly where cvxpy puts each
-    Parameter's value, then :class:`CompiledMaps` turn it into Clarabel's data; one
-    Clarabel solver per step is kept alive and updated. ``u = [p; extra]``.
+    Parameter's value, then :class:`CompiledMaps` turn it into Clarabel's data, from which
+    the :class:`Reduction` eliminates cvxpy's auxiliary residual variables (exactly); one
+    Clarabel solver per step is kept alive and updated.
+    ``u = [q' (n_K); b' (m_O); m (n_E); q_E (n_E); d; extra]``, affine in the parameters
+    while the matrices stay those of set-up (``linearization="plan"``); the objective
+    constant ``d + extra + q_E^T m + 1/2 m^T diag(P_EE) m`` is formed per solve.
     """
 
     def __init__(self, step: CvxpyStep, values: list[BlockValues], q_lin: np.ndarray,
@@ -616,8 +727,8 @@ class CvxpyWorkspace:
         self.slack_weight, self.slack_quadratic = slack_weight, slack_quadratic
         step.set_values(values, q_lin, slack_weight, slack_quadratic)
         maps = self.maps = step.compile()
-        s = step.structure
-        # the (column, size, shape) of each block's parameters, to write p directly
+        red = self.reduction = maps.reduction
+        # the (column, size) of each block's parameters, to write p directly
         self._c_slots = [maps.cols[C.id] for C in step.c_params]
         self._j_slots = [[maps.cols[J.id] for J in jps] for jps in step.j_params]
         self._q_slot = maps.cols[step.q_lin.id][0]
@@ -625,69 +736,92 @@ class CvxpyWorkspace:
         self._w_slots = [(maps.cols[w.id][0], v) for w, v in
                          ((step.w1, slack_weight), (step.w2, np.sqrt(slack_quadratic)))
                          if w.id in maps.cols]
-        u = self.vector(values, q_lin, extra)
-        p = u[:-1]
-        P, A = maps.matrices(p)
-        q, b, _ = maps.vectors(p)
-        n = maps.n_var
+        p = self._parameters(values, q_lin)
+        P, A, self._M, self._pe = red.matrices(maps, *maps.matrices(p))
+        nk, no, ne = len(red.K), len(red.O), len(red.E)
+        self._sizes = (nk, no, ne)
+        u = self._reduced(p, extra)
         self.solver = clarabel.DefaultSolver(
-            sp.csc_matrix((P, maps.P_indices, maps.P_indptr), shape=(n, n)), q,
-            sp.csc_matrix((A, maps.A_indices, maps.A_indptr), shape=(maps.m, n)), b,
-            maps.cones, _clarabel_settings(options))
+            sp.csc_matrix((P, red.P_indices, red.P_indptr), shape=(nk, nk)), u[:nk],
+            sp.csc_matrix((A, red.A_indices, red.A_indptr), shape=(no, nk)), u[nk:nk + no],
+            self._cones(maps.cones, red.zero_rows), _clarabel_settings(options))
         self._base = (P, A)  # the matrices solve_vector assumes (restored after solve_full)
         self._dirty = False
-        y_cols = [maps.x_cols] + ([] if maps.slack_cols is None else [maps.slack_cols])
-        self._y_cols = np.concatenate(y_cols)
-        self._n_slack = s.n_slack
+
+    @staticmethod
+    def _cones(cones: list, zero_rows: int) -> list:
+        """cvxpy's cones with the zero cone shrunk by the eliminated rows."""
+        rest = [c for c in cones if not isinstance(c, clarabel.ZeroConeT)]
+        return ([clarabel.ZeroConeT(zero_rows)] if zero_rows else []) + rest
+
+    def _parameters(self, values: list[BlockValues], q_lin: np.ndarray) -> np.ndarray:
+        """cvxpy's parameter vector ``p``: every Parameter's value at its column
+        (Fortran order), then the constant 1."""
+        p = np.zeros(self.maps.param_size)
+        for (col, size), jslots, val in zip(self._c_slots, self._j_slots, values,
+                                            strict=True):
+            p[col:col + size] = val.c.ravel(order="F")
+            if len(jslots) == 1 and val.J.shape[0] == 1:
+                jc, js = jslots[0]
+                p[jc:jc + js] = val.J[0].ravel(order="F")
+            else:
+                for a, (jc, js) in enumerate(jslots):
+                    p[jc:jc + js] = val.J[:, a, :].ravel(order="F")
+        p[self._q_slot:self._q_slot + len(q_lin)] = q_lin
+        for col, value in self._w_slots:
+            p[col] = value
+        p[self.maps.constant_col] = 1.0
+        return p
+
+    def _reduced(self, p: np.ndarray, extra: float) -> np.ndarray:
+        red, M, pe = self.reduction, self._M, self._pe
+        q, b, d = self.maps.vectors(p)
+        m = b[red.R] / red.D
+        qE = q[red.E]
+        qK = q[red.K] + M.T @ (pe * m + qE)
+        return np.concatenate([qK, b[red.O], m, qE, [d, extra]])
 
     def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                ) -> np.ndarray:
-        """``[p; extra]``: every Parameter's value at its column of ``p`` (Fortran order)."""
-        u = np.zeros(self.maps.param_size + 1)
-        for (col, size), jslots, val in zip(self._c_slots, self._j_slots, values,
-                                            strict=True):
-            u[col:col + size] = val.c.ravel(order="F")
-            if len(jslots) == 1 and val.J.shape[0] == 1:
-                jc, js = jslots[0]
-                u[jc:jc + js] = val.J[0].ravel(order="F")
-            else:
-                for a, (jc, js) in enumerate(jslots):
-                    u[jc:jc + js] = val.J[:, a, :].ravel(order="F")
-        u[self._q_slot:self._q_slot + len(q_lin)] = q_lin
-        for col, value in self._w_slots:
-            u[col] = value
-        u[self.maps.constant_col] = 1.0
-        u[-1] = extra
-        return u
+        """The reduced vectors of the step (see the class docstring)."""
+        return self._reduced(self._parameters(values, q_lin), extra)
+
+    def _constant(self, u: np.ndarray) -> float:
+        nk, no, ne = self._sizes
+        m, qE = u[nk + no:nk + no + ne], u[nk + no + ne:nk + no + 2 * ne]
+        return float(u[-2] + u[-1] + qE @ m + 0.5 * m @ (self._pe * m))
 
     def solve_vector(self, u: np.ndarray) -> RawSolution:
         t0 = time.perf_counter()
-        p = u[:-1]
-        q, b, d = self.maps.vectors(p)
+        nk, no, _ = self._sizes
         mats = {}
         if self._dirty:
             mats, self._dirty = {"P": self._base[0], "A": self._base[1]}, False
         try:
-            self.solver.update(q=q, b=b, **mats)
+            self.solver.update(q=u[:nk], b=u[nk:nk + no], **mats)
         except Exception as exc:  # noqa: BLE001
             return _failed(f"clarabel update raised {type(exc).__name__}: {exc}",
                            time.perf_counter() - t0)
-        return _clarabel_solve(self.solver, self._y_cols, d + float(u[-1]), t0)
+        return _clarabel_solve(self.solver, self.reduction.y_cols, self._constant(u), t0)
 
     def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                    ) -> RawSolution:
-        u = self.vector(values, q_lin, extra)
+        p = self._parameters(values, q_lin)
+        P, A, M, pe = self.reduction.matrices(self.maps, *self.maps.matrices(p))
+        base = (self._M, self._pe)
+        self._M, self._pe = M, pe
+        u = self._reduced(p, extra)
+        constant = self._constant(u)
+        self._M, self._pe = base
+        nk, no, _ = self._sizes
         t0 = time.perf_counter()
-        p = u[:-1]
-        P, A = self.maps.matrices(p)
-        q, b, d = self.maps.vectors(p)
         self._dirty = True
         try:
-            self.solver.update(P=P, q=q, A=A, b=b)
+            self.solver.update(P=P, q=u[:nk], A=A, b=u[nk:nk + no])
         except Exception as exc:  # noqa: BLE001
             return _failed(f"clarabel update raised {type(exc).__name__}: {exc}",
                            time.perf_counter() - t0)
-        return _clarabel_solve(self.solver, self._y_cols, d + extra, t0)
+        return _clarabel_solve(self.solver, self.reduction.y_cols, constant, t0)
 
 
 #: largest constant (weight, target) in a student's extra_cost term

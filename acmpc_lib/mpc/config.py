@@ -45,9 +45,10 @@ class MPCConfig:
         Stop the SQP iterations early when ``max |x_new - x_old|`` falls below this.
     backend:
         ``"cvxpy"`` (teaching path and default: one DPP cvxpy problem per step structure,
-        its compiled parameter maps driven directly, a persistent Clarabel solver per step),
-        ``"clarabel"`` (the same QP assembled directly as sparse matrices, without cvxpy's
-        auxiliary variables, persistent Clarabel solver per step) or ``"qpsolvers"`` (the
+        its compiled parameter maps driven directly, cvxpy's auxiliary residual variables
+        eliminated exactly before a persistent Clarabel solver per step sees the QP),
+        ``"clarabel"`` (the same QP assembled directly as sparse matrices, persistent
+        Clarabel solver per step) or ``"qpsolvers"`` (the
         same matrices for solver ``solver``; ``"daqp"`` is the fast path: a persistent
         ``daqp.Model`` per step, other solvers go through ``qpsolvers.solve_problem``).
     solver:

@@ -108,10 +108,10 @@ def test_compiled_maps_equal_cvxpys_problem_data(curve):
     prefix = _plan_prefix(plan, t) + 0.05
     ws = ctrl._work[t]
     _, values, q_lin, extra = ctrl._prepare(t, prefix, None)
-    u = ws.vector(values, q_lin, extra)
+    p = ws._parameters(values, q_lin)
     maps = ws.maps
-    P, A = maps.matrices(u[:-1])
-    q, b, d = maps.vectors(u[:-1])
+    P, A = maps.matrices(p)
+    q, b, d = maps.vectors(p)
     ws.step.set_values(values, q_lin, ctrl.slack_weight, ctrl.config.slack_quadratic)
     data, _, inv = ws.step.problem.get_problem_data(cp.CLARABEL)
     n = maps.n_var
@@ -122,6 +122,23 @@ def test_compiled_maps_equal_cvxpys_problem_data(curve):
     assert np.max(np.abs(A_ours - data["A"].toarray())) < 1e-12
     assert np.max(np.abs(q - data["c"])) < 1e-12 and np.max(np.abs(b - data["b"])) < 1e-12
     assert abs(d - inv[-1]["offset"]) < 1e-12
+
+
+def test_clarabel_sees_the_direct_size_after_eliminating_cvxpys_residuals(curve):
+    """cvxpy's auxiliary residual variables (t = J w + c of each sum_squares) are
+    eliminated exactly: Clarabel gets as many variables and rows as the direct QP; a
+    student's norm1 keeps its own auxiliary variables (2 per term entry, in inequalities)."""
+    plan, ctg = curve
+    direct = ACMPC(plan, ctg, MPCConfig(H=4, backend="clarabel")).setup()
+    plain = ACMPC(plan, ctg, MPCConfig(H=4)).setup()
+    with_term = ACMPC(plan, ctg, MPCConfig(H=4, extra_cost=lambda x: cp.norm1(x[:, 1])))
+    with_term.setup()
+    for t in (0, 5, plan.problem.T - 1):
+        red = plain._work[t].reduction
+        assert len(red.K) == direct._work[t].structure.n_y
+        assert len(red.O) == direct._work[t].structure.K.shape[0]
+        L = min(4, plan.problem.T - t)
+        assert len(with_term._work[t].reduction.K) >= len(red.K) + L
 
 
 def test_extra_cost_changes_the_step(curve):
