@@ -8,10 +8,11 @@ two-link sliding task (xi = 0.025) from the plan's own prefix ``x*_{t-k:t-1}``, 
   started from the plan's), whole ``make_step``; peer ``daqp_bare``: ``daqp.solve`` on the
   same dense matrices and vectors (a fresh solve, what a user would call);
 * ``cvxpy``: the teaching path (one DPP cvxpy ``Problem`` per structure, its compiled
-  parameter maps driven directly, one persistent Clarabel solver per step), whole
-  ``make_step``; peer ``clarabel_bare_cvxpy``: a fresh Clarabel solve of cvxpy's own
-  compiled matrices (the same QP cvxpy hands to Clarabel);
-* ``clarabel``: the direct path (the 2.5x smaller QP assembled without cvxpy, persistent
+  parameter maps driven directly, cvxpy's auxiliary residual variables eliminated exactly,
+  one persistent Clarabel solver per step), whole ``make_step``; peer
+  ``clarabel_bare_cvxpy``: a fresh Clarabel solve of the matrices that workspace holds;
+  ``ratio_to_clarabel_bare_direct``: the step over a bare Clarabel solve of the direct QP;
+* ``clarabel``: the direct path (the QP assembled without cvxpy, persistent
   Clarabel solver), whole ``make_step``; peer ``clarabel_bare``: a fresh Clarabel solve of
   those matrices;
 * optional ``--solvers osqp,piqp,...``: the generic ``qpsolvers`` path and the bare
