@@ -394,13 +394,8 @@ def executable_reference(planned: PlannedTask, config: ScenarioConfig) -> Closed
     exact seam both are the plan itself."""
     nominal = replace(config, noise_sigma=0.0, disturbance_force=None, table_offset=0.0,
                       q0_sim=None)
-    from acmpc_lib.arm.contact import TableContact
-    from acmpc_lib.arm.simulator import Simulator
-
-    c = planned.task.config
     ctrl = make_controller("aclqr", planned, nominal)
-    sim = Simulator(c.arm, TableContact(height=c.table_height, clamp=config.clamp_contact),
-                    tau=c.tau, noise_sigma=0.0, seed=0, record_substeps=True).setup()
+    sim = _build_simulator(planned, nominal, seed=0)  # not a scenario seed's simulator
     return run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix,
                            info={"reference_of": "pid"})
 
@@ -477,6 +472,10 @@ def is_horizon_controller(name: str) -> bool:
 
 def make_simulator(planned: PlannedTask, config: ScenarioConfig, seed: int):
     """The simulator of a scenario: noise, disturbance and the (moved) table."""
+    return _build_simulator(planned, config, seed)
+
+
+def _build_simulator(planned: PlannedTask, config: ScenarioConfig, seed: int):
     from acmpc_lib.arm.contact import TableContact
     from acmpc_lib.arm.simulator import ForceDisturbance, Simulator
 
