@@ -1,6 +1,6 @@
 """Every chapter's solution notebook, graded as a student's submission: all solved.
 
-Each chapter executes in full here (about 2.5 minutes on two cores for all of them), which is
+Each chapter executes in full here (2-3 minutes on two cores for all of them, once 6.5), which is
 what the default ``pytest`` already does once per chapter (``tests/course/test_chapters.py``
 runs each chapter with its solutions in one kernel; chapter 7 is graded by
 ``test_grade.py::test_real_widget_chapter``). So these run only with ``ACMPC_GRADE_ALL=1``:
@@ -28,15 +28,16 @@ pytestmark = pytest.mark.skipif(os.environ.get("ACMPC_GRADE_ALL") != "1",
 
 
 # longer than the suite's 120 s: one test executes a whole chapter inside the grader's
-# sandbox (chapter 6, the longest, about 40 s on an idle machine), budget 240 s
-@pytest.mark.timeout(300)
+# sandbox (chapter 6, the longest, about 40-70 s on an idle machine, but one CI run of this
+# step took three times its usual length and passed 240 s there), budget 540 s
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("stem", STEMS)
 def test_every_solution_notebook_grades_all_solved(stem, tmp_path):
     chapters = load_chapters(find_root(str(ROOT)), [stem[:3]])
     source = ROOT / "notebooks" / "solutions" / f"{stem}_solutions.ipynb"
     path = tmp_path / f"alice_{stem}.ipynb"
     nbformat.write(strip_notebook(nbformat.read(source, as_version=4)), path)
-    r = grade_file(path, chapters, ROOT, timeout=240)
+    r = grade_file(path, chapters, ROOT, timeout=540)
     assert r.chapter == stem and r.status == "ok", f"{source.name}: {r.detail}"
     verdicts = {k: e.verdict for k, e in r.exercises.items()}
     assert set(verdicts) == {e.id for e in chapters[0].exercises} and len(verdicts) >= 2
