@@ -130,6 +130,7 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
                             startup_timeout=int(STARTUP_TIMEOUT),
                             store_widget_state=True, record_timing=False,
                             resources={"metadata": {"path": str(workdir)}})
+    client.widget_registry["@jupyter-widgets/output"]["OutputModel"] = _output_widget_class()
     process: list = []
     killed: list[bool] = []
 
@@ -193,6 +194,28 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
         detail = f"{len(errors)} cell(s) raised; first: cell {errors[0]}: {error_line(first)}"
     return Execution(nb, status, detail, seconds, errors, stopped,
                      process[0].pid if process else None)
+
+
+def _output_widget_class():
+    """nbclient's Output-widget mimic, minus its echo of each output back to the kernel.
+
+    The mimic sends a ``comm_msg`` on the shell channel for every output an Output widget
+    receives, from the coroutine that reads IOPub, while another coroutine waits on that same
+    shell socket for the cell's ``execute_reply``. Now and then that send swallows the
+    socket's wake-up and the reply is never read: the run hangs at the next cell until its
+    deadline (nbclient issue 312). Measured here on a notebook of 40 ``interactive_output``
+    cells: 4 hangs in 12 runs with the echo (two at a time), none in 20 without it; the
+    suite's test of it (``tests/course/test_execute.py``) hung 4 times in 4. The kernel's Output
+    widgets then never learn their ``outputs`` (no chapter reads them); what the widgets
+    showed is still kept in the notebook's widget state.
+    """
+    from nbclient.output_widget import OutputWidget
+
+    class OutputWidgetWithoutEcho(OutputWidget):
+        def sync_state(self) -> None:
+            """Nothing goes back to the kernel (see above)."""
+
+    return OutputWidgetWithoutEcho
 
 
 def _stop_kernel(km, client, process: subprocess.Popen | None) -> None:

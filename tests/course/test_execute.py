@@ -52,3 +52,44 @@ def test_an_interact_widget_runs_without_the_widget_state_kept(tmp_path):
     assert run.status == "ok", run.detail
     assert "widgets" not in nb.metadata  # not asked for: not stored in the notebook
     assert "after" in "".join(o.get("text", "") for o in nb.cells[1].outputs)
+
+
+def test_the_output_widget_mimic_sends_nothing_to_the_kernel():
+    """The one send that could hang a run (nbclient issue 312): the mimic's echo of its outputs
+    on the shell channel. Ours records the output and sends nothing."""
+    from acmpc_lib.course.execute import _output_widget_class
+
+    class NoSend:
+        session = shell_channel = None  # any use raises AttributeError
+
+    class Executor:
+        widget_state = {"c1": {}}
+
+    w = _output_widget_class()("c1", {"outputs": []}, NoSend(), Executor())
+    msg = {"msg_type": "stream", "parent_header": {},
+           "content": {"name": "stdout", "text": "hello"}, "header": {"msg_type": "stream"}}
+    w.output([], msg, None, 0)
+    w.clear_output([], {"parent_header": {}, "content": {"wait": False}}, 0)
+    assert Executor.widget_state["c1"]["outputs"] == []
+    w.output([], msg, None, 0)
+    assert Executor.widget_state["c1"]["outputs"][0]["text"] == "hello"
+
+
+# a widget cell followed by a plain one, many times: with nbclient's echo this hung about one
+# run in two at some cell (the run then took its whole 60 s); without it, 4-8 s
+@pytest.mark.timeout(100)
+def test_many_widget_cells_in_a_row_do_not_hang(tmp_path):
+    widget = ("def f(a=1.0, b=2):\n    print('a', a, 'b', b)\n"
+              "c = {'a': widgets.FloatSlider(1.0), 'b': widgets.IntSlider(2)}\n"
+              "display(widgets.HBox(list(c.values())), widgets.interactive_output(f, c))")
+    sources = ["import ipywidgets as widgets\nfrom IPython.display import display"]
+    for i in range(40):
+        sources += [widget, f"print('after widget {i}')"]
+    nb = _nb(*sources)
+    run = execute_notebook(nb, tmp_path, timeout=60, store_widget_state=True)
+    assert run.status == "ok", run.detail
+    assert "after widget 39" in "".join(o.get("text", "") for o in nb.cells[-1].outputs)
+    state = nb.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
+    shown = [o.get("text", "") for m in state.values() if m["model_name"] == "OutputModel"
+             for o in m["state"].get("outputs", [])]
+    assert shown.count("a 1.0 b 2\n") == 40  # each widget's output kept in its state
