@@ -7,10 +7,6 @@ from pathlib import Path
 os.environ["MPLBACKEND"] = "Agg"
 
 ROOT = Path(__file__).resolve().parent
-# executed cell by cell, with the same "no cell raises" check as nbval, by the grader test
-# (tests/course/test_grade.py::test_real_widget_chapter: hand-out and solution of chapter 7)
-GRADED_BY_TESTS = {ROOT / "notebooks" / "07_closed_loop.ipynb",
-                   ROOT / "notebooks" / "solutions" / "07_closed_loop_solutions.ipynb"}
 
 
 # executed by tests/course/test_chapters.py in one kernel per chapter: the chapter's cells
@@ -18,11 +14,11 @@ GRADED_BY_TESTS = {ROOT / "notebooks" / "07_closed_loop.ipynb",
 # nbval runs every other notebook (a chapter without a solutions notebook, for example)
 MERGED_BY_TESTS = {p for c in (ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")
                    if (s := ROOT / "notebooks" / "solutions" / f"{c.stem}_solutions.ipynb").exists()
-                   for p in (c, s)} - GRADED_BY_TESTS
+                   for p in (c, s)}
 
 
 def pytest_ignore_collect(collection_path, config):
-    if collection_path in GRADED_BY_TESTS or collection_path in MERGED_BY_TESTS:
+    if collection_path in MERGED_BY_TESTS:
         return True
     return None
 
@@ -37,6 +33,7 @@ LONGEST_FIRST = [
     "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[11_nonlinear_mpc]",
     "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[10_solvers_and_speed]",
     "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[08_stiffness_stability]",
+    "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[07_closed_loop]",
     "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[04_two_link_model]",
     "tests/browser/test_lab.py",
     "tests/studies/test_sweep.py",

@@ -5,8 +5,8 @@ nbval does not run these notebooks again (root ``conftest.py``: ``MERGED_BY_TEST
 heavy cell of a chapter would otherwise be computed twice, once for the chapter and once for
 its solutions. What nbval checked still holds here (every cell runs, none raises), and more:
 the hand-out's check says "not yet" and the solution's says "solved", read from the verdicts
-the checks publish in a grading kernel. Chapter 7 runs through the grader instead
-(``tests/course/test_grade.py::test_real_widget_chapter``).
+the checks publish in a grading kernel. The grader itself executes every solution notebook,
+and the hand-out of a widget chapter, in CI (``tests/course/test_grade_solutions.py``).
 """
 
 from __future__ import annotations
@@ -34,9 +34,7 @@ from acmpc_lib.exercises import FEEDBACK_MIME, GRADING_ENV
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = ROOT / "notebooks"
 CHAPTERS = sorted(p.stem for p in NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
-#: executed by the grader's test (a widget chapter graded as a submission)
-GRADED = {"07_closed_loop"}
-MERGED = [c for c in CHAPTERS if c not in GRADED]
+MERGED = CHAPTERS
 
 
 def _pair(stem: str) -> tuple[dict, dict]:

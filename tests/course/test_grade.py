@@ -1,11 +1,8 @@
 """The grader on synthetic submissions (solved, unsolved, raising, endless, broken, edited,
 with an ipywidgets ``interact``; for a chapter that asks for a function, the function and a
-table of its outputs at the check's fixed inputs) and on a real widget chapter, chapter 7 (its
-hand-out: nothing solved; its solution: everything solved).
-
-The two chapter 7 runs are also the suite's execution of ``07_closed_loop.ipynb`` and its
-solutions notebook (the root ``conftest.py`` leaves them out of nbval): a run with status
-``ok`` means every cell ran without raising, which is what nbval checks."""
+table of its outputs at the check's fixed inputs). A real widget chapter, chapter 7, is graded
+in CI (``tests/course/test_grade_solutions.py``: its hand-out, nothing solved, and its
+solutions, everything solved)."""
 
 from __future__ import annotations
 
@@ -19,8 +16,7 @@ import nbformat
 import pytest
 
 from acmpc_lib.cli import main
-from acmpc_lib.course.chapters import find_root, load_chapters, strip_notebook
-from acmpc_lib.course.grade import MISSING, NOT_YET, SOLVED, feedback_name, grade_file
+from acmpc_lib.course.grade import MISSING, NOT_YET, SOLVED, feedback_name
 from tests.course.synthetic import chapter as _chapter
 from tests.course.synthetic import write_course
 
@@ -180,31 +176,3 @@ def test_bad_grader_input_is_one_line_exit_2(what, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "g.csv").exists()
-
-
-#: the widget chapter graded for real (five interact sliders), and the files graded
-WIDGET_CHAPTER = "07_closed_loop"
-GRADED_NOTEBOOKS = (f"notebooks/{WIDGET_CHAPTER}.ipynb",
-                    f"notebooks/solutions/{WIDGET_CHAPTER}_solutions.ipynb")
-
-
-# longer than the suite's 120 s: one test executes all of chapter 7 (15-30 s on an idle
-# machine, over 100 s on a loaded one), with a grading budget of 240 s for the notebook
-@pytest.mark.timeout(300)
-@pytest.mark.parametrize("kind", ["handout", "solution"])
-def test_real_widget_chapter(kind, tmp_path):
-    """Chapter 7 as a student hands it in: the hand-out copy (nothing solved) and the
-    solution notebook (everything solved), named like a submission."""
-    chapters = load_chapters(find_root(str(ROOT)), [WIDGET_CHAPTER[:3]])
-    source = ROOT / GRADED_NOTEBOOKS[0 if kind == "handout" else 1]
-    nb = strip_notebook(nbformat.read(source, as_version=4),
-                        chapter=WIDGET_CHAPTER if kind == "handout" else None)
-    path = tmp_path / f"alice_{WIDGET_CHAPTER}.ipynb"
-    nbformat.write(nb, path)
-    r = grade_file(path, chapters, ROOT, timeout=240)
-    assert r.chapter == WIDGET_CHAPTER and r.student == "alice"
-    assert r.status == "ok", f"{source.name}: {r.detail}"
-    verdicts = {k: e.verdict for k, e in r.exercises.items()}
-    assert set(verdicts) == {e.id for e in chapters[0].exercises} and len(verdicts) >= 2
-    expected = SOLVED if kind == "solution" else NOT_YET
-    assert set(verdicts.values()) == {expected}, r.exercises
