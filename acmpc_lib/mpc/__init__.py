@@ -15,6 +15,7 @@ from acmpc_lib.mpc.config import BACKENDS, LINEARIZATIONS, MPCConfig
 from acmpc_lib.mpc.controller import (
     ACMPC,
     MPCStats,
+    SharedTail,
     StepResult,
     problem_signature,
 )
@@ -23,6 +24,6 @@ from acmpc_lib.mpc.step_qp import StepQP, StepStructure
 
 __all__ = [
     "ACMPC", "BACKENDS", "CostToGo", "LINEARIZATIONS", "MPCConfig", "MPCStats", "StepQP",
-    "StepResult", "build_cost_to_go",
+    "SharedTail", "StepResult", "build_cost_to_go",
     "StepStructure", "problem_signature",
 ]

@@ -37,7 +37,7 @@ import dataclasses
 import hashlib
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -224,6 +224,42 @@ def _terminal(ctg: CostToGo, t: int) -> tuple[_Terminal, float | None]:
     return _Terminal(L, l_vec, g, const), projected
 
 
+@dataclass
+class SharedTail:
+    """The shrinking tail steps of controllers that differ only in their horizon ``H``.
+
+    A step with ``t + H >= T`` solves the whole remaining problem without cost-to-go or tube,
+    so it is the same QP for every ``H >= T - t``: the first controller builds step ``t``'s
+    structure, plan values and solver workspace, and the others reuse them (a sweep over
+    ``H = 1 .. 50`` builds 50 tail steps instead of 1275). Owned by the caller, who passes the
+    same object to each controller (``shooting_sweep`` makes one per sweep); used by one
+    thread at a time. Only controllers with ``linearization="plan"`` and one SQP iteration
+    take part: their workspaces see nothing but the step's own data, so sharing changes no
+    result. ``steps[t]``: the step plan, workspace, ``u_0`` and ``U`` of step ``t``.
+    """
+
+    plan: Plan | None = None
+    cost_to_go: CostToGo | None = None
+    #: the owners' configuration with H = 1
+    config: MPCConfig | None = None
+    steps: dict[int, tuple] = field(default_factory=dict)
+
+    def joins(self, plan: Plan, cost_to_go: CostToGo, config: MPCConfig) -> bool:
+        """Whether a controller with these inputs uses the shared steps (the first one to
+        join sets the owners; a controller with other inputs is an error)."""
+        if config.linearization != "plan" or config.sqp_iterations != 1:
+            return False
+        base = dataclasses.replace(config, H=1)
+        if self.plan is None:
+            self.plan, self.cost_to_go, self.config = plan, cost_to_go, base
+        elif self.plan is not plan or self.cost_to_go is not cost_to_go or self.config != base:
+            raise ProblemDefinitionError(
+                "this SharedTail belongs to controllers with another plan, cost-to-go or "
+                "configuration (apart from H).", term="shared_tail",
+                hint="use one SharedTail per (plan, cost-to-go, configuration without H).")
+        return True
+
+
 # ---------------------------------------------------------------------- controller
 class ACMPC:
     """Approximate constrained MPC built from a plan and its cost-to-go.
@@ -243,7 +279,7 @@ class ACMPC:
     """
 
     def __init__(self, plan: Plan, cost_to_go: CostToGo, config: MPCConfig | None = None,
-                 **overrides: Any) -> None:
+                 *, shared_tail: SharedTail | None = None, **overrides: Any) -> None:
         if config is None:
             if "H" not in overrides:
                 raise ProblemDefinitionError("no horizon given.", term="H",
@@ -265,6 +301,12 @@ class ACMPC:
                 term="cost_to_go", hint="cost_to_go = build_cost_to_go(problem, plan).")
         problem = plan.problem
         self.plan, self.cost_to_go, self.config, self.problem = plan, cost_to_go, config, problem
+        if shared_tail is not None and not isinstance(shared_tail, SharedTail):
+            raise ProblemDefinitionError(
+                f"shared_tail must be a SharedTail, got {type(shared_tail).__name__}.",
+                term="shared_tail", hint="shared_tail=SharedTail(), one per sweep.")
+        self._shared = (shared_tail if shared_tail is not None
+                        and shared_tail.joins(plan, cost_to_go, config) else None)
         self.T, self.k, self.n = problem.T, problem.k, problem.n
         if config.H > self.T:
             raise ProblemDefinitionError(
@@ -311,7 +353,9 @@ class ACMPC:
         self._sqrt_rho = float(np.sqrt(cfg.rho))
         self._tube_J = (self._sqrt_rho * np.eye(self.n))[None]
         self._structures: dict[tuple, StepStructure] = {}
-        self._steps = [self._step_plan(t) for t in range(self.T)]
+        shared = self._shared.steps if self._shared is not None else {}
+        self._steps = [shared[t][0] if t + self.H >= self.T and t in shared
+                       else self._step_plan(t) for t in range(self.T)]
         self._build_workspaces()
         self._is_setup = True
         return self
@@ -331,7 +375,14 @@ class ACMPC:
         self._affine = self.config.linearization == "plan"
         self._work, self._u0, self._U = [], [], []
         ext = self._ext_plan
+        shared = self._shared.steps if self._shared is not None else None
         for t, sp_ in enumerate(self._steps):
+            if shared is not None and sp_.shrinking and t in shared:
+                _, ws, u0, U = shared[t]
+                self._work.append(ws)
+                self._u0.append(u0)
+                self._U.append(U)
+                continue
             prefix = ext[t:t + k]
             term_values = (sp_.plan_values if sp_.plan_values is not None else
                            self._linearize(sp_, np.vstack([prefix, self.plan.x[t:t + sp_.L]])))
@@ -348,6 +399,8 @@ class ACMPC:
                                                         e.reshape(k, n)))[fin] - u0[fin]
                 self._u0.append(u0)
                 self._U.append(U)
+                if shared is not None and sp_.shrinking:
+                    shared[t] = (sp_, ws, u0, U)
 
     def _workspace(self, t: int, structure: StepStructure, values: list[BlockValues],
                    q_lin: np.ndarray, extra: float):

@@ -38,6 +38,9 @@ FEASIBILITY_TOL = 1e-6
 
 #: Every horizon of the thesis's sweep: 1-step optimisation .. complete replanning.
 ALL_HORIZONS = tuple(range(1, 51))
+#: the horizons chapter 6 shoots by default: every one up to 8, then 10 to 50 in growing steps
+#: (a third of the sweep's cost; the rest of ALL_HORIZONS is shot in ``tests/studies``)
+HORIZON_GRID = (1, 2, 3, 4, 5, 6, 7, 8, 10, 12, 15, 20, 25, 30, 40, 50)
 
 
 def table_penetration(config: TaskConfig, x: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ import pytest
 from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.studies.shooting_task import (
     ALL_HORIZONS,
+    HORIZON_GRID,
     check_direct_is_lower_bound,
     shoot_task,
     table_penetration,
@@ -74,11 +75,15 @@ def test_bad_arguments_raise_library_errors(plan_result):
 
 
 XIS = (0.0, 0.01, 0.025, 0.1)
-# (xi, rho) of the grid XIS x {0, 1} that chapter 6 does not compute: its cells 4-5 assert the
-# same property (relative excess < 1e-6, no fallback, |x - x*| < 1e-4, feasible) for rho = 0
-# and xi = 0, 0.025, 0.1, on the same sweeps; executing them here as well was the same check
-# twice. xi = 0.01 is in the chapter only with FULL = True.
-NOT_IN_CHAPTER_6 = [(0.01, 0.0), (0.01, 1.0), (0.0, 1.0), (0.025, 1.0), (0.1, 1.0)]
+#: the horizons of the grid XIS x {0, 1} that chapter 6 does not shoot. Its cells 4-5 assert
+#: the same property (relative excess < 1e-6, no fallback, |x - x*| < 1e-4, feasible) for rho = 0,
+#: xi = 0, 0.025, 0.1 and the horizons HORIZON_GRID (all 50 with FULL = True); executing those
+#: here as well was the same check twice. Every horizon matters: the projection of an
+#: indefinite V_tau shows only at the horizons H = tau - t that end on it.
+REST = tuple(H for H in ALL_HORIZONS if H not in HORIZON_GRID)
+NOT_IN_CHAPTER_6 = [(0.01, 0.0, ALL_HORIZONS), (0.01, 1.0, ALL_HORIZONS), (0.0, 1.0, ALL_HORIZONS),
+                    (0.025, 1.0, ALL_HORIZONS), (0.1, 1.0, ALL_HORIZONS),
+                    (0.0, 0.0, REST), (0.025, 0.0, REST), (0.1, 0.0, REST)]
 
 
 @pytest.fixture(scope="module")
@@ -87,8 +92,10 @@ def plans():
     return {xi: generate_trajectory(TaskConfig(xi=xi)) for xi in XIS}
 
 
-@pytest.mark.parametrize("xi,rho", NOT_IN_CHAPTER_6)
-def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, xi, rho):
+@pytest.mark.parametrize("xi,rho,Hs", NOT_IN_CHAPTER_6,
+                         ids=[f"{xi}-{rho}-{'all' if len(Hs) == 50 else 'rest'}"
+                              for xi, rho, Hs in NOT_IN_CHAPTER_6])
+def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, xi, rho, Hs):
     """The plan is a fixed point of every step QP, also where V_{t+H} is indefinite and had
     to be projected (re-centred at the plan): shooting with H = 1 .. 50 reproduces the
     direct optimum (to the interior-point solver's precision)."""
@@ -97,8 +104,8 @@ def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, xi, rho)
     res = plans[xi]
     ctg = build_cost_to_go(res.problem, res.plan)
     assert any(ctg.eigvals(t)[0] < 0 for t in range(ctg.T)), "needs a projected V_t"
-    curve = shoot_task(res, ALL_HORIZONS, rho=rho)
-    assert list(curve.Hs) == list(range(1, 51))
+    curve = shoot_task(res, Hs, rho=rho)
+    assert list(curve.Hs) == list(Hs)
     assert np.max(np.abs(curve.relative_excess)) < 1e-6, curve.relative_excess
     dx = [np.max(np.abs(r.x - res.plan.x)) for r in curve.sweep.results]
     assert max(dx) < 1e-4, dx
