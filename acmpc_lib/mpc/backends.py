@@ -21,16 +21,18 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import clarabel
-import cvxpy as cp
 import numpy as np
-import qpsolvers
 import scipy.sparse as sp
 
 from acmpc_lib.errors import NonConvexTermError, ProblemDefinitionError
 from acmpc_lib.mpc.step_qp import BlockValues, StepStructure
+
+if TYPE_CHECKING:  # imported where used: cvxpy and qpsolvers take about 1.5 s to import, and
+    import cvxpy as cp  # the direct Clarabel path, the default of every study, needs neither
+    import qpsolvers
 
 #: qpsolvers solvers that work on dense matrices (we hand them dense arrays directly).
 DENSE_SOLVERS = ("daqp", "quadprog", "qpoases", "proxqp")
@@ -334,6 +336,7 @@ class DaqpWorkspace:
 def qpsolvers_problem(structure: StepStructure, parts: dict[str, np.ndarray],
                       dense: bool) -> qpsolvers.Problem:
     """The step QP as a ``qpsolvers.Problem`` (dense arrays or sparse CSC)."""
+    import qpsolvers
     s = structure
     build = (lambda pat, v: pat.dense(v)) if dense else (lambda pat, v: pat.matrix(v))
     P = build(s.P_full, parts["P_entries"])
@@ -363,6 +366,7 @@ class QpsolversWorkspace:
         return np.concatenate([parts["q"], parts["h"], parts["b"], rc, [extra]])
 
     def _solve(self, problem: qpsolvers.Problem, constant: float) -> RawSolution:
+        import qpsolvers
         t0 = time.perf_counter()
         try:
             sol = qpsolvers.solve_problem(problem, solver=self.solver, **self.options)
@@ -377,6 +381,7 @@ class QpsolversWorkspace:
         return _checked(y, obj, "found", _qpsolvers_iterations(sol), dt)
 
     def solve_vector(self, u: np.ndarray) -> RawSolution:
+        import qpsolvers
         p, ny = self._problem, self.structure.n_y
         mG = 0 if p.h is None else len(p.h)
         mA = 0 if p.b is None else len(p.b)
@@ -421,6 +426,7 @@ class CvxpyStep:
     """
 
     def __init__(self, structure: StepStructure, extra_cost=None, t: int | None = None) -> None:
+        import cvxpy as cp
         s = structure
         k, n, L = s.k, s.n, s.L
         self.structure = s
@@ -504,6 +510,7 @@ class CvxpyStep:
 
         Kept as the reference the compiled path is tested against on every run.
         """
+        import cvxpy as cp
         t0 = time.perf_counter()
         try:
             self.problem.solve(solver=cp.CLARABEL, **options)
@@ -541,6 +548,7 @@ class CompiledMaps:
     """
 
     def __init__(self, step: CvxpyStep) -> None:
+        import cvxpy as cp
         from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import (
             dims_to_solver_cones,
         )
@@ -854,6 +862,7 @@ def student_term(extra_cost, x: cp.Variable, t: int | None = None) -> cp.Express
     :class:`ProblemDefinitionError` (bad index, NaN/inf) saying what was found and what to
     write instead; cvxpy's own errors are caught and explained the same way.
     """
+    import cvxpy as cp
     hint = ("a cost that is minimised must be convex: write it as a weight >= 0 times "
             "cp.sum_squares(...), cp.norm1(...) or cp.sum(cp.pos(...)); products of variables "
             "(x[:, 0] * x[:, 1]), -cp.sum_squares(...) and cp.sqrt(...) are not convex.")

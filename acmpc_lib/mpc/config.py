@@ -8,8 +8,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import qpsolvers
-
 from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.mpc.backends import check_solver_options
 
@@ -89,6 +87,7 @@ class MPCConfig:
     extra_cost: Callable[[Any], Any] | None = None
 
     def __post_init__(self) -> None:
+        import qpsolvers
         self._check_types()
         if self.extra_cost is not None:
             if not callable(self.extra_cost):

@@ -58,7 +58,6 @@ import time
 from collections import defaultdict
 
 import clarabel
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
@@ -73,8 +72,9 @@ COST, INEQ, EQ = TermKind.COST, TermKind.INEQ, TermKind.EQ
 CLARABEL_SETTINGS = {"tol_gap_abs": 1e-20, "tol_gap_rel": 1e-12, "tol_feas": 1e-12,
                      "tol_ktratio": 1e-10, "max_iter": 200}
 
-_INFEASIBLE = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE}
-_SOLVED = {cp.OPTIMAL, cp.OPTIMAL_INACCURATE}
+#: cvxpy's statuses of an infeasible QP (cvxpy is imported only by the infeasibility
+#: diagnosis below: the solver itself calls Clarabel directly)
+_INFEASIBLE = {"infeasible", "infeasible_inaccurate"}
 
 
 def initial_guess(problem: KOMOProblem, x0: np.ndarray | None) -> np.ndarray:
@@ -96,6 +96,8 @@ def _qp(ev: Evaluation, F: sp.csr_matrix | None, delta: float, rows_g=None, rows
     With ``U = (U, q)`` the objective is ``q^T dx + 1/2 ||U dx||^2`` (exact Hessian form),
     else the Gauss-Newton form with the factor ``F``.
     """
+    import cvxpy as cp
+
     N = ev.Jr.shape[1]
     dx = cp.Variable(N, name="dx")
     if feasibility_only:
@@ -117,7 +119,9 @@ def _qp(ev: Evaluation, F: sp.csr_matrix | None, delta: float, rows_g=None, rows
     return cp.Problem(objective, cons), dx, ineq, eq
 
 
-def _solve_cvxpy(prob: cp.Problem) -> str:
+def _solve_cvxpy(prob) -> str:
+    import cvxpy as cp
+
     try:
         prob.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
     except cp.error.SolverError:

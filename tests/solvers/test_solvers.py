@@ -250,3 +250,12 @@ def test_stalled_solve_of_a_feasible_problem_is_not_called_infeasible(stiff_slid
     assert "contradict" not in str(exc.value).replace("nothing shows the constraints to "
                                                       "contradict", "")
     assert "badly scaled" in str(exc.value) and "pull_to_table" in str(exc.value)
+
+
+def test_the_infeasible_statuses_are_cvxpys():
+    """sqp imports cvxpy only in its infeasibility diagnosis; its status names are cvxpy's."""
+    import cvxpy as cp
+
+    from acmpc_lib.solvers import sqp
+
+    assert sqp._INFEASIBLE == {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE}
