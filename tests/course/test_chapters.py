@@ -88,7 +88,8 @@ def _verdicts(cell: dict) -> list[dict]:
 
 
 # longer than the suite's 120 s: one test executes a whole chapter and its exercises twice
-# (chapter 6, the longest, takes about 45 s on an idle 2-core machine, much more under load)
+# (the longest, chapters 6, 7 and 9, take 20-25 s each in the suite on a 2-core machine, much more
+# under load)
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("stem", MERGED)
 def test_chapter_and_solutions_run_and_the_checks_answer(stem):

@@ -30,16 +30,17 @@ pytestmark = pytest.mark.skipif(os.environ.get("ACMPC_GRADE_ALL") != "1",
 
 
 # longer than the suite's 120 s: one test executes a whole chapter inside the grader's
-# sandbox (chapter 6, the longest, about 40-70 s on an idle machine, but one CI run of this
-# step took three times its usual length and passed 240 s there), budget 540 s
-@pytest.mark.timeout(600)
+# sandbox (the longest, chapters 6, 7 and 9, take 20-40 s), budget 240 s. The one CI run
+# that passed 240 s here was the widget hang of nbclient's Output-widget mimic (fixed in
+# acmpc_lib/course/execute.py; chapter 6 is a widget chapter)
+@pytest.mark.timeout(300)
 @pytest.mark.parametrize("stem", STEMS)
 def test_every_solution_notebook_grades_all_solved(stem, tmp_path):
     chapters = load_chapters(find_root(str(ROOT)), [stem[:3]])
     source = ROOT / "notebooks" / "solutions" / f"{stem}_solutions.ipynb"
     path = tmp_path / f"alice_{stem}.ipynb"
     nbformat.write(strip_notebook(nbformat.read(source, as_version=4)), path)
-    r = grade_file(path, chapters, ROOT, timeout=540)
+    r = grade_file(path, chapters, ROOT, timeout=240)
     assert r.chapter == stem and r.status == "ok", f"{source.name}: {r.detail}"
     verdicts = {k: e.verdict for k, e in r.exercises.items()}
     assert set(verdicts) == {e.id for e in chapters[0].exercises} and len(verdicts) >= 2
@@ -51,14 +52,14 @@ def test_every_solution_notebook_grades_all_solved(stem, tmp_path):
 WIDGET_CHAPTER = "07_closed_loop"
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(300)
 def test_a_widget_chapter_as_handed_out_grades_nothing_solved(tmp_path):
     chapters = load_chapters(find_root(str(ROOT)), [WIDGET_CHAPTER[:3]])
     source = ROOT / "notebooks" / f"{WIDGET_CHAPTER}.ipynb"
     path = tmp_path / f"alice_{WIDGET_CHAPTER}.ipynb"
     nbformat.write(strip_notebook(nbformat.read(source, as_version=4), chapter=WIDGET_CHAPTER),
                    path)
-    r = grade_file(path, chapters, ROOT, timeout=540)
+    r = grade_file(path, chapters, ROOT, timeout=240)
     assert r.chapter == WIDGET_CHAPTER and r.student == "alice"
     assert r.status == "ok", f"{source.name}: {r.detail}"
     verdicts = {k: e.verdict for k, e in r.exercises.items()}
