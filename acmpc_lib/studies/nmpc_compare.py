@@ -32,6 +32,7 @@ from acmpc_lib.mpc.nmpc import NMPC, NMPCOptions, sliding_symbolic
 from acmpc_lib.studies.scenarios import (
     ClosedLoopResult,
     PlannedTask,
+    planned_task,
     run_scenario,
     scenario_config,
 )
@@ -142,8 +143,10 @@ def compare_controllers(scenarios: Sequence[int] = (2, 3),
         for fam in families:
             cfg = replace(base, backend="cvxpy") if fam == "acmpc_cvxpy" else base
             names = {_NAME[fam].format(H=int(H)): int(H) for H in horizons}
-            res = run_scenario(sc, names, cfg, seed=seed, seeds=seeds, n_jobs=n_jobs)
-            planned = res.planned
+            if planned is None or float(planned.task.config.xi) != float(cfg.xi):
+                planned = planned_task(cfg.xi)  # one plan for every scenario and family
+            res = run_scenario(sc, names, cfg, seed=seed, seeds=seeds, n_jobs=n_jobs,
+                               planned=planned)
             for name, H in names.items():
                 rs, ms = res.runs[name], res.metrics[name]
                 runs[(sc, fam, H)] = rs

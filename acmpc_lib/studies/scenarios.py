@@ -299,18 +299,14 @@ class PlannedTask:
         return self.task.problem
 
 
-_PLANNED: dict[float, PlannedTask] = {}
-
-
 def planned_task(xi: float = 0.025) -> PlannedTask:
     """Plan (5.5) for ``xi`` on the default task (the exact two-link arm) and build its
-    cost-to-go (cached per process). Any other task or arm: :func:`plan_task`."""
-    key = float(xi)
-    if key not in _PLANNED:
-        from acmpc_lib.tasks.sliding import TaskConfig
+    cost-to-go, anew on every call (0.1-0.2 s; nothing is kept between calls, so a caller
+    who changes the result changes nobody else's). Plan once and pass ``planned=`` to run
+    several scenarios on it. Any other task or arm: :func:`plan_task`."""
+    from acmpc_lib.tasks.sliding import TaskConfig
 
-        _PLANNED[key] = plan_task(TaskConfig(xi=key))
-    return _PLANNED[key]
+    return plan_task(TaskConfig(xi=float(xi)))
 
 
 def plan_task(config: Any, guesses: dict[str, np.ndarray] | None = None) -> PlannedTask:
@@ -624,7 +620,7 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
                scenario: int, planned: PlannedTask | None = None
                ) -> tuple[list[ClosedLoopResult], list[Metrics]]:
     """Worker: set one controller up once and run it for several seeds (on ``planned``, or
-    on this process's :func:`planned_task` of ``config.xi``)."""
+    on a new :func:`planned_task` of ``config.xi``)."""
     planned = planned_task(config.xi) if planned is None else planned
     ctrl = make_controller(name, planned, config, horizon)
     runs, metrics, failures = [], [], {}
@@ -651,19 +647,19 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
 
     ``controllers``: ``{name: horizon or None}``. With ``n_jobs > 1`` (default: one job
     per core when there is more than one run) the runs go to parallel processes
-    (joblib/loky); each process plans once and sets each controller up once. With
+    (joblib/loky); the plan is made once here and sent to them, and each sets its controller
+    up once. With
     ``scheduler`` (a Dask scheduler address or client) the same jobs run on that cluster
     (:func:`acmpc_lib.studies.sweep.run_jobs`, ``connect_timeout_s`` its deadline for the
     scheduler's answer); results are identical either way.
 
     ``planned``: the offline part to run on (:func:`plan_task`: another arm or task; it is
-    sent to the workers); default :func:`planned_task` of ``config.xi`` (the two-link task).
-    Its ``xi`` must be ``config.xi``.
+    sent to the workers); default a new :func:`planned_task` of ``config.xi`` (the two-link
+    task). Its ``xi`` must be ``config.xi``.
     """
     if int(seeds) < 1:
         raise ProblemDefinitionError(f"need at least one seed, got {seeds}.", term="seeds")
     seed_list = [int(seed) + i for i in range(int(seeds))]
-    shipped = planned  # None: each worker plans (and caches) the default task itself
     if planned is None:
         planned = planned_task(config.xi)
     elif float(planned.task.config.xi) != float(config.xi):
@@ -684,7 +680,7 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
                 jobs.append((name, horizon, part))
     from acmpc_lib.studies.sweep import run_jobs
 
-    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, shipped)
+    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, planned)
                                  for name, h, part in jobs],
                     n_jobs=n_jobs, scheduler=scheduler,
                     **({} if connect_timeout_s is None else
@@ -735,33 +731,36 @@ def scenario_controllers(scenario: int, horizons: list[int] | None = None
 
 
 def scenario_1(seed: int = 0, seeds: int = 1, *, n_jobs: int | None = None,
-               **overrides: Any) -> ScenarioRun:
+               planned: PlannedTask | None = None, **overrides: Any) -> ScenarioRun:
     """Scenario 1 (Fig 5.6): nominal run, ACMPC H = 5, rho = 1, torque noise."""
     return run_scenario(1, scenario_controllers(1), scenario_config(1, **overrides),
-                        seed=seed, seeds=seeds, n_jobs=n_jobs)
+                        seed=seed, seeds=seeds, n_jobs=n_jobs, planned=planned)
 
 
 def scenario_2(seed: int = 0, seeds: int = 1, *, horizons: list[int] | None = None,
-               n_jobs: int | None = None, **overrides: Any) -> ScenarioRun:
+               n_jobs: int | None = None, planned: PlannedTask | None = None,
+               **overrides: Any) -> ScenarioRun:
     """Scenario 2 (Fig 5.7): simulator starts at (1.3, -0.26); H in 1, 2, 5, 10, 20, 50."""
     return run_scenario(2, scenario_controllers(2, horizons), scenario_config(2, **overrides),
-                        seed=seed, seeds=seeds, n_jobs=n_jobs)
+                        seed=seed, seeds=seeds, n_jobs=n_jobs, planned=planned)
 
 
 def scenario_3(seed: int = 0, seeds: int = 1, *, horizons: list[int] | None = None,
-               n_jobs: int | None = None, **overrides: Any) -> ScenarioRun:
+               n_jobs: int | None = None, planned: PlannedTask | None = None,
+               **overrides: Any) -> ScenarioRun:
     """Scenario 3 (Fig 5.8, Table 5.1): force (3000, 4000) N during 0.07-0.08 s;
     replanning, ACMPC H = 10, H = 2, ACLQR and the PID."""
     return run_scenario(3, scenario_controllers(3, horizons), scenario_config(3, **overrides),
-                        seed=seed, seeds=seeds, n_jobs=n_jobs)
+                        seed=seed, seeds=seeds, n_jobs=n_jobs, planned=planned)
 
 
 def scenario_4(seed: int = 0, seeds: int = 1, *, table_offset: float = 0.05,
-               n_jobs: int | None = None, **overrides: Any) -> ScenarioRun:
+               n_jobs: int | None = None, planned: PlannedTask | None = None,
+               **overrides: Any) -> ScenarioRun:
     """Scenario 4 (Fig 5.9): the simulator's table moved up by ``table_offset`` [m]."""
     return run_scenario(4, scenario_controllers(4),
                         scenario_config(4, table_offset=table_offset, **overrides),
-                        seed=seed, seeds=seeds, n_jobs=n_jobs)
+                        seed=seed, seeds=seeds, n_jobs=n_jobs, planned=planned)
 
 
 @dataclass(frozen=True)
@@ -786,11 +785,12 @@ def seam_tradeoff(weights: list[float], controller: str = "acmpc_h10", *, xi: fl
     period; the first period keeps :data:`~acmpc_lib.arm.seam.START_WEIGHT`), each run once
     noise-free on the nominal table with ``controller`` (chapter 4's trade-off figure)."""
     points = []
+    planned = planned_task(xi)  # one plan for every setting
     settings = [("exact", float("nan"))] + [("smooth", float(w)) for w in weights]
     for mode, w in settings:
         extra = {} if mode == "exact" else {"seam_weight": w}
         cfg = scenario_config(1, xi=xi, noise_sigma=0.0, seam=mode, **extra)
-        run = run_scenario(1, {controller: None}, cfg, seed=0, n_jobs=1)
+        run = run_scenario(1, {controller: None}, cfg, seed=0, n_jobs=1, planned=planned)
         if not run.metrics[controller]:
             raise ACMPCError(f"seam {mode} {w}: {run.failures[controller]}")
         points.append(SeamTradeoffPoint(mode, w, run.metrics[controller][0]))

@@ -199,9 +199,10 @@ class SweepRow:
 
 
 def _scenario_chunk(scenario: int, controller: str, H: int, table_offset: float,
-                    seeds: tuple[int, ...], overrides: tuple[tuple[str, Any], ...]
-                    ) -> list[SweepRow]:
-    """Worker: one controller set up once, run for several seeds on one table offset."""
+                    seeds: tuple[int, ...], overrides: tuple[tuple[str, Any], ...],
+                    planned: Any = None) -> list[SweepRow]:
+    """Worker: one controller set up once, run for several seeds on one table offset (on
+    ``planned``, the sweep's plan, or on a new :func:`planned_task`)."""
     from acmpc_lib.studies.scenarios import (
         evaluate,
         make_controller,
@@ -212,7 +213,8 @@ def _scenario_chunk(scenario: int, controller: str, H: int, table_offset: float,
     )
 
     config = scenario_config(scenario, table_offset=table_offset, H=H, **dict(overrides))
-    planned = planned_task(config.xi)
+    if planned is None:
+        planned = planned_task(config.xi)
     ctrl = make_controller(controller, planned, config, H)
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
     rows = []
@@ -252,7 +254,11 @@ def scenario_sweep(scenario: int, *, offsets: Iterable[float] = (0.0,),
     ``overrides`` are further :class:`~acmpc_lib.studies.scenarios.ScenarioConfig` fields
     (e.g. ``rho=2.0``). Runs go through :func:`run_jobs` (``n_jobs`` / ``scheduler``).
     """
+    from acmpc_lib.studies.scenarios import planned_task, scenario_config
+
     jobs = scenario_jobs(scenario, offsets=offsets, seeds=seeds, horizons=horizons,
                          controller=controller, seeds_per_job=seeds_per_job, **overrides)
+    planned = planned_task(scenario_config(scenario, **overrides).xi)  # once, sent to each job
+    jobs = [(*job, planned) for job in jobs]
     return [row for rows in run_jobs(_scenario_chunk, jobs, n_jobs=n_jobs,
                                      scheduler=scheduler) for row in rows]

@@ -279,3 +279,14 @@ def test_undefined_settling_time_is_null_with_a_reason_in_the_json(capsys):
     assert "never within the band" in m["eta_c_reason"]
     assert all(v is not None for k, v in m.items()
                if k not in ("t_b", "eta_c") and not k.endswith("_reason"))
+
+
+def test_each_planned_task_is_the_callers_own():
+    """No plan is kept between calls: changing one caller's plan changes nobody else's."""
+    from acmpc_lib.studies.scenarios import planned_task
+
+    mine, yours = planned_task(0.025), planned_task(0.025)
+    assert mine is not yours and mine.plan.x is not yours.plan.x
+    assert np.array_equal(mine.plan.x, yours.plan.x)  # the same deterministic plan
+    mine.plan.x[:] = 0.0
+    assert np.array_equal(yours.plan.x, planned_task(0.025).plan.x)
