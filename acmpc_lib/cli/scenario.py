@@ -151,6 +151,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None, metavar="W",
                         help=f"the smooth seam's velocity weight beta in periods (default "
                              f"{SMOOTH_WEIGHT}); only with --seam smooth")
+    parser.add_argument("--backend", choices=list(BACKEND_CHOICES), default="clarabel",
+                        help="the ACMPC step's QP path: clarabel (default: the QP straight to "
+                             "Clarabel), cvxpy (the same QP as a cvxpy problem, the teaching "
+                             "path; each step structure is compiled once, which takes seconds) "
+                             "or daqp (an active-set workspace, the fast path)")
     parser.add_argument("--robot", type=robot_type, default="two-link",
                         help="two-link (default, the exact model), three-link-planar, or the "
                         "path of a URDF of a planar arm of 2 or 3 joints (pinocchio)")
@@ -323,7 +328,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                                  "tolerance_space": args.space,
                                  "table_offset": args.table_offset,
                                  "noise_sigma": args.noise_sigma, "pid_omega": args.pid_omega,
-                                 "seam": args.seam, "seam_weight": args.seam_weight}
+                                 "seam": args.seam, "seam_weight": args.seam_weight,
+                                 **BACKEND_CHOICES[args.backend]}
     controllers, h_override = _controllers(args)
     overrides.update(h_override)
     config = scenario_config(n, **overrides)
@@ -350,8 +356,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
+#: ``--backend`` -> the ScenarioConfig fields it sets
+BACKEND_CHOICES: dict[str, dict[str, Any]] = {
+    "clarabel": {"backend": "clarabel", "solver": None},
+    "cvxpy": {"backend": "cvxpy", "solver": None},
+    "daqp": {"backend": "qpsolvers", "solver": "daqp"},
+}
+
 #: why a scenario parameter can be ``null`` (``<name>_reason`` beside it in ``params``)
 PARAM_REASONS = {
+    "solver": "the clarabel and cvxpy back-ends have their own solver (Clarabel)",
     "q0_sim": "the simulator starts at the plan's start",
     "disturbance_force": "this scenario has no push on the end-effector",
     "seam_weight": "the exact seam matches the next position only; it has no velocity weight",

@@ -210,6 +210,8 @@ class ScenarioConfig:
     tolerance: tolerance band for ``t_b`` [rad in joint space, m in end-effector space].
     tolerance_space: ``"joint"`` or ``"ee"``.
     backend: ACMPC QP backend (see :class:`acmpc_lib.mpc.MPCConfig`).
+    solver: the qpsolvers solver with ``backend="qpsolvers"`` (e.g. ``"daqp"``, the fast
+        path); ``None`` with the other back-ends, which have their own solver.
     pid_omega: natural frequency of the PID's error dynamics [rad/s].
     seam: the controllers' seam mode, ``"smooth"`` or ``"exact"``
         (:class:`~acmpc_lib.arm.seam.ZeroOrderHoldSeam`).
@@ -228,6 +230,7 @@ class ScenarioConfig:
     tolerance: float = 0.05
     tolerance_space: str = "joint"
     backend: str = "clarabel"
+    solver: str | None = None
     pid_omega: float = 2 * np.pi * 5.0
     seam: str = "smooth"
     seam_weight: float = SMOOTH_WEIGHT
@@ -361,7 +364,8 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         from acmpc_lib.mpc import ACMPC, MPCConfig
 
         mpc_config = MPCConfig(H=check_horizon(name, H, plan.problem.T), rho=config.rho,
-                               backend=config.backend)
+                               backend=config.backend,
+                               **({} if config.solver is None else {"solver": config.solver}))
         if name.startswith("nmpc_h"):  # nonlinear MPC, same step problem (chapter 11)
             from acmpc_lib.mpc.nmpc import NMPC, sliding_symbolic
 

@@ -232,6 +232,7 @@ OPTIONS: list[Opt] = [
     opt("scenario", "--pid-omega", FLOAT, base=("3", "--controllers", "pid"),
         extra={"tiny": (["1e-9"], None), "soft": (["15"], True)}),
     opt("scenario", "--seam", CHOICE),
+    opt("scenario", "--backend", CHOICE),
     opt("scenario", "--seam-weight", FLOAT, ok={"zero", "tiny"}),
     opt("scenario", "--seam-weight", {}, base=("1", "--seam", "exact"),
         extra={"with_exact": (["0.8"], False)}),

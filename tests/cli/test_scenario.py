@@ -84,3 +84,20 @@ def test_any_scenario_runs_the_named_controllers_noise_free(capsys):
     assert set(ctrl) == {"aclqr", "pid"}
     assert ctrl["pid"]["cost"] == pytest.approx(ctrl["aclqr"]["cost"], rel=1e-9)
     assert ctrl["pid"]["cost"] <= 1.02 * out["plan_cost"]
+
+
+def test_every_backend_runs_the_same_closed_loop(capsys):
+    """--backend: the same step QP through Clarabel directly, through cvxpy and through the
+    DAQP workspace; the noise-free loop's cost agrees to the solvers' precision."""
+    out = {}
+    for backend in ("clarabel", "cvxpy", "daqp"):
+        assert main(["scenario", "1", "--H", "2", "--noise-sigma", "0", "--backend", backend,
+                     "--json"]) == 0
+        out[backend] = json.loads(capsys.readouterr().out)
+    params = {b: (r["params"]["backend"], r["params"]["solver"]) for b, r in out.items()}
+    assert params == {"clarabel": ("clarabel", None), "cvxpy": ("cvxpy", None),
+                      "daqp": ("qpsolvers", "daqp")}
+    assert "own solver" in out["cvxpy"]["params"]["solver_reason"]  # a null says why
+    cost = {b: r["controllers"]["acmpc"]["cost"] for b, r in out.items()}
+    assert all(r["controllers"]["acmpc"]["fallbacks"] == 0 for r in out.values())
+    assert max(abs(c / cost["clarabel"] - 1.0) for c in cost.values()) < 1e-6, cost
