@@ -621,11 +621,10 @@ def summarize(metrics: list[Metrics]) -> dict[str, Any]:
 
 
 def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: list[int],
-               scenario: int, planned: PlannedTask | None = None
+               scenario: int, planned: PlannedTask
                ) -> tuple[list[ClosedLoopResult], list[Metrics]]:
-    """Worker: set one controller up once and run it for several seeds (on ``planned``, or
-    on a new :func:`planned_task` of ``config.xi``)."""
-    planned = planned_task(config.xi) if planned is None else planned
+    """Worker: set one controller up once and run it for several seeds on ``planned`` (the
+    plan :func:`run_scenario` made once and sent)."""
     ctrl = make_controller(name, planned, config, horizon)
     runs, metrics, failures = [], [], {}
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)

@@ -200,21 +200,18 @@ class SweepRow:
 
 def _scenario_chunk(scenario: int, controller: str, H: int, table_offset: float,
                     seeds: tuple[int, ...], overrides: tuple[tuple[str, Any], ...],
-                    planned: Any = None) -> list[SweepRow]:
-    """Worker: one controller set up once, run for several seeds on one table offset (on
-    ``planned``, the sweep's plan, or on a new :func:`planned_task`)."""
+                    planned: Any) -> list[SweepRow]:
+    """Worker: one controller set up once, run for several seeds on one table offset, on
+    ``planned`` (the sweep's one plan)."""
     from acmpc_lib.studies.scenarios import (
         evaluate,
         make_controller,
         make_simulator,
-        planned_task,
         run_closed_loop,
         scenario_config,
     )
 
     config = scenario_config(scenario, table_offset=table_offset, H=H, **dict(overrides))
-    if planned is None:
-        planned = planned_task(config.xi)
     ctrl = make_controller(controller, planned, config, H)
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
     rows = []
@@ -230,7 +227,10 @@ def _scenario_chunk(scenario: int, controller: str, H: int, table_offset: float,
 def scenario_jobs(scenario: int, *, offsets: Iterable[float], seeds: Iterable[int],
                   horizons: Iterable[int], controller: str = "acmpc",
                   seeds_per_job: int = 5, **overrides: Any) -> list[tuple]:
-    """The job list of :func:`scenario_sweep` (one job: one offset, one H, a few seeds)."""
+    """The job list of :func:`scenario_sweep` (one job: one offset, one H, a few seeds, and
+    the sweep's plan, made once here and sent with every job)."""
+    from acmpc_lib.studies.scenarios import planned_task, scenario_config
+
     seeds = [int(s) for s in seeds]
     offsets, horizons = [float(o) for o in offsets], [int(h) for h in horizons]
     if not (seeds and offsets and horizons):
@@ -240,7 +240,8 @@ def scenario_jobs(scenario: int, *, offsets: Iterable[float], seeds: Iterable[in
         raise ProblemDefinitionError("seeds_per_job must be >= 1.", term="seeds_per_job")
     extra = tuple(sorted(overrides.items()))
     chunks = [tuple(seeds[i:i + seeds_per_job]) for i in range(0, len(seeds), seeds_per_job)]
-    return [(scenario, controller, H, off, part, extra)
+    planned = planned_task(scenario_config(scenario, **overrides).xi)
+    return [(scenario, controller, H, off, part, extra, planned)
             for off, H, part in itertools.product(offsets, horizons, chunks)]
 
 
@@ -254,11 +255,7 @@ def scenario_sweep(scenario: int, *, offsets: Iterable[float] = (0.0,),
     ``overrides`` are further :class:`~acmpc_lib.studies.scenarios.ScenarioConfig` fields
     (e.g. ``rho=2.0``). Runs go through :func:`run_jobs` (``n_jobs`` / ``scheduler``).
     """
-    from acmpc_lib.studies.scenarios import planned_task, scenario_config
-
     jobs = scenario_jobs(scenario, offsets=offsets, seeds=seeds, horizons=horizons,
                          controller=controller, seeds_per_job=seeds_per_job, **overrides)
-    planned = planned_task(scenario_config(scenario, **overrides).xi)  # once, sent to each job
-    jobs = [(*job, planned) for job in jobs]
     return [row for rows in run_jobs(_scenario_chunk, jobs, n_jobs=n_jobs,
                                      scheduler=scheduler) for row in rows]
