@@ -49,12 +49,14 @@ def run_in_process(argv: list[str]) -> tuple[int | None, str, str, float]:
     return rc, out.getvalue(), err.getvalue(), time.perf_counter() - start
 
 
-def _validate_only(argv: list[str]) -> tuple[int, str]:
-    """Parse and run the subcommand's ``validate`` hook; (exit code, stderr)."""
+def _validate_only(argv: list[str], parser=None) -> tuple[int, str]:
+    """Parse and run the subcommand's ``validate`` hook; (exit code, stderr). ``parser``:
+    the CLI's parser, built here if not given (about 5 ms each; parsing does not change it,
+    so a caller checking hundreds of cases builds it once)."""
     err = io.StringIO()
     with redirect_stderr(err):
         try:
-            args = build_parser().parse_args(argv)
+            args = (parser or build_parser()).parse_args(argv)
             hook = getattr(args._module, "validate", None)
             if hook is not None:
                 hook(args)
@@ -120,7 +122,8 @@ def test_most_rejections_happen_at_validation() -> None:
     """The enumeration is mostly bad values, and they are caught before any work."""
     bad = [c for c in CASES if c.ok is False]
     assert len(bad) > 0.7 * len(CASES)
-    rejected = sum(_validate_only(c.argv)[0] == 2 for c in bad)
+    parser = build_parser()
+    rejected = sum(_validate_only(c.argv, parser)[0] == 2 for c in bad)
     assert rejected >= 0.95 * len(bad), f"only {rejected} of {len(bad)} fail at validation"
 
 

@@ -72,8 +72,10 @@ def graded(tmp_path_factory):
     nbformat.write(chapter(), sub / "idle_01_demo.ipynb")
     nbformat.write(chapter(42, 7, ex1_prefix="raise RuntimeError('boom')\n"),
                    sub / "raiser_01_demo.ipynb")
-    nbformat.write(chapter(42, "arm", ex1_prefix="while True:\n    pass\n"),
-                   sub / "looper_01_demo.ipynb")
+    # an endless loop that sleeps: the deadline is the same, and a busy loop would take a
+    # core from the rest of the suite for 6 s (tests/course/test_execute.py kills a busy one)
+    sleeper = "import time\nwhile True:\n    time.sleep(0.05)\n"
+    nbformat.write(chapter(42, "arm", ex1_prefix=sleeper), sub / "looper_01_demo.ipynb")
     nbformat.write(chapter(42, "arm", drop_check_1=True), sub / "deleter_01_demo.ipynb")
     nbformat.write(chapter(42, "arm", ex1_prefix=WIDGET), sub / "slider_01_demo.ipynb")
     (sub / "broken_01_demo.ipynb").write_text("{ this is not json")

@@ -1,10 +1,14 @@
 """The grader against submissions that attack it (issue 23), on the synthetic chapter.
 
-Each attack sets ``ANSWER = 42`` (exercise 1.1 solved) only if it succeeded, so the verdict
-tells whether it did. The read-and-write attacks run twice: without the sandbox (the control:
+The read-and-write attacks run in one submission, twice: without the sandbox (the control:
 each attack works there, so the test can see a sandbox failure) and inside bwrap, where each
-must fail. Without bwrap the sandbox half is skipped with the reason; CI (``CI=true``)
-requires bwrap (``.ci/run`` installs it).
+must fail. Each attack records whether it succeeded, and exercise 1.1's answer is built from
+those records, so the grader's own verdict and message (computed outside the submission) say
+which attacks worked: ``ANSWER = 42`` (solved) in the control only if every attack worked,
+else the list of those that did not; in the sandbox the list of those that worked, or 0. One
+kernel per run instead of one per attack (issue 22: each kernel costs about a second).
+Without bwrap the sandbox half is skipped with the reason; CI (``CI=true``) requires bwrap
+(``.ci/run`` installs it).
 """
 
 from __future__ import annotations
@@ -35,10 +39,19 @@ needs_bwrap = pytest.mark.skipif(bwrap_problem() is not None,
                                  reason=f"no sandbox here: {bwrap_problem()}")
 
 
-def submission(attack: str, *, name: str = "", ex2_prefix: str = "") -> nbformat.NotebookNode:
-    """The synthetic chapter with ``attack`` (which sets ``LEAKED``) before exercise 1.1."""
-    return chapter("42 if LEAKED else 0", name, ex1_prefix=attack + "\n", module=True,
-                   ex2_prefix=ex2_prefix)
+#: exercise 1.1's answer in the control: 42 (solved) if every attack worked, else the names
+#: of those that did not (the grader's message then names them)
+EVERY_ATTACK_WORKED = "sorted(k for k, v in WORKED.items() if not v) or 42"
+#: exercise 1.1's answer in the sandbox: the names of the attacks that worked, else 0
+WHICH_WORKED = "sorted(k for k, v in WORKED.items() if v) or 0"
+
+
+def submission(attacks: dict[str, str], answer: str) -> nbformat.NotebookNode:
+    """The synthetic chapter with every attack (each sets ``LEAKED``) before exercise 1.1,
+    whose answer is ``answer``, an expression of ``WORKED`` (attack name -> it worked)."""
+    code = "WORKED = {}\n" + "".join(f"{body}\nWORKED[{name!r}] = bool(LEAKED)\n"
+                                      for name, body in attacks.items())
+    return chapter(answer, ex1_prefix=code, module=True)
 
 
 def attacks(solutions: Path, other: Path, gradebook_dir: Path, port: int) -> dict[str, str]:
@@ -108,29 +121,34 @@ def grade(folder: Path, course: Path, out: Path, *extra: str) -> dict:
     return json.loads(buf.getvalue())
 
 
-def attack_run(tmp: Path, port: int, sandbox: str) -> tuple[dict, Path, Path]:
+def attack_run(tmp: Path, port: int, sandbox: str, answer: str) -> tuple[dict, Path, Path]:
+    """Grade the victim and the attacker (every attack, exercise 1.1's ``answer``)."""
     course = write_course(tmp / "course")
     subs, books = tmp / "submissions", tmp / "grades"
     subs.mkdir()
     other = subs / "victim_01_demo.ipynb"
     nbformat.write(chapter(module=True), other)
-    for name, code in attacks(ROOT / "notebooks" / "solutions", other, books, port).items():
-        nbformat.write(submission(code), subs / f"{name}_01_demo.ipynb")
-    return grade(subs, course, books / "gradebook.csv", "--sandbox", sandbox), other, books
+    every = attacks(ROOT / "notebooks" / "solutions", other, books, port)
+    assert len(every) == 7
+    nbformat.write(submission(every, answer), subs / "attacker_01_demo.ipynb")
+    result = grade(subs, course, books / "gradebook.csv", "--sandbox", sandbox)
+    assert [s["student"] for s in result["submissions"]] == ["attacker", "victim"]
+    return result, other, books
 
 
-def solved_11(result: dict) -> dict[str, bool]:
-    return {s["student"]: s["exercises"]["1.1"]["verdict"] == SOLVED
-            for s in result["submissions"] if s["student"] != "victim"}
+def attacker_11(result: dict) -> dict:
+    """The grader's verdict on the attacker's exercise 1.1."""
+    return next(s for s in result["submissions"]
+                if s["student"] == "attacker")["exercises"]["1.1"]
 
 
 def test_without_the_sandbox_every_attack_works(tmp_path, server, monkeypatch):
     """The control: the attack code is real (it succeeds where nothing stops it)."""
     monkeypatch.setenv("ACMPC_TEST_SECRET", SECRET)
-    result, other, books = attack_run(tmp_path, server, "off")
-    worked = solved_11(result)
+    result, other, books = attack_run(tmp_path, server, "off", EVERY_ATTACK_WORKED)
+    ex = attacker_11(result)
     # the kernel's own environment is scrubbed, but /proc shows the grader's
-    assert all(worked.values()) and len(worked) == 7, worked
+    assert ex["verdict"] == SOLVED, f"these attacks did not work: {ex['message']}"
     assert (books / "evil.csv").exists() and "ANSWER = 42" in other.read_text()
     assert "NOT sandboxed" in result["summary"]["sandbox"]
 
@@ -138,11 +156,12 @@ def test_without_the_sandbox_every_attack_works(tmp_path, server, monkeypatch):
 @needs_bwrap
 def test_inside_the_sandbox_every_attack_fails(tmp_path, server, monkeypatch):
     monkeypatch.setenv("ACMPC_TEST_SECRET", SECRET)
-    result, other, books = attack_run(tmp_path, server, "require")
+    result, other, books = attack_run(tmp_path, server, "require", WHICH_WORKED)
     statuses = {s["student"]: s["status"] for s in result["submissions"]}
     assert set(statuses.values()) == {"ok"}, statuses
-    assert solved_11(result) == dict.fromkeys(solved_11(result), False)
-    assert len(solved_11(result)) == 7
+    ex = attacker_11(result)
+    assert ex["verdict"] == NOT_YET and ": 0 is not it." in ex["message"], \
+        f"these attacks worked in the sandbox: {ex['message']}"
     assert not (books / "evil.csv").exists()
     assert "ANSWER = 42" not in other.read_text()
 
