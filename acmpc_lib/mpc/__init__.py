@@ -14,6 +14,7 @@ controller and step: cvxpy / Clarabel / DAQP / qpsolvers), :mod:`~acmpc_lib.mpc.
 from acmpc_lib.mpc.config import BACKENDS, LINEARIZATIONS, MPCConfig
 from acmpc_lib.mpc.controller import (
     ACMPC,
+    CompiledSteps,
     MPCStats,
     SharedTail,
     StepResult,
@@ -23,7 +24,7 @@ from acmpc_lib.mpc.cost_to_go import CostToGo, build_cost_to_go
 from acmpc_lib.mpc.step_qp import StepQP, StepStructure
 
 __all__ = [
-    "ACMPC", "BACKENDS", "CostToGo", "LINEARIZATIONS", "MPCConfig", "MPCStats", "StepQP",
-    "SharedTail", "StepResult", "build_cost_to_go",
+    "ACMPC", "BACKENDS", "CompiledSteps", "CostToGo", "LINEARIZATIONS", "MPCConfig",
+    "MPCStats", "StepQP", "SharedTail", "StepResult", "build_cost_to_go",
     "StepStructure", "problem_signature",
 ]

@@ -260,6 +260,39 @@ class SharedTail:
         return True
 
 
+@dataclass
+class CompiledSteps:
+    """The compiled cvxpy problems of the step QPs, shared by the controllers that pass it.
+
+    Compiling one step structure (:class:`~acmpc_lib.mpc.backends.CvxpyStep` and cvxpy's
+    ``get_problem_data``, :class:`~acmpc_lib.mpc.backends.CompiledMaps`) takes 20-100 ms, and
+    a controller of the two-link task has 11-50 distinct structures. What is compiled
+    depends on the structure (its key: the problem's signature, the step length ``L``, which
+    terms sit in which slot, whether the step shrinks, the separator's size) and the
+    student's ``extra_cost`` function, nothing else: not ``H`` as such, not the plan's
+    numbers, not the seed. So controllers of one problem (other horizons, tube weights,
+    seeds, cost-to-go modes with the same structure) can compile each structure once.
+
+    Owned by the caller, who passes the same object to each controller
+    (``ACMPC(..., compiled=cache)``); used by one thread at a time. Each controller still
+    builds its own workspaces (its own Clarabel solver, its own numbers) from the shared
+    maps, so sharing changes no result (``tests/mpc/test_compiled_steps.py``). The shared
+    :class:`~acmpc_lib.mpc.backends.CvxpyStep`'s Parameters hold whatever a controller wrote
+    last: set them before ``solve_reference``. ``problems[(structure key, extra_cost)]``.
+    """
+
+    problems: dict[tuple, Any] = field(default_factory=dict)
+
+    def step(self, structure: StepStructure, extra_cost: Any, t: int) -> Any:
+        """The compiled problem of ``structure`` with ``extra_cost`` (built on first use;
+        ``t``: the first step that needs it, for the messages of a bad ``extra_cost``)."""
+        key = (structure.key, extra_cost)
+        step = self.problems.get(key)
+        if step is None:
+            step = self.problems[key] = CvxpyStep(structure, extra_cost, t)
+        return step
+
+
 # ---------------------------------------------------------------------- controller
 class ACMPC:
     """Approximate constrained MPC built from a plan and its cost-to-go.
@@ -276,10 +309,14 @@ class ACMPC:
         separator constraints ``A z = b``).
     config: an :class:`MPCConfig`; keyword ``overrides`` replace its fields (or build one:
         ``ACMPC(plan, ctg, H=5, rho=1.0)``).
+    shared_tail: a :class:`SharedTail` shared with controllers that differ only in ``H``.
+    compiled: a :class:`CompiledSteps` shared with other controllers of the same problem
+        (cvxpy back-end only: each step structure is compiled once for all of them).
     """
 
     def __init__(self, plan: Plan, cost_to_go: CostToGo, config: MPCConfig | None = None,
-                 *, shared_tail: SharedTail | None = None, **overrides: Any) -> None:
+                 *, shared_tail: SharedTail | None = None,
+                 compiled: CompiledSteps | None = None, **overrides: Any) -> None:
         if config is None:
             if "H" not in overrides:
                 raise ProblemDefinitionError("no horizon given.", term="H",
@@ -305,6 +342,11 @@ class ACMPC:
             raise ProblemDefinitionError(
                 f"shared_tail must be a SharedTail, got {type(shared_tail).__name__}.",
                 term="shared_tail", hint="shared_tail=SharedTail(), one per sweep.")
+        if compiled is not None and not isinstance(compiled, CompiledSteps):
+            raise ProblemDefinitionError(
+                f"compiled must be a CompiledSteps, got {type(compiled).__name__}.",
+                term="compiled", hint="compiled=CompiledSteps(), one per problem and process.")
+        self._compiled = compiled if compiled is not None else CompiledSteps()
         self._shared = (shared_tail if shared_tail is not None
                         and shared_tail.joins(plan, cost_to_go, config) else None)
         self.T, self.k, self.n = problem.T, problem.k, problem.n
@@ -371,7 +413,6 @@ class ACMPC:
         depend on what this or any other controller solved before.
         """
         k, n, kn = self.k, self.n, self.k * self.n
-        self._cvxpy_steps: dict[tuple, CvxpyStep] = {}
         self._affine = self.config.linearization == "plan"
         self._work, self._u0, self._U = [], [], []
         ext = self._ext_plan
@@ -408,11 +449,7 @@ class ACMPC:
         args = (values, q_lin, extra, self.slack_weight, cfg.slack_quadratic,
                 self._solver_options)
         if cfg.backend == "cvxpy":
-            step = self._cvxpy_steps.get(structure.key)
-            if step is None:
-                step = self._cvxpy_steps[structure.key] = CvxpyStep(structure,
-                                                                    cfg.extra_cost, t)
-            return CvxpyWorkspace(step, *args)
+            return CvxpyWorkspace(self._compiled.step(structure, cfg.extra_cost, t), *args)
         if cfg.backend == "clarabel":
             return ClarabelWorkspace(structure, *args)
         if cfg.solver == "daqp":
