@@ -269,8 +269,7 @@ class ZeroOrderHoldSeam:
         elif sim._depth([float(v) for v in q]) > PENETRATION_MAX:
             self.outside_model += 1
             sim = self._free
-        sim.reset(q, dq)
-        return sim.make_step(u)
+        return sim.one_period(q, dq, u)
 
     def jacobian(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray,
                  q_next: np.ndarray | None = None) -> np.ndarray:

@@ -262,8 +262,10 @@ class Simulator:
         return self._table[0] - float(self.arm.forward_kinematics(qa)[-1])
 
     def _diverged(self, t: float, step: int, sub: int, good: list[float], bad: list[float],
-                  u: list[float], h: float) -> SimulationDivergedError:
-        """The divergence error: what left its bound, the state, and the likely cause."""
+                  u: list[float], h: float,
+                  last_contact: tuple | None) -> SimulationDivergedError:
+        """The divergence error: what left its bound, the state, and the likely cause
+        (``last_contact``: the last substep in contact, ``(t, *q)``, or ``None``)."""
         n = self.n
         speed = max(abs(v) for v in bad[n:])
         if not all(math.isfinite(v) for v in bad):
@@ -283,7 +285,7 @@ class Simulator:
         M = np.asarray(self.arm.mass_matrix(np.asarray(good[:n], float)), float)
         kick = self.tau * float(np.max(np.abs(np.linalg.solve(M, np.asarray(u, float)))))
         # touched the table within the last five control periods?
-        recent = self._last_contact is not None and t - self._last_contact[0] <= 5 * self.tau
+        recent = last_contact is not None and t - last_contact[0] <= 5 * self.tau
         in_contact = recent or (all(math.isfinite(v) for v in bad[:n])
                                 and self._depth(bad[:n]) > 0)
         if kick > 0.1 * DQ_MAX:
@@ -294,7 +296,7 @@ class Simulator:
         elif in_contact:
             from acmpc_lib.arm.contact import stable_step_size
 
-            pose = self._last_contact[1:] if recent else tuple(good[:n])
+            pose = last_contact[1:] if recent else tuple(good[:n])
             h_max = stable_step_size(self.arm, np.array(pose), self.contact)
             if h > h_max:
                 cause = (f"step size: the RK4 step h = {h:.3g} s is above the stable step "
@@ -449,12 +451,68 @@ class Simulator:
         noise = (self._rng.normal(0.0, self.noise_sigma, n) if self.noise_sigma > 0
                  else np.zeros(n))
         applied = [float(a) + float(b) for a, b in zip(u, noise, strict=True)]
+        step = len(self._inputs)
+        fine: list[list[float]] | None = [] if self.record_substeps else None
+        s, self._last_contact = self._period(s, applied, step, self._t, fine,
+                                             self._last_contact)
+        if fine is not None:
+            self._fine.extend(fine)
+        self._state = s
+        self._t = (step + 1) * self.tau
+        self._inputs.append((*(float(v) for v in u), *(float(v) for v in noise)))
+        self._rows.append(self._record(self._t, s))
+        return np.array(s[:n]), np.array(s[n:])
+
+    def one_period(self, q: np.ndarray, dq: np.ndarray,
+                   u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The noise-free one-period map: hold ``u`` [N m] for ``tau`` from ``(q, dq)``
+        [rad, rad/s] at ``t = 0``; return the next ``(q, dq)``, all ``(n,)``.
+
+        The same arithmetic, checks and errors as ``reset(q, dq)`` then ``make_step(u)``
+        without noise, bit for bit (``tests/arm/test_simulator.py``), but the simulator's
+        own state, log and random stream are left as they were, and nothing is recorded.
+        This is the map the seam evaluates a dozen times per control step
+        (:mod:`acmpc_lib.arm.seam`), where a reset's log and generator were most of the
+        cost."""
+        if not self._ready:
+            self.setup()
+        n = self.n
+        s = [float(v) for v in q] + [float(v) for v in dq]
+        if len(s) != 2 * n or not all(math.isfinite(v) for v in s):
+            raise ProblemDefinitionError(f"q and dq must be finite arrays of shape ({n},).",
+                                         term="Simulator.one_period",
+                                         hint="e.g. q=[pi/2, 0] for the two-link arm.")
+        if max(abs(v) for v in s[n:]) > DQ_MAX:
+            raise ProblemDefinitionError(
+                f"dq = {s[n:]} rad/s exceeds the bound {DQ_MAX:g} rad/s ({DQ_REASON}).",
+                term="Simulator.one_period", hint="start from a physical joint speed.")
+        depth = self._depth(s)
+        if depth > PENETRATION_MAX:
+            raise ProblemDefinitionError(
+                f"q = {s[:n]} puts the end-effector {depth:.3g} m inside the table "
+                f"(bound {PENETRATION_MAX:g} m).", term="Simulator.one_period",
+                hint="start above the table or lower TableContact.height.")
+        applied = [float(v) for v in u]
+        if len(applied) != n or not all(math.isfinite(v) for v in applied):
+            raise ProblemDefinitionError(
+                f"torque {u!r} must be a finite array of shape ({n},).",
+                term="Simulator.one_period", hint="Check the controller's output.")
+        s, _ = self._period(s, applied, 0, 0.0, None, None)
+        return np.array(s[:n]), np.array(s[n:])
+
+    def _period(self, s: list[float], applied: list[float], step: int, t0: float,
+                fine: list[list[float]] | None, contact: tuple | None
+                ) -> tuple[list[float], tuple | None]:
+        """Integrate one period from the state ``s`` (``[q, dq]``) at time ``t0`` under the
+        torque ``applied``; the new state and the last substep in contact ``(t, *q)``
+        (``contact``: the one before this period, or ``None``). Records each substep into
+        ``fine`` unless it is ``None``; raises :class:`SimulationDivergedError` past the
+        physical bounds."""
+        n = self.n
         applied_arr = np.asarray(applied)
         h = self.tau / self.substeps
-        step = len(self._inputs)
-        fine: list[list[float]] = []
         for i in range(self.substeps):
-            t_i = self._t + i * h
+            t_i = t0 + i * h
             try:
                 if self._fast:
                     new = self._rk4(t_i, s, h, applied[0], applied[1])  # two-link only
@@ -470,21 +528,16 @@ class Simulator:
                 ok = (all(abs(v) <= DQ_MAX for v in new[n:])
                       and all(math.isfinite(v) for v in new[:n]))
             if not ok:
-                raise self._diverged(t_i + h, step, i + 1, s, new, applied, h)
+                raise self._diverged(t_i + h, step, i + 1, s, new, applied, h, contact)
             depth = self._depth(new)
             if depth > 0.0:
                 if depth > PENETRATION_MAX:
-                    raise self._diverged(t_i + h, step, i + 1, s, new, applied, h)
-                self._last_contact = (t_i + h, *new[:n])
+                    raise self._diverged(t_i + h, step, i + 1, s, new, applied, h, contact)
+                contact = (t_i + h, *new[:n])
             s = new
-            if self.record_substeps:
+            if fine is not None:
                 fine.append(self._record(step * self.tau + (i + 1) * h, s))
-        self._fine.extend(fine)
-        self._state = s
-        self._t = (step + 1) * self.tau
-        self._inputs.append((*(float(v) for v in u), *(float(v) for v in noise)))
-        self._rows.append(self._record(self._t, s))
-        return np.array(s[:n]), np.array(s[n:])
+        return s, contact
 
     @property
     def log(self) -> SimulationLog:

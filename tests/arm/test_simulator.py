@@ -339,3 +339,58 @@ def test_a_soft_table_that_lets_the_arm_sink_blames_the_contact():
     assert "stiffer table" in str(err.value)
     # the static sink m g / k of the whole arm would be far beyond the bound
     assert ARM.params.m1 * ARM.params.g / soft.stiffness > PENETRATION_MAX
+
+
+def _period_cases():
+    """Random states above, touching and inside the table, with torques from 0 to 400 N m."""
+    rng = np.random.default_rng(7)
+    cases = []
+    for x in np.linspace(0.2, 0.5, 4):
+        for depth in (-0.02, 0.0, 0.002):  # above the table, on it, 2 mm inside
+            q = _ik_on_table(x, -0.65 - depth)
+            cases.append((q, rng.normal(0.0, 2.0, 2), rng.normal(0.0, 150.0, 2)))
+    cases.append((np.array([1.4, 0.3]), np.zeros(2), np.zeros(2)))
+    return cases
+
+
+@pytest.mark.parametrize("contact", [None, TableContact(), TableContact(clamp=False)])
+def test_one_period_is_reset_then_a_noise_free_step_bit_for_bit(contact):
+    """The seam's map: the same numbers as ``reset(q, dq)`` + ``make_step(u)``, while the
+    simulator's own run (state, log, random stream) goes on as if nothing happened."""
+    ref = Simulator(ARM, contact)
+    sim = Simulator(ARM, contact, noise_sigma=5.0, seed=3).reset([1.2, 0.3])
+    sim.make_step(np.array([1.0, 2.0]))
+    twin = Simulator(ARM, contact, noise_sigma=5.0, seed=3).reset([1.2, 0.3])
+    twin.make_step(np.array([1.0, 2.0]))
+    for q, dq, u in _period_cases():
+        expected = ref.reset(q, dq).make_step(u)
+        got = sim.one_period(q, dq, u)
+        assert all(np.array_equal(a, b) for a, b in zip(got, expected, strict=True)), (q, dq, u)
+    # the run itself is untouched: the next noisy step is the twin's, and so is the log
+    assert all(np.array_equal(a, b) for a, b in zip(sim.make_step(np.zeros(2)),
+                                                    twin.make_step(np.zeros(2)), strict=True))
+    assert np.array_equal(sim.log.q, twin.log.q) and sim.t == twin.t
+
+
+def test_one_period_on_any_arm_and_its_errors():
+    """The generic path (not the two-link fast path) agrees too; bad inputs are named."""
+    from acmpc_lib.arm.pinocchio_arm import course_robot
+
+    pytest.importorskip("pinocchio")
+    arm = course_robot("three-link-planar")
+    sim = Simulator(arm, TableContact(height=-0.9))
+    for q, dq, u in [(np.array([0.3, -0.2, 0.1]), np.array([0.5, 0.0, -1.0]),
+                      np.array([10.0, -5.0, 2.0])), (np.zeros(3), np.zeros(3), np.zeros(3))]:
+        expected = sim.reset(q, dq).make_step(u)
+        assert all(np.array_equal(a, b) for a, b in zip(sim.one_period(q, dq, u), expected,
+                                                        strict=True))
+    with pytest.raises(ProblemDefinitionError, match="inside the table"):
+        Simulator(ARM, TableContact(height=-0.2)).one_period([1.0, 0.5], [0, 0], [0, 0])
+    with pytest.raises(ProblemDefinitionError, match="rad/s"):
+        Simulator(ARM).one_period([1.0, 0.5], [1e9, 0.0], [0, 0])
+    with pytest.raises(ProblemDefinitionError, match="torque"):
+        Simulator(ARM).one_period([1.0, 0.5], [0, 0], [np.nan, 0])
+    from acmpc_lib.errors import SimulationDivergedError
+
+    with pytest.raises(SimulationDivergedError, match="torque size"):
+        Simulator(ARM).one_period([1.0, 0.5], [0, 0], [1e9, 0])
