@@ -30,6 +30,7 @@ from typing import Any
 
 from acmpc_lib.arm.seam import SMOOTH_WEIGHT, WEIGHT_MAX
 from acmpc_lib.cli.validation import (
+    BACKEND_CHOICES,
     RHO_MAX,
     RHO_REASON,
     SEED_MAX,
@@ -357,12 +358,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 #: ``--backend`` -> the ScenarioConfig fields it sets
-BACKEND_CHOICES: dict[str, dict[str, Any]] = {
-    "clarabel": {"backend": "clarabel", "solver": None},
-    "cvxpy": {"backend": "cvxpy", "solver": None},
-    "daqp": {"backend": "qpsolvers", "solver": "daqp"},
-}
-
 #: why a scenario parameter can be ``null`` (``<name>_reason`` beside it in ``params``)
 PARAM_REASONS = {
     "solver": "the clarabel and cvxpy back-ends have their own solver (Clarabel)",

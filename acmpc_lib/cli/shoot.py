@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from acmpc_lib.cli.validation import (
+    BACKEND_CHOICES,
     Q_MAX,
     Q_REASON,
     RHO_MAX,
@@ -18,7 +19,7 @@ from acmpc_lib.cli.validation import (
     xi_type,
 )
 from acmpc_lib.errors import ProblemDefinitionError
-from acmpc_lib.mpc import BACKENDS, LINEARIZATIONS
+from acmpc_lib.mpc import LINEARIZATIONS
 from acmpc_lib.mpc.cost_to_go import MODES
 from acmpc_lib.studies.shooting_task import check_direct_is_lower_bound, shoot_task
 from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
@@ -34,8 +35,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="tube weight rho (default 0, as in the thesis's Fig 5.4)")
     parser.add_argument("--H", type=horizon_type(), nargs="+", default=[1, 2, 5, 10, 20, 50],
                         help="horizons to shoot with (default 1 2 5 10 20 50)")
-    parser.add_argument("--backend", choices=BACKENDS, default="clarabel",
-                        help="QP back-end (default clarabel, the fast direct path)")
+    parser.add_argument("--backend", choices=[*BACKEND_CHOICES, "qpsolvers"],
+                        default="clarabel",
+                        help="the ACMPC step's QP path, as for acmpc scenario: clarabel "
+                             "(default: the QP straight to Clarabel), cvxpy (the same QP as "
+                             "a cvxpy problem, the teaching path; compiled once per step "
+                             "structure for all horizons), daqp (the active-set workspace, "
+                             "the fast path), or qpsolvers with --solver")
     parser.add_argument("--solver", type=nonempty, default=None,
                         help="qpsolvers solver for --backend qpsolvers (default daqp)")
     parser.add_argument("--cost-to-go", choices=[m for m in MODES if m != "fixed"],
@@ -66,13 +72,20 @@ def validate(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Shoot for every H; return costs, worst true table violations, direct cost, fallbacks."""
+    """Shoot for every H; return costs, worst true table violations, direct cost, fallbacks.
+
+    ``backend`` and ``solver`` in the result are the library's (``--backend daqp`` is
+    ``backend="qpsolvers"``, ``solver="daqp"``, as in ``acmpc scenario``)."""
     plan_result = generate_trajectory(TaskConfig(xi=args.xi))
-    solver = (args.solver or "daqp") if args.backend == "qpsolvers" else "clarabel"
+    if args.backend == "qpsolvers":
+        backend, solver = "qpsolvers", args.solver or "daqp"
+    else:
+        choice = BACKEND_CHOICES[args.backend]
+        backend, solver = choice["backend"], choice["solver"] or "clarabel"
     curve = shoot_task(plan_result, args.H, rho=args.rho, cost_to_go=args.cost_to_go,
                        linearization=args.linearization,
                        start=None if args.start is None else tuple(args.start),
-                       backend=args.backend, solver=solver)
+                       backend=backend, solver=solver)
     check = check_direct_is_lower_bound(curve)
     out = curve.as_dict()
     out["solver"] = solver

@@ -54,6 +54,17 @@ REPEATS_MAX = 100
 REPEATS_REASON = "each repeat redoes the whole timed work; 100 repeats already take minutes"
 
 
+#: ``--backend`` of ``acmpc scenario`` and ``acmpc shoot``: the ACMPC step's QP path -> the
+#: :class:`~acmpc_lib.mpc.MPCConfig` fields (``clarabel``: the QP straight to Clarabel;
+#: ``cvxpy``: the same QP as a cvxpy problem, the teaching path; ``daqp``: the active-set
+#: DAQP workspace, the fast path)
+BACKEND_CHOICES: dict[str, dict[str, str | None]] = {
+    "clarabel": {"backend": "clarabel", "solver": None},
+    "cvxpy": {"backend": "cvxpy", "solver": None},
+    "daqp": {"backend": "qpsolvers", "solver": "daqp"},
+}
+
+
 def robot_type(text: str) -> str:
     """``type=`` for ``--robot``: a robot name or the path of an existing ``.urdf`` file
     (:func:`acmpc_lib.arm.robots.check_robot_spec`; the file itself is read by the

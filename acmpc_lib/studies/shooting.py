@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from acmpc_lib.errors import ProblemDefinitionError
-from acmpc_lib.mpc import ACMPC, MPCConfig, MPCStats, SharedTail
+from acmpc_lib.mpc import ACMPC, CompiledSteps, MPCConfig, MPCStats, SharedTail
 from acmpc_lib.mpc.cost_to_go import CostToGo
 from acmpc_lib.solvers.plan import Plan
 
@@ -104,8 +104,10 @@ class ShootingSweep:
 
 
 def _shoot_one(plan: Plan, cost_to_go: CostToGo, config: MPCConfig,
-               prefix: np.ndarray | None, tail: SharedTail | None = None) -> ShootingResult:
-    return forward_shoot(ACMPC(plan, cost_to_go, config, shared_tail=tail), prefix)
+               prefix: np.ndarray | None, tail: SharedTail | None = None,
+               compiled: CompiledSteps | None = None) -> ShootingResult:
+    return forward_shoot(ACMPC(plan, cost_to_go, config, shared_tail=tail,
+                               compiled=compiled), prefix)
 
 
 def shooting_sweep(plan: Plan, cost_to_go: CostToGo, Hs: Iterable[int], rho: float = 0.0, *,
@@ -117,8 +119,9 @@ def shooting_sweep(plan: Plan, cost_to_go: CostToGo, Hs: Iterable[int], rho: flo
     arguments go to :class:`MPCConfig`; the default back-end here is the fast direct
     ``"clarabel"`` path (same QP as the cvxpy teaching path). The horizons share their
     shrinking tail steps (:class:`~acmpc_lib.mpc.SharedTail`: the step at ``t`` with
-    ``t + H >= T`` is the same QP for every such ``H``), built once per sweep; the results
-    are those of separate controllers, bit for bit. ``n_jobs > 1`` runs horizons in
+    ``t + H >= T`` is the same QP for every such ``H``), built once per sweep, and on the
+    cvxpy back-end their compiled step problems (:class:`~acmpc_lib.mpc.CompiledSteps`); the
+    results are those of separate controllers, bit for bit. ``n_jobs > 1`` runs horizons in
     parallel with joblib (each run then builds its own steps).
     """
     Hs = np.asarray(list(Hs), dtype=int)
@@ -127,8 +130,8 @@ def shooting_sweep(plan: Plan, cost_to_go: CostToGo, Hs: Iterable[int], rho: flo
     config.setdefault("backend", "clarabel")
     configs = [MPCConfig(H=int(H), rho=rho, **config) for H in Hs]
     if n_jobs == 1:
-        tail = SharedTail()
-        results = [_shoot_one(plan, cost_to_go, c, prefix, tail) for c in configs]
+        tail, compiled = SharedTail(), CompiledSteps()
+        results = [_shoot_one(plan, cost_to_go, c, prefix, tail, compiled) for c in configs]
     else:
         from joblib import Parallel, delayed
 

@@ -79,3 +79,24 @@ def test_a_horizon_listed_twice_is_refused_not_run_twice(capsys):
     assert main(["shoot", "--H", "5", "10", "5", "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "[5] more than once" in err[0]
+
+
+def test_every_backend_shoots_the_same_curve(capsys):
+    """--backend clarabel | cvxpy | daqp (as in acmpc scenario) and qpsolvers --solver daqp:
+    the same QP on every path, so the same costs; daqp is qpsolvers' DAQP, bit for bit."""
+    runs = {b: _run(capsys, "--xi", "0.025", "--rho", "1", "--H", "2", "7", "--backend", b)
+            for b in ("clarabel", "cvxpy", "daqp")}
+    runs["qpsolvers"] = _run(capsys, "--xi", "0.025", "--rho", "1", "--H", "2", "7",
+                             "--backend", "qpsolvers", "--solver", "daqp")
+    assert (runs["cvxpy"]["backend"], runs["cvxpy"]["solver"]) == ("cvxpy", "clarabel")
+    assert (runs["daqp"]["backend"], runs["daqp"]["solver"]) == ("qpsolvers", "daqp")
+    assert runs["daqp"]["cost"] == runs["qpsolvers"]["cost"]
+    for b in ("cvxpy", "daqp"):
+        assert np.allclose(runs[b]["cost"], runs["clarabel"]["cost"], rtol=1e-6, atol=0), b
+
+
+def test_solver_needs_the_qpsolvers_backend(capsys):
+    assert main(["shoot", "--backend", "daqp", "--solver", "osqp", "--H", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "--solver osqp only applies with --backend qpsolvers" in err and \
+        len(err.strip().splitlines()) == 1
