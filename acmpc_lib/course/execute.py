@@ -101,8 +101,10 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
     current: list[int] = [-1]
 
     def remaining(cell: dict) -> float:
-        if not deadline:
+        if not deadline:  # the first cell: the budget (and the watchdog) start now
             deadline.append(time.monotonic() + timeout)
+            if process:
+                watchdog.start()
         current[0] = next((i for i, c in enumerate(nb["cells"]) if c is cell),
                           current[0] + hidden_cells) - hidden_cells
         # nbclient reads 0 as "no timeout": past the deadline a cell gets 10 ms, and the
@@ -148,7 +150,6 @@ def execute_notebook(nb: dict, workdir: Path, *, timeout: float,
         provisioner = getattr(km, "provisioner", None)
         if getattr(provisioner, "process", None) is not None:
             process.append(provisioner.process)
-            watchdog.start()
 
     client.on_notebook_start = started
     client.on_notebook_complete = lambda **_: finished.append(True)

@@ -41,6 +41,16 @@ def test_the_kernel_is_gone_afterwards(kind, sources, status, tmp_path):
     assert not _alive(run.kernel_pid), f"{kind}: kernel {run.kernel_pid} still running"
 
 
+def test_the_budget_starts_at_the_first_cell_not_at_the_kernels_start(tmp_path):
+    """Kernel start-up is outside the budget (the docstring's rule): even a budget far shorter
+    than a start-up stops the run in cell 0, with a ready kernel killed at its deadline, not
+    a kernel killed half-started (which nbclient took seconds to notice, in no cell)."""
+    run = execute_notebook(_nb("x = 1", "y = 2"), tmp_path, timeout=1e-9)
+    assert run.status == "timeout" and run.stopped_at == 0, run.detail
+    assert "in cell 0" in run.detail
+    assert run.kernel_pid is not None and not _alive(run.kernel_pid)
+
+
 def test_an_interact_widget_runs_without_the_widget_state_kept(tmp_path):
     """nbclient's Output-widget mimic (``interact`` draws into one) needs its widget state;
     without it every output raised KeyError(<comm id>) and the run ended as 'kernel died'."""
