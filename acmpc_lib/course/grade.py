@@ -511,13 +511,14 @@ def _limit_hit(nb: dict, limits: Limits) -> tuple[str, str] | None:
 def grade_file(path: Path, chapters: list[Chapter], course_root: Path, *,
                timeout: float, limits: Limits | None = None,
                sandbox: bool | None = None,
-               recheck_timeout: float = RECHECK_TIMEOUT_S) -> SubmissionResult:
+               recheck_timeout: float = RECHECK_TIMEOUT_S, slot: int = 0) -> SubmissionResult:
     """Grade one submitted file (never raises for a bad submission).
 
     limits: the kernel's resource limits (default :class:`Limits`); sandbox: run the kernel
     in bubblewrap (``None``: whenever :func:`~acmpc_lib.course.sandbox.bwrap_problem` finds
     none; ``True`` where it does is an error); recheck_timeout: the deadline [s] of the
-    grader's re-check of each exercise (:class:`Rechecker`).
+    grader's re-check of each exercise (:class:`Rechecker`); slot: which of the submissions
+    graded at the same time this is (``0 .. jobs-1``: each gets its own sandbox user).
 
     The kernel gets a fresh secret seed (``secrets.randbits(63)``) in
     :data:`~acmpc_lib.exercises.GRADER_SEED_ENV`: the checks on a student's function draw
@@ -549,7 +550,7 @@ def grade_file(path: Path, chapters: list[Chapter], course_root: Path, *,
     checks = course_root / "checks"
     box = Sandbox(limits, use_bwrap, library_root() / "acmpc_lib",
                   data.resolve() if data.is_dir() else None,
-                  checks.resolve() if checks.is_dir() else None, timeout)
+                  checks.resolve() if checks.is_dir() else None, timeout, slot)
     with tempfile.TemporaryDirectory(prefix="acmpc-grade-") as tmp:
         work = Path(tmp) / "notebooks"
         work.mkdir()
@@ -771,8 +772,10 @@ def _grade_on_dask(todo: list[Path], chapters: list[Chapter], course_root: Path,
     budget = len(todo) * (kw["timeout"] + STARTUP_TIMEOUT + SHUTDOWN_TIMEOUT + 120
                           + RECHECK_TIMEOUT_S * most)
     try:
-        futures = {client.submit(grade_file, f, chapters, course_root, pure=False, **kw): f
-                   for f in todo}
+        # slot: the submission's place in the list (a worker with several threads then runs
+        # its concurrent kernels as different users, up to UID_SLOTS at once)
+        futures = {client.submit(grade_file, f, chapters, course_root, pure=False, slot=i,
+                                 **kw): f for i, f in enumerate(todo)}
         try:
             for fut in as_completed(list(futures), timeout=budget, loop=client.loop):
                 f = futures.pop(fut)
@@ -795,7 +798,8 @@ def grade_all(files: list[Path], chapters: list[Chapter], course_root: Path, *,
               limits: Limits | None = None, sandbox: bool | None = None,
               resume: bool = False, progress=None, scheduler: str | None = None,
               connect_timeout_s: float | None = None) -> list[SubmissionResult]:
-    """Grade ``files`` on ``jobs`` worker processes (1: in this process; ``scheduler``: on
+    """Grade ``files`` ``jobs`` at a time (worker threads, each driving its submission's
+    kernel and re-check processes; 1: one after the other; ``scheduler``: on
     the workers of that Dask scheduler, which must see the same paths), appending each
     submission's rows to ``out`` as it finishes and rewriting its student's feedback files;
     with ``resume`` the files already in ``out`` are not graded again. ``progress(result)``
@@ -829,13 +833,26 @@ def grade_all(files: list[Path], chapters: list[Chapter], course_root: Path, *,
                     r = _crashed(f, exc)
                 record(f, r)
         else:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor, as_completed
+            # threads, not processes: a submission's work runs in its kernel and re-check
+            # child (both processes of their own), and what the grader does meanwhile is
+            # waiting on them; a spawned worker process re-imported the library (about 1 s
+            # each, measured: 3 submissions took 5.4 s on 2 workers, 3.0 s on 1)
+            import queue
+            from concurrent.futures import ThreadPoolExecutor, as_completed
 
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-                futures = {pool.submit(grade_file, f, chapters, course_root, **kw): f
-                           for f in todo}
+            slots: queue.Queue[int] = queue.Queue()
+            for i in range(jobs):
+                slots.put(i)
+
+            def in_a_slot(f: Path) -> SubmissionResult:
+                slot = slots.get()  # at most ``jobs`` run, each with a slot of its own
+                try:
+                    return grade_file(f, chapters, course_root, slot=slot, **kw)
+                finally:
+                    slots.put(slot)
+
+            with ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="grade") as pool:
+                futures = {pool.submit(in_a_slot, f): f for f in todo}
                 for fut in as_completed(futures):
                     f = futures[fut]
                     try:

@@ -35,8 +35,12 @@ from pathlib import Path
 
 #: where the sandbox sees the course: the library, the checks, the data, the submission
 LIB, CHECKS, DATA, WORK = "/course/lib", "/course/checks", "/course/data", "/course/notebooks"
-#: the first user id of the kernels when the grader runs as root
+#: the first user id of the kernels when the grader runs as root: kernel ``slot`` of grader
+#: process ``pid`` runs as ``UID_BASE + (pid % 60000) * UID_SLOTS + slot % UID_SLOTS``, so
+#: submissions graded at the same time never share a user (the process limit counts a user's
+#: processes: a fork bomb must not starve its neighbour's kernel)
 UID_BASE = 100_000
+UID_SLOTS = 64
 #: size of the sandbox's /tmp (IPython's and matplotlib's caches live there) [MiB]
 TMP_MB = 256
 
@@ -177,7 +181,8 @@ def sandbox_env(*, pythonpath: list[str], extra: dict[str, str] | None = None
 class Sandbox:
     """How one submission's kernel is started: inside bwrap (``use_bwrap``) or not, with
     ``limits``; ``library`` is the ``acmpc_lib`` folder, ``data`` and ``checks`` the
-    course's folders (``None``: absent)."""
+    course's folders (``None``: absent); ``slot``: which of the grader's concurrent
+    submissions this is (its kernel's user, see :data:`UID_BASE`)."""
 
     limits: Limits
     use_bwrap: bool
@@ -185,6 +190,7 @@ class Sandbox:
     data: Path | None
     checks: Path | None
     timeout: float
+    slot: int = 0
 
     def kernel_env(self, workdir: Path, extra: dict[str, str]) -> dict[str, str]:
         if self.use_bwrap:
@@ -198,7 +204,8 @@ class Sandbox:
 
     def prefix(self, workdir: Path, sockets: Path, env: dict[str, str]) -> list[str]:
         """The command in front of the kernel's (see the module docstring)."""
-        uid = UID_BASE + os.getpid() % 60_000 if os.getuid() == 0 and self.use_bwrap else None
+        uid = (UID_BASE + (os.getpid() % 60_000) * UID_SLOTS + self.slot % UID_SLOTS
+               if os.getuid() == 0 and self.use_bwrap else None)
         cfg = {"rlimits": self.limits.rlimits(self.timeout), "uid": uid,
                "own": [WORK if self.use_bwrap else str(workdir), str(sockets)],
                "nproc_now": _processes_of_this_user()}

@@ -260,3 +260,22 @@ def test_memory_and_process_limits_are_named_and_the_others_graded(tmp_path):
     assert by["honest"]["score"] == 2 and by["honest"]["status"] == "ok"
     # 1.2 comes after the failing cell and still gets the grader's verdict
     assert by["hog"]["exercises"]["1.2"]["verdict"] == SOLVED
+
+
+@needs_bwrap
+def test_submissions_graded_at_once_run_as_different_users(tmp_path):
+    """The process limit counts a user's processes: two kernels of one grader (its worker
+    threads' slots) never share a user, so one student's fork bomb cannot starve another's
+    kernel (it did once: 'Kernel died before replying to kernel_info')."""
+    from acmpc_lib.course.sandbox import Limits, Sandbox
+
+    if os.getuid() != 0:
+        pytest.skip("the grader picks the kernels' users only when it runs as root")
+
+    def uid(slot: int) -> int:
+        box = Sandbox(Limits(), True, ROOT / "acmpc_lib", None, None, 10.0, slot)
+        cmd = box.prefix(tmp_path, tmp_path, {})
+        return json.loads(next(a for a in cmd if a.startswith('{"rlimits"')))["uid"]
+
+    uids = {uid(slot) for slot in range(4)}
+    assert len(uids) == 4 and all(u >= 100_000 for u in uids)
