@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", type=_scheduler_address, default=None,
                         metavar="ADDRESS",
                         help="grade on a Dask cluster (e.g. tcp://host:8786) instead of --jobs "
-                             "local processes; the workers must see the same paths")
+                             "local ones; the workers must see the same paths")
     parser.add_argument("--resume", action="store_true",
                         help="keep the submissions already in --out and grade only the others")
     parser.add_argument("--sandbox", choices=("auto", "require", "off"), default="auto",
