@@ -45,7 +45,7 @@ def test_the_budget_starts_at_the_first_cell_not_at_the_kernels_start(tmp_path):
     """Kernel start-up is outside the budget (the docstring's rule): even a budget far shorter
     than a start-up stops the run in cell 0, with a ready kernel killed at its deadline, not
     a kernel killed half-started (which nbclient took seconds to notice, in no cell)."""
-    run = execute_notebook(_nb("x = 1", "y = 2"), tmp_path, timeout=1e-9)
+    run = execute_notebook(_nb("import time\ntime.sleep(5)", "y = 2"), tmp_path, timeout=1e-9)
     assert run.status == "timeout" and run.stopped_at == 0, run.detail
     assert "in cell 0" in run.detail
     assert run.kernel_pid is not None and not _alive(run.kernel_pid)
