@@ -141,6 +141,11 @@ def quick_step_benchmark(horizons=(1, 10, 50), repeats: int = 1) -> dict[str, An
             "fast_ms": [r["fast"]["median_ms"] for r in rows],
             "fast_bare_ms": [r["fast"]["bare_median_ms"] for r in rows],
             "fast_solver": "daqp",
+            # each step against a bare solver call on the very same matrices, same run
+            "cvxpy_to_bare_clarabel": [r["cvxpy"]["ratio_to_bare"] for r in rows],
+            "cvxpy_to_bare_clarabel_direct": [r["cvxpy"]["ratio_to_clarabel_bare_direct"]
+                                              for r in rows],
+            "fast_to_bare_daqp": [r["fast"]["ratio_to_bare"] for r in rows],
             "solvers_ms": {"daqp": [r["fast"]["median_ms"] for r in rows],
                            **{s: [r["qpsolvers"][s]["median_ms"] for r in rows]
                               for s in solvers}},

@@ -12,9 +12,12 @@ a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
                      "komo_s": [...], "ratio_to_ipopt": {...}, "iterations": {...},
                      "kkt_scaled": {...}, ...},   # null entries: peer not installed
      "step": {"H": [...], "cvxpy_ms": [...], "clarabel_bare_ms": [...], "fast_ms": [...],
-              "fast_solver": str, "solvers_ms": {NAME: [...]}},
+              "fast_solver": str, "solvers_ms": {NAME: [...]},
+              "cvxpy_to_bare_clarabel": [...], "fast_to_bare_daqp": [...], ...},  # ratios
      "sweep_s": float,                      # shooting sweep H = 1..50 at one xi
      "closed_loop_realtime_factor": float,  # scenario 1, H = 10: 0.5 s / wall time
+     "closed_loop_backends": {"clarabel_s", "cvxpy_s", "cvxpy_to_clarabel", ...},
+                                            # scenario 3, set-up and compile included
      "nmpc_step_ms": {"H": [...], "median": [...], "p99": [...], "acmpc_median": [...]},
      "skipped": {what: why}, "machine": {...}}
 
@@ -180,6 +183,31 @@ def closed_loop_realtime_factor(H: int = 10, repeats: int = 1) -> float:
     return duration / measure(once, repeats=repeats, warmup=1).median_s
 
 
+def closed_loop_backends(seeds: int = 2) -> dict[str, Any]:
+    """Wall time [s] of scenario 3 (its six controllers, ``seeds`` seeds, one process) on the
+    direct Clarabel back-end and on the cvxpy one, what a study pays: set-up and cvxpy's
+    compilation included (each controller compiles its own structures, as the scenarios run
+    today). The plan is made once, outside the timing, and both runs use it."""
+    import time
+
+    from acmpc_lib.studies.scenarios import (
+        planned_task,
+        run_scenario,
+        scenario_config,
+        scenario_controllers,
+    )
+
+    planned = planned_task(0.025)
+    out: dict[str, Any] = {"scenario": 3, "seeds": int(seeds), "n_jobs": 1}
+    for backend in ("clarabel", "cvxpy"):
+        t0 = time.perf_counter()
+        run_scenario(3, scenario_controllers(3), scenario_config(3, backend=backend),
+                     seed=0, seeds=int(seeds), n_jobs=1, planned=planned)
+        out[f"{backend}_s"] = time.perf_counter() - t0
+    out["cvxpy_to_clarabel"] = out["cvxpy_s"] / out["clarabel_s"]
+    return out
+
+
 def _closed_loop(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
     mod = load_benchmark("bench_closed_loop")
     fn = getattr(mod, "realtime_factor", None) if mod is not None else None
@@ -204,7 +232,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     sections = set(args.only or SECTIONS)
     skipped: dict[str, str] = {}
     result: dict[str, Any] = {"ocp": None, "ocp_scaling": None, "step": None, "sweep_s": None,
-                              "closed_loop_realtime_factor": None, "nmpc_step_ms": None}
+                              "closed_loop_realtime_factor": None,
+                              "closed_loop_backends": None, "nmpc_step_ms": None}
     if "ocp" in sections:
         result["ocp"] = _ocp(args, skipped)
         result["ocp_scaling"] = _ocp_scaling(args, skipped)
@@ -214,6 +243,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         result["sweep_s"] = _sweep(args, skipped)
     if "closed_loop" in sections:
         result["closed_loop_realtime_factor"] = _closed_loop(args, skipped)
+        result["closed_loop_backends"] = closed_loop_backends()
     if "nmpc" in sections:
         result["nmpc_step_ms"] = _nmpc(args)
     explain_nulls(result, lambda path: _why_null(path, sections, skipped))
@@ -224,7 +254,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 #: the section of each top-level key of the result
 _SECTION_OF = {"ocp": "ocp", "ocp_scaling": "ocp", "step": "step", "sweep_s": "sweep",
-               "closed_loop_realtime_factor": "closed_loop", "nmpc_step_ms": "nmpc"}
+               "closed_loop_realtime_factor": "closed_loop",
+               "closed_loop_backends": "closed_loop", "nmpc_step_ms": "nmpc"}
 
 
 def _why_null(path: str, sections: set[str], skipped: dict[str, str]) -> str:
@@ -299,10 +330,19 @@ def format_text(result: dict[str, Any]) -> None:
             if vals:
                 print(f"  {name:8s} " + " ".join("    n/a" if v is None else f"{v:7.2f}"
                                                  for v in vals))
+        for key, label in (("cvxpy_to_bare_clarabel", "cvxpy step / bare Clarabel"),
+                           ("fast_to_bare_daqp", "DAQP step / bare daqp.solve")):
+            if step.get(key):
+                print(f"  {label}: " + ", ".join(f"{v:.2f}" for v in step[key]))
     if result.get("sweep_s") is not None:
         print(f"shooting sweep: {result['sweep_s']:.2f} s")
     if result.get("closed_loop_realtime_factor") is not None:
         print(f"closed loop: {result['closed_loop_realtime_factor']:.2f} x real time")
+    cb = result.get("closed_loop_backends")
+    if cb:
+        print(f"scenario 3, {cb['seeds']} seeds, set-up included: clarabel "
+              f"{cb['clarabel_s']:.2f} s, cvxpy {cb['cvxpy_s']:.2f} s "
+              f"({cb['cvxpy_to_clarabel']:.2f} x)")
     nm = result.get("nmpc_step_ms")
     if nm:
         print("one NMPC step (CasADi + IPOPT) vs ACMPC (Clarabel) [ms, median]:")

@@ -336,11 +336,13 @@ def psd_cost_to_go(ctg):
 
 
 def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
-                    horizon: int | None = None) -> Controller:
+                    horizon: int | None = None, compiled: Any = None) -> Controller:
     """Build the controller called ``name`` (``pid``, ``pid_ct``, ``acmpc``, ``acmpc_h<H>``,
     ``acmpc_exact_h<H>``, ``nmpc_h<H>``, ``aclqr``, ``replanning``, ``acmpc_extended``) for
     a planned task; ``horizon`` overrides the name's ``H``. Every controller sees the plant
-    through :func:`make_seam`.
+    through :func:`make_seam`. ``compiled``: a :class:`~acmpc_lib.mpc.CompiledSteps` shared
+    with the caller's other controllers of this plan (the cvxpy back-end's compiled step
+    problems; the PIDs' reference controller uses it too).
     """
     arm = planned.task.config.arm
     tau = planned.task.config.tau
@@ -348,14 +350,14 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
     if name in PID_SCHEDULES:
         from acmpc_lib.controllers.pid import PIDController, PIDGains
 
-        ref = executable_reference(planned, config)
+        ref = executable_reference(planned, config, compiled)
         ctrl: Controller = PIDController.from_reference(
             arm, ref.u, ref.q, ref.dq, tau, PIDGains(omega=config.pid_omega), name=name,
             schedule=PID_SCHEDULES[name])
     elif name == "acmpc_extended":  # ACMPC + the sliding extension (thesis 6.2)
         from acmpc_lib.controllers.sliding_extension import SlidingExtension
 
-        inner = make_controller("acmpc", planned, config, horizon)
+        inner = make_controller("acmpc", planned, config, horizon, compiled)
         c = planned.task.config
         ctrl = SlidingExtension(inner, arm, plan.x, plan.problem.prefix, c.table_height, tau)
     else:
@@ -374,15 +376,17 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
         elif name.startswith("acmpc_exact_h"):  # equality-constrained cost-to-go
             from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 
-            mpc = ACMPC(plan, build_cost_to_go(plan.problem, plan, mode="exact"), mpc_config)
+            mpc = ACMPC(plan, build_cost_to_go(plan.problem, plan, mode="exact"), mpc_config,
+                        compiled=compiled)
         else:
-            mpc = ACMPC(plan, planned.cost_to_go, mpc_config)
+            mpc = ACMPC(plan, planned.cost_to_go, mpc_config, compiled=compiled)
         ctrl = ACMPCController(mpc, arm, tau, name=name, seam=make_seam(planned, config))
     ctrl.setup()
     return ctrl
 
 
-def executable_reference(planned: PlannedTask, config: ScenarioConfig) -> ClosedLoopResult:
+def executable_reference(planned: PlannedTask, config: ScenarioConfig,
+                         compiled: Any = None) -> ClosedLoopResult:
     """The PIDs' reference and feed-forward: the plan's own LQR (``aclqr``, ACMPC with
     ``H = 1``) run once noise-free on the nominal table from the plan's start, through the
     seam of ``config``. Its ``u`` ``(T, n)``, ``q`` and ``dq`` ``(T + 1, n)`` are a torque
@@ -394,7 +398,7 @@ def executable_reference(planned: PlannedTask, config: ScenarioConfig) -> Closed
     exact seam both are the plan itself."""
     nominal = replace(config, noise_sigma=0.0, disturbance_force=None, table_offset=0.0,
                       q0_sim=None)
-    ctrl = make_controller("aclqr", planned, nominal)
+    ctrl = make_controller("aclqr", planned, nominal, compiled=compiled)
     sim = _build_simulator(planned, nominal, seed=0)  # not a scenario seed's simulator
     return run_closed_loop(ctrl, sim, planned.plan.x, planned.problem.prefix,
                            info={"reference_of": "pid"})
@@ -621,11 +625,13 @@ def summarize(metrics: list[Metrics]) -> dict[str, Any]:
 
 
 def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: list[int],
-               scenario: int, planned: PlannedTask
+               scenario: int, planned: PlannedTask, compiled: Any = None
                ) -> tuple[list[ClosedLoopResult], list[Metrics]]:
     """Worker: set one controller up once and run it for several seeds on ``planned`` (the
-    plan :func:`run_scenario` made once and sent)."""
-    ctrl = make_controller(name, planned, config, horizon)
+    plan :func:`run_scenario` made once and sent); ``compiled``: the run's
+    :class:`~acmpc_lib.mpc.CompiledSteps` (in one process the jobs share it; a worker
+    process gets its own copy)."""
+    ctrl = make_controller(name, planned, config, horizon, compiled)
     runs, metrics, failures = [], [], {}
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
     for seed in seeds:
@@ -681,9 +687,13 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
             part = seed_list[c::chunks]
             if part:
                 jobs.append((name, horizon, part))
+    from acmpc_lib.mpc import CompiledSteps
     from acmpc_lib.studies.sweep import run_jobs
 
-    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, planned)
+    # cvxpy: one cache of compiled step problems for the run's controllers (bit-identical
+    # results; in one process they compile each structure once)
+    compiled = CompiledSteps() if config.backend == "cvxpy" else None
+    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, planned, compiled)
                                  for name, h, part in jobs],
                     n_jobs=n_jobs, scheduler=scheduler,
                     **({} if connect_timeout_s is None else

@@ -103,3 +103,19 @@ def test_bench_text_output_names_skipped_sections(capsys, monkeypatch):
 
 def test_bench_unknown_section_exits_2(capsys):
     assert main(["bench", "--only", "nonsense"]) == 2
+
+
+def test_bench_step_ratios_are_each_path_against_its_bare_solver(capsys):
+    """The ratios issue 26 asks for, each from numbers of the same run: the cvxpy step
+    against Clarabel on cvxpy's matrices and on the direct QP's, the DAQP step against a bare
+    ``daqp.solve`` of its matrices."""
+    out = _run(capsys, "--only", "step", "--horizons", "1,10", "--no-peers")
+    step = out["step"]
+    assert step["H"] == [1, 10]
+    for key in ("cvxpy_to_bare_clarabel", "cvxpy_to_bare_clarabel_direct", "fast_to_bare_daqp"):
+        assert len(step[key]) == 2 and all(v > 0 for v in step[key]), key
+    direct = [c / b for c, b in zip(step["cvxpy_ms"], step["clarabel_bare_ms"], strict=True)]
+    assert step["cvxpy_to_bare_clarabel_direct"] == pytest.approx(direct, rel=1e-12)
+    fast = [f / b for f, b in zip(step["fast_ms"], step["fast_bare_ms"], strict=True)]
+    assert step["fast_to_bare_daqp"] == pytest.approx(fast, rel=1e-12)
+    assert out["closed_loop_backends"] is None and out["closed_loop_backends_reason"]
