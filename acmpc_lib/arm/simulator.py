@@ -199,31 +199,50 @@ class Simulator:
         self._ready = True
         return self
 
+    def _checked_state(self, q: np.ndarray, dq: np.ndarray, term: str,
+                       names: tuple[str, str]) -> list[float]:
+        """``[q, dq]`` as floats, or the error naming what is wrong (shape, NaN, a speed
+        above :data:`DQ_MAX`, a start deep inside the table); ``names``: how the caller
+        calls ``q`` and ``dq``."""
+        n = self.n
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        s = q.tolist() + dq.tolist() if q.shape == dq.shape == (n,) else None
+        if s is None or not all(math.isfinite(v) for v in s):
+            raise ProblemDefinitionError(
+                f"{names[0]} and {names[1]} must be finite arrays of shape ({n},).", term=term,
+                hint=f"e.g. {names[0]}=[pi/2, 0] for the two-link arm.")
+        if max(abs(v) for v in s[n:]) > DQ_MAX:
+            raise ProblemDefinitionError(
+                f"{names[1]} = {s[n:]} rad/s exceeds the bound {DQ_MAX:g} rad/s "
+                f"({DQ_REASON}).", term=term, hint="start from a physical joint speed.")
+        depth = self._depth(s)
+        if depth > PENETRATION_MAX:
+            raise ProblemDefinitionError(
+                f"{names[0]} = {s[:n]} puts the end-effector {depth:.3g} m inside the "
+                f"table (bound {PENETRATION_MAX:g} m).", term=term,
+                hint="start above the table or lower TableContact.height.")
+        return s
+
+    def _checked_torque(self, u: np.ndarray, term: str, time_step: int | None) -> list[float]:
+        """``u`` as ``n`` floats, or the error saying it is not a finite array ``(n,)``."""
+        u = np.asarray(u, dtype=float)
+        values = u.tolist() if u.shape == (self.n,) else None
+        if values is None or not all(math.isfinite(v) for v in values):
+            raise ProblemDefinitionError(
+                f"torque {u!r} must be a finite array of shape ({self.n},).", term=term,
+                time_step=time_step, hint="Check the controller's output.")
+        return values
+
     def reset(self, q0: np.ndarray, dq0: np.ndarray | None = None) -> Simulator:
         """Set the initial state ``q0, dq0`` ``(n,)`` at ``t = 0``, clear the log, re-seed."""
         if not self._ready:
             self.setup()
-        n = self.n
-        q0 = np.asarray(q0, dtype=float)
-        dq0 = np.zeros(n) if dq0 is None else np.asarray(dq0, dtype=float)
-        if q0.shape != (n,) or dq0.shape != (n,) or not np.all(np.isfinite([*q0, *dq0])):
-            raise ProblemDefinitionError(f"q0 and dq0 must be finite arrays of shape ({n},).",
-                                         term="Simulator.reset",
-                                         hint="e.g. q0=[pi/2, 0] for the two-link arm.")
-        if np.max(np.abs(dq0)) > DQ_MAX:
-            raise ProblemDefinitionError(
-                f"dq0 = {dq0.tolist()} rad/s exceeds the bound {DQ_MAX:g} rad/s ({DQ_REASON}).",
-                term="Simulator.reset", hint="start from a physical joint speed.")
-        depth = self._depth(q0.tolist())
-        if depth > PENETRATION_MAX:
-            raise ProblemDefinitionError(
-                f"q0 = {q0.tolist()} puts the end-effector {depth:.3g} m inside the table "
-                f"(bound {PENETRATION_MAX:g} m).", term="Simulator.reset",
-                hint="start above the table or lower TableContact.height.")
+        state = self._checked_state(q0, np.zeros(self.n) if dq0 is None else dq0,
+                                    "Simulator.reset", ("q0", "dq0"))
         self._rng = np.random.default_rng(self.seed)
         self._last_contact = None
         self._t = 0.0
-        self._state = [float(v) for v in (*q0, *dq0)]
+        self._state = state
         self._rows: list[list[float]] = []
         self._fine: list[list[float]] = []
         self._inputs: list[tuple[float, ...]] = []
@@ -442,12 +461,7 @@ class Simulator:
         """Hold ``u + noise`` [N m] ``(n,)`` for one period; return the new ``(q, dq)``."""
         s = self._require_state()
         n = self.n
-        u = np.asarray(u, dtype=float)
-        if u.shape != (n,) or not np.all(np.isfinite(u)):
-            raise ProblemDefinitionError(
-                f"torque {u!r} must be a finite array of shape ({n},).",
-                term="Simulator.make_step", time_step=len(self._inputs),
-                hint="Check the controller's output.")
+        u = self._checked_torque(u, "Simulator.make_step", len(self._inputs))
         noise = (self._rng.normal(0.0, self.noise_sigma, n) if self.noise_sigma > 0
                  else np.zeros(n))
         applied = [float(a) + float(b) for a, b in zip(u, noise, strict=True)]
@@ -477,26 +491,8 @@ class Simulator:
         if not self._ready:
             self.setup()
         n = self.n
-        s = [float(v) for v in q] + [float(v) for v in dq]
-        if len(s) != 2 * n or not all(math.isfinite(v) for v in s):
-            raise ProblemDefinitionError(f"q and dq must be finite arrays of shape ({n},).",
-                                         term="Simulator.one_period",
-                                         hint="e.g. q=[pi/2, 0] for the two-link arm.")
-        if max(abs(v) for v in s[n:]) > DQ_MAX:
-            raise ProblemDefinitionError(
-                f"dq = {s[n:]} rad/s exceeds the bound {DQ_MAX:g} rad/s ({DQ_REASON}).",
-                term="Simulator.one_period", hint="start from a physical joint speed.")
-        depth = self._depth(s)
-        if depth > PENETRATION_MAX:
-            raise ProblemDefinitionError(
-                f"q = {s[:n]} puts the end-effector {depth:.3g} m inside the table "
-                f"(bound {PENETRATION_MAX:g} m).", term="Simulator.one_period",
-                hint="start above the table or lower TableContact.height.")
-        applied = [float(v) for v in u]
-        if len(applied) != n or not all(math.isfinite(v) for v in applied):
-            raise ProblemDefinitionError(
-                f"torque {u!r} must be a finite array of shape ({n},).",
-                term="Simulator.one_period", hint="Check the controller's output.")
+        s = self._checked_state(q, dq, "Simulator.one_period", ("q", "dq"))
+        applied = self._checked_torque(u, "Simulator.one_period", None)
         s, _ = self._period(s, applied, 0, 0.0, None, None)
         return np.array(s[:n]), np.array(s[n:])
 
