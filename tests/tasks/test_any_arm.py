@@ -66,7 +66,11 @@ def test_the_pinocchio_two_link_arm_gives_the_exact_models_chain():
     assert _close(ra.q, rb.q) <= TOL
     assert _close(ra.u, rb.u) <= TOL
     assert abs(ma.cost - mb.cost) <= TOL * max(1.0, abs(ma.cost))
-    assert _close(ra.contact_force_fine, rb.contact_force_fine) <= TOL
+    # the contact force is a stiff function of the position (the table's spring and damper):
+    # the loops' ~1e-11 rad agreement shows in it amplified, so it is compared at the scale of
+    # the run's forces (its peak, a few hundred N), as the cost is at the cost's
+    fa, fb = (np.asarray(r.contact_force_fine, float) for r in (ra, rb))
+    assert np.max(np.abs(fa - fb)) <= TOL * max(1.0, float(np.max(np.abs(fa))))
 
 
 def test_run_scenario_refuses_a_plan_of_another_xi():
