@@ -216,7 +216,9 @@ OPTIONS: list[Opt] = [
     opt("scenario", None, CHOICE | {"five": ["5"], "zero": ["0"], "neg": ["-1"]}, base=()),
     opt("scenario", "--seed", INT, ok={"zero", "huge"},
         extra={"too_big": (["100000000000000000000"], False)}),
-    opt("scenario", "--seeds", INT, extra={"two": (["2"], True)}),
+    # (two seeds in this process: the process pool's start, ~3 s, is not this option's check;
+    # tests/studies/test_sweep.py runs the CLI's seeds on joblib and on Dask)
+    opt("scenario", "--seeds", INT, base=("1", "--jobs", "1"), extra={"two": (["2"], True)}),
     opt("scenario", "--H", INTLIST, extra={"T": (["50"], True), "over_T": (["51"], False),
                                            "two": (["5", "10"], False)}),
     opt("scenario", "--H", INTLIST, base=("2",),
