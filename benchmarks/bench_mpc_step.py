@@ -45,12 +45,17 @@ from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 HORIZONS = (1, 2, 5, 10, 20, 50)
 
 
-def task_plan():
-    """The plan and penalised cost-to-go of the sliding task."""
+def task_plan(config=None):
+    """The plan and penalised cost-to-go of the sliding task (xi = 0.025): the thesis's
+    two-link task, or ``config`` (a ``TaskConfig`` on another arm, its xi replaced)."""
+    from dataclasses import replace
+
     from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
 
-    plan = generate_trajectory(TaskConfig(xi=0.025)).plan
-    name = "two-link sliding task (xi=0.025)"
+    config = replace(TaskConfig() if config is None else config, xi=0.025)
+    plan = generate_trajectory(config).plan
+    arm = getattr(config.arm, "name", None) or type(config.arm).__name__
+    name = f"sliding task (xi=0.025) on {arm} ({config.arm.n} joints)"
     return plan, build_cost_to_go(plan.problem, plan, mode="penalised"), name
 
 
@@ -90,9 +95,10 @@ def _row(row: dict[str, float]) -> dict[str, Any]:
 
 
 def run_benchmark(horizons=HORIZONS, repeats: int = 5, solvers=(),
-                  include_cvxpy: bool = True) -> dict[str, Any]:
-    """All measurements as one JSON-able dict (see the module docstring)."""
-    plan, ctg, name = task_plan()
+                  include_cvxpy: bool = True, config=None) -> dict[str, Any]:
+    """All measurements as one JSON-able dict (see the module docstring); ``config``: the
+    task on another arm (:func:`task_plan`)."""
+    plan, ctg, name = task_plan(config)
     solvers = [s for s in solvers if s in qpsolvers.available_solvers]
     if not horizons:
         raise SystemExit("no horizons given")
@@ -131,9 +137,11 @@ def run_benchmark(horizons=HORIZONS, repeats: int = 5, solvers=(),
     return out
 
 
-def quick_step_benchmark(horizons=(1, 10, 50), repeats: int = 1) -> dict[str, Any]:
-    """The compact form ``acmpc bench`` prints (medians [ms] per horizon)."""
-    res = run_benchmark(horizons, repeats, solvers=("osqp", "piqp", "proxqp"))
+def quick_step_benchmark(horizons=(1, 10, 50), repeats: int = 1, config=None
+                         ) -> dict[str, Any]:
+    """The compact form ``acmpc bench`` prints (medians [ms] per horizon); ``config``: the
+    task on another arm (``acmpc bench --robot``)."""
+    res = run_benchmark(horizons, repeats, solvers=("osqp", "piqp", "proxqp"), config=config)
     rows = [res["horizons"][str(H)] for H in horizons]
     solvers = sorted(rows[0]["qpsolvers"]) if rows else []
     return {"H": list(horizons), "cvxpy_ms": [r["cvxpy"]["median_ms"] for r in rows],

@@ -26,6 +26,7 @@ import json
 import os
 import platform
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -39,19 +40,20 @@ from acmpc_lib.tasks.sliding import TaskConfig, initial_guesses, table_task
 SWEEP_XIS = (0.0, 0.025, 0.1)
 
 
-def plan_for(xi: float):
-    """``(plan, cost_to_go, config)`` of task (5.5) at ``xi``."""
-    config = TaskConfig(xi=xi)
+def plan_for(xi: float, config: TaskConfig | None = None):
+    """``(plan, cost_to_go, config)`` of task (5.5) at ``xi`` (``config``: the task on
+    another arm, its xi replaced)."""
+    config = replace(TaskConfig() if config is None else config, xi=float(xi))
     problem = table_task(config)
     plan = solve(problem, method="al", x0=initial_guesses(config)["elbow_down"])
     return plan, build_cost_to_go(problem, plan), config
 
 
-def time_sweep(xi: float, Hs: list[int], *, n_jobs: int = 1, backend: str = "clarabel"
-               ) -> dict[str, Any]:
+def time_sweep(xi: float, Hs: list[int], *, n_jobs: int = 1, backend: str = "clarabel",
+               config: TaskConfig | None = None) -> dict[str, Any]:
     """Wall time of one sweep at ``xi`` over ``Hs``; see the module docstring."""
     t0 = time.perf_counter()
-    plan, ctg, config = plan_for(xi)
+    plan, ctg, config = plan_for(xi, config)
     t_plan = time.perf_counter() - t0
     t0 = time.perf_counter()
     sweep = shooting_sweep(plan, ctg, Hs, n_jobs=n_jobs, backend=backend)
@@ -64,9 +66,11 @@ def time_sweep(xi: float, Hs: list[int], *, n_jobs: int = 1, backend: str = "cla
             "min_cost": float(sweep.cost.min()), "plan_cost": sweep.plan_cost}
 
 
-def quick_sweep_seconds(xi: float = 0.025, hmax: int = 50) -> float:
-    """Wall time [s] of the sweep H = 1..hmax at one ``xi`` (what ``acmpc bench`` reports)."""
-    return float(time_sweep(xi, list(range(1, hmax + 1)))["sweep_s"])
+def quick_sweep_seconds(xi: float = 0.025, hmax: int = 50,
+                        config: TaskConfig | None = None) -> float:
+    """Wall time [s] of the sweep H = 1..hmax at one ``xi`` (what ``acmpc bench`` reports;
+    ``config``: the task on another arm)."""
+    return float(time_sweep(xi, list(range(1, hmax + 1)), config=config)["sweep_s"])
 
 
 def _loadavg() -> list[float]:

@@ -19,11 +19,12 @@ on the shared machine hits all of them alike and the ratios stay meaningful.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from acmpc_lib.arm.robot import TwoLinkArm
 from acmpc_lib.bench import ocp_peers
 from acmpc_lib.bench.ocp_peers import (
     IpoptTableOCP,
@@ -46,6 +47,9 @@ SCALING_T = (50, 100, 200)
 SCALING_TARGETS = {50: 1.5, 200: 3.0}
 #: a solver whose warm-up solve takes longer is timed once (rai KOMO at T = 200 takes ~8 s)
 SLOW_SOLVE_S = 2.0
+#: why the peers do not run on another arm than the exact two-link model
+PEERS_TWO_LINK_ONLY = ("skipped: the peers' models (CasADi + IPOPT, rai KOMO) are written "
+                       "for the two-link arm's link lengths (TableOCPSpec)")
 
 
 @dataclass
@@ -148,25 +152,32 @@ def _ours(name: str, problem, x_init: np.ndarray, repeats: int) -> PeerResult:
                       note="problem built once; solve() timed (its QP/Newton set-up included)")
 
 
-def _task(xi: float, T: int, guess: str):
-    """Task (5.5) at ``xi`` with ``T`` steps: ``(problem, x_init (T, 2), peer spec)`` from the
-    initial guess named ``guess`` (a key of :func:`~acmpc_lib.tasks.sliding.initial_guesses`)."""
-    config = TaskConfig(xi=xi, T=T)
+def _task(xi: float, T: int, guess: str, config: TaskConfig | None = None):
+    """Task (5.5) at ``xi`` with ``T`` steps: ``(problem, x_init (T, n), peer spec)`` from the
+    initial guess named ``guess`` (a key of :func:`~acmpc_lib.tasks.sliding.initial_guesses`).
+
+    ``config``: the task on another arm (default the thesis's two-link task); its ``xi`` and
+    ``T`` are replaced. The peer spec is ``None`` unless the arm is the exact two-link model
+    (:data:`PEERS_TWO_LINK_ONLY`)."""
+    config = replace(TaskConfig() if config is None else config, xi=float(xi), T=int(T))
     guesses = initial_guesses(config)
     if guess not in guesses:
         raise ProblemDefinitionError(f"unknown initial guess '{guess}'.", term="guess",
                                      hint=f"use one of {sorted(guesses)}.")
-    return table_task(config), guesses[guess], TableOCPSpec.from_task(config)
+    spec = TableOCPSpec.from_task(config) if isinstance(config.arm, TwoLinkArm) else None
+    return table_task(config), guesses[guess], spec
 
 
 def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int = 5,
                 peers: tuple[str, ...] = PEERS, ours: tuple[str, ...] = OURS,
-                T: int = 50) -> OCPComparison:
+                T: int = 50, config: TaskConfig | None = None) -> OCPComparison:
     """Solve task (5.5) at ``xi`` with ours and the peers from one guess; see module doc.
 
-    ``guess`` is a key of :func:`acmpc_lib.tasks.sliding.initial_guesses`; ``T`` the horizon.
+    ``guess`` is a key of :func:`acmpc_lib.tasks.sliding.initial_guesses`; ``T`` the horizon;
+    ``config`` the task on another arm (its ``xi`` and ``T`` replaced), where the peers do
+    not run (:data:`PEERS_TWO_LINK_ONLY`, in :meth:`OCPComparison.skipped`).
     """
-    problem, x_init, spec = _task(xi, T, guess)
+    problem, x_init, spec = _task(xi, T, guess, config)
 
     def yardstick(x: np.ndarray) -> tuple[float, float]:
         return problem.cost(x), problem.constraint_violation(x)
@@ -176,14 +187,17 @@ def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int
         out.results[name] = _ours(name, problem, x_init, repeats)
     runners = {"ipopt": solve_with_ipopt, "komo": solve_with_rai_komo}
     for name in peers:
-        out.results[name] = runners[name](spec, x_init, yardstick, repeats=repeats)
+        out.results[name] = (PeerResult(name, False, note=PEERS_TWO_LINK_ONLY) if spec is None
+                             else runners[name](spec, x_init, yardstick, repeats=repeats))
     return out
 
 
 def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
                 guess: str = "straight_line", repeats: int = 5,
-                peers: tuple[str, ...] = PEERS) -> dict[str, Any]:
-    """Median solve times of SQP, AL, IPOPT and rai KOMO on task (5.5) for each ``T``.
+                peers: tuple[str, ...] = PEERS, config: TaskConfig | None = None
+                ) -> dict[str, Any]:
+    """Median solve times of SQP, AL, IPOPT and rai KOMO on task (5.5) for each ``T``
+    (``config``: the task on another arm, as in :func:`compare_ocp`; no peers there).
 
     Returns the ``"ocp_scaling"`` object of ``acmpc bench --json``::
 
@@ -210,14 +224,16 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
                            "targets": {str(k): v for k, v in SCALING_TARGETS.items()},
                            "repeats": int(repeats), "skipped": {}, "notes": {}}
     available = {}
+    two_link = config is None or isinstance(config.arm, TwoLinkArm)
     for name in PEERS:
-        ok, note = (ocp_peers.peer_available(name) if name in peers
-                    else (False, "skipped: not asked for"))
+        ok, note = (ocp_peers.peer_available(name) if name in peers and two_link
+                    else (False, "skipped: not asked for") if name not in peers
+                    else (False, PEERS_TWO_LINK_ONLY))
         available[name] = ok
         if not ok:
             out["skipped"][name] = note
     for T in Ts:
-        problem, x_init, spec = _task(xi, int(T), guess)
+        problem, x_init, spec = _task(xi, int(T), guess, config)
         runners: dict[str, Any] = {
             n: (lambda n=n, p=problem, x=x_init: solve(p, method=n, x0=x)) for n in OURS}
         if available["ipopt"]:

@@ -3,6 +3,12 @@ closed loop), medians measured side by side in one run, in under a minute.
 
     acmpc bench --json                  # everything, one JSON object
     acmpc bench --only ocp --repeats 3  # one section
+    acmpc bench --robot three-link-planar --only step   # another arm (or a URDF path)
+
+``--robot`` (as ``acmpc plan --robot``) times the same sections on another arm's sliding task:
+the offline solve (ours only: the peers model the two-link arm), the step, the sweep and the
+closed loop; the NMPC section is two-link only (its CasADi model), ``null`` with its reason
+when not asked for by name and refused when it is (``--only nmpc``).
 
 Layout of the JSON object (times are medians; ``null`` for anything that did not run, with
 a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
@@ -19,7 +25,7 @@ a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
      "closed_loop_backends": {"clarabel_s", "cvxpy_s", "cvxpy_to_clarabel", ...},
                                             # scenario 3, set-up and compile included
      "nmpc_step_ms": {"H": [...], "median": [...], "p99": [...], "acmpc_median": [...]},
-     "skipped": {what: why}, "machine": {...}}
+     "robot": str, "n_joints": int, "skipped": {what: why}, "machine": {...}}
 
 The peers (CasADi + IPOPT, rai KOMO) are optional: ``pip install -r
 benchmarks/requirements.txt``. The MPC-step and closed-loop numbers come from the functions
@@ -46,8 +52,10 @@ from acmpc_lib.cli.validation import (
     csv_list,
     horizon_type,
     positive_int,
+    robot_type,
     xi_type,
 )
+from acmpc_lib.errors import ProblemDefinitionError
 
 NAME = "bench"
 HELP = "quick benchmarks: offline solve vs IPOPT/KOMO, one MPC step per QP solver, sweep, loop"
@@ -74,6 +82,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="MPC horizons of the step timing, comma separated")
     parser.add_argument("--no-peers", action="store_true",
                         help="skip CasADi+IPOPT and rai KOMO even when installed")
+    parser.add_argument("--robot", type=robot_type, default="two-link",
+                        help="two-link (default, the exact model), three-link-planar, or the "
+                        "path of a URDF of a planar arm of 2 or 3 joints (pinocchio): the "
+                        "sections on that arm's sliding task (no peers, no NMPC)")
 
 
 def benchmarks_dir() -> Path:
@@ -103,7 +115,8 @@ def _ocp(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any]:
     from acmpc_lib.bench.ocp import PEERS, compare_ocp
 
     peers = () if args.no_peers else PEERS
-    cmp = compare_ocp(args.xi, repeats=args.repeats, peers=peers)
+    cmp = compare_ocp(args.xi, repeats=args.repeats, peers=peers,
+                      config=getattr(args, "task_config", None))
     out = cmp.as_dict()
     for name in PEERS:
         if args.no_peers:
@@ -118,17 +131,36 @@ def _ocp(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any]:
 def _ocp_scaling(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any]:
     from acmpc_lib.bench.ocp import PEERS, ocp_scaling
 
-    out = ocp_scaling(xi=args.xi, repeats=args.repeats, peers=() if args.no_peers else PEERS)
+    out = ocp_scaling(xi=args.xi, repeats=args.repeats, peers=() if args.no_peers else PEERS,
+                      config=getattr(args, "task_config", None))
     for name, why in out["skipped"].items():
         skipped[f"ocp_scaling.{name}"] = "skipped: --no-peers" if args.no_peers else why
     return out
 
 
+#: why the NMPC section does not run on another arm
+NMPC_TWO_LINK_ONLY = ("the NMPC's CasADi model (acmpc_lib.mpc.nmpc) is written for the "
+                      "two-link arm")
+
+
 def validate(args: argparse.Namespace) -> None:
-    """The step-timing horizons lie within the task (same rule as every subcommand)."""
+    """The step-timing horizons lie within the task (same rule as every subcommand); another
+    ``--robot``: its arm and task are built (a URDF is read) before anything is timed, and
+    ``--only nmpc`` is refused on it."""
     from acmpc_lib.tasks.sliding import TaskConfig
 
-    check_horizons(args.horizons, TaskConfig().T, option="--horizons")
+    args.task_config = None
+    if getattr(args, "robot", "two-link") != "two-link":
+        from acmpc_lib.arm.robots import robot_model
+        from acmpc_lib.tasks.three_link import course_task
+
+        if "nmpc" in (args.only or ()):
+            raise ProblemDefinitionError(
+                f"--only nmpc on --robot {args.robot}: {NMPC_TWO_LINK_ONLY}.", term="robot",
+                hint="drop --only nmpc, or bench the two-link arm.")
+        args.task_config = course_task(robot_model(args.robot), xi=args.xi)
+    task = args.task_config or TaskConfig()
+    check_horizons(args.horizons, task.T, option="--horizons")
 
 
 def _step(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any] | None:
@@ -139,7 +171,9 @@ def _step(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any] |
         skipped["step"] = ("skipped: benchmarks/bench_mpc_step.py with quick_step_benchmark("
                            "horizons, repeats) not available")
         return None
-    return fn(horizons=horizons, repeats=args.step_repeats)
+    config = getattr(args, "task_config", None)
+    return (fn(horizons=horizons, repeats=args.step_repeats) if config is None
+            else fn(horizons=horizons, repeats=args.step_repeats, config=config))
 
 
 def _sweep(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
@@ -148,29 +182,41 @@ def _sweep(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
     if fn is None:
         skipped["sweep_s"] = "skipped: benchmarks/bench_sweep.py not available"
         return None
+    config = getattr(args, "task_config", None)
     try:
-        return float(fn(xi=args.xi, hmax=QUICK_SWEEP_HMAX))
+        return float(fn(xi=args.xi, hmax=QUICK_SWEEP_HMAX) if config is None
+                     else fn(xi=args.xi, hmax=QUICK_SWEEP_HMAX, config=config))
     except ImportError as exc:
         skipped["sweep_s"] = f"skipped: {exc}"
         return None
 
 
-def closed_loop_realtime_factor(H: int = 10, repeats: int = 1) -> float:
+def _planned(config: Any = None) -> Any:
+    """The planned sliding task (xi = 0.025) of the two-link arm, or of ``config`` (a
+    ``TaskConfig`` on another arm, its xi replaced)."""
+    from dataclasses import replace
+
+    from acmpc_lib.studies.scenarios import plan_task, planned_task
+
+    return planned_task(0.025) if config is None else plan_task(replace(config, xi=0.025))
+
+
+def closed_loop_realtime_factor(H: int = 10, repeats: int = 1, config: Any = None) -> float:
     """``duration / wall time`` of scenario 1 (ACMPC, direct Clarabel back-end), median.
 
     Uses the public scenario API (``acmpc_lib.studies.scenarios``) the same way as
-    ``benchmarks/bench_closed_loop.py``; one untimed warm-up run first.
+    ``benchmarks/bench_closed_loop.py``; one untimed warm-up run first. ``config``: the task
+    on another arm (``acmpc bench --robot``).
     """
     from acmpc_lib.bench.timing import measure
     from acmpc_lib.studies.scenarios import (
         make_controller,
         make_simulator,
-        planned_task,
         run_closed_loop,
         scenario_config,
     )
 
-    planned = planned_task(0.025)
+    planned = _planned(config)
     cfg = scenario_config(1, H=H, backend="clarabel")
     plan = planned.plan
     ctrl = make_controller("acmpc", planned, cfg)
@@ -183,21 +229,21 @@ def closed_loop_realtime_factor(H: int = 10, repeats: int = 1) -> float:
     return duration / measure(once, repeats=repeats, warmup=1).median_s
 
 
-def closed_loop_backends(seeds: int = 2) -> dict[str, Any]:
+def closed_loop_backends(seeds: int = 2, config: Any = None) -> dict[str, Any]:
     """Wall time [s] of scenario 3 (its six controllers, ``seeds`` seeds, one process) on the
     direct Clarabel back-end and on the cvxpy one, what a study pays: set-up and cvxpy's
     compilation included (each controller compiles its own structures, as the scenarios run
-    today). The plan is made once, outside the timing, and both runs use it."""
+    today). The plan is made once, outside the timing, and both runs use it. ``config``: the
+    task on another arm."""
     import time
 
     from acmpc_lib.studies.scenarios import (
-        planned_task,
         run_scenario,
         scenario_config,
         scenario_controllers,
     )
 
-    planned = planned_task(0.025)
+    planned = _planned(config)
     out: dict[str, Any] = {"scenario": 3, "seeds": int(seeds), "n_jobs": 1}
     for backend in ("clarabel", "cvxpy"):
         t0 = time.perf_counter()
@@ -209,11 +255,12 @@ def closed_loop_backends(seeds: int = 2) -> dict[str, Any]:
 
 
 def _closed_loop(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
+    config = getattr(args, "task_config", None)
     mod = load_benchmark("bench_closed_loop")
     fn = getattr(mod, "realtime_factor", None) if mod is not None else None
     try:
-        return float(fn() if fn is not None else closed_loop_realtime_factor(
-            repeats=args.repeats))
+        return float(fn() if fn is not None and config is None else closed_loop_realtime_factor(
+            repeats=args.repeats, config=config))
     except ImportError as exc:
         skipped["closed_loop_realtime_factor"] = f"skipped: {exc}"
         return None
@@ -241,12 +288,18 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         result["step"] = _step(args, skipped)
     if "sweep" in sections:
         result["sweep_s"] = _sweep(args, skipped)
+    config = getattr(args, "task_config", None)
     if "closed_loop" in sections:
         result["closed_loop_realtime_factor"] = _closed_loop(args, skipped)
-        result["closed_loop_backends"] = closed_loop_backends()
+        result["closed_loop_backends"] = closed_loop_backends(config=config)
     if "nmpc" in sections:
-        result["nmpc_step_ms"] = _nmpc(args)
+        if config is None:
+            result["nmpc_step_ms"] = _nmpc(args)
+        else:
+            skipped["nmpc_step_ms"] = f"skipped on --robot {args.robot}: {NMPC_TWO_LINK_ONLY}"
     explain_nulls(result, lambda path: _why_null(path, sections, skipped))
+    result["robot"] = getattr(args, "robot", "two-link")
+    result["n_joints"] = 2 if config is None else int(config.arm.n)
     result["skipped"] = skipped
     result["machine"] = _machine()
     return result
@@ -296,6 +349,8 @@ def explain_nulls(obj: Any, why: Any, path: str = "") -> None:
 
 def format_text(result: dict[str, Any]) -> None:
     """A short human-readable summary of :func:`run`'s result."""
+    if result.get("robot", "two-link") != "two-link":
+        print(f"robot: {result['robot']} ({result['n_joints']} joints)")
     ocp = result.get("ocp")
     if ocp:
         print(f"offline solve of task (5.5), xi = {ocp['xi']}, from '{ocp['guess']}':")

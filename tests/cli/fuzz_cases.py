@@ -250,6 +250,11 @@ OPTIONS: list[Opt] = [
                                                           "--repeats", "1")),
     opt("bench", "--horizons", CSV_INT, extra={"two": (["1,2"], True),
                                                "over_T": (["51"], False)}),
+    # (a real run on the three-link arm is tests/cli/test_bench.py's)
+    opt("bench", "--robot", CHOICE | {"missing": ["/proc/acmpc_no_such/arm.urdf"],
+                                      "broken": [BROKEN_URDF], "one_joint": [ONE_JOINT_URDF]}),
+    opt("bench", "--robot", {}, base=("--only", "nmpc"),
+        extra={"nmpc_three": (["three-link-planar"], False)}),
     # ---- figures
     opt("figures", "--out", PATH),
     opt("figures", "--notebooks", PATH, base=("--only", "00", "--out", FIGURES_OUT)),

@@ -119,3 +119,49 @@ def test_bench_step_ratios_are_each_path_against_its_bare_solver(capsys):
     fast = [f / b for f, b in zip(step["fast_ms"], step["fast_bare_ms"], strict=True)]
     assert step["fast_to_bare_daqp"] == pytest.approx(fast, rel=1e-12)
     assert out["closed_loop_backends"] is None and out["closed_loop_backends_reason"]
+
+
+# ------------------------------------------------------------------ --robot (issue 27.6)
+def test_bench_step_on_another_robot(capsys):
+    """``--robot``: the step timing runs on that arm's task and the JSON says which arm."""
+    out = _run(capsys, "--only", "step", "--horizons", "1", "--robot", "three-link-planar")
+    assert out["robot"] == "three-link-planar" and out["n_joints"] == 3
+    step = out["step"]
+    assert step["H"] == [1]
+    assert all(v > 0 for v in step["cvxpy_ms"] + step["fast_ms"] + step["clarabel_bare_ms"])
+
+
+def test_offline_comparison_on_another_robot_skips_the_peers_and_ours_agree():
+    """Ours run on the three-link task (SQP and AL reach the same optimum); the peers, whose
+    models have the two-link arm's link lengths, are skipped with that reason."""
+    from acmpc_lib.arm.robots import robot_model
+    from acmpc_lib.bench.ocp import PEERS, PEERS_TWO_LINK_ONLY, compare_ocp
+    from acmpc_lib.tasks.three_link import course_task
+
+    cmp = compare_ocp(0.025, repeats=1, peers=PEERS,
+                      config=course_task(robot_model("three-link-planar")))
+    sqp, al = cmp.results["sqp"], cmp.results["al"]
+    assert sqp.x.shape == (50, 3)
+    assert abs(sqp.cost - al.cost) <= 1e-8 * abs(al.cost)
+    assert cmp.skipped() == {name: PEERS_TWO_LINK_ONLY for name in PEERS}
+    d = cmp.as_dict()
+    assert d["ipopt_s"] is None and d["time_ratio"] is None and d["cost_gap_rel"] is None
+
+
+def test_bench_nmpc_on_another_robot_is_refused_or_explained(capsys):
+    """Asked for by name (``--only nmpc``): one line, exit 2. In a run of every section: the
+    NMPC entry is null with the reason (checked here on the section alone, past validation)."""
+    import argparse
+
+    from acmpc_lib.cli import bench
+
+    assert main(["bench", "--only", "nmpc", "--robot", "three-link-planar"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "two-link" in err[0] and "Traceback" not in err[0]
+    from acmpc_lib.arm.robots import robot_model
+    from acmpc_lib.tasks.three_link import course_task
+
+    args = argparse.Namespace(only=["nmpc"], robot="three-link-planar", horizons=[1], xi=0.025,
+                              task_config=course_task(robot_model("three-link-planar")))
+    out = bench.run(args)
+    assert out["nmpc_step_ms"] is None and "two-link" in out["nmpc_step_ms_reason"]
