@@ -168,7 +168,12 @@ class ZeroOrderHoldSeam:
         :meth:`prefix` had no previous measurement). Default :data:`START_WEIGHT`.
     substeps: RK4 steps per period, as in the simulator (default 10).
     tol: Newton tolerance on the next sampled position [rad] (``|.|_inf``).
-    max_iter: Newton iterations before the fallback (best iterate, warned and counted).
+    max_iter: Newton iterations of the ``"exact"`` mode before the fallback (best iterate,
+        warned and counted).
+    smooth_max_iter: Gauss-Newton iterations of the ``"smooth"`` mode before the fallback
+        (a chord step counts as one). A few suffice on the two-link arm; a strongly
+        nonlinear one-period map needs more (the three-link arm's last link spinning at
+        ~130 rad/s after scenario 3's push: 18 to 20).
     fd_step: forward-difference step of the Jacobian [N m].
     jump_tol: residual [rad] accepted silently where the map jumps (contact onset).
     fallbacks: :meth:`torque` calls that ended above ``jump_tol`` since :meth:`reset`.
@@ -190,6 +195,7 @@ class ZeroOrderHoldSeam:
     substeps: int = 10
     tol: float = 1e-10
     max_iter: int = 10
+    smooth_max_iter: int = 30
     fd_step: float = 0.1
     jump_tol: float = 1e-2
     fallbacks: int = 0
@@ -223,12 +229,13 @@ class ZeroOrderHoldSeam:
         if not (np.isfinite(self.tau) and self.tau > 0):
             raise ProblemDefinitionError(f"tau = {self.tau!r} must be positive.", term="seam",
                                          hint="The thesis uses tau = 0.01 s.")
-        if not (self.tol > 0 and int(self.max_iter) >= 1 and self.fd_step > 0
-                and self.jump_tol >= self.tol):
+        if not (self.tol > 0 and int(self.max_iter) >= 1 and int(self.smooth_max_iter) >= 1
+                and self.fd_step > 0 and self.jump_tol >= self.tol):
             raise ProblemDefinitionError(
-                f"need tol > 0, max_iter >= 1, fd_step > 0, jump_tol >= tol; got {self.tol}, "
-                f"{self.max_iter}, {self.fd_step}, {self.jump_tol}.", term="seam",
-                hint="defaults: 1e-10 rad, 10, 0.1 N m, 1e-2 rad.")
+                f"need tol > 0, max_iter >= 1, smooth_max_iter >= 1, fd_step > 0, jump_tol >= "
+                f"tol; got {self.tol}, {self.max_iter}, {self.smooth_max_iter}, "
+                f"{self.fd_step}, {self.jump_tol}.", term="seam",
+                hint="defaults: 1e-10 rad, 10, 30, 0.1 N m, 1e-2 rad.")
 
     # ------------------------------------------------------------------ lifecycle
     def setup(self) -> ZeroOrderHoldSeam:
@@ -434,7 +441,7 @@ class ZeroOrderHoldSeam:
         f = float(r @ r)
         evals, it, moved, stalled = 1, 0, np.inf, False
         J: np.ndarray | None = None
-        while it < self.max_iter and moved > max(self.tol, SMOOTH_TOL):
+        while it < self.smooth_max_iter and moved > max(self.tol, SMOOTH_TOL):
             fresh = J is None
             if J is None:  # the chord method: one Jacobian while full steps keep descending
                 J = np.empty((2 * n, n))
@@ -512,7 +519,7 @@ class ZeroOrderHoldSeam:
             if self.mode == "smooth":
                 msg = (f"seam: Gauss-Newton did not settle in {sol.iterations} iterations "
                        f"(|x_next error| = {sol.residual:.2e} rad); the best torque is used "
-                       "(raise max_iter).")
+                       "(raise smooth_max_iter).")
             else:
                 msg = (f"seam: Newton stopped at |x_next error| = {sol.residual:.2e} rad > "
                        f"jump_tol {self.jump_tol:.0e} after {sol.iterations} iterations; the "

@@ -130,6 +130,32 @@ def test_exact_positions_leave_an_alternating_torque_mode():
     assert np.allclose(u2[2], 2 * ma, rtol=3e-2)
 
 
+def test_smooth_fallback_is_counted_and_warned_and_more_iterations_settle_it():
+    """The smooth mode's iteration limit is its own (``smooth_max_iter``): one Gauss-Newton
+    iteration from a far guess does not settle (warned, counted, the hint names the knob);
+    the default settles the same problem, at a minimiser of the objective."""
+    q, dq = np.array([0.4, 0.9]), np.array([-8.0, 5.0])
+    x_next, v_next = q + np.array([0.3, -0.4]), dq + np.array([40.0, -60.0])
+    seam = _seam(mode="smooth", smooth_max_iter=1)
+    seam.prefix(4, q, dq)
+    seam.prefix(5, q, dq)
+    with pytest.warns(SeamFallbackWarning, match="smooth_max_iter"):
+        u_one = seam.torque(q, dq, x_next, v_next=v_next, u0=np.zeros(2))
+    assert seam.fallbacks == 1 and not seam.last.converged
+    full = _seam(mode="smooth")
+    full.prefix(4, q, dq)
+    full.prefix(5, q, dq)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SeamFallbackWarning)
+        u = full.torque(q, dq, x_next, v_next=v_next, u0=np.zeros(2))
+    assert full.last.converged and full.fallbacks == 0
+    beta = full.weight
+    assert _objective(q, dq, u, x_next, v_next, beta) < _objective(q, dq, u_one, x_next, v_next,
+                                                                   beta)
+    with pytest.raises(ProblemDefinitionError, match="smooth_max_iter"):
+        ZeroOrderHoldSeam(ARM, smooth_max_iter=0)
+
+
 def test_fallback_is_counted_and_warned():
     seam = _seam(max_iter=1, tol=1e-15, jump_tol=1e-15)
     q, dq = np.array([0.4, 0.9]), np.array([-8.0, 5.0])
