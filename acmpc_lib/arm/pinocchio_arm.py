@@ -66,6 +66,7 @@ ROBOTS_DIR = Path(__file__).resolve().parents[2] / "data" / "robots"
 COURSE_ROBOTS = MappingProxyType({
     "two-link": ("two_link.urdf", "ee", (0, 2)),
     "three-link-planar": ("three_link_planar.urdf", "ee", (0, 2)),
+    "ur5": ("ur5.urdf", "ee", None),
 })
 #: Relative size of a Jacobian entry below which the dropped axis of ``plane_axes`` counts as
 #: not moving (round-off of the rigid-body algorithms is ~1e-16 of the arm's reach).
@@ -128,7 +129,8 @@ def read_urdf(path: str | Path) -> Any:
 
 def course_robot(name: str) -> PinocchioArm:
     """A fresh :class:`PinocchioArm` of a robot the course ships (``COURSE_ROBOTS``):
-    ``"two-link"`` (the thesis's arm, ``dim = 2``) or ``"three-link-planar"``."""
+    ``"two-link"`` (the thesis's arm, ``dim = 2``), ``"three-link-planar"`` or ``"ur5"``
+    (six joints, the tool flange's centre as a 3-D contact point)."""
     if name not in COURSE_ROBOTS:
         raise ProblemDefinitionError(f"unknown robot {name!r}.", term="course_robot",
                                      hint=f"use one of {sorted(COURSE_ROBOTS)}.")

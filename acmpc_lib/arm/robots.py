@@ -3,6 +3,8 @@
 * ``"two-link"``: the exact two-link model of the thesis (:class:`TwoLinkArm`, no pinocchio
   needed). Its URDF twin, ``course_robot("two-link")``, gives the same numbers to ~1e-13.
 * ``"three-link-planar"``: ``course_robot("three-link-planar")`` (pinocchio).
+* ``"ur5"``: ``course_robot("ur5")`` (pinocchio; six joints, a 3-D contact point; its task is
+  :func:`acmpc_lib.tasks.ur5.ur5_wipe_task`).
 * the path of a ``.urdf`` file: :func:`urdf_robot`.
 """
 
@@ -14,7 +16,7 @@ from acmpc_lib.arm.model import ArmModel
 from acmpc_lib.errors import ProblemDefinitionError
 
 #: The robots known by name (every other spec must be a ``.urdf`` path).
-ROBOT_NAMES = ("two-link", "three-link-planar")
+ROBOT_NAMES = ("two-link", "three-link-planar", "ur5")
 #: The URDF frame used as the contact point when the file has it (the course's URDFs do).
 CONTACT_FRAME = "ee"
 

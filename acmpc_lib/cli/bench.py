@@ -83,8 +83,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-peers", action="store_true",
                         help="skip CasADi+IPOPT and rai KOMO even when installed")
     parser.add_argument("--robot", type=robot_type, default="two-link",
-                        help="two-link (default, the exact model), three-link-planar, or the "
-                        "path of a URDF of a planar arm of 2 or 3 joints (pinocchio): the "
+                        help="two-link (default, the exact model), three-link-planar, ur5, or "
+                        "the path of a URDF of such an arm (pinocchio): the "
                         "sections on that arm's sliding task (no peers, no NMPC)")
 
 

@@ -2,9 +2,11 @@
 
 ``--robot`` picks the arm: ``two-link`` (default, the exact model of the thesis),
 ``three-link-planar`` (the course's URDF, with the task of
-:func:`acmpc_lib.tasks.three_link.three_link_task`) or the path of a URDF of a planar arm of
-2 or 3 joints (:func:`acmpc_lib.arm.robots.urdf_robot`, :func:`~acmpc_lib.tasks.three_link.
-course_task`). The file is read, and the task checked, before any solve.
+:func:`acmpc_lib.tasks.three_link.three_link_task`), ``ur5`` (the wipe of
+:func:`acmpc_lib.tasks.ur5.ur5_wipe_task`) or the path of a URDF of a planar arm of 2 or 3
+joints or of a six-joint arm (:func:`acmpc_lib.arm.robots.urdf_robot`,
+:func:`~acmpc_lib.tasks.three_link.course_task`). The file is read, and the task checked,
+before any solve.
 """
 
 from __future__ import annotations
@@ -44,13 +46,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "torques u (the positions x do not depend on it)")
     parser.add_argument("--table-height", type=finite_float(-HEIGHT_MAX, HEIGHT_MAX,
                                                             reason=HEIGHT_REASON),
-                        default=-0.65,
-                        help="table height for the end-effector centre [m] (default -0.65)")
+                        default=None,
+                        help="table height for the end-effector centre [m] (default: the "
+                        "robot's task, -0.65 for the two- and three-link arms, 0.05 for ur5)")
     parser.add_argument("--method", choices=("al", "sqp"), default="al",
                         help="offline solver (default al)")
     parser.add_argument("--robot", type=robot_type, default="two-link",
-                        help="two-link (default, the exact model), three-link-planar, or the "
-                        "path of a URDF of a planar arm of 2 or 3 joints (pinocchio)")
+                        help="two-link (default, the exact model), three-link-planar, ur5, or "
+                        "the path of a URDF of such an arm (pinocchio)")
 
 
 def validate(args: argparse.Namespace) -> None:
@@ -59,15 +62,17 @@ def validate(args: argparse.Namespace) -> None:
     from acmpc_lib.arm.robots import robot_model
     from acmpc_lib.tasks.three_link import course_task
 
+    table = {} if args.table_height is None else {"table_height": args.table_height}
     args.task_config = course_task(robot_model(args.robot), xi=args.xi, T=args.T,
-                                   tau=args.tau, table_height=args.table_height)
+                                   tau=args.tau, **table)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Solve and return the plan: x (T x n) [rad], its torques u (T x n) [N m] at the time
     step tau, lambda_table (T), contact, KKT residual (n: the robot's joints)."""
+    table = {} if args.table_height is None else {"table_height": args.table_height}
     config: TaskConfig = getattr(args, "task_config", None) or TaskConfig(
-        xi=args.xi, T=args.T, tau=args.tau, table_height=args.table_height)
+        xi=args.xi, T=args.T, tau=args.tau, **table)
     result = generate_trajectory(config, method=args.method)
     plan, contact = result.plan, result.contact
     u = trajectory_torques(config.arm, plan.problem.prefix, plan.x, config.tau)

@@ -158,8 +158,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "path; each step structure is compiled once, which takes seconds) "
                              "or daqp (an active-set workspace, the fast path)")
     parser.add_argument("--robot", type=robot_type, default="two-link",
-                        help="two-link (default, the exact model), three-link-planar, or the "
-                        "path of a URDF of a planar arm of 2 or 3 joints (pinocchio)")
+                        help="two-link (default, the exact model), three-link-planar, ur5, or "
+                        "the path of a URDF of such an arm (pinocchio)")
     parser.add_argument("--extension", action="store_true",
                         help="scenario 4: also run 'acmpc_extended' (ACMPC + the sliding "
                              "extension of thesis 6.2) beside 'acmpc'")

@@ -83,7 +83,9 @@ def three_link_task(arm: ArmModel | None = None, **overrides: Any) -> TaskConfig
 
 def course_task(arm: ArmModel, **overrides: Any) -> TaskConfig:
     """The sliding task for ``arm``: the thesis's task (:class:`TaskConfig`'s defaults) on a
-    planar arm of two joints, :func:`three_link_task` on one of three.
+    planar arm of two joints, :func:`three_link_task` on one of three, the UR5's wipe
+    (:func:`acmpc_lib.tasks.ur5.ur5_wipe_task`) on a six-joint arm with a 3-D contact point
+    (its start and target are the UR5's: another such arm is checked against them).
 
     Raises
     ------
@@ -94,8 +96,13 @@ def course_task(arm: ArmModel, **overrides: Any) -> TaskConfig:
         return TaskConfig(arm=arm, **overrides)
     if dim == 2 and n == 3:
         return three_link_task(arm, **overrides)
+    if dim == 3 and n == 6:
+        from acmpc_lib.tasks.ur5 import ur5_wipe_task
+
+        return ur5_wipe_task(arm, **overrides)
     raise ProblemDefinitionError(
         f"no sliding task is chosen for {arm!r} ({n} joints, a {dim}-D contact point): the "
-        "course has tasks for planar arms of 2 and 3 joints.", term="robot",
-        hint="use two-link, three-link-planar or a planar URDF of 2 or 3 joints, or build a "
+        "course has tasks for planar arms of 2 and 3 joints and for the UR5 (6 joints, "
+        "3-D).", term="robot",
+        hint="use two-link, three-link-planar, ur5 or a URDF of such an arm, or build a "
         "TaskConfig with your own start, target and table.")

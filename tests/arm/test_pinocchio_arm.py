@@ -259,7 +259,7 @@ def test_bad_file_robot_shape_and_disturbance_are_definition_errors(tmp_path):
     with pytest.raises(ProblemDefinitionError, match="no URDF file"):
         PinocchioArm.from_urdf(tmp_path / "missing.urdf", "ee")
     with pytest.raises(ProblemDefinitionError, match="unknown robot"):
-        course_robot("ur5")
+        course_robot("panda")
     with pytest.raises(ProblemDefinitionError, match="length 3"):
         THREE.mass_matrix(np.zeros(2))
     with pytest.raises(ProblemDefinitionError, match="disturbance force"):
