@@ -234,7 +234,8 @@ def closed_loop_backends(seeds: int = 2, config: Any = None) -> dict[str, Any]:
     direct Clarabel back-end and on the cvxpy one, what a study pays: set-up and cvxpy's
     compilation included (each controller compiles its own structures, as the scenarios run
     today). The plan is made once, outside the timing, and both runs use it. ``config``: the
-    task on another arm."""
+    task on another arm; on one with a 3-D contact point scenario 1 (the same controllers,
+    noise, no push: scenario 3's push is the thesis's planar force)."""
     import time
 
     from acmpc_lib.studies.scenarios import (
@@ -244,10 +245,11 @@ def closed_loop_backends(seeds: int = 2, config: Any = None) -> dict[str, Any]:
     )
 
     planned = _planned(config)
-    out: dict[str, Any] = {"scenario": 3, "seeds": int(seeds), "n_jobs": 1}
+    number = 3 if config is None or int(config.arm.dim) == 2 else 1
+    out: dict[str, Any] = {"scenario": number, "seeds": int(seeds), "n_jobs": 1}
     for backend in ("clarabel", "cvxpy"):
         t0 = time.perf_counter()
-        run_scenario(3, scenario_controllers(3), scenario_config(3, backend=backend),
+        run_scenario(number, scenario_controllers(3), scenario_config(number, backend=backend),
                      seed=0, seeds=int(seeds), n_jobs=1, planned=planned)
         out[f"{backend}_s"] = time.perf_counter() - t0
     out["cvxpy_to_clarabel"] = out["cvxpy_s"] / out["clarabel_s"]
@@ -395,7 +397,7 @@ def format_text(result: dict[str, Any]) -> None:
         print(f"closed loop: {result['closed_loop_realtime_factor']:.2f} x real time")
     cb = result.get("closed_loop_backends")
     if cb:
-        print(f"scenario 3, {cb['seeds']} seeds, set-up included: clarabel "
+        print(f"scenario {cb['scenario']}, {cb['seeds']} seeds, set-up included: clarabel "
               f"{cb['clarabel_s']:.2f} s, cvxpy {cb['cvxpy_s']:.2f} s "
               f"({cb['cvxpy_to_clarabel']:.2f} x)")
     nm = result.get("nmpc_step_ms")

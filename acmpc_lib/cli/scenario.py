@@ -207,6 +207,11 @@ def _check_robot(args: argparse.Namespace, controllers: dict[str, int | None]) -
             f"scenario 2 starts the simulator at the two-link pose (1.3, -0.26) rad; --robot "
             f"{args.robot} has {config.arm.n} joints.", term="robot",
             hint="run scenario 1, 3 or 4 on this robot.")
+    if args.number == 3 and int(config.arm.dim) != 2:
+        raise ProblemDefinitionError(
+            f"scenario 3's push is the thesis's planar force (3000, 4000) N; --robot "
+            f"{args.robot} has a {config.arm.dim}-D contact point.", term="robot",
+            hint="run scenario 1 or 4 on this robot.")
     args.task_config = config
 
 
