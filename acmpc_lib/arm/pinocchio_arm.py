@@ -375,6 +375,12 @@ class PinocchioArm:
 
         ``u`` [N m] ``(..., n)``; ``f_ext`` [N] ``(..., dim)`` on the contact point or None.
         """
+        if (f_ext is None and type(q) is type(dq) is type(u) is np.ndarray
+                and q.shape == dq.shape == u.shape == (self.n,)
+                and q.dtype == dq.dtype == u.dtype == np.float64):
+            # one state without a force (the simulator's RK4 stages): aba returns a new
+            # array, so the checks and the broadcasting of _map are all that is skipped
+            return self._pin.aba(self.model, self.data, q, dq, u)
         args = [self._q("q", q), self._q("dq", dq), self._q("u", u)]
         if f_ext is not None:
             args.append(check_vector("f_ext", f_ext, self.dim, model=repr(self)))
