@@ -146,6 +146,40 @@ class TableDistanceFeature(PointFeature):
         self.arm, self.table_height, self.sign = arm, table_height, s
 
 
+def chosen_task(arm: ArmModel | None, robot: str, n: int, dim: int, what: str,
+                fields: dict, term: str) -> TaskConfig:
+    """A task chosen for one arm (:mod:`acmpc_lib.tasks.three_link`,
+    :mod:`acmpc_lib.tasks.ur5`): ``TaskConfig(arm=arm, **fields)`` after checking that
+    ``arm`` (default a fresh ``course_robot(robot)``) has ``n`` joints and a ``dim``-D contact
+    point (``what`` names such an arm in the message), and before returning it that neither
+    the start nor the target puts the contact point below the table or outside the joint
+    limits. Raises :class:`ProblemDefinitionError` (``term``) otherwise."""
+    if arm is None:
+        from acmpc_lib.arm.pinocchio_arm import course_robot
+
+        arm = course_robot(robot)
+    if int(arm.n) != n or int(arm.dim) != dim:
+        raise ProblemDefinitionError(
+            f"the task needs {what}, got n = {arm.n}, dim = {arm.dim} ({arm!r}).", term=term,
+            hint=f"pass course_robot({robot!r}), or build your own TaskConfig.")
+    config = TaskConfig(arm=arm, **fields)
+    limits = arm.joint_limits
+    for name in ("start", "target"):
+        q = np.asarray(getattr(config, name), float)
+        gap = float(np.asarray(arm.table_distance(q, config.table_height)))
+        if gap < 0:
+            raise ProblemDefinitionError(
+                f"the {name} {np.round(q, 4).tolist()} rad puts the contact point "
+                f"{-gap:.3f} m below the table (height {config.table_height} m).",
+                term=term, hint=f"choose another {name} or a lower table.")
+        if np.any(limits.violation(q) > 0):
+            raise ProblemDefinitionError(
+                f"the {name} {np.round(q, 4).tolist()} rad is outside the joint limits "
+                f"[{limits.lower.tolist()}, {limits.upper.tolist()}] rad.",
+                term=term, hint=f"choose a {name} inside the limits.")
+    return config
+
+
 def table_distance_feature(arm: ArmModel, table_height: float, *, sign: float = 1.0,
                            name: str = "table_distance") -> TableDistanceFeature:
     """``sign * D_c(x_t)`` as a point feature (dim 1) [m].

@@ -25,11 +25,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
-
 from acmpc_lib.arm.model import ArmModel
 from acmpc_lib.errors import ProblemDefinitionError
-from acmpc_lib.tasks.sliding import TaskConfig
+from acmpc_lib.tasks.sliding import TaskConfig, chosen_task
 
 #: The three-link task's start and target [rad] and table height [m] (module docstring).
 START = (math.pi / 2, 0.0, 0.0)
@@ -52,33 +50,10 @@ def three_link_task(arm: ArmModel | None = None, **overrides: Any) -> TaskConfig
     ProblemDefinitionError: the arm is not a planar three-joint arm, or the start or the
         target puts the contact point below the table or outside the joint limits.
     """
-    if arm is None:
-        from acmpc_lib.arm.pinocchio_arm import course_robot
-
-        arm = course_robot("three-link-planar")
-    if int(arm.n) != 3 or int(arm.dim) != 2:
-        raise ProblemDefinitionError(
-            f"the three-link task needs a planar arm of three joints, got n = {arm.n}, "
-            f"dim = {arm.dim} ({arm!r}).", term="three_link_task",
-            hint="pass course_robot('three-link-planar'), or build your own TaskConfig.")
     fields: dict[str, Any] = {"start": START, "target": TARGET, "table_height": TABLE_HEIGHT}
     fields.update(overrides)
-    config = TaskConfig(arm=arm, **fields)
-    limits = arm.joint_limits
-    for name in ("start", "target"):
-        q = np.asarray(getattr(config, name), float)
-        gap = float(np.asarray(arm.table_distance(q, config.table_height)))
-        if gap < 0:
-            raise ProblemDefinitionError(
-                f"the {name} {np.round(q, 4).tolist()} rad puts the contact point "
-                f"{-gap:.3f} m below the table (height {config.table_height} m).",
-                term="three_link_task", hint=f"choose another {name} or a lower table.")
-        if np.any(limits.violation(q) > 0):
-            raise ProblemDefinitionError(
-                f"the {name} {np.round(q, 4).tolist()} rad is outside the joint limits "
-                f"[{limits.lower.tolist()}, {limits.upper.tolist()}] rad.",
-                term="three_link_task", hint=f"choose a {name} inside the limits.")
-    return config
+    return chosen_task(arm, "three-link-planar", 3, 2, "a planar arm of three joints", fields,
+                       "three_link_task")
 
 
 def course_task(arm: ArmModel, **overrides: Any) -> TaskConfig:

@@ -26,11 +26,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
-
 from acmpc_lib.arm.model import ArmModel
-from acmpc_lib.errors import ProblemDefinitionError
-from acmpc_lib.tasks.sliding import TaskConfig
+from acmpc_lib.tasks.sliding import TaskConfig, chosen_task
 
 #: The wipe's start and target [rad] and table height [m] (module docstring).
 _ELBOW_UP = (-1.0, 1.5, -math.pi / 2 + 1.0 - 1.5, -math.pi / 2, 0.0)
@@ -53,29 +50,7 @@ def ur5_wipe_task(arm: ArmModel | None = None, **overrides: Any) -> TaskConfig:
     ProblemDefinitionError: the arm is not a six-joint arm with a 3-D contact point, or the
         start or the target puts the tool below the table or outside the joint limits.
     """
-    if arm is None:
-        from acmpc_lib.arm.pinocchio_arm import course_robot
-
-        arm = course_robot("ur5")
-    if int(arm.n) != 6 or int(arm.dim) != 3:
-        raise ProblemDefinitionError(
-            f"the UR5 wipe needs a six-joint arm with a 3-D contact point, got n = {arm.n}, "
-            f"dim = {arm.dim} ({arm!r}).", term="ur5_wipe_task",
-            hint="pass course_robot('ur5'), or build your own TaskConfig.")
     fields: dict[str, Any] = {"start": START, "target": TARGET, "table_height": TABLE_HEIGHT}
     fields.update(overrides)
-    config = TaskConfig(arm=arm, **fields)
-    limits = arm.joint_limits
-    for name in ("start", "target"):
-        q = np.asarray(getattr(config, name), float)
-        gap = float(np.asarray(arm.table_distance(q, config.table_height)))
-        if gap < 0:
-            raise ProblemDefinitionError(
-                f"the {name} {np.round(q, 4).tolist()} rad puts the tool {-gap:.3f} m below "
-                f"the table (height {config.table_height} m).", term="ur5_wipe_task",
-                hint=f"choose another {name} or a lower table.")
-        if np.any(limits.violation(q) > 0):
-            raise ProblemDefinitionError(
-                f"the {name} {np.round(q, 4).tolist()} rad is outside the joint limits.",
-                term="ur5_wipe_task", hint=f"choose a {name} inside the limits.")
-    return config
+    return chosen_task(arm, "ur5", 6, 3, "a six-joint arm with a 3-D contact point", fields,
+                       "ur5_wipe_task")
