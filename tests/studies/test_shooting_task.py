@@ -80,9 +80,11 @@ XIS = (0.0, 0.01, 0.025, 0.1)
 #: xi = 0, 0.025, 0.1 and the horizons HORIZON_GRID (all 50 with FULL = True); executing those
 #: here as well was the same check twice. Every horizon matters: the projection of an
 #: indefinite V_tau shows only at the horizons H = tau - t that end on it.
+#: The tube term rho |x*_{t+H-1} - x_{t+H-1}|^2 is zero at the plan, whatever xi: it is checked
+#: at every horizon at the two ends of the xi range (no pull, the strongest pull), not at all
+#: four (0.01 and 0.025 with rho = 1 repeated the same check at 7 s more).
 REST = tuple(H for H in ALL_HORIZONS if H not in HORIZON_GRID)
-NOT_IN_CHAPTER_6 = [(0.01, 0.0, ALL_HORIZONS), (0.01, 1.0, ALL_HORIZONS), (0.0, 1.0, ALL_HORIZONS),
-                    (0.025, 1.0, ALL_HORIZONS), (0.1, 1.0, ALL_HORIZONS),
+NOT_IN_CHAPTER_6 = [(0.01, 0.0, ALL_HORIZONS), (0.0, 1.0, ALL_HORIZONS), (0.1, 1.0, ALL_HORIZONS),
                     (0.0, 0.0, REST), (0.025, 0.0, REST), (0.1, 0.0, REST)]
 
 
