@@ -81,7 +81,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acmpc_lib.arm.robot import TwoLinkArm
+from acmpc_lib.arm.model import ArmModel
 from acmpc_lib.controllers.base import Controller, StepStats
 from acmpc_lib.errors import ProblemDefinitionError, require_real
 
@@ -144,22 +144,23 @@ class SlidingExtensionConfig:
                                              term="sliding_extension")
 
 
-def shift_height(arm: TwoLinkArm, q: np.ndarray, dy: float, iterations: int = 8,
+def shift_height(arm: ArmModel, q: np.ndarray, dy: float, iterations: int = 8,
                  tol: float = 1e-12) -> np.ndarray:
     """A configuration near ``q`` whose EE centre is ``dy`` [m] higher.
 
-    Projection onto the level set ``p_y(q') = p_y(q) + dy`` by Gauss-Newton steps along
-    ``grad p_y`` (to first order the minimal joint change; well conditioned even for the
-    stretched arm, where a purely vertical Cartesian shift is not). ``(2,) -> (2,)`` [rad].
+    Projection onto the level set ``p_up(q') = p_up(q) + dy`` (``p_up``: the contact point's
+    last coordinate, the height) by Gauss-Newton steps along ``grad p_up`` (to first order the
+    minimal joint change; well conditioned even for the stretched arm, where a purely
+    vertical Cartesian shift is not). ``(n,) -> (n,)`` [rad].
     """
     q = np.asarray(q, dtype=float)
-    goal = float(arm.forward_kinematics(q)[1]) + float(dy)
+    goal = float(arm.forward_kinematics(q)[-1]) + float(dy)
     qs = q.copy()
     for _ in range(iterations):
-        res = goal - float(arm.forward_kinematics(qs)[1])
+        res = goal - float(arm.forward_kinematics(qs)[-1])
         if abs(res) < tol:
             break
-        grad = arm.jacobian(qs)[1]
+        grad = arm.jacobian(qs)[-1]
         qs = qs + grad * (res / float(grad @ grad))
     return qs
 
@@ -196,7 +197,7 @@ class SlidingExtension:
     name: label in results.
     """
 
-    def __init__(self, inner: Controller, arm: TwoLinkArm, plan_x: np.ndarray,
+    def __init__(self, inner: Controller, arm: ArmModel, plan_x: np.ndarray,
                  plan_prefix: np.ndarray, table_height: float, tau: float,
                  config: SlidingExtensionConfig | None = None, *,
                  contact_sensor: Callable[[], float] | None = None,
@@ -218,7 +219,7 @@ class SlidingExtension:
         prefix = np.asarray(plan_prefix, float)
         self._ext = np.vstack([prefix, plan_x])  # row i + k is x*_i
         self._k = prefix.shape[0]
-        self._plan_y = arm.forward_kinematics(self._ext)[:, 1]
+        self._plan_y = arm.forward_kinematics(self._ext)[:, -1]
         gap = self._plan_y[self._k:] - self.table_height
         self.first_step, self.last_step = sliding_window(gap)
         self._stats = StepStats(status="not run")
@@ -257,7 +258,7 @@ class SlidingExtension:
     def _shifts(self, t: int, q: np.ndarray, q_prev: np.ndarray) -> tuple[float, float]:
         """Height shifts [m] applied to the measured ``x_{t-1}`` and ``x_{t-2}``."""
         cfg = self.config
-        y, y_prev = (float(self.arm.forward_kinematics(v)[1]) for v in (q, q_prev))
+        y, y_prev = (float(self.arm.forward_kinematics(v)[-1]) for v in (q, q_prev))
         if self.in_window(t):
             if cfg.mode == "project":
                 return self._plan_height(t - 1) - y, self._plan_height(t - 2) - y_prev
@@ -303,8 +304,8 @@ class SlidingExtension:
             s2_back = s2
             if self.config.mode == "project" and self.in_window(t):
                 # shifted onto the plan's height at t - 2, like the measured previous position
-                s2_back = s2 + float(self.arm.forward_kinematics(q_prev)[1]
-                                     - self.arm.forward_kinematics(q_back)[1])
+                s2_back = s2 + float(self.arm.forward_kinematics(q_prev)[-1]
+                                     - self.arm.forward_kinematics(q_back)[-1])
             dq_seen = (q_seen - shift_height(self.arm, q_back, s2_back)) / self.tau
         seam = getattr(self.inner, "seam", None)
         if t >= 1 and seam is not None and hasattr(seam, "prefix"):
@@ -318,11 +319,11 @@ class SlidingExtension:
         if self.in_window(t) and self.config.target_force > 0:
             J = self.arm.jacobian(q)
             # normal velocities of the measured velocity, as backward differences
-            y, y_prev = self.arm.forward_kinematics(np.stack([q, q_back]))[:, 1]
+            y, y_prev = self.arm.forward_kinematics(np.stack([q, q_back]))[:, -1]
             v_rel = ((y - y_prev) - (self._plan_height(t - 1)
                                      - self._plan_height(t - 2))) / self.tau
             f_n = -self.config.target_force - self.config.normal_damping * v_rel
-            u += J.T @ np.array([0.0, f_n])
+            u += f_n * J[-1]  # J^T (f_n e_up): the contact point's last coordinate is up
         self.log.append({"t": t, "shift": s1, "force_command": f_n,
                          "offset_estimate": np.nan if self.offset_estimate is None
                          else self.offset_estimate})

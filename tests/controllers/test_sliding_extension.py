@@ -260,3 +260,25 @@ def test_cli_scenario_4_extension(capsys):
     assert out["params"]["table_offset"] == -0.03
     # the extension belongs to scenario 4
     assert main(["scenario", "1", "--extension", "--json"]) == 2
+
+
+def test_on_an_arm_with_a_3d_contact_point_the_height_is_the_last_coordinate():
+    """The UR5 (x, y, z): shift_height moves the tool's z by dy, and in the closed loop the
+    extension presses along +z (scenario 4, noise-free: it slides through the planned phase,
+    pressing harder than plain ACMPC)."""
+    pytest.importorskip("pinocchio", reason="pin is pinned in environment.txt")
+    from acmpc_lib.studies.scenarios import plan_task, run_scenario, scenario_config
+    from acmpc_lib.tasks.sliding import initial_guesses
+    from acmpc_lib.tasks.ur5 import START, ur5_wipe_task
+
+    config = ur5_wipe_task()
+    arm = config.arm
+    q = np.asarray(START)
+    moved = arm.forward_kinematics(shift_height(arm, q, 0.02)) - arm.forward_kinematics(q)
+    assert moved[-1] == pytest.approx(0.02, abs=1e-10)
+    planned = plan_task(config, {"straight_line": initial_guesses(config)["straight_line"]})
+    run = run_scenario(4, {"acmpc": 10, "acmpc_extended": None},
+                       scenario_config(4, noise_sigma=0.0), seed=0, n_jobs=1, planned=planned)
+    (plain,), (ext,) = run.metrics["acmpc"], run.metrics["acmpc_extended"]
+    assert ext.sliding_fraction >= 0.9
+    assert ext.contact_force_mean > plain.contact_force_mean
