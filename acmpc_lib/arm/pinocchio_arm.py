@@ -386,6 +386,27 @@ class PinocchioArm:
             args.append(check_vector("f_ext", f_ext, self.dim, model=repr(self)))
         return self._map(self._forward_one, (self.n,), *args)
 
+    def forward_dynamics_derivatives(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray
+                                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Forward dynamics at one state without an external force, and its derivatives.
+
+        ``q`` [rad], ``dq`` [rad/s], ``u`` [N m], each ``(n,)``. Returns ``ddq`` ``(n,)``
+        [rad/s^2] and ``d ddq/dq`` [1/s^2], ``d ddq/d dq`` [1/s] and ``d ddq/du = M^-1``
+        [1/(kg m^2)], each ``(n, n)`` (pinocchio's ``computeABADerivatives``; new arrays).
+        What the simulator's tangent-linear one-period map needs
+        (:meth:`acmpc_lib.arm.simulator.Simulator.one_period_sensitivity`);
+        ``tests/arm/test_pinocchio_arm.py`` checks it against central differences of
+        :meth:`forward_dynamics`.
+        """
+        q, dq, u = self._q("q", q), self._q("dq", dq), self._q("u", u)
+        if q.shape != (self.n,) or dq.shape != (self.n,) or u.shape != (self.n,):
+            raise ProblemDefinitionError(
+                f"forward_dynamics_derivatives takes one state: q, dq, u of shape ({self.n},)"
+                f", got {q.shape}, {dq.shape}, {u.shape}.", term=self.name,
+                hint="call it once per state.")
+        d_q, d_dq, d_u = self._pin.computeABADerivatives(self.model, self.data, q, dq, u)
+        return self.data.ddq.copy(), d_q.copy(), d_dq.copy(), d_u.copy()
+
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """``u = M ddq + F`` [N m] (``rnea``), ``-> (..., n)``."""
         pin = self._pin

@@ -116,6 +116,11 @@ START_WEIGHT = 0.4
 #: Gauss-Newton's stop [rad] in the smooth mode: a step that moves the next position by
 #: less is below what the forward-difference Jacobian resolves near a contact kink.
 SMOOTH_TOL = 1e-8
+#: Fewest joints from which ``smooth_jacobian="auto"`` takes the tangent-linear map: one pass
+#: costs about 2.3 one-period simulations (291 vs 655 us on the pinocchio two-link arm, 409
+#: vs 927 us on the UR5), forward differences cost ``n``. Below it (every two-link arm,
+#: exact or pinocchio) the two models also differentiate alike and agree to round-off.
+TANGENT_MIN_JOINTS = 3
 #: Largest accepted ``beta``: ten periods of velocity weight (beyond it the position is
 #: all but ignored).
 WEIGHT_MAX = 10.0
@@ -173,8 +178,15 @@ class ZeroOrderHoldSeam:
     smooth_max_iter: Gauss-Newton iterations of the ``"smooth"`` mode before the fallback
         (a chord step counts as one). A few suffice on the two-link arm; a strongly
         nonlinear one-period map needs more (the three-link arm's last link spinning at
-        ~130 rad/s after scenario 3's push: 18 to 20).
+        ~130 rad/s after scenario 3's push: up to 56 iterations of the chord on its
+        tangent-linear Jacobian).
     fd_step: forward-difference step of the Jacobian [N m].
+    smooth_jacobian: how the smooth mode differentiates its free-motion map: ``"auto"``
+        (default) the simulator's tangent-linear map
+        (:meth:`~acmpc_lib.arm.simulator.Simulator.one_period_sensitivity`) where the arm
+        provides ``forward_dynamics_derivatives`` (the pinocchio arms) and has at least
+        :data:`TANGENT_MIN_JOINTS` joints, else forward differences; ``"fd"`` forward
+        differences always.
     jump_tol: residual [rad] accepted silently where the map jumps (contact onset).
     fallbacks: :meth:`torque` calls that ended above ``jump_tol`` since :meth:`reset`.
     discontinuities: calls that stopped at a jump of the map, below ``jump_tol``.
@@ -195,7 +207,8 @@ class ZeroOrderHoldSeam:
     substeps: int = 10
     tol: float = 1e-10
     max_iter: int = 10
-    smooth_max_iter: int = 30
+    smooth_max_iter: int = 60
+    smooth_jacobian: str = "auto"
     fd_step: float = 0.1
     jump_tol: float = 1e-2
     fallbacks: int = 0
@@ -226,6 +239,12 @@ class ZeroOrderHoldSeam:
                 f"seam start_weight {self.start_weight!r} must be a number in "
                 f"[0, {WEIGHT_MAX:g}].", term="seam.start_weight",
                 hint=f"the default {START_WEIGHT} absorbs the start-up error in two periods.")
+        if self.smooth_jacobian not in ("auto", "fd"):
+            raise ProblemDefinitionError(
+                f"unknown seam smooth_jacobian {self.smooth_jacobian!r}.",
+                term="seam.smooth_jacobian",
+                hint="use 'auto' (the tangent-linear map where the arm has derivatives) or "
+                     "'fd' (forward differences).")
         if not (np.isfinite(self.tau) and self.tau > 0):
             raise ProblemDefinitionError(f"tau = {self.tau!r} must be positive.", term="seam",
                                          hint="The thesis uses tau = 0.01 s.")
@@ -235,7 +254,7 @@ class ZeroOrderHoldSeam:
                 f"need tol > 0, max_iter >= 1, smooth_max_iter >= 1, fd_step > 0, jump_tol >= "
                 f"tol; got {self.tol}, {self.max_iter}, {self.smooth_max_iter}, "
                 f"{self.fd_step}, {self.jump_tol}.", term="seam",
-                hint="defaults: 1e-10 rad, 10, 30, 0.1 N m, 1e-2 rad.")
+                hint="defaults: 1e-10 rad, 10, 60, 0.1 N m, 1e-2 rad.")
 
     # ------------------------------------------------------------------ lifecycle
     def setup(self) -> ZeroOrderHoldSeam:
@@ -443,7 +462,13 @@ class ZeroOrderHoldSeam:
         J: np.ndarray | None = None
         while it < self.smooth_max_iter and moved > max(self.tol, SMOOTH_TOL):
             fresh = J is None
-            if J is None:  # the chord method: one Jacobian while full steps keep descending
+            sens = (self._free.one_period_sensitivity(q, dq, u)
+                    if J is None and not table and self.smooth_jacobian == "auto"
+                    and self.arm.n >= TANGENT_MIN_JOINTS else None)
+            if sens is not None:  # the tangent-linear map: the exact derivative, one pass
+                J = np.vstack([sens[0], w * sens[1]])
+                evals += 1
+            elif J is None:  # the chord method: one Jacobian while full steps keep descending
                 J = np.empty((2 * n, n))
                 for j in range(n):
                     du = np.zeros(n)

@@ -496,6 +496,53 @@ class Simulator:
         s, _ = self._period(s, applied, 0, 0.0, None, None)
         return np.array(s[:n]), np.array(s[n:])
 
+    def one_period_sensitivity(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray
+                               ) -> tuple[np.ndarray, np.ndarray] | None:
+        """``d q(tau)/du`` and ``d dq(tau)/du``, each ``(n, n)`` [rad/(N m), rad/(s N m)], of
+        :meth:`one_period` in free motion: the tangent-linear of the very RK4 substeps it
+        takes (the derivative of the discrete map, not of the continuous flow), one pass
+        with the arm's ``forward_dynamics_derivatives`` at every stage instead of ``n``
+        extra simulations. ``None`` (differentiate numerically) when this simulator has a
+        table or a disturbance, when the arm has no such method (the exact two-link arm),
+        or when the pass leaves the simulator's physical bounds.
+        ``tests/arm/test_simulator.py`` checks it against central differences of
+        :meth:`one_period`.
+        """
+        derivs = getattr(self.arm, "forward_dynamics_derivatives", None)
+        if derivs is None or self.contact is not None or self.disturbance is not None:
+            return None
+        if not self._ready:
+            self.setup()
+        n = self.n
+        s = self._checked_state(q, dq, "Simulator.one_period_sensitivity", ("q", "dq"))
+        u = np.asarray(self._checked_torque(u, "Simulator.one_period_sensitivity", None),
+                       float)
+        x = np.asarray(s, float)
+        q, v = x[:n], x[n:]
+        Q, V = np.zeros((n, n)), np.zeros((n, n))
+        h = self.tau / self.substeps
+        hh, s6 = 0.5 * h, h / 6.0
+
+        def stage(qs, vs, Qs, Vs):
+            a, d_q, d_v, d_u = derivs(qs, vs, u)
+            return a, d_q @ Qs + d_v @ Vs + d_u
+
+        for _ in range(self.substeps):  # the stages of _rk4_any, with their sensitivities
+            a1, A1 = stage(q, v, Q, V)
+            v2, V2 = v + hh * a1, V + hh * A1
+            a2, A2 = stage(q + hh * v, v2, Q + hh * V, V2)
+            v3, V3 = v + hh * a2, V + hh * A2
+            a3, A3 = stage(q + hh * v2, v3, Q + hh * V2, V3)
+            v4, V4 = v + h * a3, V + h * A3
+            a4, A4 = stage(q + h * v3, v4, Q + h * V3, V4)
+            q, Q = q + s6 * (v + 2.0 * v2 + 2.0 * v3 + v4), Q + s6 * (V + 2.0 * V2 + 2.0 * V3 + V4)
+            v, V = v + s6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4), V + s6 * (A1 + 2.0 * A2 + 2.0 * A3
+                                                                       + A4)
+            if not (np.all(np.abs(v) <= DQ_MAX) and np.all(np.isfinite(q))
+                    and np.all(np.isfinite(Q)) and np.all(np.isfinite(V))):
+                return None
+        return Q, V
+
     def _period(self, s: list[float], applied: list[float], step: int, t0: float,
                 fine: list[list[float]] | None, contact: tuple | None
                 ) -> tuple[list[float], tuple | None]:

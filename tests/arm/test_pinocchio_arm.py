@@ -300,3 +300,58 @@ def test_a_pickled_arm_is_the_same_model_with_its_own_workspace():
     np.testing.assert_array_equal(copy.forward_dynamics(q, dq, u),
                                   THREE.forward_dynamics(q, dq, u))
     np.testing.assert_array_equal(copy.joint_limits.upper, THREE.joint_limits.upper)
+
+
+# ------------------------------------------------------------------ derivatives of the dynamics
+def _central(fn, args, k, h):
+    """Central differences of ``fn(*args)`` in ``args[k]``, one column per coordinate."""
+    n = len(args[k])
+    cols = []
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = h
+        plus, minus = list(args), list(args)
+        plus[k], minus[k] = args[k] + e, args[k] - e
+        cols.append((np.asarray(fn(*plus)) - np.asarray(fn(*minus))) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+@pytest.mark.parametrize("name", ["three-link-planar", "ur5"])
+def test_forward_dynamics_derivatives_against_central_differences(name):
+    arm = course_robot(name)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        args = [rng.uniform(-2, 2, arm.n), rng.uniform(-3, 3, arm.n), rng.uniform(-20, 20, arm.n)]
+        ddq, *derivs = arm.forward_dynamics_derivatives(*args)
+        np.testing.assert_allclose(ddq, arm.forward_dynamics(*args), rtol=1e-12, atol=1e-12)
+        for k, got in enumerate(derivs):  # d/dq, d/d dq, d/du
+            fd = _central(arm.forward_dynamics, args, k, 1e-6)
+            np.testing.assert_allclose(got, fd, rtol=0, atol=1e-6 * max(1.0, np.abs(fd).max()))
+    with pytest.raises(ProblemDefinitionError, match="one state"):
+        arm.forward_dynamics_derivatives(np.zeros((2, arm.n)), np.zeros((2, arm.n)),
+                                         np.zeros((2, arm.n)))
+
+
+@pytest.mark.parametrize("name", ["three-link-planar", "ur5"])
+def test_one_period_sensitivity_is_the_derivative_of_one_period(name):
+    """The tangent-linear RK4 pass against central differences of the map itself (what
+    the seam's Gauss-Newton differentiates), at a moving state with a large torque."""
+    arm = course_robot(name)
+    sim = Simulator(arm, None, tau=0.01, noise_sigma=0.0).setup()
+    rng = np.random.default_rng(4)
+    q, dq, u = rng.uniform(-1.5, 1.5, arm.n), rng.uniform(-4, 4, arm.n), rng.uniform(-50, 50, arm.n)
+    d_q, d_dq = sim.one_period_sensitivity(q, dq, u)
+    for k, got in ((0, d_q), (1, d_dq)):
+        fd = _central(lambda uu, k=k: sim.one_period(q, dq, uu)[k], [u], 0, 1e-2)
+        np.testing.assert_allclose(got, fd, rtol=0, atol=1e-7 * np.abs(fd).max())
+
+
+def test_one_period_sensitivity_only_where_it_is_the_free_map_of_a_pinocchio_arm():
+    q, dq, u = np.array([0.4, 0.9]), np.array([1.0, -2.0]), np.array([10.0, 5.0])
+    assert Simulator(EXACT, None, noise_sigma=0.0).setup().one_period_sensitivity(q, dq, u) is None
+    table = Simulator(TWO, TableContact(height=-0.65), noise_sigma=0.0).setup()
+    assert table.one_period_sensitivity(q, dq, u) is None
+    pushed = Simulator(TWO, None, noise_sigma=0.0, disturbance=ForceDisturbance()).setup()
+    assert pushed.one_period_sensitivity(q, dq, u) is None
+    assert Simulator(TWO, None, noise_sigma=0.0).setup().one_period_sensitivity(q, dq, u) \
+        is not None

@@ -313,3 +313,43 @@ def test_seam_rejects_a_bad_mode_and_weight():
     for bad in (-0.1, float("nan"), 1e3, "0.5"):
         with pytest.raises(ProblemDefinitionError, match="weight"):
             ZeroOrderHoldSeam(ARM, weight=bad)
+
+
+@pytest.mark.parametrize("robot", ["three-link-planar", "ur5"])
+def test_the_tangent_linear_jacobian_reaches_the_same_minimiser_in_fewer_simulations(robot):
+    """On an arm of 3 or more joints with derivatives the smooth mode differentiates its
+    free-motion map by the simulator's tangent-linear pass ("auto"). Against forward
+    differences ("fd"): fewer one-period simulations, and a minimiser at least as exact (the
+    objective's gradient, by central differences on an independent simulator, is no larger:
+    the forward-difference Jacobian's error moves its fixed point along the objective's
+    flat directions, here by ~1e-4 of the torque)."""
+    pytest.importorskip("pinocchio", reason="pin is pinned in environment.txt")
+    from acmpc_lib.arm.pinocchio_arm import course_robot
+
+    arm = course_robot(robot)
+    rng = np.random.default_rng(5)
+    q, dq = rng.uniform(-1.0, 1.0, arm.n), rng.uniform(-3.0, 3.0, arm.n)
+    x_next, v_next = q + TAU * dq + rng.uniform(-0.02, 0.02, arm.n), dq + rng.uniform(-5, 5, arm.n)
+    sim = Simulator(arm, None, tau=TAU, noise_sigma=0.0).setup()
+    w = ZeroOrderHoldSeam(arm).weight * TAU
+
+    def f(u):
+        q1, dq1 = sim.one_period(q, dq, u)
+        r = np.concatenate([q1 - x_next, w * (dq1 - v_next)])
+        return float(r @ r)
+
+    answers = {}
+    for how in ("auto", "fd"):
+        seam = ZeroOrderHoldSeam(arm, None, tau=TAU, smooth_jacobian=how).setup()
+        seam.prefix(4, q, dq)
+        seam.prefix(5, q, dq)
+        u = seam.torque(q, dq, x_next, v_next=v_next)
+        grad = np.array([f(u + e) - f(u - e) for e in np.eye(arm.n) * 1e-2]) / 2e-2
+        answers[how] = (u, seam.last, float(np.abs(grad).max()))
+    (u_a, sol_a, g_a), (u_f, sol_f, g_f) = answers["auto"], answers["fd"]
+    assert sol_a.converged and sol_f.converged
+    assert sol_a.map_evaluations < sol_f.map_evaluations
+    assert g_a <= max(g_f, 1e-12)
+    assert np.max(np.abs(u_a - u_f)) <= 1e-3 * np.abs(u_f).max()
+    with pytest.raises(ProblemDefinitionError, match="smooth_jacobian"):
+        ZeroOrderHoldSeam(arm, smooth_jacobian="exact")
