@@ -424,7 +424,9 @@ class ZeroOrderHoldSeam:
         ``(q1, dq1) = step(q, dq, u)`` on the free-motion map, smooth and all but linear in
         ``u`` (the torque enters through ``M(q)^{-1}``; ``q`` moves a few mrad in a period), so
         a forward-difference Jacobian ``(2n, n)`` (``n`` simulations; central differences,
-        ``2n``, on the map with the table, whose kinks a one-sided difference would straddle),
+        ``2n``, on the map with the table, whose kinks a one-sided difference would straddle;
+        the simulator's tangent-linear map instead, one pass, on an arm of
+        :data:`TANGENT_MIN_JOINTS` or more joints with derivatives: :attr:`smooth_jacobian`),
         kept while full steps descend (the chord method; it stops only after a step with a
         fresh Jacobian, since with a residual left the chord's fixed point is not the
         minimiser), and a few Gauss-Newton steps from :meth:`initial_guess_smooth` reach the
