@@ -139,7 +139,8 @@ class SeamSolve:
     u: ``(n,)`` the torque [N m] (``n = arm.n`` joints).
     residual: ``|Phi_q(q, dq, u) - x_t|_inf`` [rad] at the returned torque.
     iterations: Newton iterations used.
-    map_evaluations: one-step simulations run (Jacobian columns included).
+    map_evaluations: one-step simulations run (Jacobian columns included; a tangent-linear
+        pass of the simulator counts as one).
     converged: exact mode: ``residual <= tol``; smooth mode: the last Gauss-Newton step
         moved the next position by at most ``tol``.
     at_discontinuity: not converged, but ``residual <= jump_tol`` (exact mode; see the module

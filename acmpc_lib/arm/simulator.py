@@ -505,7 +505,7 @@ class Simulator:
         extra simulations. ``None`` (differentiate numerically) when this simulator has a
         table or a disturbance, when the arm has no such method (the exact two-link arm),
         or when the pass leaves the simulator's physical bounds.
-        ``tests/arm/test_simulator.py`` checks it against central differences of
+        ``tests/arm/test_pinocchio_arm.py`` checks it against central differences of
         :meth:`one_period`.
         """
         derivs = getattr(self.arm, "forward_dynamics_derivatives", None)
@@ -535,9 +535,11 @@ class Simulator:
             a3, A3 = stage(q + hh * v2, v3, Q + hh * V2, V3)
             v4, V4 = v + h * a3, V + h * A3
             a4, A4 = stage(q + h * v3, v4, Q + h * V3, V4)
-            q, Q = q + s6 * (v + 2.0 * v2 + 2.0 * v3 + v4), Q + s6 * (V + 2.0 * V2 + 2.0 * V3 + V4)
-            v, V = v + s6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4), V + s6 * (A1 + 2.0 * A2 + 2.0 * A3
-                                                                       + A4)
+            q_next = q + s6 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            Q = Q + s6 * (V + 2.0 * V2 + 2.0 * V3 + V4)
+            v = v + s6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            V = V + s6 * (A1 + 2.0 * A2 + 2.0 * A3 + A4)
+            q = q_next
             if not (np.all(np.abs(v) <= DQ_MAX) and np.all(np.isfinite(q))
                     and np.all(np.isfinite(Q)) and np.all(np.isfinite(V))):
                 return None
