@@ -171,9 +171,8 @@ def _step(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str, Any] |
         skipped["step"] = ("skipped: benchmarks/bench_mpc_step.py with quick_step_benchmark("
                            "horizons, repeats) not available")
         return None
-    config = getattr(args, "task_config", None)
-    return (fn(horizons=horizons, repeats=args.step_repeats) if config is None
-            else fn(horizons=horizons, repeats=args.step_repeats, config=config))
+    return fn(horizons=horizons, repeats=args.step_repeats,
+              config=getattr(args, "task_config", None))
 
 
 def _sweep(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
@@ -182,10 +181,9 @@ def _sweep(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
     if fn is None:
         skipped["sweep_s"] = "skipped: benchmarks/bench_sweep.py not available"
         return None
-    config = getattr(args, "task_config", None)
     try:
-        return float(fn(xi=args.xi, hmax=QUICK_SWEEP_HMAX) if config is None
-                     else fn(xi=args.xi, hmax=QUICK_SWEEP_HMAX, config=config))
+        return float(fn(xi=args.xi, hmax=QUICK_SWEEP_HMAX,
+                        config=getattr(args, "task_config", None)))
     except ImportError as exc:
         skipped["sweep_s"] = f"skipped: {exc}"
         return None
