@@ -226,9 +226,12 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
     available = {}
     two_link = config is None or isinstance(config.arm, TwoLinkArm)
     for name in PEERS:
-        ok, note = (ocp_peers.peer_available(name) if name in peers and two_link
-                    else (False, "skipped: not asked for") if name not in peers
-                    else (False, PEERS_TWO_LINK_ONLY))
+        if name not in peers:
+            ok, note = False, "skipped: not asked for"
+        elif not two_link:
+            ok, note = False, PEERS_TWO_LINK_ONLY
+        else:
+            ok, note = ocp_peers.peer_available(name)
         available[name] = ok
         if not ok:
             out["skipped"][name] = note
