@@ -56,23 +56,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "the path of a URDF of such an arm (pinocchio)")
 
 
+def _task_fields(args: argparse.Namespace) -> dict[str, Any]:
+    """The task fields the options set; ``--table-height`` only when given (the robot's task
+    has its own table otherwise)."""
+    table = {} if args.table_height is None else {"table_height": args.table_height}
+    return {"xi": args.xi, "T": args.T, "tau": args.tau, **table}
+
+
 def validate(args: argparse.Namespace) -> None:
     """Build the arm (reads a URDF) and its task before any solve: a broken file, an arm
     without a task, or a start/target below the table is one line and exit 2."""
     from acmpc_lib.arm.robots import robot_model
     from acmpc_lib.tasks.three_link import course_task
 
-    table = {} if args.table_height is None else {"table_height": args.table_height}
-    args.task_config = course_task(robot_model(args.robot), xi=args.xi, T=args.T,
-                                   tau=args.tau, **table)
+    args.task_config = course_task(robot_model(args.robot), **_task_fields(args))
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Solve and return the plan: x (T x n) [rad], its torques u (T x n) [N m] at the time
     step tau, lambda_table (T), contact, KKT residual (n: the robot's joints)."""
-    table = {} if args.table_height is None else {"table_height": args.table_height}
-    config: TaskConfig = getattr(args, "task_config", None) or TaskConfig(
-        xi=args.xi, T=args.T, tau=args.tau, **table)
+    config: TaskConfig = getattr(args, "task_config", None) or TaskConfig(**_task_fields(args))
     result = generate_trajectory(config, method=args.method)
     plan, contact = result.plan, result.contact
     u = trajectory_torques(config.arm, plan.problem.prefix, plan.x, config.tau)
