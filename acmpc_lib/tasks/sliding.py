@@ -256,8 +256,12 @@ def _through(config: TaskConfig, via: np.ndarray) -> np.ndarray:
 def initial_guesses(config: TaskConfig | None = None) -> dict[str, np.ndarray]:
     """The documented initial guesses of the multistart, each ``(T, n)`` [rad].
 
-    Written for the two-link arm; on an arm with more joints the via points below bend
-    joint 2 (the "elbow") and keep every later joint stretched (angle 0).
+    Written for the two-link arm; on a planar arm with more joints the via points below
+    bend joint 2 (the "elbow") and keep every later joint stretched (angle 0). An arm with a
+    3-D contact point gets the straight line only: the via poses are planar ones (link 1
+    pointing down through the table's plane), which mean nothing to an arm that turns about
+    a vertical axis, such as the UR5's wipe (there they cost 4x the time of the straight
+    line and end on the same plan).
 
     * ``"straight_line"``: linear interpolation from ``start`` to ``target`` in joint
       space. It passes *through* the table (near ``q = (0, pi/4)`` the arm points down),
@@ -273,6 +277,8 @@ def initial_guesses(config: TaskConfig | None = None) -> dict[str, np.ndarray]:
     start, target = np.asarray(c.start, float), np.asarray(c.target, float)
     T = int(c.T)
     s = (np.arange(1, T + 1) / T)[:, None]
+    if int(c.arm.dim) == 3:
+        return {"straight_line": start + (target - start) * s}
     q2_down = _contact_elbow_angle(c, 0.0, (0.0, math.pi))
     q2_up = _contact_elbow_angle(c, 0.0, (-math.pi, 0.0))
     return {

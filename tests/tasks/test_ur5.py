@@ -54,10 +54,18 @@ def test_the_course_ur5_is_example_robot_datas():
 @pytest.fixture(scope="module")
 def wipe():
     config = ur5_wipe_task()
-    # the straight line in joint space: the multistart's other guesses are the two-link
-    # arm's (an elbow via point) and land on the same plan here, in 4x the time
-    return config, generate_trajectory(
-        config, guesses={"straight_line": initial_guesses(config)["straight_line"]})
+    return config, generate_trajectory(config)  # the default guesses (the straight line)
+
+
+def test_a_3d_arm_starts_from_the_straight_line_only(wipe):
+    """The multistart's via poses are planar (link 1 down through the table's plane): an
+    arm with a 3-D contact point starts from the joint-space line start -> target alone."""
+    config, result = wipe
+    guesses = initial_guesses(config)
+    assert list(guesses) == ["straight_line"] and len(result.candidates) == 1
+    line = guesses["straight_line"]
+    np.testing.assert_allclose(line[-1], config.target, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.diff(line, 2, axis=0), 0.0, atol=1e-14)  # straight
 
 
 def test_the_ur5_wipes_the_table(wipe):
@@ -89,7 +97,7 @@ def test_the_noise_free_loop_reproduces_the_ur5_plan(wipe):
     from acmpc_lib.studies.scenarios import plan_task, run_scenario, scenario_config
 
     config, _ = wipe
-    planned = plan_task(config, {"straight_line": initial_guesses(config)["straight_line"]})
+    planned = plan_task(config)
     run = run_scenario(1, {"acmpc_h10": 10}, scenario_config(1, noise_sigma=0.0), seed=0,
                        n_jobs=1, planned=planned)
     (m,), (r,) = run.metrics["acmpc_h10"], run.runs["acmpc_h10"]
