@@ -369,6 +369,31 @@ class PinocchioArm:
         """``H[i, j, k] = d^2 p_i / dq_j dq_k`` [m/rad^2], ``(..., n) -> (..., dim, n, n)``."""
         return self._map(self._hessian_one, (self.dim, self.n, self.n), self._q("q", q))
 
+    def joint_origins(self, q: np.ndarray) -> np.ndarray:
+        """World positions [m] of the arm's skeleton, for drawing it: the origin of every
+        joint in chain order, then the contact point, ``(..., n) -> (..., n + 1, 3)``, in
+        all three world axes whatever ``dim`` (``forwardKinematics``)."""
+        return self._map(self._origins_one, (self.n + 1, 3), self._q("q", q))
+
+    def contact_rotation(self, q: np.ndarray) -> np.ndarray:
+        """The contact frame's orientation ``R`` in the world, ``(..., n) -> (..., 3, 3)``:
+        column ``k`` is the frame's axis ``k`` in world coordinates (e.g. the UR5's ``"ee"``:
+        column 2 points out of the tool flange)."""
+        return self._map(self._rotation_one, (3, 3), self._q("q", q))
+
+    def _origins_one(self, q: np.ndarray) -> np.ndarray:
+        pin, m, d = self._pin, self.model, self.data
+        pin.forwardKinematics(m, d, q)
+        pin.updateFramePlacement(m, d, self.frame_id)
+        joints = [d.oMi[j].translation for j in range(1, m.njoints)]
+        return np.array([*joints, d.oMf[self.frame_id].translation], dtype=float)
+
+    def _rotation_one(self, q: np.ndarray) -> np.ndarray:
+        pin, m, d = self._pin, self.model, self.data
+        pin.forwardKinematics(m, d, q)
+        pin.updateFramePlacement(m, d, self.frame_id)
+        return np.array(d.oMf[self.frame_id].rotation, dtype=float)
+
     def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray,
                          f_ext: np.ndarray | None = None) -> np.ndarray:
         """``ddq = M^-1 (u + J^T f_ext - F)`` [rad/s^2] (``aba``), ``-> (..., n)``.

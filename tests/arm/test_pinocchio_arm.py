@@ -355,3 +355,38 @@ def test_one_period_sensitivity_only_where_it_is_the_free_map_of_a_pinocchio_arm
     assert pushed.one_period_sensitivity(q, dq, u) is None
     assert Simulator(TWO, None, noise_sigma=0.0).setup().one_period_sensitivity(q, dq, u) \
         is not None
+
+
+# ---------------------------------------------------------------------- the skeleton, the tool
+UR5 = course_robot("ur5")
+
+
+@pytest.mark.parametrize("arm", [TWO, UR5], ids=["two-link", "ur5"])
+def test_joint_origins_end_at_the_contact_point_and_keep_the_links_rigid(arm):
+    """The last origin is the contact point; the base joint does not move; and the distance
+    between consecutive origins (a rigid link) is the same in every configuration."""
+    qs = _states(arm, 20, seed=11)[0]
+    P = arm.joint_origins(qs)
+    assert P.shape == (20, arm.n + 1, 3)
+    fk = arm.forward_kinematics(qs)
+    np.testing.assert_allclose(P[:, -1][:, arm.axes], fk, rtol=0, atol=1e-14)
+    assert np.max(np.abs(P[:, 0] - P[0, 0])) <= 1e-15
+    links = np.linalg.norm(np.diff(P, axis=1), axis=-1)
+    assert np.max(np.abs(links - links[0])) <= 1e-12
+    assert np.array_equal(arm.joint_origins(qs[3]), P[3])
+
+
+def test_contact_rotation_is_a_rotation_whose_derivative_is_the_angular_jacobian():
+    """``R`` is orthonormal with det 1, and its central-difference derivative along joint
+    ``j`` is ``[a_j]x R`` with ``a_j`` the joint's world axis (the frame Jacobian's angular
+    row), at random UR5 configurations."""
+    for q in _states(UR5, 5, seed=12)[0]:
+        R = UR5.contact_rotation(q)
+        np.testing.assert_allclose(R.T @ R, np.eye(3), rtol=0, atol=1e-13)
+        assert abs(np.linalg.det(R) - 1) < 1e-13
+        dR = numerical_derivative(lambda x: UR5.contact_rotation(x).ravel(), q)
+        axes = UR5._jacobian6(q)[3:]  # (3, n) world axes of the joints
+        for j in range(UR5.n):
+            a = axes[:, j]
+            skew = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+            np.testing.assert_allclose(dR[:, j].reshape(3, 3), skew @ R, rtol=0, atol=1e-8)
