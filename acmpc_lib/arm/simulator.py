@@ -34,7 +34,9 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -69,6 +71,27 @@ class ForceDisturbance:
         if self.t_start <= t < self.t_end:
             return tuple(float(f) for f in self.force)
         return (0.0,) * len(self.force)
+
+
+def check_noise_sigma(sigma: Any, n: int, *, term: str) -> float | tuple[float, ...]:
+    """The torque noise's standard deviation [N m] checked: a number ``>= 0`` (every joint)
+    or ``n`` of them (one per joint, returned as a tuple); else
+    :class:`~acmpc_lib.errors.ProblemDefinitionError` naming ``term``."""
+    if isinstance(sigma, numbers.Real) and not isinstance(sigma, bool):
+        if np.isfinite(sigma) and sigma >= 0:
+            return float(sigma)
+    elif isinstance(sigma, Sequence | np.ndarray) and not isinstance(sigma, str):
+        values = list(sigma)
+        if len(values) == n and all(isinstance(v, numbers.Real) and not isinstance(v, bool)
+                                    and np.isfinite(v) and v >= 0 for v in values):
+            return tuple(float(v) for v in values)
+        if len(values) != n:
+            raise ProblemDefinitionError(
+                f"noise_sigma has {len(values)} entries; the arm has {n} joints.", term=term,
+                hint=f"give one number [N m] for every joint or {n}, one per joint.")
+    raise ProblemDefinitionError(
+        f"noise_sigma = {sigma!r} must be a finite number >= 0 [N m] or {n} of them.",
+        term=term, hint="the thesis uses 25 N m on each joint of its two-link arm.")
 
 
 @dataclass(frozen=True)
@@ -138,14 +161,17 @@ class Simulator:
     contact: the simulator's table (the plane ``p[-1] = height`` of the contact point), or
         ``None`` for free motion.
     tau: control period [s]; substeps: RK4 steps per period (step ``tau/substeps``).
-    noise_sigma: standard deviation [N m] of the torque noise per joint and period.
+    noise_sigma: standard deviation [N m] of the torque noise per joint and period: one
+        number for every joint, or ``n`` numbers, one per joint (an arm whose joints differ
+        a hundredfold in inertia, like the UR5's shoulder and wrist).
     seed: seed of the noise generator (``reset`` re-seeds it, so runs repeat exactly).
     disturbance: optional external force on the EE.
     record_substeps: also log the state at every RK4 substep.
     """
 
     def __init__(self, arm: ArmModel, contact: TableContact | None = None, tau: float = 0.01,
-                 substeps: int = 10, noise_sigma: float = 0.0, seed: int | None = None,
+                 substeps: int = 10, noise_sigma: float | Sequence[float] = 0.0,
+                 seed: int | None = None,
                  disturbance: ForceDisturbance | None = None,
                  record_substeps: bool = False) -> None:
         if not (isinstance(tau, numbers.Real) and np.isfinite(tau) and tau > 0):
@@ -160,15 +186,12 @@ class Simulator:
             raise ProblemDefinitionError(
                 f"seed = {seed!r} must be None or an integer >= 0.", term="Simulator",
                 hint="e.g. seed=0; runs with the same seed repeat exactly.")
-        if not (isinstance(noise_sigma, numbers.Real) and np.isfinite(noise_sigma)
-                and noise_sigma >= 0):
-            raise ProblemDefinitionError(f"noise_sigma = {noise_sigma!r} must be >= 0.",
-                                         term="Simulator", hint="The thesis uses 25 N m.")
         n, dim = getattr(arm, "n", None), getattr(arm, "dim", None)
         if not (isinstance(n, int) and n >= 1 and dim in (2, 3)):
             raise ProblemDefinitionError(
                 f"arm {arm!r} has n = {n!r} joints and a dim = {dim!r} contact point.",
                 term="Simulator", hint="pass an ArmModel (TwoLinkArm or PinocchioArm).")
+        sigma = check_noise_sigma(noise_sigma, n, term="Simulator")
         if disturbance is not None and len(disturbance.force) != dim:
             raise ProblemDefinitionError(
                 f"the disturbance force {tuple(disturbance.force)} has {len(disturbance.force)} "
@@ -180,7 +203,8 @@ class Simulator:
         self.contact = contact
         self.tau = float(tau)
         self.substeps = int(substeps)
-        self.noise_sigma = float(noise_sigma)
+        self.noise_sigma = sigma
+        self._noisy = bool(np.any(np.asarray(sigma) > 0))
         self.seed = None if seed is None else int(seed)
         self.disturbance = disturbance
         self.record_substeps = record_substeps
@@ -462,8 +486,7 @@ class Simulator:
         s = self._require_state()
         n = self.n
         u = self._checked_torque(u, "Simulator.make_step", len(self._inputs))
-        noise = (self._rng.normal(0.0, self.noise_sigma, n) if self.noise_sigma > 0
-                 else np.zeros(n))
+        noise = (self._rng.normal(0.0, self.noise_sigma, n) if self._noisy else np.zeros(n))
         applied = [float(a) + float(b) for a, b in zip(u, noise, strict=True)]
         step = len(self._inputs)
         fine: list[list[float]] | None = [] if self.record_substeps else None

@@ -199,7 +199,9 @@ class ScenarioConfig:
     xi: pull-to-table weight of the plan (5.5).
     H: ACMPC horizon for the controller named ``"acmpc"``.
     rho: tube weight.
-    noise_sigma: std of the torque noise per joint and control period [N m].
+    noise_sigma: std of the torque noise per joint and control period [N m]: one number
+        for every joint, or a tuple with one per joint (checked against the arm when the
+        simulator is built).
     q0_sim: ``(2,)`` initial positions of the simulator [rad] (``None``: the plan's start);
         the simulator starts at rest.
     disturbance_force: ``(2,)`` force on the end-effector centre [N] (``None``: none).
@@ -221,7 +223,7 @@ class ScenarioConfig:
     xi: float = 0.025
     H: int = 5
     rho: float = 1.0
-    noise_sigma: float = 25.0
+    noise_sigma: float | tuple[float, ...] = 25.0
     q0_sim: tuple[float, float] | None = None
     disturbance_force: tuple[float, float] | None = None
     disturbance_window: tuple[float, float] = (0.07, 0.08)
@@ -236,7 +238,20 @@ class ScenarioConfig:
     seam_weight: float = SMOOTH_WEIGHT
 
     def __post_init__(self) -> None:
-        for name in ("xi", "H", "rho", "noise_sigma", "table_offset", "tolerance", "pid_omega"):
+        sigma = self.noise_sigma
+        per_joint = isinstance(sigma, list | tuple | np.ndarray)
+        if per_joint:  # one per joint: the simulator checks the count against the arm
+            values = tuple(np.ravel(np.asarray(sigma, dtype=object)))
+            if not values or not all(
+                    isinstance(v, int | float | np.number) and not isinstance(v, bool)
+                    and np.isfinite(v) and v >= 0 for v in values):
+                raise ProblemDefinitionError(
+                    f"noise_sigma = {sigma!r} must be a number >= 0 [N m] or one per joint "
+                    "(a non-empty tuple of numbers >= 0).", term="noise_sigma",
+                    hint="e.g. 25.0 for every joint, or (1.5, 1.5, 1.5, 0.3, 0.3, 0.3).")
+            object.__setattr__(self, "noise_sigma", tuple(float(v) for v in values))
+        for name in ("xi", "H", "rho", "table_offset", "tolerance", "pid_omega",
+                     *(() if per_joint else ("noise_sigma",))):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
                     or not np.isfinite(value):
@@ -255,7 +270,7 @@ class ScenarioConfig:
             raise ProblemDefinitionError(
                 f"tolerance_space must be 'joint' or 'ee', got '{self.tolerance_space}'.",
                 term="tolerance_space", hint="'joint' measures rad, 'ee' metres.")
-        if not self.noise_sigma >= 0:
+        if not np.all(np.asarray(self.noise_sigma) >= 0):
             raise ProblemDefinitionError(f"noise_sigma must be >= 0, got {self.noise_sigma}.",
                                          term="noise_sigma")
         if not self.tolerance > 0:

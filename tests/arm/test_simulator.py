@@ -394,3 +394,26 @@ def test_one_period_on_any_arm_and_its_errors():
 
     with pytest.raises(SimulationDivergedError, match="torque size"):
         Simulator(ARM).one_period([1.0, 0.5], [0, 0], [1e9, 0])
+
+
+def test_noise_per_joint():
+    """One standard deviation per joint: equal entries draw the scalar's noise bit for bit;
+    a zero leaves its joint noise-free; over 4000 periods each joint's sample standard
+    deviation is its sigma (to 5 %, about 4 standard errors); a wrong count says so."""
+    def noise(sigma, steps=4000):
+        sim = Simulator(ARM, None, tau=TAU, noise_sigma=sigma, seed=3)
+        sim.setup()
+        sim.reset(np.zeros(2), np.zeros(2))
+        for _ in range(steps):
+            sim.make_step(np.zeros(2))
+        return sim.log.noise
+
+    assert np.array_equal(noise((7.0, 7.0), 50), noise(7.0, 50))
+    per = noise((10.0, 0.0))
+    assert np.all(per[:, 1] == 0.0)
+    assert abs(np.std(noise((10.0, 2.0))[:, 1]) / 2.0 - 1) < 0.05
+    assert abs(np.std(per[:, 0]) / 10.0 - 1) < 0.05
+    with pytest.raises(ProblemDefinitionError, match="3 entries; the arm has 2 joints"):
+        Simulator(ARM, None, noise_sigma=(1.0, 1.0, 1.0))
+    with pytest.raises(ProblemDefinitionError, match="noise_sigma"):
+        Simulator(ARM, None, noise_sigma=(1.0, -1.0))

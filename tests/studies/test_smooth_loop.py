@@ -110,3 +110,29 @@ def test_scenario_config_names_a_bad_seam(bad):
 
     with pytest.raises(ProblemDefinitionError, match="seam"):
         scenario_config(1, **bad)
+
+
+@pytest.mark.parametrize("bad", [(), (1.0, -1.0), (1.0, float("nan")), (True, 1.0), ("1", 1.0),
+                                 -1.0, float("inf")])
+def test_scenario_config_names_a_bad_noise(bad):
+    from acmpc_lib.errors import ProblemDefinitionError
+
+    with pytest.raises(ProblemDefinitionError, match="noise_sigma"):
+        scenario_config(1, noise_sigma=bad)
+
+
+def test_noise_per_joint_reaches_the_simulator_and_its_count_is_the_arms():
+    """A per-joint ``noise_sigma`` (list or tuple) is kept as a tuple and drawn joint by
+    joint; one entry per joint of the two-link arm or the simulator refuses it."""
+    from acmpc_lib.errors import ProblemDefinitionError
+    from acmpc_lib.studies.scenarios import make_simulator, planned_task
+
+    config = scenario_config(1, noise_sigma=[3.0, 0.0])
+    assert config.noise_sigma == (3.0, 0.0)
+    planned = planned_task()
+    sim = make_simulator(planned, config, seed=0)
+    sim.reset(planned.problem.prefix[-1])
+    sim.make_step(np.zeros(2))
+    assert sim.log.noise[0, 1] == 0.0 and sim.log.noise[0, 0] != 0.0
+    with pytest.raises(ProblemDefinitionError, match="3 entries"):
+        make_simulator(planned, scenario_config(1, noise_sigma=(1.0, 1.0, 1.0)), seed=0)
