@@ -8,6 +8,7 @@ Import the module you need, e.g. ``from acmpc_lib.studies import scenarios``:
 * :mod:`~acmpc_lib.studies.metrics`: task cost, compliance, contact statistics.
 * :mod:`~acmpc_lib.studies.stiffness`: gains and stiffness along the plan (chapter 8).
 * :mod:`~acmpc_lib.studies.sliding`: the table-offset study of the sliding extension.
+* :mod:`~acmpc_lib.studies.wipe`: the UR5 wipes a table in the closed loop (chapter 12).
 
 May import every lower stage (``arm`` ... ``controllers``); only ``plots``, ``exercises``,
 ``bench`` and ``cli`` import it.

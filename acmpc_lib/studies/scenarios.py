@@ -202,9 +202,9 @@ class ScenarioConfig:
     noise_sigma: std of the torque noise per joint and control period [N m]: one number
         for every joint, or a tuple with one per joint (checked against the arm when the
         simulator is built).
-    q0_sim: ``(2,)`` initial positions of the simulator [rad] (``None``: the plan's start);
+    q0_sim: ``(n,)`` initial positions of the simulator [rad] (``None``: the plan's start);
         the simulator starts at rest.
-    disturbance_force: ``(2,)`` force on the end-effector centre [N] (``None``: none).
+    disturbance_force: ``(dim,)`` force on the contact point [N] (``None``: none).
     disturbance_window: ``(t_start, t_end)`` [s] of the force.
     table_offset: the simulator's table moved up by this much [m] (the controller's table
         stays where the plan put it).
@@ -224,8 +224,8 @@ class ScenarioConfig:
     H: int = 5
     rho: float = 1.0
     noise_sigma: float | tuple[float, ...] = 25.0
-    q0_sim: tuple[float, float] | None = None
-    disturbance_force: tuple[float, float] | None = None
+    q0_sim: tuple[float, ...] | None = None
+    disturbance_force: tuple[float, ...] | None = None
     disturbance_window: tuple[float, float] = (0.07, 0.08)
     table_offset: float = 0.0
     clamp_contact: bool = False

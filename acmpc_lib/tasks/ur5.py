@@ -26,9 +26,20 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from acmpc_lib.arm.model import ArmModel
 from acmpc_lib.tasks.sliding import TaskConfig, chosen_task
 
+#: The closed-loop wipe of chapter 12 (:mod:`acmpc_lib.studies.wipe`): the control period
+#: [s] (the 50 steps take 1.25 s; the plan's and the closed loops' torques fit the UR5's
+#: ratings), the torque
+#: noise per joint as a fraction of its rated torque, and the push on the tool [N] (against
+#: the wipe's motion along the table) during a window [s] (the thesis's 0.07-0.08 s).
+WIPE_TAU = 0.025
+NOISE_FRACTION = 0.005
+PUSH_FORCE = (0.0, 300.0, 0.0)
+PUSH_WINDOW = (0.07, 0.08)
 #: The wipe's start and target [rad] and table height [m] (module docstring).
 _ELBOW_UP = (-1.0, 1.5, -math.pi / 2 + 1.0 - 1.5, -math.pi / 2, 0.0)
 START = (0.7, *_ELBOW_UP)
@@ -54,3 +65,13 @@ def ur5_wipe_task(arm: ArmModel | None = None, **overrides: Any) -> TaskConfig:
     fields.update(overrides)
     return chosen_task(arm, "ur5", 6, 3, "a six-joint arm with a 3-D contact point", fields,
                        "ur5_wipe_task")
+
+
+def tool_tilt(arm: Any, q: np.ndarray) -> np.ndarray:
+    """How far the tool leans from pointing straight down [rad], ``(..., n) -> (...)``: the
+    angle between the contact frame's axis 2 (out of the UR5's flange, ``"ee"``) and the
+    world's ``-z`` (the table's inward normal). ``arm``: a :class:`PinocchioArm` (it needs
+    :meth:`~acmpc_lib.arm.pinocchio_arm.PinocchioArm.contact_rotation`)."""
+    axis = np.asarray(arm.contact_rotation(q))[..., :, 2]
+    # atan2 of the sine and cosine: accurate near zero, where arccos(cos) loses half the digits
+    return np.arctan2(np.linalg.norm(axis[..., :2], axis=-1), -axis[..., 2])
