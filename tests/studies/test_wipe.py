@@ -78,3 +78,18 @@ def test_the_wipe_config_follows_the_plan_and_names_an_arm_without_ratings(plann
         "arm": two, "xi": 0.025, "tau": 0.01})()})(), None, np.zeros(0, int))
     with pytest.raises(ProblemDefinitionError, match="no torque ratings"):
         wipe.wipe_config(unrated)
+
+
+def test_torque_times_tau_squared_is_affine_in_tau_squared(planned):
+    """The plan's torques at period tau are ``K / tau^2 + G``: the accelerations and the
+    velocity products scale as 1/tau^2 and gravity does not. So ``u tau^2`` is affine in
+    ``tau^2``, entry by entry, exactly (to round-off) over three periods."""
+    from acmpc_lib.arm.transcription import trajectory_torques
+
+    c = planned.task.config
+    taus = np.array([0.01, 0.02, 0.04])
+    scaled = [trajectory_torques(c.arm, planned.problem.prefix, planned.plan.x, t) * t**2
+              for t in taus]
+    slope = (scaled[1] - scaled[0]) / (taus[1] ** 2 - taus[0] ** 2)
+    predicted = scaled[0] + slope * (taus[2] ** 2 - taus[0] ** 2)
+    assert np.max(np.abs(predicted - scaled[2])) <= 1e-12 * np.max(np.abs(scaled[2])) + 1e-15
