@@ -36,6 +36,7 @@ LONGEST_FIRST = [
     "tests/studies/test_shooting_task.py",
     "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[07_closed_loop]",
     "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[11_nonlinear_mpc]",
+    "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[12_six_axis_wipe]",
     "tests/course/test_grade_sandbox.py",
     "tests/browser/test_site.py",
     "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer[09_sliding_extension]",

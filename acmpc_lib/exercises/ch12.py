@@ -108,7 +108,7 @@ def check_level_tool(term: Term) -> ExerciseFeedback:
                        f"{slide0.sliding_steps}: the term fights the wipe itself.",
                        "penalise only what tilts the tool, not the joint angles that carry "
                        "it along and down to the table.")
-    return correct(ex, f"the tool leans at most {tilt.max():.2f} deg (without your term "
+    return correct(ex, f"The tool leans at most {tilt.max():.2f} deg (without your term "
                    f"{tilt0.max():.1f} deg); the wipe slides {slide.sliding_steps} steps "
                    f"(plain: {slide0.sliding_steps}) and its acceleration cost rises by "
                    f"{100 * rise:.1f} %: what a level pad costs in smoothness.")
