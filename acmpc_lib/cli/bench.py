@@ -204,18 +204,19 @@ def closed_loop_realtime_factor(H: int = 10, repeats: int = 1, config: Any = Non
 
     Uses the public scenario API (``acmpc_lib.studies.scenarios``) the same way as
     ``benchmarks/bench_closed_loop.py``; one untimed warm-up run first. ``config``: the task
-    on another arm (``acmpc bench --robot``).
+    on another arm (``acmpc bench --robot``; on one with a 3-D contact point the wipe's
+    scenario 1, :func:`acmpc_lib.studies.wipe.wipe_config`).
     """
     from acmpc_lib.bench.timing import measure
     from acmpc_lib.studies.scenarios import (
         make_controller,
         make_simulator,
         run_closed_loop,
-        scenario_config,
     )
+    from acmpc_lib.studies.wipe import scenario_config_for
 
     planned = _planned(config)
-    cfg = scenario_config(1, H=H, backend="clarabel")
+    cfg = scenario_config_for(planned, 1, H=H, backend="clarabel")
     plan = planned.plan
     ctrl = make_controller("acmpc", planned, cfg)
     duration = plan.problem.T * planned.task.config.tau
@@ -232,22 +233,17 @@ def closed_loop_backends(seeds: int = 2, config: Any = None) -> dict[str, Any]:
     direct Clarabel back-end and on the cvxpy one, what a study pays: set-up and cvxpy's
     compilation included (each controller compiles its own structures, as the scenarios run
     today). The plan is made once, outside the timing, and both runs use it. ``config``: the
-    task on another arm; on one with a 3-D contact point scenario 1 (the same controllers,
-    noise, no push: scenario 3's push is the thesis's planar force)."""
+    task on another arm (with a 3-D contact point: the wipe's scenario 3, chapter 12)."""
     import time
 
-    from acmpc_lib.studies.scenarios import (
-        run_scenario,
-        scenario_config,
-        scenario_controllers,
-    )
+    from acmpc_lib.studies.scenarios import run_scenario, scenario_controllers
+    from acmpc_lib.studies.wipe import scenario_config_for
 
     planned = _planned(config)
-    number = 3 if config is None or int(config.arm.dim) == 2 else 1
-    out: dict[str, Any] = {"scenario": number, "seeds": int(seeds), "n_jobs": 1}
+    out: dict[str, Any] = {"scenario": 3, "seeds": int(seeds), "n_jobs": 1}
     for backend in ("clarabel", "cvxpy"):
         t0 = time.perf_counter()
-        run_scenario(number, scenario_controllers(3), scenario_config(number, backend=backend),
+        run_scenario(3, scenario_controllers(3), scenario_config_for(planned, 3, backend=backend),
                      seed=0, seeds=int(seeds), n_jobs=1, planned=planned)
         out[f"{backend}_s"] = time.perf_counter() - t0
     out["cvxpy_to_clarabel"] = out["cvxpy_s"] / out["clarabel_s"]

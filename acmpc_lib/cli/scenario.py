@@ -18,7 +18,11 @@ Between the samples each controller reports ``torque_max_nm``, ``torque_incremen
 ``--robot`` runs the scenario on another arm (as ``acmpc plan --robot``): the plan and its
 cost-to-go are built for that arm's task once and every controller and the simulator use
 the same model. Scenario 2's start (1.3, -0.26) and the CasADi features of ``nmpc_h<H>`` are
-the two-link arm's, so they are refused on another robot.
+the two-link arm's, so they are refused on another robot. An arm with a 3-D contact point (the
+UR5) runs the wipe of chapter 12 (:mod:`acmpc_lib.studies.wipe`): its period, the noise per
+joint from its torque ratings, the PIDs' bandwidth for that period, a 0.02 rad band and, in
+scenario 3, the push on the tool; ``--noise-sigma``, ``--pid-omega`` and ``--tolerance``
+replace them.
 """
 
 from __future__ import annotations
@@ -117,7 +121,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                             0.0, TOLERANCE_MAX, lo_open=True,
                             reason="wider than any distance in the arm's workspace"),
                         default=None,
-                        help="tolerance band for t_b (default 0.05 rad)")
+                        help="tolerance band for t_b (default 0.05 rad; 0.02 rad on an arm "
+                             "with a 3-D contact point)")
     parser.add_argument("--space", choices=["joint", "ee"], default=None,
                         help="where t_b measures the distance to the plan (default joint)")
     parser.add_argument("--controllers", type=csv_words, default=None,
@@ -126,15 +131,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise-sigma", type=finite_float(0.0, 1e4, what="--noise-sigma",
                                                            reason="the arm's torques are a few "
                                                            "kN m; 25 is the thesis's"),
-                        default=25.0, metavar="S",
+                        default=None, metavar="S",
                         help="std of the torque noise per joint and period [N m] "
-                             "(default 25, the thesis's; 0 = noise-free)")
+                             "(default 25, the thesis's; on an arm with a 3-D contact point "
+                             "0.5 %% of each joint's rated torque; 0 = noise-free)")
     parser.add_argument("--pid-omega", type=finite_float(0.0, PID_OMEGA_MAX, lo_open=True,
                                                          what="--pid-omega",
                                                          reason=PID_OMEGA_REASON),
                         default=None, metavar="W",
                         help="natural frequency of the PIDs' error dynamics [rad/s] "
-                             "(default 2 pi 5 = 31.4)")
+                             "(default 2 pi 5 = 31.4; on an arm with a 3-D contact point "
+                             "the thesis's omega tau at the wipe's period)")
     parser.add_argument("--jobs", type=positive_int(cpu_cap(), reason="the number of CPUs of "
                                                     "this machine; more processes only compete"),
                         default=None, help="parallel processes (at most the CPU count)")
@@ -207,11 +214,6 @@ def _check_robot(args: argparse.Namespace, controllers: dict[str, int | None]) -
             f"scenario 2 starts the simulator at the two-link pose (1.3, -0.26) rad; --robot "
             f"{args.robot} has {config.arm.n} joints.", term="robot",
             hint="run scenario 1, 3 or 4 on this robot.")
-    if args.number == 3 and int(config.arm.dim) != 2:
-        raise ProblemDefinitionError(
-            f"scenario 3's push is the thesis's planar force (3000, 4000) N; --robot "
-            f"{args.robot} has a {config.arm.dim}-D contact point.", term="robot",
-            hint="run scenario 1 or 4 on this robot.")
     args.task_config = config
 
 
@@ -338,9 +340,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                                  **BACKEND_CHOICES[args.backend]}
     controllers, h_override = _controllers(args)
     overrides.update(h_override)
-    config = scenario_config(n, **overrides)
     task = getattr(args, "task_config", None)  # another robot (validate built its task)
-    planned = None if task is None else plan_task(replace(task, xi=config.xi))
+    if task is None:
+        config, planned = scenario_config(n, **overrides), None
+    else:  # a 3-D arm runs the wipe's scenario (acmpc_lib.studies.wipe), a planar one the thesis's
+        from acmpc_lib.studies.wipe import scenario_config_for
+
+        planned = plan_task(replace(task, xi=scenario_config(n).xi))
+        config = scenario_config_for(planned, n, **overrides)
     result = run_scenario(n, controllers, config, seed=args.seed, seeds=args.seeds,
                           n_jobs=args.jobs, scheduler=args.scheduler,
                           connect_timeout_s=SCHEDULER_TIMEOUT_S, planned=planned).to_json()

@@ -52,24 +52,44 @@ PID_OMEGA_TAU = 2 * np.pi * 5.0 * 0.01
 
 
 def plan_wipe(arm: Any = None, tau: float = WIPE_TAU, **overrides: Any) -> PlannedTask:
-    """Plan the UR5's wipe at period ``tau`` [s] and build its cost-to-go (nothing cached).
+    """Plan the UR5's wipe at period ``tau`` [s] (default the wipe's, ``WIPE_TAU``) and build
+    its cost-to-go (nothing cached).
 
     ``arm``: a six-joint 3-D arm (default a fresh ``course_robot("ur5")``); ``overrides``:
     other :class:`~acmpc_lib.tasks.sliding.TaskConfig` fields (``xi``, ``T``...)."""
     return plan_task(ur5_wipe_task(arm, tau=tau, **overrides))
 
 
-def wipe_config(planned: PlannedTask, **overrides: Any) -> ScenarioConfig:
-    """Scenario 3's :class:`ScenarioConfig` for the wipe of ``planned`` (module docstring):
-    the push, the noise per joint from the arm's torque ratings, the PID's bandwidth for the
-    plan's period and the band; ``overrides`` replace any field (``noise_sigma=0.0``...)."""
+def wipe_config(planned: PlannedTask, scenario: int = 3, **overrides: Any) -> ScenarioConfig:
+    """The :class:`ScenarioConfig` of scenario 1, 3 or 4 for the wipe of ``planned`` (module
+    docstring): the noise per joint from the arm's torque ratings, the PID's bandwidth for
+    the plan's period and the band, and in scenario 3 the push on the tool (scenario 4 moves
+    the simulator's table as for the thesis's arm). ``overrides`` replace any field
+    (``noise_sigma=0.0``...); ``None`` values are ignored, as by :func:`scenario_config`.
+    Scenario 2 starts the simulator at the two-link arm's pose and is refused."""
+    if scenario not in (1, 3, 4):
+        raise ProblemDefinitionError(
+            f"scenario {scenario} has no version on the wipe: scenario 2 starts the simulator "
+            "at the two-link arm's pose (1.3, -0.26) rad.", term="scenario",
+            hint="run scenario 1, 3 or 4 on this arm.")
     c = planned.task.config
     fields: dict[str, Any] = {
-        "xi": c.xi, "disturbance_force": PUSH_FORCE, "disturbance_window": PUSH_WINDOW,
-        "noise_sigma": tuple(NOISE_FRACTION * _ratings(c.arm, "wipe_config")),
+        "xi": c.xi, "noise_sigma": tuple(NOISE_FRACTION * _ratings(c.arm, "wipe_config")),
         "pid_omega": PID_OMEGA_TAU / float(c.tau), "tolerance": WIPE_TOLERANCE}
-    fields.update(overrides)
-    return scenario_config(3, **fields)
+    if scenario == 3:
+        fields.update(disturbance_force=PUSH_FORCE, disturbance_window=PUSH_WINDOW)
+    fields.update({k: v for k, v in overrides.items() if v is not None})
+    return scenario_config(scenario, **fields)
+
+
+def scenario_config_for(planned: PlannedTask, scenario: int, **overrides: Any
+                        ) -> ScenarioConfig:
+    """The configuration of ``scenario`` for the arm of ``planned``: the thesis's
+    (:func:`scenario_config`) on a planar arm, the wipe's (:func:`wipe_config`) on an arm
+    with a 3-D contact point."""
+    if int(planned.task.config.arm.dim) == 3:
+        return wipe_config(planned, scenario, **overrides)
+    return scenario_config(scenario, **overrides)
 
 
 def wipe_scenario(planned: PlannedTask, *, seed: int = 0, seeds: int = 1,
@@ -78,7 +98,7 @@ def wipe_scenario(planned: PlannedTask, *, seed: int = 0, seeds: int = 1,
     """Run ``controllers`` (default: scenario 3's, Table 5.1) on the wipe of ``planned``
     for seeds ``seed .. seed + seeds - 1`` with :func:`wipe_config` (``overrides``)."""
     return run_scenario(3, dict(scenario_controllers(3) if controllers is None else controllers),
-                        wipe_config(planned, **overrides), seed=seed, seeds=seeds,
+                        wipe_config(planned, 3, **overrides), seed=seed, seeds=seeds,
                         n_jobs=n_jobs, planned=planned)
 
 

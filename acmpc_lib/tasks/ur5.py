@@ -13,11 +13,12 @@ centre, frame ``"ee"``); only the start, the target and the table are chosen her
   tool down, and the table's inequality holds it on the surface while it crosses (the plan
   with the thesis's ``xi = 0.025`` slides over about half of its 50 steps).
 
-``T``, ``tau`` and ``xi`` are the thesis's. The positions of a plan do not depend on ``tau``
-(only its torques do): at ``tau = 0.01`` s the 0.5 s swing asks 296 N m of the shoulder lift
-(the plan's torques, ``acmpc plan --robot ur5``), twice the UR5's 150 N m rating and more
-in a closed loop's first periods; a real wipe takes longer (at ``tau = 0.04`` s, 2 s, the
-plan's largest torque is 47 N m, gravity included). Every angle of the start, the target
+``T`` and ``xi`` are the thesis's; the period is the wipe's, ``WIPE_TAU = 0.025`` s (the 50
+steps take 1.25 s). The positions of a plan do not depend on ``tau`` (only its torques do): at
+the thesis's ``tau = 0.01`` s the 0.5 s swing asks 296 N m of the shoulder lift, twice the
+UR5's 150 N m rating, while at 0.025 s every planned torque stays within its rating
+(:func:`acmpc_lib.studies.wipe.torque_use`; chapter 12's Exercise 12.2 finds the shortest
+such period). Pass ``tau=0.01`` for the thesis's period. Every angle of the start, the target
 and the plan lies inside the joint limits (the tests check the plan).
 """
 
@@ -54,14 +55,16 @@ def ur5_wipe_task(arm: ArmModel | None = None, **overrides: Any) -> TaskConfig:
     ----------
     arm: a model with ``n = 6`` and ``dim = 3``; default a fresh ``course_robot("ur5")``
         (needs pinocchio). The caller owns it.
-    overrides: any other :class:`TaskConfig` field (``xi``, ``T``, ``tau``, ``start``...).
+    overrides: any other :class:`TaskConfig` field (``xi``, ``T``, ``tau``, ``start``...);
+        ``tau`` defaults to ``WIPE_TAU`` (module docstring), the others to the thesis's.
 
     Raises
     ------
     ProblemDefinitionError: the arm is not a six-joint arm with a 3-D contact point, or the
         start or the target puts the tool below the table or outside the joint limits.
     """
-    fields: dict[str, Any] = {"start": START, "target": TARGET, "table_height": TABLE_HEIGHT}
+    fields: dict[str, Any] = {"start": START, "target": TARGET, "table_height": TABLE_HEIGHT,
+                              "tau": WIPE_TAU}
     fields.update(overrides)
     return chosen_task(arm, "ur5", 6, 3, "a six-joint arm with a 3-D contact point", fields,
                        "ur5_wipe_task")

@@ -201,7 +201,9 @@ OPTIONS: list[Opt] = [
         base=("1", "--controllers", "aclqr"), extra={"three": (["three-link-planar"], True)}),
     opt("scenario", "--robot", {}, base=("2",),
         extra={"scenario2_three": (["three-link-planar"], False)}),
-    opt("scenario", "--robot", {}, base=("3",), extra={"scenario3_ur5": (["ur5"], False)}),
+    # scenario 3 on the UR5: the wipe's push and noise (chapter 12), one controller
+    opt("scenario", "--robot", {}, base=("3", "--controllers", "aclqr"),
+        extra={"scenario3_ur5": (["ur5"], True)}),
     opt("scenario", "--robot", {}, base=("1", "--controllers", "nmpc_h5"),
         extra={"nmpc_three": (["three-link-planar"], False)}),
     # ---- shoot

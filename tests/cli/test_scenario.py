@@ -101,3 +101,24 @@ def test_every_backend_runs_the_same_closed_loop(capsys):
     cost = {b: r["controllers"]["acmpc"]["cost"] for b, r in out.items()}
     assert all(r["controllers"]["acmpc"]["fallbacks"] == 0 for r in out.values())
     assert max(abs(c / cost["clarabel"] - 1.0) for c in cost.values()) < 1e-6, cost
+
+
+def test_the_ur5_runs_the_wipes_scenario_and_the_options_replace_its_numbers(capsys):
+    """``--robot ur5``: scenario 3 is chapter 12's wipe (the push on the tool, the noise per
+    joint from the ratings, omega tau kept, the 0.02 rad band), computed from the URDF's
+    ratings here; ``--noise-sigma`` and ``--tolerance`` replace them."""
+    pytest.importorskip("pinocchio", reason="pin is pinned in environment.txt")
+    from acmpc_lib.arm.pinocchio_arm import course_robot
+    from acmpc_lib.studies import wipe
+
+    assert main(["scenario", "3", "--robot", "ur5", "--controllers", "aclqr", "--json"]) == 0
+    p = json.loads(capsys.readouterr().out)["params"]
+    ratings = course_robot("ur5").joint_limits.torque
+    assert p["noise_sigma"] == pytest.approx(list(wipe.NOISE_FRACTION * ratings), rel=1e-15)
+    assert p["disturbance_force"] == list(wipe.PUSH_FORCE) and p["tolerance"] == 0.02
+    assert p["pid_omega"] * wipe.WIPE_TAU == pytest.approx(wipe.PID_OMEGA_TAU, rel=1e-12)
+    assert main(["scenario", "1", "--robot", "ur5", "--controllers", "aclqr", "--noise-sigma",
+                 "0", "--tolerance", "0.05", "--json"]) == 0
+    p = json.loads(capsys.readouterr().out)["params"]
+    assert p["noise_sigma"] == 0.0 and p["tolerance"] == 0.05
+    assert p["disturbance_force"] is None
