@@ -63,7 +63,6 @@ TODO = {
     ("bench/ocp_peers.py", "arm.params/constants/elbow"): 1,
     ("bench/ocp_peers.py", "reshape(.., 2)"): 2,
     ("bench/ocp_peers.py", "shape (2,)/(2, 2)"): 2,
-    ("cli/simulate.py", "array (K, 2)"): 1,
     ("exercises/ch04.py", "arm.params/constants/elbow"): 3,
     ("exercises/ch04.py", "array (K, 2)"): 1,
     ("exercises/ch04.py", "array of 2"): 2,
@@ -75,8 +74,6 @@ TODO = {
     ("exercises/ch11.py", "shape (2,)/(2, 2)"): 2,
     ("mpc/nmpc.py", "arm.params/constants/elbow"): 2,
     ("mpc/nmpc.py", "q[0], q[1]"): 1,
-    ("plots/task.py", "arm.params/constants/elbow"): 1,
-    ("studies/shooting_task.py", "q[0], q[1]"): 1,
 }
 
 

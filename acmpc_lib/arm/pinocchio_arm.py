@@ -375,6 +375,12 @@ class PinocchioArm:
         all three world axes whatever ``dim`` (``forwardKinematics``)."""
         return self._map(self._origins_one, (self.n + 1, 3), self._q("q", q))
 
+    def skeleton(self, q: np.ndarray) -> np.ndarray:
+        """The arm drawn as points in the contact point's coordinates [m]: every joint's
+        origin, then the contact point, ``(..., n) -> (..., n + 1, dim)`` (the world axes
+        ``axes`` of :meth:`joint_origins`)."""
+        return self.joint_origins(q)[..., self.axes]
+
     def contact_rotation(self, q: np.ndarray) -> np.ndarray:
         """The contact frame's orientation ``R`` in the world, ``(..., n) -> (..., 3, 3)``:
         column ``k`` is the frame's axis ``k`` in world coordinates (e.g. the UR5's ``"ee"``:

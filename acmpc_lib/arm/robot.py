@@ -190,6 +190,13 @@ class TwoLinkArm:
         l1 = self.params.l1
         return np.stack([l1 * np.sin(a), -l1 * np.cos(a)], axis=-1)
 
+    def skeleton(self, q: np.ndarray) -> np.ndarray:
+        """The arm drawn as points [m]: the shoulder (the origin), the elbow and the
+        end-effector centre, ``(..., 2) -> (..., 3, 2)`` (as
+        :meth:`PinocchioArm.skeleton <acmpc_lib.arm.pinocchio_arm.PinocchioArm.skeleton>`)."""
+        ee = self.forward_kinematics(q)
+        return np.stack([np.zeros_like(ee), self.elbow_position(q), ee], axis=-2)
+
     def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
         """End-effector centre ``p(q)`` [m], ``(..., 2) -> (..., 2)``."""
         a, b = self._angles(q)

@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> dict:
     steps = control_steps(args.duration, args.tau, args.substeps)
     arm = TwoLinkArm()
     contact = None if args.table is None else TableContact(height=args.table)
-    log = simulate(arm, np.array(args.q), np.array(args.dq), np.zeros((steps, 2)),
+    log = simulate(arm, np.array(args.q), np.array(args.dq), np.zeros((steps, arm.n)),
                    contact=contact, tau=args.tau, substeps=args.substeps)
     return {"energy_drift": energy_drift(arm, log.q, log.dq), "t": log.t, "q": log.q,
             "dq": log.dq, "ee": log.ee, "contact_force": log.contact_force,

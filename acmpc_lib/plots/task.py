@@ -59,7 +59,7 @@ def plot_end_effector_paths(results: Sequence[TrajectoryResult], *, ax=None,
         ax.plot(p[:, 0], p[:, 1], ".-", ms=3, color=col, label=label)
     for q, name in ((c0.start, "start"), (c0.target, "target")):
         q = np.asarray(q, float)
-        pts = np.vstack([[0.0, 0.0], arm.elbow_position(q), arm.forward_kinematics(q)])
+        pts = arm.skeleton(q)  # the joints and the end-effector, in the plot's plane
         ax.plot(pts[:, 0], pts[:, 1], "o-", color="0.55", lw=2, ms=4)
         ax.annotate(name, pts[-1], textcoords="offset points", xytext=(4, 6), fontsize=8)
     ax.axhline(c0.table_height, color="saddlebrown", lw=2,

@@ -58,7 +58,7 @@ class ShootingCurve:
     ----------
     label: a short name for legends.
     config: the task the plan was solved for (its ``xi``, table, target).
-    start: ``(q1, q2)`` [rad] at rest where the shooting starts (the plan's start, or a
+    start: ``(n,)`` [rad] at rest where the shooting starts (the plan's start, or a
         perturbed one).
     rho: tube weight; ``cost_to_go``: cost-to-go mode; ``linearization``: ``"plan"`` or
         ``"previous"``; ``backend``: the QP back-end.
@@ -76,7 +76,7 @@ class ShootingCurve:
 
     label: str
     config: TaskConfig
-    start: tuple[float, float]
+    start: tuple[float, ...]
     rho: float
     cost_to_go: str
     linearization: str
@@ -124,7 +124,7 @@ class ShootingCurve:
 
 def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, *,
                rho: float = 0.0, cost_to_go: str = "penalised", linearization: str = "plan",
-               start: tuple[float, float] | None = None,
+               start: tuple[float, ...] | None = None,
                direct: TrajectoryResult | None = None, backend: str = "clarabel",
                solver: str = "clarabel", label: str | None = None,
                **mpc_options: Any) -> ShootingCurve:
@@ -139,7 +139,7 @@ def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, 
     cost_to_go: ``"penalised"`` (fixed augmented Lagrangian) or ``"exact"`` (the remaining
         equalities as hard constraints); see :func:`~acmpc_lib.mpc.cost_to_go.build_cost_to_go`.
     linearization: ``"plan"`` or ``"previous"`` (re-linearize about the shifted prediction).
-    start: ``(q1, q2)`` [rad] to start from at rest; default the plan's own start.
+    start: ``(n,)`` [rad] to start from at rest; default the plan's own start.
     direct: the direct solution from ``start`` (solved here with the multistart if not
         given and ``start`` differs from the plan's).
     backend, solver: QP back-end (default the fast direct Clarabel path) and the
@@ -177,8 +177,8 @@ def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, 
     cost = np.array([scored.cost(r.x) for r in sweep.results])
     if label is None:
         label = rf"$\xi$ = {config.xi:g}, $\rho$ = {rho:g}"
-    return ShootingCurve(label, config, (q0[0], q0[1]), float(rho), cost_to_go, linearization,
-                         backend, sweep.Hs, cost, table, final, sweep.fallbacks,
+    return ShootingCurve(label, config, tuple(float(v) for v in q0), float(rho), cost_to_go,
+                         linearization, backend, sweep.Hs, cost, table, final, sweep.fallbacks,
                          float(direct.plan.cost), direct, sweep, plan_result, solver,
                          dict(mpc_options))
 

@@ -390,3 +390,11 @@ def test_contact_rotation_is_a_rotation_whose_derivative_is_the_angular_jacobian
             a = axes[:, j]
             skew = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
             np.testing.assert_allclose(dR[:, j].reshape(3, 3), skew @ R, rtol=0, atol=1e-8)
+
+
+def test_the_skeletons_of_the_two_implementations_agree():
+    """The thesis's arm drawn by either model: shoulder, elbow, end-effector in the plane, at
+    20 random configurations (the URDF's shoulder sits at the world origin)."""
+    q = _states(EXACT, 20, seed=13)[0]
+    np.testing.assert_allclose(TWO.skeleton(q), EXACT.skeleton(q), rtol=0, atol=1e-14)
+    assert EXACT.skeleton(q[0]).shape == (3, 2) and UR5.skeleton(q[0].tolist() * 3).shape == (7, 3)
