@@ -72,8 +72,6 @@ TODO = {
     ("exercises/ch11.py", "array of 2"): 1,
     ("exercises/ch11.py", "range(2)"): 1,
     ("exercises/ch11.py", "shape (2,)/(2, 2)"): 2,
-    ("mpc/nmpc.py", "arm.params/constants/elbow"): 2,
-    ("mpc/nmpc.py", "q[0], q[1]"): 1,
 }
 
 

@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from acmpc_lib.mpc import ACMPC, MPCConfig
 from acmpc_lib.mpc.nmpc import NMPC, NMPCOptions, sliding_symbolic
-from acmpc_lib.studies.scenarios import planned_task
+from acmpc_lib.studies.scenarios import plan_task, planned_task
 from acmpc_lib.studies.shooting import forward_shoot
 
 #: Initial configuration of the shooting (scenario 2's simulator start) [rad].
@@ -49,11 +50,18 @@ class NMPCStepTiming:
 
 
 def nmpc_step_timing(horizons: Sequence[int] = (1, 2, 5, 10, 50), *, xi: float = 0.025,
-                     options: NMPCOptions | None = None) -> NMPCStepTiming:
-    """Shoot the task once per horizon with NMPC and with ACMPC; step-time statistics."""
-    planned = planned_task(xi)
+                     options: NMPCOptions | None = None, config: Any = None) -> NMPCStepTiming:
+    """Shoot the task once per horizon with NMPC and with ACMPC; step-time statistics.
+
+    The two-link task is shot from :data:`START` at rest; ``config`` (a ``TaskConfig`` on
+    another arm, ``xi`` replaced) from its plan's own start."""
+    if config is None:
+        planned = planned_task(xi)
+        prefix = np.tile(np.asarray(START, float), (planned.problem.k, 1))
+    else:
+        planned = plan_task(replace(config, xi=float(xi)))
+        prefix = np.asarray(planned.problem.prefix, float)
     plan, T = planned.plan, planned.problem.T
-    prefix = np.tile(np.asarray(START, float), (planned.problem.k, 1))
     sym = sliding_symbolic(planned.task.config)
     load = float(os.getloadavg()[0]) if hasattr(os, "getloadavg") else float("nan")
     med, p99, amed, fb, its = [], [], [], [], []

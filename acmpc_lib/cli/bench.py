@@ -6,9 +6,9 @@ closed loop), medians measured side by side in one run, in under a minute.
     acmpc bench --robot three-link-planar --only step   # another arm (or a URDF path)
 
 ``--robot`` (as ``acmpc plan --robot``) times the same sections on another arm's sliding task:
-the offline solve (ours only: the peers model the two-link arm), the step, the sweep and the
-closed loop; the NMPC section is two-link only (its CasADi model), ``null`` with its reason
-when not asked for by name and refused when it is (``--only nmpc``).
+the offline solve (ours only: the peers model the two-link arm), the step, the sweep, the
+closed loop and the NMPC step (shot from the plan's own start; on the two-link arm from
+scenario 2's).
 
 Layout of the JSON object (times are medians; ``null`` for anything that did not run, with
 a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
@@ -55,7 +55,6 @@ from acmpc_lib.cli.validation import (
     robot_type,
     xi_type,
 )
-from acmpc_lib.errors import ProblemDefinitionError
 
 NAME = "bench"
 HELP = "quick benchmarks: offline solve vs IPOPT/KOMO, one MPC step per QP solver, sweep, loop"
@@ -138,15 +137,9 @@ def _ocp_scaling(args: argparse.Namespace, skipped: dict[str, str]) -> dict[str,
     return out
 
 
-#: why the NMPC section does not run on another arm
-NMPC_TWO_LINK_ONLY = ("the NMPC's CasADi model (acmpc_lib.mpc.nmpc) is written for the "
-                      "two-link arm")
-
-
 def validate(args: argparse.Namespace) -> None:
     """The step-timing horizons lie within the task (same rule as every subcommand); another
-    ``--robot``: its arm and task are built (a URDF is read) before anything is timed, and
-    ``--only nmpc`` is refused on it."""
+    ``--robot``: its arm and task are built (a URDF is read) before anything is timed."""
     from acmpc_lib.tasks.sliding import TaskConfig
 
     args.task_config = None
@@ -154,10 +147,6 @@ def validate(args: argparse.Namespace) -> None:
         from acmpc_lib.arm.robots import robot_model
         from acmpc_lib.tasks.three_link import course_task
 
-        if "nmpc" in (args.only or ()):
-            raise ProblemDefinitionError(
-                f"--only nmpc on --robot {args.robot}: {NMPC_TWO_LINK_ONLY}.", term="robot",
-                hint="drop --only nmpc, or bench the two-link arm.")
         args.task_config = course_task(robot_model(args.robot), xi=args.xi)
     task = args.task_config or TaskConfig()
     check_horizons(args.horizons, task.T, option="--horizons")
@@ -267,7 +256,8 @@ def _nmpc(args: argparse.Namespace) -> dict[str, Any]:
     from acmpc_lib.bench.nmpc_timing import nmpc_step_timing
 
     horizons = list(args.horizons)
-    return nmpc_step_timing(horizons, xi=args.xi).as_dict()
+    return nmpc_step_timing(horizons, xi=args.xi,
+                            config=getattr(args, "task_config", None)).as_dict()
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -289,10 +279,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         result["closed_loop_realtime_factor"] = _closed_loop(args, skipped)
         result["closed_loop_backends"] = closed_loop_backends(config=config)
     if "nmpc" in sections:
-        if config is None:
-            result["nmpc_step_ms"] = _nmpc(args)
-        else:
-            skipped["nmpc_step_ms"] = f"skipped on --robot {args.robot}: {NMPC_TWO_LINK_ONLY}"
+        result["nmpc_step_ms"] = _nmpc(args)
     explain_nulls(result, lambda path: _why_null(path, sections, skipped))
     result["robot"] = getattr(args, "robot", "two-link")
     result["n_joints"] = 2 if config is None else int(config.arm.n)

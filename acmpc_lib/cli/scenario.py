@@ -17,8 +17,9 @@ Between the samples each controller reports ``torque_max_nm``, ``torque_incremen
 
 ``--robot`` runs the scenario on another arm (as ``acmpc plan --robot``): the plan and its
 cost-to-go are built for that arm's task once and every controller and the simulator use
-the same model. Scenario 2's start (1.3, -0.26) and the CasADi features of ``nmpc_h<H>`` are
-the two-link arm's, so they are refused on another robot. An arm with a 3-D contact point (the
+the same model. Scenario 2's start (1.3, -0.26) is the two-link arm's, so it is refused on
+another robot; ``nmpc_h<H>`` builds its CasADi features from the arm's URDF
+(:func:`acmpc_lib.mpc.nmpc.casadi_contact_point`). An arm with a 3-D contact point (the
 UR5) runs the wipe of chapter 12 (:mod:`acmpc_lib.studies.wipe`): its period, the noise per
 joint from its torque ratings, the PIDs' bandwidth for that period, a 0.02 rad band and, in
 scenario 3, the push on the tool; ``--noise-sigma``, ``--pid-omega`` and ``--tolerance``
@@ -203,11 +204,6 @@ def _check_robot(args: argparse.Namespace, controllers: dict[str, int | None]) -
     from acmpc_lib.arm.robots import robot_model
     from acmpc_lib.tasks.three_link import course_task
 
-    nmpc = [c[:40] for c in controllers if c.startswith("nmpc_h")]
-    if nmpc:
-        raise ProblemDefinitionError(
-            f"{nmpc} use CasADi features written for the two-link arm, not --robot "
-            f"{args.robot}.", term="robot", hint="use acmpc_h<H> controllers on this robot.")
     config = course_task(robot_model(args.robot))
     if args.number == 2 and int(config.arm.n) != 2:
         raise ProblemDefinitionError(

@@ -126,24 +126,62 @@ def sliding_symbolic(task_config: Any) -> dict[str, SymbolicFeature]:
     """CasADi twins of the sliding task's nonlinear features (:func:`~acmpc_lib.tasks.
     sliding.table_task`): ``"pull_to_table"`` ``D_c(x_s)`` and ``"table"`` ``-D_c(x_s)`` [m].
 
-    ``D_c(q) = -l_1 cos(q_1) - l_2 cos(q_1 + q_2) - table_height`` (the end-effector centre's
-    height above the table); ``task_config`` is a :class:`~acmpc_lib.tasks.sliding.TaskConfig`.
+    ``D_c(q)`` is the contact point's last coordinate (up) minus the table's height. On the
+    exact two-link arm ``D_c(q) = -l_1 cos(q_1) - l_2 cos(q_1 + q_2) - table_height``; on a
+    :class:`~acmpc_lib.arm.pinocchio_arm.PinocchioArm` the contact point comes from
+    :func:`casadi_contact_point` (its URDF's chain of placements and revolute joints).
+    ``task_config`` is a :class:`~acmpc_lib.tasks.sliding.TaskConfig`.
     """
+    from acmpc_lib.arm.pinocchio_arm import PinocchioArm
     from acmpc_lib.arm.robot import TwoLinkArm
 
-    if not isinstance(task_config.arm, TwoLinkArm):
+    arm, y0 = task_config.arm, float(task_config.table_height)
+    if isinstance(arm, TwoLinkArm):
+        l1, l2 = float(arm.params.l1), float(arm.params.l2)  # two-link only
+
+        def dist(w: Any) -> Any:
+            q1, q2 = w[0], w[1]  # two-link only
+            return -l1 * ca.cos(q1) - l2 * ca.cos(q1 + q2) - y0
+    elif isinstance(arm, PinocchioArm):
+        def dist(w: Any) -> Any:
+            return casadi_contact_point(arm, w)[-1] - y0
+    else:
         raise ProblemDefinitionError(
-            f"nonlinear MPC's CasADi features are written for the two-link arm, not "
-            f"{task_config.arm!r}.", term="nmpc",
-            hint="use acmpc_h<H> (any arm model), or the exact two-link arm for nmpc_h<H>.")
-    l1, l2 = float(task_config.arm.params.l1), float(task_config.arm.params.l2)
-    y0 = float(task_config.table_height)
-
-    def dist(w: Any) -> Any:
-        q1, q2 = w[0], w[1]
-        return -l1 * ca.cos(q1) - l2 * ca.cos(q1 + q2) - y0
-
+            f"nonlinear MPC needs a CasADi twin of {arm!r}'s kinematics; the course has them "
+            "for TwoLinkArm and PinocchioArm.", term="nmpc",
+            hint="use acmpc_h<H> (any arm model), or pass symbolic= yourself.")
     return {"pull_to_table": dist, "table": lambda w: -dist(w)}
+
+
+def _axis_rotation(axis: np.ndarray, angle: Any) -> Any:
+    """Rodrigues: the rotation by ``angle`` about the unit ``axis`` (CasADi, 3x3)."""
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = ca.DM([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return ca.DM.eye(3) + ca.sin(angle) * K + (1 - ca.cos(angle)) * (K @ K)
+
+
+def casadi_contact_point(arm: Any, q: Any) -> Any:
+    """The contact point ``p(q)`` [m] of a :class:`~acmpc_lib.arm.pinocchio_arm.PinocchioArm`
+    as a CasADi expression of ``q`` ``(n,)``, in the arm's contact coordinates (``arm.axes``,
+    ``(dim,)``): the world placement of every joint composed from the URDF's placements
+    (``model.jointPlacements``) and each revolute joint's rotation about its axis, then the
+    contact frame's placement on its joint. The same chain ``forwardKinematics`` walks; the
+    two agree to round-off (``tests/mpc/test_nmpc.py``)."""
+    model = arm.model
+    axes = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0),
+            "JointModelRZ": (0.0, 0.0, 1.0)}
+    R: dict[int, Any] = {0: ca.DM.eye(3)}
+    t: dict[int, Any] = {0: ca.DM.zeros(3)}
+    for j in range(1, model.njoints):
+        joint, parent, M = model.joints[j], model.parents[j], model.jointPlacements[j]
+        name = joint.shortname()
+        axis = axes[name] if name in axes else np.asarray(joint.extract().axis, float)
+        Rp = R[parent] @ ca.DM(M.rotation)
+        t[j] = t[parent] + R[parent] @ ca.DM(M.translation)
+        R[j] = Rp @ _axis_rotation(np.asarray(axis), q[joint.idx_q])
+    frame = model.frames[arm.frame_id]
+    p = t[frame.parentJoint] + R[frame.parentJoint] @ ca.DM(frame.placement.translation)
+    return ca.vertcat(*[p[int(i)] for i in arm.axes])
 
 
 # ------------------------------------------------------------------ one NLP structure

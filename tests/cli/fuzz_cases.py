@@ -205,7 +205,7 @@ OPTIONS: list[Opt] = [
     opt("scenario", "--robot", {}, base=("3", "--controllers", "aclqr"),
         extra={"scenario3_ur5": (["ur5"], True)}),
     opt("scenario", "--robot", {}, base=("1", "--controllers", "nmpc_h5"),
-        extra={"nmpc_three": (["three-link-planar"], False)}),
+        extra={"nmpc_three": (["three-link-planar"], True)}),
     # ---- shoot
     opt("shoot", "--xi", FLOAT, ok={"zero", "tiny"}),
     opt("shoot", "--rho", FLOAT, ok={"zero", "tiny"}),
@@ -257,7 +257,7 @@ OPTIONS: list[Opt] = [
     opt("bench", "--robot", CHOICE | {"missing": ["/proc/acmpc_no_such/arm.urdf"],
                                       "broken": [BROKEN_URDF], "one_joint": [ONE_JOINT_URDF]}),
     opt("bench", "--robot", {}, base=("--only", "nmpc"),
-        extra={"nmpc_three": (["three-link-planar"], False)}),
+        extra={"nmpc_three": (["three-link-planar"], True)}),
     # ---- figures
     opt("figures", "--out", PATH),
     opt("figures", "--notebooks", PATH, base=("--only", "00", "--out", FIGURES_OUT)),

@@ -148,20 +148,10 @@ def test_offline_comparison_on_another_robot_skips_the_peers_and_ours_agree():
     assert d["ipopt_s"] is None and d["time_ratio"] is None and d["cost_gap_rel"] is None
 
 
-def test_bench_nmpc_on_another_robot_is_refused_or_explained(capsys):
-    """Asked for by name (``--only nmpc``): one line, exit 2. In a run of every section: the
-    NMPC entry is null with the reason (checked here on the section alone, past validation)."""
-    import argparse
-
-    from acmpc_lib.cli import bench
-
-    assert main(["bench", "--only", "nmpc", "--robot", "three-link-planar"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "two-link" in err[0] and "Traceback" not in err[0]
-    from acmpc_lib.arm.robots import robot_model
-    from acmpc_lib.tasks.three_link import course_task
-
-    args = argparse.Namespace(only=["nmpc"], robot="three-link-planar", horizons=[1], xi=0.025,
-                              task_config=course_task(robot_model("three-link-planar")))
-    out = bench.run(args)
-    assert out["nmpc_step_ms"] is None and "two-link" in out["nmpc_step_ms_reason"]
+def test_bench_nmpc_runs_on_another_robot(capsys):
+    """``--only nmpc --robot three-link-planar``: NMPC's CasADi features come from the URDF
+    (``casadi_contact_point``), shot from the plan's own start; the JSON says which arm."""
+    out = _run(capsys, "--only", "nmpc", "--horizons", "1", "--robot", "three-link-planar")
+    nm = out["nmpc_step_ms"]
+    assert out["robot"] == "three-link-planar" and out["n_joints"] == 3
+    assert nm["H"] == [1] and nm["median"][0] > 0 and nm["fallbacks"] == [0]

@@ -189,3 +189,50 @@ def test_missing_or_wrong_symbolic_twin_is_explained(planned):
 def test_bad_options_are_rejected(kw):
     with pytest.raises(ProblemDefinitionError):
         NMPCOptions(**kw)
+
+
+# ---------------------------------------------------------------------- any arm (issue 27)
+@pytest.mark.parametrize("name", ["two-link", "three-link-planar", "ur5"])
+def test_the_casadi_contact_point_is_pinocchios(name):
+    """The CasADi chain of placements and joint rotations gives pinocchio's contact point and
+    its Jacobian (CasADi's algorithmic derivative against ``getFrameJacobian``) at 30 random
+    configurations."""
+    pytest.importorskip("pinocchio", reason="pin is pinned in environment.txt")
+    from acmpc_lib.arm.pinocchio_arm import course_robot
+    from acmpc_lib.mpc.nmpc import casadi_contact_point
+
+    arm = course_robot(name)
+    q = ca.SX.sym("q", arm.n)
+    p = casadi_contact_point(arm, q)
+    f = ca.Function("p", [q], [p, ca.jacobian(p, q)])
+    for x in np.random.default_rng(7).uniform(-np.pi, np.pi, (30, arm.n)):
+        value, jac = (np.array(v) for v in f(x))
+        np.testing.assert_allclose(value.ravel(), arm.forward_kinematics(x), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(jac, arm.jacobian(x), rtol=0, atol=1e-13)
+
+
+def test_nmpc_on_the_three_link_arm_tracks_its_plan_like_acmpc():
+    """NMPC (H = 5) on the three-link planar arm, noise-free: no fallback, and its closed
+    loop costs what ACMPC's does to 0.1 % (the plan is the fixed point of both)."""
+    pytest.importorskip("pinocchio", reason="pin is pinned in environment.txt")
+    from acmpc_lib.arm.pinocchio_arm import course_robot
+    from acmpc_lib.studies.scenarios import plan_task, run_scenario, scenario_config
+    from acmpc_lib.tasks.sliding import initial_guesses
+    from acmpc_lib.tasks.three_link import three_link_task
+
+    config = three_link_task(course_robot("three-link-planar"))
+    planned = plan_task(config, {"straight_line": initial_guesses(config)["straight_line"]})
+    run = run_scenario(1, {"nmpc_h5": 5, "acmpc_h5": 5}, scenario_config(1, noise_sigma=0.0),
+                       n_jobs=1, planned=planned)
+    n, a = run.metrics["nmpc_h5"][0], run.metrics["acmpc_h5"][0]
+    assert n.fallbacks == 0 and a.fallbacks == 0
+    assert abs(n.cost / a.cost - 1) < 1e-3
+
+
+def test_an_arm_without_a_casadi_twin_is_explained():
+    class Other:  # an arm model the library has no CasADi kinematics for
+        n, dim = 2, 2
+
+    config = type("C", (), {"arm": Other(), "table_height": 0.0})()
+    with pytest.raises(ProblemDefinitionError, match="CasADi twin"):
+        sliding_symbolic(config)
