@@ -9,8 +9,10 @@ environment.
   sockets in a folder bound into the sandbox);
 * a root file system holding only the Python installation (read-only), this ``acmpc_lib``
   (read-only, without the repository around it: no solutions, no tests), the course's
-  ``data/`` and ``checks/`` (read-only), a private writable folder with only this submission
-  (``/course/notebooks``, the kernel's cwd) and a size-limited ``/tmp``;
+  ``data/`` (read-only, at ``/course/data`` and beside the library as in the repository,
+  where the URDFs of ``data/robots`` are looked up) and ``checks/`` (read-only), a private
+  writable folder with only this submission (``/course/notebooks``, the kernel's cwd) and a
+  size-limited ``/tmp``;
 * a scrubbed environment (:func:`sandbox_env`: none of the grader's variables);
 * a user id of its own when the grader runs as root (``100000 + the grading worker's pid``),
   so the process limit counts only this submission's processes and no other process of the
@@ -217,8 +219,10 @@ class Sandbox:
                 "--ro-bind", str(self.library), f"{LIB}/acmpc_lib"]
         if self.checks:
             args += ["--ro-bind", str(self.checks), CHECKS]
-        if self.data:
-            args += ["--ro-bind", str(self.data), DATA]
+        if self.data:  # also beside the library, as in the repository: the robot
+            # descriptions are found from it (acmpc_lib.arm.pinocchio_arm.ROBOTS_DIR)
+            args += ["--ro-bind", str(self.data), DATA, "--ro-bind", str(self.data),
+                     f"{LIB}/data"]
         # /tmp first: a bind under it (the sockets) must come after the tmpfs
         args += ["--size", str(TMP_MB << 20), "--perms", "1777", "--tmpfs", "/tmp",
                  "--bind", str(workdir), WORK, "--bind", str(sockets), str(sockets),
