@@ -73,10 +73,10 @@ def check_level_tool(term: Term) -> ExerciseFeedback:
                        "negative weight would reward a tilted tool.",
                        "give the term a positive weight.")
     from acmpc_lib.arm.pinocchio_arm import course_robot
-    from acmpc_lib.tasks.sliding import contact_summary, table_task
-    from acmpc_lib.tasks.ur5 import WIPE_TAU, ur5_wipe_task
+    from acmpc_lib.tasks.sliding import KKT_TOLERANCE, contact_summary, table_task
+    from acmpc_lib.tasks.ur5 import ur5_wipe_task
 
-    config = ur5_wipe_task(course_robot("ur5"), tau=WIPE_TAU)  # the chapter's wipe
+    config = ur5_wipe_task(course_robot("ur5"))  # the chapter's wipe (its period)
     base = table_task(config)
     try:
         problem = base.add(term)
@@ -85,7 +85,13 @@ def check_level_tool(term: Term) -> ExerciseFeedback:
     except ACMPCError as err:
         return not_yet(ex, f"the wipe with your term cannot be planned: {err}",
                        "check the feature's shape (one row per quantity, six columns, "
-                       "order=0, n=6) and the steps (0 .. T-1).")
+                       "order=0, n=6), the steps (0 .. T-1) and that the weight does not "
+                       "dwarf every other term.")
+    if not plan.kkt.scaled_max <= KKT_TOLERANCE:  # a plan the solver did not finish
+        return not_yet(ex, f"the wipe with your term does not converge (scaled KKT residual "
+                       f"{plan.kkt.scaled_max:.1e}, the course asks {KKT_TOLERANCE:g}): its "
+                       "weight dwarfs every other term.",
+                       "a weight comparable to the acceleration cost's is enough.")
     tilt, tilt0 = _tilt_deg(config.arm, plan.x), _tilt_deg(config.arm, reference.x)
     slide = contact_summary(plan, tau=config.tau)
     slide0 = contact_summary(reference, tau=config.tau)

@@ -51,6 +51,7 @@ def test_level_tool_that_fights_the_wipe():
     (_level(name="table"), "own terms"),
     (_level(make=inequality), "a cost"),
     (_level(times=[60]), "cannot be planned"),
+    (_level(weight=1e12), "cannot be planned"),
 ])
 def test_level_tool_malformed(term, words):
     fb = check_level_tool(term)
