@@ -31,10 +31,12 @@ def _colors(n: int) -> list:
 
 def plot_arm_3d(arm: Any, poses: np.ndarray, table_height: float, *,
                 paths: Mapping[str, np.ndarray] | None = None, times: Sequence[float] | None
-                = None, ax=None, title: str = "", view: tuple[float, float] = (28.0, -35.0)):
+                = None, ax=None, title: str = "", view: tuple[float, float] = (28.0, -35.0),
+                arm_label: str = "arm"):
     """The arm's skeleton at each of ``poses`` ``(m, n)`` [rad] (light to dark blue in time,
-    labelled with ``times`` [s] if given) over the table plane ``z = table_height`` [m],
-    with tool ``paths`` ``{label: (N, 3)}`` [m] (``"plan"`` dashed black).
+    labelled ``"<arm_label> at <t> s"`` with ``times`` [s] if given) over the table plane
+    ``z = table_height`` [m], with tool ``paths`` ``{label: (N, 3)}`` [m] (``"plan"`` dashed
+    black).
 
     ``arm`` needs :meth:`~acmpc_lib.arm.pinocchio_arm.PinocchioArm.joint_origins`. The
     table is drawn under the paths with a 0.1 m margin; ``view``: (elevation, azimuth) [deg].
@@ -54,8 +56,8 @@ def plot_arm_3d(arm: Any, poses: np.ndarray, table_height: float, *,
                     linewidth=0)
     shades = plt.get_cmap("Blues")(np.linspace(0.4, 0.95, len(skeletons)))
     for k, (sk, c) in enumerate(zip(skeletons, shades, strict=True)):
-        label = (f"arm at {times[k]:.2f} s" if times is not None else
-                 ("arm" if k == 0 else None))
+        label = (f"{arm_label} at {times[k]:.2f} s" if times is not None else
+                 (arm_label if k == 0 else None))
         ax.plot(sk[:, 0], sk[:, 1], sk[:, 2], "-o", color=c, markersize=3, linewidth=2.5,
                 label=label)
     for (label, p), c in zip(paths.items(), _colors(len(paths)), strict=True):
