@@ -314,13 +314,16 @@ class PinocchioArm:
         pin.updateFramePlacement(m, d, self.frame_id)
         return d.oMf[self.frame_id].translation[self.axes]
 
-    def _hessian_one(self, q: np.ndarray) -> np.ndarray:
-        J6 = self._jacobian6(q)
-        lin, ang = J6[:3].T, J6[3:].T  # (n, 3): column j's linear velocity and world axis
-        C = np.cross(ang[:, None, :], lin[None, :, :])  # C[j, k] = a_j x J_k
-        upper = np.triu(np.ones((self.n, self.n), dtype=bool))
-        C = np.where(upper[..., None], C, np.swapaxes(C, 0, 1))  # row j <= column k in chain
-        return np.moveaxis(C, -1, 0)[self.axes]
+    def _hessians(self, q: np.ndarray) -> np.ndarray:
+        """``(S, n) -> (S, dim, n, n)``: pinocchio's Jacobian state by state, the cross
+        products of the closed form (module docstring) for all states at once."""
+        n = self.n
+        J6 = np.array([np.array(self._jacobian6(x), dtype=float) for x in q])  # (S, 6, n)
+        lin, ang = np.swapaxes(J6[:, :3], 1, 2), np.swapaxes(J6[:, 3:], 1, 2)  # (S, n, 3)
+        C = np.cross(ang[:, :, None, :], lin[:, None, :, :])  # C[s, j, k] = a_j x J_k
+        upper = np.triu(np.ones((n, n), dtype=bool))[None, :, :, None]
+        C = np.where(upper, C, np.swapaxes(C, 1, 2))  # row j <= column k in the chain
+        return np.moveaxis(C, -1, 1)[:, self.axes]
 
     def _forward_one(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray,
                      f: np.ndarray | None = None) -> np.ndarray:
@@ -367,7 +370,9 @@ class PinocchioArm:
 
     def kinematic_hessian(self, q: np.ndarray) -> np.ndarray:
         """``H[i, j, k] = d^2 p_i / dq_j dq_k`` [m/rad^2], ``(..., n) -> (..., dim, n, n)``."""
-        return self._map(self._hessian_one, (self.dim, self.n, self.n), self._q("q", q))
+        q = self._q("q", q)
+        return self._hessians(q.reshape(-1, self.n)).reshape(q.shape[:-1]
+                                                             + (self.dim, self.n, self.n))
 
     def joint_origins(self, q: np.ndarray) -> np.ndarray:
         """World positions [m] of the arm's skeleton, for drawing it: the origin of every

@@ -47,9 +47,9 @@ SCALING_T = (50, 100, 200)
 SCALING_TARGETS = {50: 1.5, 200: 3.0}
 #: a solver whose warm-up solve takes longer is timed once (rai KOMO at T = 200 takes ~8 s)
 SLOW_SOLVE_S = 2.0
-#: why the peers do not run on another arm than the exact two-link model
-PEERS_TWO_LINK_ONLY = ("skipped: the peers' models (CasADi + IPOPT, rai KOMO) are written "
-                       "for the two-link arm's link lengths (TableOCPSpec)")
+#: why a peer does not run on an arm: rai KOMO is posed for the two-link arm only
+#: (CasADi + IPOPT takes any URDF arm through :func:`acmpc_lib.mpc.nmpc.casadi_contact_point`)
+PEERS_TWO_LINK_ONLY = ocp_peers.KOMO_TWO_LINK_ONLY
 
 
 @dataclass
@@ -157,15 +157,14 @@ def _task(xi: float, T: int, guess: str, config: TaskConfig | None = None):
     initial guess named ``guess`` (a key of :func:`~acmpc_lib.tasks.sliding.initial_guesses`).
 
     ``config``: the task on another arm (default the thesis's two-link task); its ``xi`` and
-    ``T`` are replaced. The peer spec is ``None`` unless the arm is the exact two-link model
-    (:data:`PEERS_TWO_LINK_ONLY`)."""
+    ``T`` are replaced. The peer spec (:meth:`TableOCPSpec.from_task`) carries a URDF arm
+    itself; its ``arm`` is ``None`` on the two-link arm, the one rai KOMO is posed for."""
     config = replace(TaskConfig() if config is None else config, xi=float(xi), T=int(T))
     guesses = initial_guesses(config)
     if guess not in guesses:
         raise ProblemDefinitionError(f"unknown initial guess '{guess}'.", term="guess",
                                      hint=f"use one of {sorted(guesses)}.")
-    spec = TableOCPSpec.from_task(config) if isinstance(config.arm, TwoLinkArm) else None
-    return table_task(config), guesses[guess], spec
+    return table_task(config), guesses[guess], TableOCPSpec.from_task(config)
 
 
 def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int = 5,
@@ -174,8 +173,8 @@ def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int
     """Solve task (5.5) at ``xi`` with ours and the peers from one guess; see module doc.
 
     ``guess`` is a key of :func:`acmpc_lib.tasks.sliding.initial_guesses`; ``T`` the horizon;
-    ``config`` the task on another arm (its ``xi`` and ``T`` replaced), where the peers do
-    not run (:data:`PEERS_TWO_LINK_ONLY`, in :meth:`OCPComparison.skipped`).
+    ``config`` the task on another arm (its ``xi`` and ``T`` replaced): IPOPT runs on it, rai
+    KOMO does not (:data:`PEERS_TWO_LINK_ONLY`, in :meth:`OCPComparison.skipped`).
     """
     problem, x_init, spec = _task(xi, T, guess, config)
 
@@ -187,8 +186,7 @@ def compare_ocp(xi: float = 0.025, *, guess: str = "straight_line", repeats: int
         out.results[name] = _ours(name, problem, x_init, repeats)
     runners = {"ipopt": solve_with_ipopt, "komo": solve_with_rai_komo}
     for name in peers:
-        out.results[name] = (PeerResult(name, False, note=PEERS_TWO_LINK_ONLY) if spec is None
-                             else runners[name](spec, x_init, yardstick, repeats=repeats))
+        out.results[name] = runners[name](spec, x_init, yardstick, repeats=repeats)
     return out
 
 
@@ -197,7 +195,8 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
                 peers: tuple[str, ...] = PEERS, config: TaskConfig | None = None
                 ) -> dict[str, Any]:
     """Median solve times of SQP, AL, IPOPT and rai KOMO on task (5.5) for each ``T``
-    (``config``: the task on another arm, as in :func:`compare_ocp`; no peers there).
+    (``config``: the task on another arm, as in :func:`compare_ocp`: IPOPT runs on it, rai
+    KOMO only on the two-link arm).
 
     Returns the ``"ocp_scaling"`` object of ``acmpc bench --json``::
 
@@ -228,7 +227,7 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
     for name in PEERS:
         if name not in peers:
             ok, note = False, "skipped: not asked for"
-        elif not two_link:
+        elif name == "komo" and not two_link:
             ok, note = False, PEERS_TWO_LINK_ONLY
         else:
             ok, note = ocp_peers.peer_available(name)

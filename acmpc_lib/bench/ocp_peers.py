@@ -4,9 +4,11 @@ Two peers, both optional (``pip install -r benchmarks/requirements.txt``):
 
 * **CasADi + IPOPT** (``casadi``): the same variables ``x_{0:T-1}``, the same cost
   ``sum_s ||x_{s-2} - 2 x_{s-1} + x_s||^2 + xi D_c(x_s)^2``, the same inequalities
-  ``-D_c(x_s) <= 0`` with ``p_y`` from the same kinematics, the same final equalities
-  written as ours (``x_{T-1} = x*``, ``x_{T-1} - x_{T-2} = 0``). Exact Hessian, interior
-  point; ``xi`` is a parameter so the NLP is built once and reused.
+  ``-D_c(x_s) <= 0`` with the contact point's height from the same kinematics (the two-link
+  arm's closed form, or a URDF arm's chain through
+  :func:`acmpc_lib.mpc.nmpc.casadi_contact_point`), the same final equalities written as
+  ours (``x_{T-1} = x*``, ``x_{T-1} - x_{T-2} = 0``). Exact Hessian, interior point; ``xi``
+  is a parameter so the NLP is built once and reused.
 * **rai KOMO** (``robotic``): a planar two-link ``ry.Config`` (two ``hingeZ`` joints, links
   of length ``l1``, ``l2`` pointing down at ``q = 0``, so its ``position`` feature of the tip
   frame is our ``p(q)``). The acceleration cost is ``qItself`` of order 2; rai divides
@@ -15,7 +17,8 @@ Two peers, both optional (``pip install -r benchmarks/requirements.txt``):
   ``y`` row of ``position`` (scale matrix ``[[0, 1, 0]]``). The end condition is
   ``x_{T-1} = x*`` plus zero velocity ``x_{T-1} - x_{T-2} = 0``, as ours. rai's prefix is
   the configuration it is given, repeated ``k`` times, which is our prefix
-  ``x_{-2} = x_{-1}`` (a prefix with two different rows cannot be posed and raises).
+  ``x_{-2} = x_{-1}`` (a prefix with two different rows cannot be posed and raises). It is
+  posed for the two-link arm only (:data:`KOMO_TWO_LINK_ONLY`).
 
 Every result is scored by the caller's own yardstick (``KOMOProblem.cost`` and
 ``constraint_violation``), so the costs of all solvers are measured by one function;
@@ -41,6 +44,9 @@ from acmpc_lib.errors import ProblemDefinitionError, SolverError
 
 #: Python module of each peer, as imported.
 PEER_MODULES = {"ipopt": "casadi", "komo": "robotic"}
+#: why rai KOMO does not run on another arm
+KOMO_TWO_LINK_ONLY = ("skipped: rai KOMO's model here is the planar two-link ry.Config "
+                      "(hinge joints and the thesis's link lengths)")
 
 
 @dataclass(frozen=True)
@@ -50,11 +56,13 @@ class TableOCPSpec:
     Attributes
     ----------
     T: number of steps (variables ``x_0 .. x_{T-1}``).
-    prefix: ``(2, 2)`` fixed ``x_{-2}, x_{-1}`` [rad].
-    target: ``(2,)`` final configuration ``x*``, reached at rest at ``T-1`` [rad].
+    prefix: ``(2, n)`` fixed ``x_{-2}, x_{-1}`` [rad].
+    target: ``(n,)`` final configuration ``x*``, reached at rest at ``T-1`` [rad].
     xi: weight of the pull-to-table cost ``xi D_c^2`` [1/m^2].
     y_table: height of the table surface for the end-effector centre [m].
-    l1, l2: link lengths [m].
+    l1, l2: link lengths of the two-link arm [m] (used when ``arm`` is ``None``).
+    arm: a :class:`~acmpc_lib.arm.pinocchio_arm.PinocchioArm` whose contact point's height
+        gives ``D_c`` (any ``n``), or ``None`` for the two-link arm of ``l1``, ``l2``.
     """
 
     T: int
@@ -64,14 +72,22 @@ class TableOCPSpec:
     y_table: float
     l1: float = 0.5
     l2: float = 0.5
+    arm: Any = None
+
+    @property
+    def n(self) -> int:
+        """Joints: the arm's, or 2."""
+        return 2 if self.arm is None else int(self.arm.n)
 
     def __post_init__(self) -> None:
         prefix = np.asarray(self.prefix, dtype=float)
         target = np.asarray(self.target, dtype=float).ravel()
-        if prefix.shape != (2, 2) or target.shape != (2,):
+        n = self.n
+        if prefix.shape != (2, n) or target.shape != (n,):
             raise ProblemDefinitionError(
-                f"prefix must be (2, 2) and target (2,), got {prefix.shape} and {target.shape}.",
-                term="TableOCPSpec", hint="task (5.5) is a k=2 problem of a two-link arm.")
+                f"prefix must be (2, {n}) and target ({n},), got {prefix.shape} and "
+                f"{target.shape}.", term="TableOCPSpec",
+                hint=f"task (5.5) is a k=2 problem of an arm with {n} joints.")
         if self.T < 3:
             raise ProblemDefinitionError(f"T must be at least 3, got {self.T}.",
                                          term="TableOCPSpec")
@@ -79,13 +95,25 @@ class TableOCPSpec:
         object.__setattr__(self, "target", target)
 
     def table_distance(self, x: np.ndarray) -> np.ndarray:
-        """``D_c(x_s) = p_y(x_s) - y_table`` for ``x (T, 2)`` -> ``(T,)`` [m]."""
+        """``D_c(x_s) = p_up(x_s) - y_table`` for ``x (T, n)`` -> ``(T,)`` [m]."""
         x = np.asarray(x, dtype=float)
-        py = -self.l1 * np.cos(x[:, 0]) - self.l2 * np.cos(x[:, 0] + x[:, 1])
+        if self.arm is not None:
+            return np.asarray(self.arm.forward_kinematics(x))[:, -1] - self.y_table
+        py = -self.l1 * np.cos(x[:, 0]) - self.l2 * np.cos(x[:, 0] + x[:, 1])  # two-link only
         return py - self.y_table
 
+    def casadi_height(self, q: Any) -> Any:
+        """The contact point's height [m] as a CasADi expression of ``q`` ``(n,)``."""
+        import casadi as ca
+
+        if self.arm is not None:
+            from acmpc_lib.mpc.nmpc import casadi_contact_point
+
+            return casadi_contact_point(self.arm, q)[-1]
+        return -self.l1 * ca.cos(q[0]) - self.l2 * ca.cos(q[0] + q[1])  # two-link only
+
     def cost(self, x: np.ndarray) -> float:
-        """The objective of (5.5) at ``x (T, 2)`` (sum of squares, no factor 1/2)."""
+        """The objective of (5.5) at ``x (T, n)`` (sum of squares, no factor 1/2)."""
         ext = np.vstack([self.prefix, np.asarray(x, dtype=float)])
         acc = ext[2:] - 2.0 * ext[1:-1] + ext[:-2]
         return float(np.sum(acc**2) + self.xi * np.sum(self.table_distance(x) ** 2))
@@ -98,14 +126,26 @@ class TableOCPSpec:
 
     @classmethod
     def from_task(cls, config: Any) -> TableOCPSpec:
-        """The numbers of a :class:`acmpc_lib.tasks.sliding.TaskConfig` (its arm's link lengths)."""
-        arm = config.arm.params
-        return cls(T=int(config.T), prefix=np.asarray(config.prefix, dtype=float),
-                   target=np.asarray(config.target, dtype=float), xi=float(config.xi),
-                   y_table=float(config.table_height), l1=float(arm.l1), l2=float(arm.l2))
+        """The numbers of a :class:`acmpc_lib.tasks.sliding.TaskConfig`: the two-link arm's
+        link lengths, or a URDF arm (:class:`~acmpc_lib.arm.pinocchio_arm.PinocchioArm`)
+        itself; any other arm model is refused."""
+        from acmpc_lib.arm.pinocchio_arm import PinocchioArm
+        from acmpc_lib.arm.robot import TwoLinkArm
+
+        common = {"T": int(config.T), "prefix": np.asarray(config.prefix, dtype=float),
+                  "target": np.asarray(config.target, dtype=float), "xi": float(config.xi),
+                  "y_table": float(config.table_height)}
+        if isinstance(config.arm, TwoLinkArm):
+            p = config.arm.params  # two-link only
+            return cls(**common, l1=float(p.l1), l2=float(p.l2))
+        if isinstance(config.arm, PinocchioArm):
+            return cls(**common, arm=config.arm)
+        raise ProblemDefinitionError(
+            f"the peers need CasADi kinematics of {config.arm!r}.", term="TableOCPSpec",
+            hint="use the two-link arm or an arm from a URDF (PinocchioArm).")
 
     def straight_line(self) -> np.ndarray:
-        """A simple initial guess: joint-space line from ``x_{-1}`` to ``x*``, ``(T, 2)``."""
+        """A simple initial guess: joint-space line from ``x_{-1}`` to ``x*``, ``(T, n)``."""
         return np.linspace(self.prefix[-1], self.target, self.T + 1)[1:]
 
 
@@ -117,7 +157,7 @@ class PeerResult:
     ----------
     name: ``"sqp"``, ``"al"``, ``"ipopt"``, ``"komo"``.
     available: ``False`` when the peer's package is not installed (all numbers ``None``).
-    x: ``(T, 2)`` solution or ``None``.
+    x: ``(T, n)`` solution or ``None``.
     cost, violation: yardstick values at ``x``.
     time_s: median wall time of one solve [s] (see ``note`` for what is timed).
     samples_s: every repeat [s].
@@ -201,16 +241,16 @@ class IpoptTableOCP:
         import casadi as ca
 
         self.spec = spec
-        T = spec.T
-        z = ca.SX.sym("x", 2 * T)
+        T, n = spec.T, spec.n
+        z = ca.SX.sym("x", n * T)
         xi = ca.SX.sym("xi")
-        X = ca.reshape(z, 2, T).T  # row t is x_t
+        X = ca.reshape(z, n, T).T  # row t is x_t
         ext = ca.vertcat(ca.DM(spec.prefix), X)
         f = 0
         table = []
         for s in range(T):
             acc = ext[s + 2, :] - 2 * ext[s + 1, :] + ext[s, :]
-            py = -spec.l1 * ca.cos(X[s, 0]) - spec.l2 * ca.cos(X[s, 0] + X[s, 1])
+            py = spec.casadi_height(X[s, :].T)
             f += ca.sumsqr(acc) + xi * (py - spec.y_table) ** 2
             table.append(-(py - spec.y_table))
         target = ca.DM(spec.target).T
@@ -219,16 +259,16 @@ class IpoptTableOCP:
                 "ipopt": {"print_level": 0, "sb": "yes", "tol": tol,
                           "bound_relax_factor": 0.0}}
         self._solver = ca.nlpsol("table_ocp", "ipopt", {"x": z, "p": xi, "f": f, "g": g}, opts)
-        self._lbg = np.r_[-np.inf * np.ones(T), np.zeros(4)]
-        self._ubg = np.zeros(T + 4)
+        self._lbg = np.r_[-np.inf * np.ones(T), np.zeros(2 * n)]
+        self._ubg = np.zeros(T + 2 * n)
 
     def solve(self, x_init: np.ndarray, xi: float | None = None) -> tuple[np.ndarray, int, str]:
-        """Solve from ``x_init (T, 2)``; returns ``(x (T, 2), iterations, status)``."""
+        """Solve from ``x_init (T, n)``; returns ``(x (T, n), iterations, status)``."""
         xi = self.spec.xi if xi is None else float(xi)
         out = self._solver(x0=np.asarray(x_init, float).ravel(), p=xi,
                            lbg=self._lbg, ubg=self._ubg)
         stats = self._solver.stats()
-        x = np.asarray(out["x"], dtype=float).reshape(self.spec.T, 2)
+        x = np.asarray(out["x"], dtype=float).reshape(self.spec.T, self.spec.n)
         return x, int(stats.get("iter_count", -1)), str(stats.get("return_status", ""))
 
 
@@ -308,6 +348,8 @@ def solve_with_rai_komo(spec: TableOCPSpec, x_init: np.ndarray, yardstick: Yards
     ok, note = peer_available("komo")
     if not ok:
         return _skipped("komo", note)
+    if spec.arm is not None:
+        return _skipped("komo", KOMO_TWO_LINK_ONLY)
     with _in_temp_dir():
         timing = measure(lambda: _solve_rai(spec, x_init, damping, stop_tolerance),
                          repeats=repeats, warmup=1)

@@ -6,9 +6,9 @@ closed loop), medians measured side by side in one run, in under a minute.
     acmpc bench --robot three-link-planar --only step   # another arm (or a URDF path)
 
 ``--robot`` (as ``acmpc plan --robot``) times the same sections on another arm's sliding task:
-the offline solve (ours only: the peers model the two-link arm), the step, the sweep, the
-closed loop and the NMPC step (shot from the plan's own start; on the two-link arm from
-scenario 2's).
+the offline solve (beside IPOPT; rai KOMO is posed for the two-link arm only), the step, the
+sweep, the closed loop and the NMPC step (shot from the plan's own start; on the two-link arm
+from scenario 2's).
 
 Layout of the JSON object (times are medians; ``null`` for anything that did not run, with
 a ``<name>_reason`` beside it and the reason under ``"skipped"``)::

@@ -39,6 +39,30 @@ def test_peer_formula_is_the_library_problem(task):
         assert spec.violation(x) == pytest.approx(problem.constraint_violation(x), abs=1e-12)
 
 
+def test_the_peers_pose_the_ur5_wipe_as_the_library_does():
+    """On a URDF arm the peers' formula (its D_c from the arm's kinematics) is the library's
+    problem at random trajectories, and IPOPT, with the CasADi chain of the URDF, reaches our
+    optimum of the UR5's wipe (one solve each from the straight line)."""
+    pytest.importorskip("pinocchio", reason="pin is pinned in environment.txt")
+    pytest.importorskip("casadi")
+    from acmpc_lib.bench.ocp_peers import IpoptTableOCP
+    from acmpc_lib.solvers import solve
+    from acmpc_lib.tasks.ur5 import ur5_wipe_task
+
+    config = ur5_wipe_task()
+    problem, spec = table_task(config), TableOCPSpec.from_task(config)
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        x = rng.uniform(-3, 3, size=(problem.T, 6))
+        assert spec.cost(x) == pytest.approx(problem.cost(x), rel=1e-12)
+        assert spec.violation(x) == pytest.approx(problem.constraint_violation(x), abs=1e-12)
+    guess = initial_guesses(config)["straight_line"]
+    x_ipopt, _, status = IpoptTableOCP(spec).solve(guess)
+    plan = solve(problem, method="al", x0=guess)
+    assert "Succeeded" in status and problem.constraint_violation(x_ipopt) < 1e-8
+    assert problem.cost(x_ipopt) == pytest.approx(plan.cost, rel=1e-6)
+
+
 def test_spec_rejects_wrong_shapes():
     with pytest.raises(ProblemDefinitionError, match="prefix"):
         TableOCPSpec(10, np.zeros((3, 2)), np.zeros(2), 0.1, -0.65)

@@ -131,21 +131,27 @@ def test_bench_step_on_another_robot(capsys):
     assert all(v > 0 for v in step["cvxpy_ms"] + step["fast_ms"] + step["clarabel_bare_ms"])
 
 
-def test_offline_comparison_on_another_robot_skips_the_peers_and_ours_agree():
-    """Ours run on the three-link task (SQP and AL reach the same optimum); the peers, whose
-    models have the two-link arm's link lengths, are skipped with that reason."""
+def test_offline_comparison_on_another_robot_runs_ipopt_and_all_reach_one_optimum():
+    """On the three-link task SQP, AL and CasADi + IPOPT (its kinematics built from the URDF)
+    reach the same optimum, scored by the library's own problem; rai KOMO, posed for the
+    two-link arm, is skipped with that reason."""
+    pytest.importorskip("casadi", reason="casadi is pinned in environment.txt")
     from acmpc_lib.arm.robots import robot_model
     from acmpc_lib.bench.ocp import PEERS, PEERS_TWO_LINK_ONLY, compare_ocp
     from acmpc_lib.tasks.three_link import course_task
 
     cmp = compare_ocp(0.025, repeats=1, peers=PEERS,
                       config=course_task(robot_model("three-link-planar")))
-    sqp, al = cmp.results["sqp"], cmp.results["al"]
-    assert sqp.x.shape == (50, 3)
+    sqp, al, ipopt = cmp.results["sqp"], cmp.results["al"], cmp.results["ipopt"]
+    assert sqp.x.shape == (50, 3) and ipopt.x.shape == (50, 3)
     assert abs(sqp.cost - al.cost) <= 1e-8 * abs(al.cost)
-    assert cmp.skipped() == {name: PEERS_TWO_LINK_ONLY for name in PEERS}
+    assert abs(ipopt.cost - al.cost) <= 1e-6 * abs(al.cost) and ipopt.violation <= 1e-8
+    from acmpc_lib.bench.ocp_peers import peer_available
+
+    komo_installed, missing = peer_available("komo")
+    assert cmp.skipped()["komo"] == (PEERS_TWO_LINK_ONLY if komo_installed else missing)
     d = cmp.as_dict()
-    assert d["ipopt_s"] is None and d["time_ratio"] is None and d["cost_gap_rel"] is None
+    assert d["ipopt_s"] > 0 and d["cost_gap_rel"] is not None
 
 
 def test_bench_nmpc_runs_on_another_robot(capsys):
