@@ -60,9 +60,6 @@ TODO = {
     ("arm/animation.py", "arm.params/constants/elbow"): 8,  # draws the two-link arm
     ("arm/animation.py", "array of 2"): 1,  # the drawing of the two-link arm (shoulder at 0)
     ("arm/animation.py", "q[0], q[1]"): 1,  # the table's x range in the planar picture
-    ("bench/ocp_peers.py", "arm.params/constants/elbow"): 1,
-    ("bench/ocp_peers.py", "reshape(.., 2)"): 2,
-    ("bench/ocp_peers.py", "shape (2,)/(2, 2)"): 2,
     ("exercises/ch04.py", "arm.params/constants/elbow"): 3,
     ("exercises/ch04.py", "array (K, 2)"): 1,
     ("exercises/ch04.py", "array of 2"): 2,

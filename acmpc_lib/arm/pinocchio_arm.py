@@ -308,11 +308,15 @@ class PinocchioArm:
         M[self._lower] = M.T[self._lower]
         return M
 
-    def _position_one(self, q: np.ndarray) -> np.ndarray:
+    def _placement(self, q: np.ndarray) -> Any:
+        """The contact frame's world placement (``pin.SE3``) after ``forwardKinematics``
+        (which also leaves every joint's placement in ``data.oMi``)."""
         pin, m, d = self._pin, self.model, self.data
         pin.forwardKinematics(m, d, q)
-        pin.updateFramePlacement(m, d, self.frame_id)
-        return d.oMf[self.frame_id].translation[self.axes]
+        return pin.updateFramePlacement(m, d, self.frame_id)
+
+    def _position_one(self, q: np.ndarray) -> np.ndarray:
+        return self._placement(q).translation[self.axes]
 
     def _hessians(self, q: np.ndarray) -> np.ndarray:
         """``(S, n) -> (S, dim, n, n)``: pinocchio's Jacobian state by state, the cross
@@ -393,17 +397,12 @@ class PinocchioArm:
         return self._map(self._rotation_one, (3, 3), self._q("q", q))
 
     def _origins_one(self, q: np.ndarray) -> np.ndarray:
-        pin, m, d = self._pin, self.model, self.data
-        pin.forwardKinematics(m, d, q)
-        pin.updateFramePlacement(m, d, self.frame_id)
-        joints = [d.oMi[j].translation for j in range(1, m.njoints)]
-        return np.array([*joints, d.oMf[self.frame_id].translation], dtype=float)
+        contact = self._placement(q).translation
+        joints = [self.data.oMi[j].translation for j in range(1, self.model.njoints)]
+        return np.array([*joints, contact], dtype=float)
 
     def _rotation_one(self, q: np.ndarray) -> np.ndarray:
-        pin, m, d = self._pin, self.model, self.data
-        pin.forwardKinematics(m, d, q)
-        pin.updateFramePlacement(m, d, self.frame_id)
-        return np.array(d.oMf[self.frame_id].rotation, dtype=float)
+        return np.array(self._placement(q).rotation, dtype=float)
 
     def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray,
                          f_ext: np.ndarray | None = None) -> np.ndarray:

@@ -99,18 +99,16 @@ class TableOCPSpec:
         x = np.asarray(x, dtype=float)
         if self.arm is not None:
             return np.asarray(self.arm.forward_kinematics(x))[:, -1] - self.y_table
-        py = -self.l1 * np.cos(x[:, 0]) - self.l2 * np.cos(x[:, 0] + x[:, 1])  # two-link only
-        return py - self.y_table
+        from acmpc_lib.mpc.nmpc import two_link_height
+
+        return two_link_height(self.l1, self.l2, x.T) - self.y_table
 
     def casadi_height(self, q: Any) -> Any:
         """The contact point's height [m] as a CasADi expression of ``q`` ``(n,)``."""
-        import casadi as ca
+        from acmpc_lib.mpc.nmpc import casadi_height, two_link_height
 
-        if self.arm is not None:
-            from acmpc_lib.mpc.nmpc import casadi_contact_point
-
-            return casadi_contact_point(self.arm, q)[-1]
-        return -self.l1 * ca.cos(q[0]) - self.l2 * ca.cos(q[0] + q[1])  # two-link only
+        return (two_link_height(self.l1, self.l2, q) if self.arm is None
+                else casadi_height(self.arm, q))
 
     def cost(self, x: np.ndarray) -> float:
         """The objective of (5.5) at ``x (T, n)`` (sum of squares, no factor 1/2)."""

@@ -132,25 +132,38 @@ def sliding_symbolic(task_config: Any) -> dict[str, SymbolicFeature]:
     :func:`casadi_contact_point` (its URDF's chain of placements and revolute joints).
     ``task_config`` is a :class:`~acmpc_lib.tasks.sliding.TaskConfig`.
     """
+    arm, y0 = task_config.arm, float(task_config.table_height)
+    casadi_height(arm, ca.SX.sym("q", int(arm.n)))  # refuse an arm without a twin now
+
+    def dist(w: Any) -> Any:
+        return casadi_height(arm, w) - y0
+
+    return {"pull_to_table": dist, "table": lambda w: -dist(w)}
+
+
+def two_link_height(l1: float, l2: float, q: Any) -> Any:
+    """The two-link arm's end-effector height ``-l_1 cos(q_1) - l_2 cos(q_1 + q_2)`` [m]
+    (CasADi or numpy ``q``)."""
+    cos = ca.cos if isinstance(q, ca.SX | ca.MX | ca.DM) else np.cos
+    return -l1 * cos(q[0]) - l2 * cos(q[0] + q[1])  # two-link only
+
+
+def casadi_height(arm: Any, q: Any) -> Any:
+    """The contact point's height [m] (its last coordinate, up) as a CasADi expression of
+    ``q`` ``(n,)``: the closed form on a :class:`~acmpc_lib.arm.robot.TwoLinkArm`, the URDF's
+    chain (:func:`casadi_contact_point`) on a
+    :class:`~acmpc_lib.arm.pinocchio_arm.PinocchioArm`; any other model is refused."""
     from acmpc_lib.arm.pinocchio_arm import PinocchioArm
     from acmpc_lib.arm.robot import TwoLinkArm
 
-    arm, y0 = task_config.arm, float(task_config.table_height)
     if isinstance(arm, TwoLinkArm):
-        l1, l2 = float(arm.params.l1), float(arm.params.l2)  # two-link only
-
-        def dist(w: Any) -> Any:
-            q1, q2 = w[0], w[1]  # two-link only
-            return -l1 * ca.cos(q1) - l2 * ca.cos(q1 + q2) - y0
-    elif isinstance(arm, PinocchioArm):
-        def dist(w: Any) -> Any:
-            return casadi_contact_point(arm, w)[-1] - y0
-    else:
-        raise ProblemDefinitionError(
-            f"nonlinear MPC needs a CasADi twin of {arm!r}'s kinematics; the course has them "
-            "for TwoLinkArm and PinocchioArm.", term="nmpc",
-            hint="use acmpc_h<H> (any arm model), or pass symbolic= yourself.")
-    return {"pull_to_table": dist, "table": lambda w: -dist(w)}
+        return two_link_height(float(arm.params.l1), float(arm.params.l2), q)  # two-link only
+    if isinstance(arm, PinocchioArm):
+        return casadi_contact_point(arm, q)[-1]
+    raise ProblemDefinitionError(
+        f"nonlinear MPC needs a CasADi twin of {arm!r}'s kinematics; the course has them "
+        "for TwoLinkArm and PinocchioArm.", term="nmpc",
+        hint="use acmpc_h<H> (any arm model), or pass symbolic= yourself.")
 
 
 def _axis_rotation(axis: np.ndarray, angle: Any) -> Any:

@@ -241,15 +241,15 @@ class ScenarioConfig:
         sigma = self.noise_sigma
         per_joint = isinstance(sigma, list | tuple | np.ndarray)
         if per_joint:  # one per joint: the simulator checks the count against the arm
+            from acmpc_lib.arm.simulator import check_noise_sigma
+
             values = tuple(np.ravel(np.asarray(sigma, dtype=object)))
-            if not values or not all(
-                    isinstance(v, int | float | np.number) and not isinstance(v, bool)
-                    and np.isfinite(v) and v >= 0 for v in values):
+            if not values:
                 raise ProblemDefinitionError(
-                    f"noise_sigma = {sigma!r} must be a number >= 0 [N m] or one per joint "
-                    "(a non-empty tuple of numbers >= 0).", term="noise_sigma",
+                    "noise_sigma = () has no entry.", term="noise_sigma",
                     hint="e.g. 25.0 for every joint, or (1.5, 1.5, 1.5, 0.3, 0.3, 0.3).")
-            object.__setattr__(self, "noise_sigma", tuple(float(v) for v in values))
+            object.__setattr__(self, "noise_sigma",
+                               check_noise_sigma(values, len(values), term="noise_sigma"))
         for name in ("xi", "H", "rho", "table_offset", "tolerance", "pid_omega",
                      *(() if per_joint else ("noise_sigma",))):
             value = getattr(self, name)

@@ -34,9 +34,9 @@ from acmpc_lib.tasks.sliding import TaskConfig, chosen_task
 
 #: The closed-loop wipe of chapter 12 (:mod:`acmpc_lib.studies.wipe`): the control period
 #: [s] (the 50 steps take 1.25 s; the plan's and the closed loops' torques fit the UR5's
-#: ratings), the torque
-#: noise per joint as a fraction of its rated torque, and the push on the tool [N] (against
-#: the wipe's motion along the table) during a window [s] (the thesis's 0.07-0.08 s).
+#: ratings), the torque noise per joint as a fraction of its rated torque, and the push on
+#: the tool [N] (against the wipe's motion along the table) during a window [s] (the
+#: thesis's 0.07-0.08 s).
 WIPE_TAU = 0.025
 NOISE_FRACTION = 0.005
 PUSH_FORCE = (0.0, 300.0, 0.0)
