@@ -14,10 +14,12 @@ import numpy as np
 
 from acmpc_lib.studies.scenarios import ClosedLoopResult
 
-_PLAN_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.4}
+#: how every closed-loop figure draws the plan (``plots.wipe`` too)
+PLAN_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.4}
 
 
-def _colors(n: int) -> list:
+def run_colors(n: int) -> list:
+    """``n`` colours of matplotlib's ``tab10`` cycle, one per closed-loop run."""
     cmap = plt.get_cmap("tab10")
     return [cmap(i % 10) for i in range(n)]
 
@@ -34,11 +36,11 @@ def plot_joints_and_torques(results: Sequence[ClosedLoopResult], *, title: str =
     ref = results[0]
     plan = ref.plan_at_instants
     for j in range(plan.shape[1]):
-        axes[0, j].plot(ref.times, plan[:, j], label="plan", **_PLAN_STYLE)
+        axes[0, j].plot(ref.times, plan[:, j], label="plan", **PLAN_STYLE)
         if ref.plan_u is not None:
             axes[1, j].step(ref.times[:-1], ref.plan_u[:, j], where="post", label="plan",
-                            **_PLAN_STYLE)
-    for res, c in zip(results, _colors(len(results)), strict=False):
+                            **PLAN_STYLE)
+    for res, c in zip(results, run_colors(len(results)), strict=False):
         for j in range(plan.shape[1]):
             axes[0, j].plot(res.times, res.q[:, j], color=c, label=res.controller)
             axes[1, j].step(res.times[:-1], res.u[:, j], where="post", color=c,
@@ -72,8 +74,8 @@ def plot_end_effector_path(results: Sequence[ClosedLoopResult], table_height: fl
     if ax is None:
         _, ax = plt.subplots(figsize=(6.5, 5))
     ref = results[0]
-    ax.plot(ref.plan_ee[:, 0], ref.plan_ee[:, 1], label="plan", **_PLAN_STYLE)
-    for res, c in zip(results, _colors(len(results)), strict=False):
+    ax.plot(ref.plan_ee[:, 0], ref.plan_ee[:, 1], label="plan", **PLAN_STYLE)
+    for res, c in zip(results, run_colors(len(results)), strict=False):
         ax.plot(res.ee_fine[:, 0], res.ee_fine[:, 1], color=c, label=res.controller)
         ax.plot(res.ee[0, 0], res.ee[0, 1], "o", color=c, markersize=5)
     ax.axhline(table_height, color="saddlebrown", linewidth=2, label="table (planned)")
@@ -101,7 +103,7 @@ def plot_contact_force(results: Sequence[ClosedLoopResult], *, ax=None, title: s
         _, ax = plt.subplots(figsize=(9, 4))
     if sliding_window is not None:
         ax.axvspan(*sliding_window, color="grey", alpha=0.15, label="planned sliding phase")
-    for res, c in zip(results, _colors(len(results)), strict=False):
+    for res, c in zip(results, run_colors(len(results)), strict=False):
         label = res.info.get("label", res.controller)
         ax.plot(res.times_fine, res.contact_force_fine, color=c, linewidth=1, label=label)
     ax.set_xlabel("time [s]")
@@ -120,7 +122,7 @@ def plot_tracking_error(results: Sequence[ClosedLoopResult], errors: Sequence[np
         _, ax = plt.subplots(figsize=(9, 4))
     if disturbance is not None:
         ax.axvspan(*disturbance, color="red", alpha=0.15, label="disturbance")
-    for res, err, c in zip(results, errors, _colors(len(results)), strict=False):
+    for res, err, c in zip(results, errors, run_colors(len(results)), strict=False):
         ax.plot(res.times, err, color=c, label=res.controller)
     ax.axhline(tol, color="black", linestyle=":", label=f"tolerance {tol:g} {unit}")
     ax.axvline(t_start, color="grey", linewidth=0.8)

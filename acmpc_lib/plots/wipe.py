@@ -19,14 +19,8 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from acmpc_lib.plots.closed_loop import PLAN_STYLE, run_colors
 from acmpc_lib.studies.scenarios import ClosedLoopResult
-
-_PLAN_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.4}
-
-
-def _colors(n: int) -> list:
-    cmap = plt.get_cmap("tab10")
-    return [cmap(i % 10) for i in range(n)]
 
 
 def plot_arm_3d(arm: Any, poses: np.ndarray, table_height: float, *,
@@ -60,9 +54,9 @@ def plot_arm_3d(arm: Any, poses: np.ndarray, table_height: float, *,
                  (arm_label if k == 0 else None))
         ax.plot(sk[:, 0], sk[:, 1], sk[:, 2], "-o", color=c, markersize=3, linewidth=2.5,
                 label=label)
-    for (label, p), c in zip(paths.items(), _colors(len(paths)), strict=True):
+    for (label, p), c in zip(paths.items(), run_colors(len(paths)), strict=True):
         p = np.asarray(p, float)
-        style = _PLAN_STYLE if label == "plan" else {"color": c, "linewidth": 1.3}
+        style = PLAN_STYLE if label == "plan" else {"color": c, "linewidth": 1.3}
         ax.plot(p[:, 0], p[:, 1], p[:, 2], label=label, **style)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -92,8 +86,8 @@ def plot_joints(results: Sequence[ClosedLoopResult], *, limits: Any = None, ncol
         if j >= n:
             ax.set_visible(False)
             continue
-        ax.plot(ref.times, plan[:, j], label="plan", **_PLAN_STYLE)
-        for res, c in zip(results, _colors(len(results)), strict=False):
+        ax.plot(ref.times, plan[:, j], label="plan", **PLAN_STYLE)
+        for res, c in zip(results, run_colors(len(results)), strict=False):
             ax.plot(res.times, res.q[:, j], color=c, linewidth=1.1, label=res.controller)
         lo, hi = ax.get_ylim()
         if limits is not None:
@@ -125,7 +119,7 @@ def plot_tool_height_and_force(results: Sequence[ClosedLoopResult], *,
             ax.axvspan(*sliding_window, color="grey", alpha=0.15, label="planned sliding")
         if push_window is not None:
             ax.axvspan(*push_window, color="red", alpha=0.2, label="push")
-    for res, c in zip(results, _colors(len(results)), strict=False):
+    for res, c in zip(results, run_colors(len(results)), strict=False):
         ah.plot(res.times_fine, 1e3 * res.gap_fine, color=c, linewidth=1, label=res.controller)
         af.plot(res.times_fine, res.contact_force_fine, color=c, linewidth=1,
                 label=res.controller)
