@@ -188,6 +188,7 @@ class PinocchioArm:
         self._pin = pin
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self.data = self.model.createData()
+        self._batch: tuple[Any, np.ndarray, np.ndarray] | None = None  # see _batch_kinematics
         self._lower = np.tril_indices(self.n, -1)
         if self.dim == 2:
             self._check_planar()
@@ -318,11 +319,28 @@ class PinocchioArm:
     def _position_one(self, q: np.ndarray) -> np.ndarray:
         return self._placement(q).translation[self.axes]
 
+    def _batch_kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(S, n) ->`` the contact points ``(S, 3)`` and the frame Jacobians ``(S, 6, n)``
+        of a batch of states, one ``computeJointJacobians`` per state (it runs the forward
+        kinematics too). The arm's workspace keeps the last batch, as pinocchio's ``data``
+        keeps the last state: an optimiser asks for the value, the Jacobian and the Hessian
+        of the same trajectory one after the other, and they then cost one pass. The key is
+        the states' bytes, so a result never comes from other numbers."""
+        key = (q.shape, q.tobytes())
+        if self._batch is not None and self._batch[0] == key:
+            return self._batch[1], self._batch[2]
+        P, J6 = np.empty((q.shape[0], 3)), np.empty((q.shape[0], 6, self.n))
+        for i, x in enumerate(q):
+            J6[i] = self._jacobian6(x)
+            P[i] = self.data.oMf[self.frame_id].translation
+        self._batch = (key, P, J6)
+        return P, J6
+
     def _hessians(self, q: np.ndarray) -> np.ndarray:
         """``(S, n) -> (S, dim, n, n)``: pinocchio's Jacobian state by state, the cross
         products of the closed form (module docstring) for all states at once."""
         n = self.n
-        J6 = np.array([np.array(self._jacobian6(x), dtype=float) for x in q])  # (S, 6, n)
+        J6 = self._batch_kinematics(q)[1]  # (S, 6, n)
         lin, ang = np.swapaxes(J6[:, :3], 1, 2), np.swapaxes(J6[:, 3:], 1, 2)  # (S, n, 3)
         C = np.cross(ang[:, :, None, :], lin[:, None, :, :])  # C[s, j, k] = a_j x J_k
         upper = np.triu(np.ones((n, n), dtype=bool))[None, :, :, None]
@@ -365,12 +383,19 @@ class PinocchioArm:
 
     def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
         """The contact point ``p(q)`` [m] in world axes ``axes``, ``(..., n) -> (..., dim)``."""
-        return self._map(self._position_one, (self.dim,), self._q("q", q))
+        q = self._q("q", q)
+        if q.ndim == 1:  # one state (the simulator's hot path)
+            return self._position_one(q)
+        P = self._batch_kinematics(q.reshape(-1, self.n))[0]
+        return P[:, self.axes].reshape(q.shape[:-1] + (self.dim,))
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """``J = dp/dq`` [m/rad] (``LOCAL_WORLD_ALIGNED``), ``(..., n) -> (..., dim, n)``."""
-        return self._map(lambda a: self._jacobian6(a)[:3][self.axes], (self.dim, self.n),
-                         self._q("q", q))
+        q = self._q("q", q)
+        if q.ndim == 1:
+            return np.array(self._jacobian6(q)[:3][self.axes], dtype=float)
+        J6 = self._batch_kinematics(q.reshape(-1, self.n))[1]
+        return J6[:, :3][:, self.axes].reshape(q.shape[:-1] + (self.dim, self.n))
 
     def kinematic_hessian(self, q: np.ndarray) -> np.ndarray:
         """``H[i, j, k] = d^2 p_i / dq_j dq_k`` [m/rad^2], ``(..., n) -> (..., dim, n, n)``."""

@@ -398,3 +398,20 @@ def test_the_skeletons_of_the_two_implementations_agree():
     q = _states(EXACT, 20, seed=13)[0]
     np.testing.assert_allclose(TWO.skeleton(q), EXACT.skeleton(q), rtol=0, atol=1e-14)
     assert EXACT.skeleton(q[0]).shape == (3, 2) and UR5.skeleton(q[0].tolist() * 3).shape == (7, 3)
+
+
+def test_a_batch_is_computed_once_and_never_answered_from_other_numbers():
+    """The workspace keeps the last batch's kinematics: asked again for the same states (the
+    value, then the Jacobian, then the Hessian) it answers from it, equal to the state-by-
+    state results; states changed in place or another batch are computed anew."""
+    arm = course_robot("ur5")
+    q = _states(arm, 8, seed=14)[0]
+    one = np.array([arm.forward_kinematics(x) for x in q])
+    J1 = np.array([arm.jacobian(x) for x in q])
+    assert np.array_equal(arm.forward_kinematics(q), one)
+    kept = arm._batch
+    assert np.array_equal(arm.jacobian(q), J1) and arm._batch is kept  # the same pass
+    q[3] += 0.1  # the same array, other numbers
+    assert np.array_equal(arm.forward_kinematics(q)[3], arm.forward_kinematics(q[3]))
+    assert arm._batch is not kept
+    assert not np.array_equal(arm.forward_kinematics(q)[3], one[3])
