@@ -41,8 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="pull-to-table weight xi (default 0.025)")
     parser.add_argument("--T", type=positive_int(T_MAX, lo=3, reason=T_REASON), default=50,
                         help=f"number of time steps, 3..{T_MAX} (default 50)")
-    parser.add_argument("--tau", type=tau_type(), default=0.01,
-                        help="time step [s] (default 0.01): sets the times and the plan's "
+    parser.add_argument("--tau", type=tau_type(), default=None,
+                        help="time step [s] (default: the robot's task, 0.01 for the two- and "
+                        "three-link arms, 0.025 for ur5): sets the times and the plan's "
                         "torques u (the positions x do not depend on it)")
     parser.add_argument("--table-height", type=finite_float(-HEIGHT_MAX, HEIGHT_MAX,
                                                             reason=HEIGHT_REASON),
@@ -57,10 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _task_fields(args: argparse.Namespace) -> dict[str, Any]:
-    """The task fields the options set; ``--table-height`` only when given (the robot's task
-    has its own table otherwise)."""
-    table = {} if args.table_height is None else {"table_height": args.table_height}
-    return {"xi": args.xi, "T": args.T, "tau": args.tau, **table}
+    """The task fields the options set; ``--table-height`` and ``--tau`` only when given (the
+    robot's task has its own table and period otherwise)."""
+    given = {"table_height": args.table_height, "tau": args.tau}
+    return {"xi": args.xi, "T": args.T, **{k: v for k, v in given.items() if v is not None}}
 
 
 def validate(args: argparse.Namespace) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from acmpc_lib.arm.robot import TwoLinkArm
 from acmpc_lib.cli import main
@@ -35,3 +36,14 @@ def test_no_contact_step_is_null_with_a_reason(capsys):
     out = _plan(capsys, "--table-height", "-1.5")
     assert out["first_contact_step"] is None
     assert out["first_contact_step_reason"] == "the plan never touches the table"
+
+
+def test_tau_defaults_to_the_robots_task(capsys):
+    """Without ``--tau`` the plan takes the robot's own period (the UR5's wipe: 25 ms, where
+    its torques fit the ratings); ``--tau`` replaces it."""
+    pytest.importorskip("pinocchio", reason="pin is pinned in environment.txt")
+    from acmpc_lib.tasks.ur5 import WIPE_TAU
+
+    assert _plan(capsys, "--robot", "ur5")["tau"] == WIPE_TAU
+    assert _plan(capsys, "--robot", "ur5", "--tau", "0.01")["tau"] == 0.01
+    assert _plan(capsys)["tau"] == 0.01
