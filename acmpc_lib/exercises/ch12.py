@@ -132,19 +132,19 @@ def check_wipe_period(tau: float) -> ExerciseFeedback:
                            why="tau is the control period.")
     except AnswerError as err:
         return err.feedback(ex)
-    from acmpc_lib.arm.pinocchio_arm import course_robot
-    from acmpc_lib.studies.wipe import plan_wipe, torque_use
+    from acmpc_lib.studies.scenarios import plan_task
+    from acmpc_lib.studies.wipe import torque_use
     from acmpc_lib.tasks.ur5 import ur5_wipe_task
 
-    arm = course_robot("ur5")
-    T = int(ur5_wipe_task(arm).T)  # planned below, only for a period in range
+    config = ur5_wipe_task()  # planned below, only for a period in range
+    T = int(config.T)
     if not lo <= tau <= hi:
         return not_yet(ex, f"tau = {tau:g} s makes the {T}-step wipe last {T * tau:.3g} s: "
                        + ("no motor follows a torque that changes that often, and the "
                           "torques grow as 1/tau^2." if tau < lo else
                           "a wipe that slow is no answer to how fast the arm can wipe."),
                        f"look between {lo:g} s and {hi:g} s.")
-    planned = plan_wipe(arm)
+    planned = plan_task(config)
     use = torque_use(planned, tau)
     ratings = np.asarray(planned.task.config.arm.joint_limits.torque, float)
     j = int(np.argmax(use))
