@@ -1,10 +1,17 @@
-"""Root conftest: headless matplotlib for the tests and for every notebook kernel nbval starts;
-notebooks another test already executes in full are not run a second time by nbval."""
+"""Root conftest: headless matplotlib and one thread per numerical library for the tests and
+for every notebook kernel nbval starts; notebooks another test already executes in full are not
+run a second time by nbval."""
 
 import os
 from pathlib import Path
 
 os.environ["MPLBACKEND"] = "Agg"
+# Set here, in the process that starts the xdist workers, so every worker and every kernel
+# or subprocess a test starts inherits it: the workers (and their kernels) share the cores,
+# and OpenBLAS's threads, each spinning while it waits, would fight them for the cores
+# (acmpc_lib.course.execute.ONE_THREAD, which the course's own kernels get, says the same).
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 ROOT = Path(__file__).resolve().parent
 
@@ -77,6 +84,15 @@ def pytest_collection_modifyitems(config, items):
 OWN_SCOPE = (
     "tests/course/test_chapters.py::test_chapter_and_solutions_run_and_the_checks_answer",
 )
+
+
+def pytest_xdist_auto_num_workers(config) -> int:
+    """``-n auto``: one worker more than the cores this process may run on. A fifth of the
+    suite's test time is spent waiting, not computing (kernels starting and shutting down,
+    subprocesses, the deadlines the grader and the sweeps are tested against: 405 s of test
+    time held 331 s of CPU on two cores), and a third worker computes while another waits.
+    """
+    return len(os.sched_getaffinity(0)) + 1
 
 
 def pytest_xdist_make_scheduler(config, log):

@@ -57,9 +57,18 @@ def library_root() -> Path:
     return Path(acmpc_lib.__file__).resolve().parents[1]
 
 
+# One thread per numerical library in a course kernel: kernels run side by side (the figures,
+# the book, the grader, the test suite's workers), and OpenBLAS's own threads, each spinning
+# while it waits, only fight them for the cores on the small matrices of this course (chapter
+# 6 executes in half the time with one thread, even alone on two cores). A value already in
+# the environment is kept.
+ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
 def kernel_env(extra: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment of a course kernel: ours, with this library first on PYTHONPATH."""
-    env = dict(os.environ)
+    """The environment of a course kernel: ours, with this library first on PYTHONPATH and
+    :data:`ONE_THREAD` where the environment does not say otherwise."""
+    env = {**ONE_THREAD, **os.environ}
     path = [str(library_root())] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
     env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(path))
     env.update(extra or {})

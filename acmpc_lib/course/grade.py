@@ -281,14 +281,12 @@ class Rechecker:
         import sys
         import threading
 
-        from acmpc_lib.course.execute import kernel_env
+        from acmpc_lib.course.execute import ONE_THREAD, kernel_env
 
         self._stderr = tempfile.TemporaryFile()
-        threads = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
-                                    "MKL_NUM_THREADS")}
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "acmpc_lib.course.recheck"], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, stderr=self._stderr, env=kernel_env(threads),
+            stdout=subprocess.PIPE, stderr=self._stderr, env=kernel_env(ONE_THREAD),
             text=True, encoding="utf-8", start_new_session=True)
         self._proc.stdin.write(json.dumps({"chapter": self.chapter.stem,
                                            "course_root": str(self.course_root)}) + "\n")
