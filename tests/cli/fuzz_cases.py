@@ -256,7 +256,8 @@ OPTIONS: list[Opt] = [
     # (a real run on the three-link arm is tests/cli/test_bench.py's)
     opt("bench", "--robot", CHOICE | {"missing": ["/proc/acmpc_no_such/arm.urdf"],
                                       "broken": [BROKEN_URDF], "one_joint": [ONE_JOINT_URDF]}),
-    opt("bench", "--robot", {}, base=("--only", "nmpc"),
+    # (one horizon: the NMPC step timing at every default horizon is the benchmarks' work)
+    opt("bench", "--robot", {}, base=("--only", "nmpc", "--horizons", "1"),
         extra={"nmpc_three": (["three-link-planar"], True)}),
     # ---- figures
     opt("figures", "--out", PATH),
