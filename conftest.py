@@ -5,13 +5,14 @@ run a second time by nbval."""
 import os
 from pathlib import Path
 
+from acmpc_lib.course.execute import ONE_THREAD  # the standard library only, no numpy
+
 os.environ["MPLBACKEND"] = "Agg"
 # Set here, in the process that starts the xdist workers, so every worker and every kernel
-# or subprocess a test starts inherits it: the workers (and their kernels) share the cores,
-# and OpenBLAS's threads, each spinning while it waits, would fight them for the cores
-# (acmpc_lib.course.execute.ONE_THREAD, which the course's own kernels get, says the same).
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+# or subprocess a test starts inherits it: the workers (and their kernels) share the cores
+# (the course's own kernels get the same, see ONE_THREAD). A value already set is kept.
+for _var, _value in ONE_THREAD.items():
+    os.environ.setdefault(_var, _value)
 
 ROOT = Path(__file__).resolve().parent
 

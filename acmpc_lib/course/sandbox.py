@@ -35,6 +35,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from acmpc_lib.course.execute import ONE_THREAD
+
 #: where the sandbox sees the course: the library, the checks, the data, the submission
 LIB, CHECKS, DATA, WORK = "/course/lib", "/course/checks", "/course/data", "/course/notebooks"
 #: the first user id of the kernels when the grader runs as root: kernel ``slot`` of grader
@@ -173,8 +175,7 @@ def sandbox_env(*, pythonpath: list[str], extra: dict[str, str] | None = None
                                     "/usr/bin", "/bin"]),
            "HOME": "/tmp", "LANG": "C.UTF-8", "MPLCONFIGDIR": "/tmp/matplotlib",
            "PYTHONPATH": os.pathsep.join(pythonpath), "PYTHONDONTWRITEBYTECODE": "1",
-           "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "PYDEVD_DISABLE_FILE_VALIDATION": "1"}
+           **ONE_THREAD, "PYDEVD_DISABLE_FILE_VALIDATION": "1"}
     env.update(extra or {})
     return env
 
