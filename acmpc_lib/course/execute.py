@@ -58,10 +58,11 @@ def library_root() -> Path:
 
 
 # One thread per numerical library in a course kernel: kernels run side by side (the figures,
-# the book, the grader, the test suite's workers), and OpenBLAS's own threads, each spinning
-# while it waits, only fight them for the cores on the small matrices of this course (chapter
-# 6 executes in half the time with one thread, even alone on two cores). A value already in
-# the environment is kept.
+# the book, the grader, the test suite's workers), and on the small matrices of this course
+# more threads per kernel only share the same cores. Measured on 2 cores, interleaved runs:
+# chapters 6, 7 and 9 executed side by side in 18.2-19.3 s with one thread each against
+# 19.8-20.0 s with OpenBLAS's default (two); one chapter alone, within the noise. A value
+# already in the environment is kept.
 ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
