@@ -87,19 +87,6 @@ OWN_SCOPE = (
 )
 
 
-def pytest_xdist_auto_num_workers(config) -> int:
-    """``-n auto``: one worker more than the cores this process may run on. A fifth of the
-    suite's test time is spent waiting, not computing (kernels starting and shutting down,
-    subprocesses, the deadlines the grader and the sweeps are tested against: 405 s of test
-    time held 331 s of CPU on two cores), and the extra worker computes while another waits.
-    """
-    if hasattr(os, "sched_getaffinity"):  # Linux: the cores this process may use
-        cores = len(os.sched_getaffinity(0))
-    else:  # macOS and Windows have no affinity call
-        cores = os.cpu_count() or 1
-    return cores + 1
-
-
 def pytest_xdist_make_scheduler(config, log):
     if config.getoption("dist") != "loadfile":
         return None  # another --dist asked for on the command line: xdist's own
