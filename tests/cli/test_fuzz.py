@@ -87,11 +87,11 @@ def test_base_run_explains_every_null(cmd: str) -> None:
 
 @pytest.fixture(autouse=True)
 def _quick_scheduler_deadline(monkeypatch):
-    """A scheduler that never answers is given 0.5 s instead of the CLI's 3 s: the same
+    """A scheduler that never answers is given 0.2 s instead of the CLI's 3 s: the same
     one-line error, sooner (the cases run in this process, so the module constant is it)."""
     import acmpc_lib.cli.scenario as scenario_cli
 
-    monkeypatch.setattr(scenario_cli, "SCHEDULER_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(scenario_cli, "SCHEDULER_TIMEOUT_S", 0.2)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])

@@ -35,16 +35,16 @@ def sub(*args, **kw):
 
 
 def test_the_deadline_is_a_wall_clock_limit_whatever_the_cell_count(tmp_path):
-    """40 cells of 0.9 s each, 3 s for the notebook: each cell is shorter than the one
+    """40 cells of 0.4 s each, 1.5 s for the notebook: each cell is shorter than the one
     second the old per-cell minimum gave, so only a whole-notebook deadline stops it."""
     course = write_course(tmp_path / "course")
     nb = sub(42, "arm")
-    nb.cells[1:1] = [new_code_cell("import time\ntime.sleep(0.9)") for _ in range(40)]
+    nb.cells[1:1] = [new_code_cell("import time\ntime.sleep(0.4)") for _ in range(40)]
     path = tmp_path / "slow_01_demo.ipynb"
     nbformat.write(nb, path)
-    r = grade_file(path, load_chapters(course), course, timeout=3)
+    r = grade_file(path, load_chapters(course), course, timeout=1.5)
     assert r.status == "timeout", r.detail
-    assert "within 3 s" in r.detail
+    assert "within 1.5 s" in r.detail
     stopped = int(r.detail.rstrip(")").split("cell ")[-1])
     assert 1 <= stopped < 40
     assert {e.verdict for e in r.exercises.values()} == {"error"}
@@ -201,7 +201,7 @@ def test_a_dask_cluster_gives_the_same_gradebook(three):
 def test_an_unreachable_scheduler_is_one_line_before_any_kernel(three, monkeypatch, capsys):
     tmp, course, subs = three
     monkeypatch.setattr(grade_mod, "grade_file", never)
-    monkeypatch.setattr(grade_mod, "CONNECT_TIMEOUT_S", 1.0)  # the same error, 9 s sooner
+    monkeypatch.setattr(grade_mod, "CONNECT_TIMEOUT_S", 0.3)  # the same error, sooner
     code = main(["grade", str(subs), "--course", str(course), "--out", str(tmp / "gx.csv"),
                  "--scheduler", "tcp://127.0.0.1:9"])
     err = capsys.readouterr().err

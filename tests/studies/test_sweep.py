@@ -85,7 +85,7 @@ def test_sweep_errors_are_explained():
     with pytest.raises(ProblemDefinitionError, match="at least one offset"):
         scenario_jobs(1, offsets=[], seeds=[0], horizons=[3])
     with pytest.raises(ProblemDefinitionError, match="cannot reach the Dask scheduler"):
-        run_jobs(_power, [(1.0, 1)], scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
+        run_jobs(_power, [(1.0, 1)], scheduler="tcp://127.0.0.1:9", connect_timeout_s=0.3)
 
 
 def _without_timing(d):
@@ -159,9 +159,9 @@ def test_a_silent_scheduler_is_a_clean_error_within_the_deadline(silent_address,
     import time
 
     start = time.perf_counter()
-    with pytest.raises(ProblemDefinitionError, match=f"{silent_address}: no answer within 1 s"):
-        run_jobs(_power, [(1.0, 1)], scheduler=scheme + silent_address, connect_timeout_s=1.0)
-    assert time.perf_counter() - start < 5.0  # 1 s deadline (+ the import of distributed)
+    with pytest.raises(ProblemDefinitionError, match=f"{silent_address}: no answer within 0.3 s"):
+        run_jobs(_power, [(1.0, 1)], scheduler=scheme + silent_address, connect_timeout_s=0.3)
+    assert time.perf_counter() - start < 5.0  # 0.3 s deadline (+ the import of distributed)
 
 
 @pytest.mark.parametrize("address", ["inproc://127.0.0.1/1", "ucx://127.0.0.1:1",
@@ -180,16 +180,17 @@ def test_a_scheduler_without_workers_and_a_late_result_are_clean_errors():
                                   host="127.0.0.1", dashboard_address=None) as cluster:
         with pytest.raises(ProblemDefinitionError, match="has no worker"):
             run_jobs(_power, [(1.0, 1)], scheduler=cluster.scheduler_address,
-                     connect_timeout_s=1.0)
+                     connect_timeout_s=0.3)
         cluster.scale(1)
         assert run_jobs(_power, [(2.0, 3)], scheduler=cluster.scheduler_address,
                         connect_timeout_s=10.0) == [8.0]
-        with pytest.raises(ProblemDefinitionError, match="gave no result within 0.5 s"):
-            run_jobs(time.sleep, [(3.0,)], scheduler=cluster.scheduler_address,
-                     connect_timeout_s=10.0, result_timeout_s=0.5)
+        # a job of 1 s against a deadline of 0.2 s (the cluster's close waits for the job)
+        with pytest.raises(ProblemDefinitionError, match="gave no result within 0.2 s"):
+            run_jobs(time.sleep, [(1.0,)], scheduler=cluster.scheduler_address,
+                     connect_timeout_s=10.0, result_timeout_s=0.2)
         with distributed.Client(cluster) as client:
-            with pytest.raises(ProblemDefinitionError, match="gave no result within 0.5 s"):
-                run_jobs(time.sleep, [(3.0,)], scheduler=client, result_timeout_s=0.5)
+            with pytest.raises(ProblemDefinitionError, match="gave no result within 0.2 s"):
+                run_jobs(time.sleep, [(1.0,)], scheduler=client, result_timeout_s=0.2)
 
 
 def test_the_deadlines_must_be_positive_and_finite():
