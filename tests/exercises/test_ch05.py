@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -61,10 +63,16 @@ def test_forced_contact_equality_replacing_inequality_is_solved(reference):
 
 
 def test_sliding_phase_absurd_xi_is_rejected():
-    # the absurd answer (xi = 1e6, cost 4.5e4) and one a thousand times the useful bound
-    for xi in (1e6, 1e3):
-        fb = check_sliding_phase(generate_trajectory(TaskConfig(xi=xi)))
-        assert not fb.solved and "far beyond the useful range" in fb.message
+    # one a thousand times the useful bound, solved for real; and the absurd answer
+    # (xi = 1e6, cost 4.5e4): the check decides on the xi of the result's task before it
+    # looks at the plan, so that plan's 4 s multistart would test nothing more
+    absurd = generate_trajectory(TaskConfig(xi=1e3))
+    assert not absurd.plan.kkt.max > 1e-6  # a converged plan, rejected for its xi alone
+    fb = check_sliding_phase(absurd)
+    assert not fb.solved and "far beyond the useful range" in fb.message
+    larger = dataclasses.replace(absurd, config=dataclasses.replace(absurd.config, xi=1e6))
+    fb = check_sliding_phase(larger)
+    assert not fb.solved and "xi = 1e+06 is far beyond the useful range" in fb.message
 
 
 def test_sliding_phase_changed_task_is_rejected():

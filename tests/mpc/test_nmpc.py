@@ -45,10 +45,17 @@ DIRECTION = np.array([[0.3, -0.5], [1.0, 0.2]])  # a prefix disturbance (k, n) [
 
 
 # ---------------------------------------------------------------------- same problem
-def test_step_objective_is_the_task_cost_and_violation(planned):
+@pytest.fixture(scope="module")
+def full_horizon(planned):
+    """NMPC with H = T, set up once for the two tests below (its set-up builds one IPOPT
+    solver per step structure, 50 of them: about 3 s)."""
+    return _nmpc(planned, planned.problem.T).setup()
+
+
+def test_step_objective_is_the_task_cost_and_violation(planned, full_horizon):
     """With H = T at t = 0 the step's stage parts are problem (5.5) itself, at any x."""
     problem = planned.problem
-    ctrl = _nmpc(planned, problem.T)
+    ctrl = full_horizon
     rng = np.random.default_rng(4)
     for scale in (0.0, 0.05, 0.3):
         x = planned.plan.x + scale * rng.standard_normal(planned.plan.x.shape)
@@ -60,9 +67,9 @@ def test_step_objective_is_the_task_cost_and_violation(planned):
         assert "cost_to_go" not in parts  # shrinking horizon: no terminal, no tube
 
 
-def test_full_horizon_shooting_reproduces_the_plan(planned):
+def test_full_horizon_shooting_reproduces_the_plan(planned, full_horizon):
     """NMPC with H = T solves the plan's own problem at every step: shooting = the plan."""
-    res = forward_shoot(_nmpc(planned, planned.problem.T))
+    res = forward_shoot(full_horizon)
     assert res.fallbacks == 0
     assert abs(res.cost / planned.plan.cost - 1.0) < 1e-8
     assert np.max(np.abs(res.x - planned.plan.x)) < 1e-4
