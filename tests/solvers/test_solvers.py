@@ -213,27 +213,43 @@ def stiff_sliding():
     return config, table_task(config), initial_guesses(config)
 
 
-def test_stiff_sliding_task_al_converges_to_a_kkt_point(stiff_sliding):
+@pytest.fixture(scope="module")
+def stiff_al(stiff_sliding):
+    """The AL's plan of the stiff task from the straight line."""
+    _, problem, guesses = stiff_sliding
+    return solve(problem, "al", guesses["straight_line"])
+
+
+def test_stiff_sliding_task_al_converges_to_a_kkt_point(stiff_sliding, stiff_al):
     """The KOMO active set chatters along the contact (every inner solve runs out of steps)
     while the outer loop still halves the violation: the AL must not give up (it used to
-    stop after 4 outer iterations with a false 'infeasible' diagnosis)."""
-    _, problem, guesses = stiff_sliding
-    plan = solve(problem, "al", guesses["straight_line"])
+    stop after 4 outer iterations with a false 'infeasible' diagnosis). IPOPT, from the same
+    start, finds the same optimum."""
+    from acmpc_lib.bench.ocp_peers import IpoptTableOCP, TableOCPSpec
+
+    config, problem, guesses = stiff_sliding
+    plan = stiff_al
     assert plan.info["converged"] and plan.kkt.scaled_max <= 1e-9
     kkt = kkt_residuals(problem, plan.x, plan.lam, plan.kappa)
     assert kkt.scaled_max <= 1e-9 and kkt.primal <= 1e-9
     assert np.all(plan.lam >= 0)
-    assert plan.cost == pytest.approx(45001.0357, rel=1e-7)  # the pre-rewrite optimum
+    x_ipopt, _, status = IpoptTableOCP(TableOCPSpec.from_task(config)).solve(
+        guesses["straight_line"])
+    assert status == "Solve_Succeeded", status
+    assert problem.constraint_violation(x_ipopt) <= 1e-8
+    assert plan.cost == pytest.approx(problem.cost(x_ipopt), rel=1e-9)
+    assert np.max(np.abs(plan.x - x_ipopt)) < 1e-4
     assert (plan.mu, plan.nu) == (1e6, 1e6)
 
 
-def test_stiff_sliding_task_generate_trajectory(stiff_sliding):
+def test_stiff_sliding_task_generate_trajectory(stiff_sliding, stiff_al):
+    """The multistart's best start on the stiff task is the straight line's optimum."""
     from acmpc_lib.tasks.sliding import KKT_TOLERANCE, generate_trajectory
 
     config, problem, _ = stiff_sliding
     res = generate_trajectory(config)
     assert res.optimum == "elbow-down"
-    assert res.plan.cost == pytest.approx(45001.0357, rel=1e-7)
+    assert res.plan.cost == pytest.approx(stiff_al.cost, rel=1e-9)
     kkt = kkt_residuals(problem, res.plan.x, res.plan.lam, res.plan.kappa)
     assert kkt.scaled_max <= KKT_TOLERANCE
 
