@@ -76,7 +76,8 @@ def test_bad_arguments_raise_library_errors(plan_result):
 
 XIS = (0.0, 0.01, 0.025, 0.1)
 #: the horizons of the grid XIS x {0, 1} that chapter 6 does not shoot. Its cells 4-5 assert
-#: the same property (relative excess < 1e-6, no fallback, |x - x*| < 1e-4, feasible) for rho = 0,
+#: the same property on the default back-end (relative excess < 1e-6, no fallback,
+#: |x - x*| < 1e-4, feasible) for rho = 0,
 #: xi = 0, 0.025, 0.1 and the horizons HORIZON_GRID (all 50 with FULL = True); executing those
 #: here as well was the same check twice. Every horizon matters: the projection of an
 #: indefinite V_tau shows only at the horizons H = tau - t that end on it.
@@ -100,17 +101,20 @@ def plans():
 def test_shooting_reproduces_the_direct_optimum_at_every_horizon(plans, xi, rho, Hs):
     """The plan is a fixed point of every step QP, also where V_{t+H} is indefinite and had
     to be projected (re-centred at the plan): shooting with H = 1 .. 50 reproduces the
-    direct optimum (to the interior-point solver's precision)."""
+    direct optimum. A property of the step QPs, checked with the active-set solver DAQP
+    (exact up to round-off, 2.5 times as fast here), so to the plan's own precision: 1e-8
+    in relative cost and 1e-6 rad (the plan's KKT residual is 1e-8). Chapter 6 shoots the
+    grid's horizons on the default interior-point back-end (to 1e-6 and 1e-4 rad there)."""
     from acmpc_lib.mpc.cost_to_go import build_cost_to_go
 
     res = plans[xi]
     ctg = build_cost_to_go(res.problem, res.plan)
     assert any(ctg.eigvals(t)[0] < 0 for t in range(ctg.T)), "needs a projected V_t"
-    curve = shoot_task(res, Hs, rho=rho)
+    curve = shoot_task(res, Hs, rho=rho, backend="qpsolvers", solver="daqp")
     assert list(curve.Hs) == list(Hs)
-    assert np.max(np.abs(curve.relative_excess)) < 1e-6, curve.relative_excess
+    assert np.max(np.abs(curve.relative_excess)) < 1e-8, curve.relative_excess
     dx = [np.max(np.abs(r.x - res.plan.x)) for r in curve.sweep.results]
-    assert max(dx) < 1e-4, dx
+    assert max(dx) < 1e-6, dx
     assert np.all(curve.feasible()) and not np.any(curve.fallbacks)
 
 
