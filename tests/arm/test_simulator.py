@@ -372,6 +372,29 @@ def test_one_period_is_reset_then_a_noise_free_step_bit_for_bit(contact):
     assert np.array_equal(sim.log.q, twin.log.q) and sim.t == twin.t
 
 
+def test_the_free_motion_fast_path_is_the_substep_loop_bit_for_bit():
+    """Without table and disturbance the two-link period runs written out
+    (``_free_period_two_link``); recording the substeps takes the general loop of ``_rk4``
+    and ``_rhs``. Both give the same numbers to the last bit, and the same error, at the same
+    substep, when the arm leaves the physical bounds."""
+    from acmpc_lib.errors import SimulationDivergedError
+
+    rng = np.random.default_rng(11)
+    fast, loop = Simulator(ARM), Simulator(ARM, record_substeps=True)
+    cases = [(rng.uniform(-3, 3, 2), rng.normal(0.0, 5.0, 2), rng.normal(0.0, 300.0, 2))
+             for _ in range(200)] + _period_cases()
+    for q, dq, u in cases:
+        expected = loop.reset(q, dq).make_step(u)
+        got = fast.one_period(q, dq, u)
+        assert all(np.array_equal(a, b) for a, b in zip(got, expected, strict=True)), (q, dq, u)
+    for u in ([3e5, 3e5], [1e9, 0.0]):
+        with pytest.raises(SimulationDivergedError) as slow_err:
+            loop.reset([1.0, 0.5], [0, 0]).make_step(np.array(u))
+        with pytest.raises(SimulationDivergedError) as fast_err:
+            fast.one_period([1.0, 0.5], [0, 0], u)
+        assert str(fast_err.value) == str(slow_err.value)
+
+
 def test_one_period_on_any_arm_and_its_errors():
     """The generic path (not the two-link fast path) agrees too; bad inputs are named."""
     from acmpc_lib.arm.pinocchio_arm import course_robot
