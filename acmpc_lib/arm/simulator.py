@@ -580,7 +580,8 @@ class Simulator:
         h = self.tau / self.substeps
         if (fine is None and self._fast and self._table is None
                 and self.disturbance is None):  # the seam's free-motion map (two-link)
-            new = _free_period_two_link(self._c, s, h, self.substeps, applied[0], applied[1])
+            u1, u2 = applied[0], applied[1]  # two-link only
+            new = _free_period_two_link(self._c, s, h, self.substeps, u1, u2)
             if new is not None:
                 return new, contact
             # out of bounds somewhere: the substep loop below finds where, and says why
