@@ -34,7 +34,7 @@ def _alive(pid: int) -> bool:
     ("exits", ("import os\nos._exit(3)",), "kernel died"),
 ])
 def test_the_kernel_is_gone_afterwards(kind, sources, status, tmp_path):
-    run = execute_notebook(_nb(*sources), tmp_path, timeout=3)
+    run = execute_notebook(_nb(*sources), tmp_path, timeout=1.5)  # the endless loop burns it
     assert run.status == status, (kind, run.detail)
     assert run.kernel_pid is not None, kind
     # reaped, not a zombie: the pid no longer exists
