@@ -178,10 +178,8 @@ class ClarabelWorkspace:
 
     def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                ) -> np.ndarray:
-        s = self.structure
-        parts = s.assemble(values, q_lin, extra, self.slack_weight, self.slack_quadratic)
-        rc = s.entry_values(values, "cost")[1]
-        return np.concatenate([parts["q"], parts["b"], parts["h"], rc, [extra]])
+        q, h, b, rc = self.structure.vectors(values, q_lin, self.slack_weight)
+        return np.concatenate([q, b, h, rc, [extra]])
 
     def solve_vector(self, u: np.ndarray) -> RawSolution:
         t0 = time.perf_counter()
@@ -276,11 +274,9 @@ class DaqpWorkspace:
 
     def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                ) -> np.ndarray:
-        s = self.structure
-        parts = s.assemble(values, q_lin, extra, self.slack_weight, self.slack_quadratic)
-        bu, bl = self._bounds(parts["h"][:self._mg], parts["b"])
-        rc = s.entry_values(values, "cost")[1]
-        return np.concatenate([parts["q"], bu, bl, rc, [extra]])
+        q, h, b, rc = self.structure.vectors(values, q_lin, self.slack_weight)
+        bu, bl = self._bounds(h[:self._mg], b)
+        return np.concatenate([q, bu, bl, rc, [extra]])
 
     def _solve(self, H: np.ndarray, f: np.ndarray, constant: float, t0: float
                ) -> RawSolution:
@@ -360,10 +356,8 @@ class QpsolversWorkspace:
 
     def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                ) -> np.ndarray:
-        s = self.structure
-        parts = s.assemble(values, q_lin, extra, self.slack_weight, self.slack_quadratic)
-        rc = s.entry_values(values, "cost")[1]
-        return np.concatenate([parts["q"], parts["h"], parts["b"], rc, [extra]])
+        q, h, b, rc = self.structure.vectors(values, q_lin, self.slack_weight)
+        return np.concatenate([q, h, b, rc, [extra]])
 
     def _solve(self, problem: qpsolvers.Problem, constant: float) -> RawSolution:
         import qpsolvers

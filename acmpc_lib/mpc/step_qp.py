@@ -274,22 +274,46 @@ class StepStructure:
         Returns ``P_entries`` (values for :attr:`P_full`), ``q``, ``G_entries``, ``h``,
         ``A_entries``, ``b`` and ``constant``.
         """
-        nx, ns = self.n_x, self.n_slack
+        ns = self.n_slack
         rv, rc = self.entry_values(values, "cost")
         p_entries = np.concatenate([2.0 * rv[self.pair_a] * rv[self.pair_b],
                                     np.full(ns, 2.0 * slack_quadratic)])
-        q = np.empty(self.n_y)
-        rows = self.entry_rows["cost"]
-        q[:nx] = 2.0 * np.bincount(self.entry_cols["cost"], weights=rv * rc[rows],
-                                   minlength=nx) + q_lin
-        q[nx:] = slack_weight
         gv, gc = self.entry_values(values, "ineq")
         av, ac = self.entry_values(values, "eq")
-        return {"P_entries": p_entries, "q": q,
+        return {"P_entries": p_entries, "q": self._q(rv, rc, q_lin, slack_weight),
                 "G_entries": np.concatenate([gv, self._slack_g_values]),
                 "h": np.concatenate([-gc, np.zeros(ns)]),
                 "A_entries": np.concatenate([av, self._slack_a_values]), "b": -ac,
                 "constant": float(rc @ rc) + float(constant)}
+
+    def _q(self, rv: np.ndarray, rc: np.ndarray, q_lin: np.ndarray, slack_weight: float
+           ) -> np.ndarray:
+        """The linear objective ``(n_y,)``: ``2 J^T c + q_lin`` on ``x``, the slack weight on
+        the slacks."""
+        nx, rows = self.n_x, self.entry_rows["cost"]
+        q = np.empty(self.n_y)
+        q[:nx] = 2.0 * np.bincount(self.entry_cols["cost"], weights=rv * rc[rows],
+                                   minlength=nx) + q_lin
+        q[nx:] = slack_weight
+        return q
+
+    def vectors(self, values: list[BlockValues], q_lin: np.ndarray, slack_weight: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, h, b, rc)`` of :meth:`assemble` (``rc``: the cost residual offsets) without
+        the matrix entries: the same numbers, for the back-ends' ``vector``, which a
+        controller evaluates ``k n + 1`` times per step at set-up (its prefix map)."""
+        rv, rc = self.entry_values(values, "cost")
+        gc = self._offsets(values, "ineq")
+        ac = self._offsets(values, "eq")
+        h = np.concatenate([-gc, np.zeros(self.n_slack)])
+        return self._q(rv, rc, q_lin, slack_weight), h, -ac, rc
+
+    def _offsets(self, values: list[BlockValues], kind: str) -> np.ndarray:
+        """The offsets ``c`` of :meth:`entry_values` alone."""
+        idx = self.kind_blocks[kind]
+        if not idx:
+            return np.zeros(0)
+        return np.concatenate([values[i].c.ravel() for i in idx])
 
     def step_qp(self, parts: dict[str, np.ndarray]) -> StepQP:
         """The :class:`StepQP` from :meth:`assemble`'s output."""
