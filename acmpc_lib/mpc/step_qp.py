@@ -262,8 +262,7 @@ class StepStructure:
         if not idx:
             return np.zeros(0), np.zeros(0)
         J = np.concatenate([values[i].J.ravel() for i in idx])
-        c = np.concatenate([values[i].c.ravel() for i in idx])
-        return J[self.kind_mask[kind]], c
+        return J[self.kind_mask[kind]], self._offsets(values, kind)
 
     def assemble(self, values: list[BlockValues], q_lin: np.ndarray, constant: float,
                  slack_weight: float, slack_quadratic: float) -> dict[str, np.ndarray]:
@@ -274,28 +273,16 @@ class StepStructure:
         Returns ``P_entries`` (values for :attr:`P_full`), ``q``, ``G_entries``, ``h``,
         ``A_entries``, ``b`` and ``constant``.
         """
-        ns = self.n_slack
         rv, rc = self.entry_values(values, "cost")
-        p_entries = np.concatenate([2.0 * rv[self.pair_a] * rv[self.pair_b],
-                                    np.full(ns, 2.0 * slack_quadratic)])
         gv, gc = self.entry_values(values, "ineq")
         av, ac = self.entry_values(values, "eq")
-        return {"P_entries": p_entries, "q": self._q(rv, rc, q_lin, slack_weight),
-                "G_entries": np.concatenate([gv, self._slack_g_values]),
-                "h": np.concatenate([-gc, np.zeros(ns)]),
-                "A_entries": np.concatenate([av, self._slack_a_values]), "b": -ac,
+        q, h, b = self._vectors(rv, rc, gc, ac, q_lin, slack_weight)
+        p_entries = np.concatenate([2.0 * rv[self.pair_a] * rv[self.pair_b],
+                                    np.full(self.n_slack, 2.0 * slack_quadratic)])
+        return {"P_entries": p_entries, "q": q,
+                "G_entries": np.concatenate([gv, self._slack_g_values]), "h": h,
+                "A_entries": np.concatenate([av, self._slack_a_values]), "b": b,
                 "constant": float(rc @ rc) + float(constant)}
-
-    def _q(self, rv: np.ndarray, rc: np.ndarray, q_lin: np.ndarray, slack_weight: float
-           ) -> np.ndarray:
-        """The linear objective ``(n_y,)``: ``2 J^T c + q_lin`` on ``x``, the slack weight on
-        the slacks."""
-        nx, rows = self.n_x, self.entry_rows["cost"]
-        q = np.empty(self.n_y)
-        q[:nx] = 2.0 * np.bincount(self.entry_cols["cost"], weights=rv * rc[rows],
-                                   minlength=nx) + q_lin
-        q[nx:] = slack_weight
-        return q
 
     def vectors(self, values: list[BlockValues], q_lin: np.ndarray, slack_weight: float
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -303,13 +290,25 @@ class StepStructure:
         the matrix entries: the same numbers, for the back-ends' ``vector``, which a
         controller evaluates ``k n + 1`` times per step at set-up (its prefix map)."""
         rv, rc = self.entry_values(values, "cost")
-        gc = self._offsets(values, "ineq")
-        ac = self._offsets(values, "eq")
-        h = np.concatenate([-gc, np.zeros(self.n_slack)])
-        return self._q(rv, rc, q_lin, slack_weight), h, -ac, rc
+        q, h, b = self._vectors(rv, rc, self._offsets(values, "ineq"),
+                                self._offsets(values, "eq"), q_lin, slack_weight)
+        return q, h, b, rc
+
+    def _vectors(self, rv: np.ndarray, rc: np.ndarray, gc: np.ndarray, ac: np.ndarray,
+                 q_lin: np.ndarray, slack_weight: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``q`` ``(n_y,)`` (``2 J^T c + q_lin`` on ``x``, the slack weight on the slacks),
+        ``h = [-c_g; 0]`` and ``b = -c_h`` from the entries and offsets of the blocks."""
+        nx, rows = self.n_x, self.entry_rows["cost"]
+        q = np.empty(self.n_y)
+        q[:nx] = 2.0 * np.bincount(self.entry_cols["cost"], weights=rv * rc[rows],
+                                   minlength=nx) + q_lin
+        q[nx:] = slack_weight
+        return q, np.concatenate([-gc, np.zeros(self.n_slack)]), -ac
 
     def _offsets(self, values: list[BlockValues], kind: str) -> np.ndarray:
-        """The offsets ``c`` of :meth:`entry_values` alone."""
+        """The concatenated offsets ``c`` of all blocks of one kind (:meth:`entry_values`'
+        second part)."""
         idx = self.kind_blocks[kind]
         if not idx:
             return np.zeros(0)
