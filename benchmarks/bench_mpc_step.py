@@ -157,6 +157,11 @@ def quick_step_benchmark(horizons=(1, 10, 50), repeats: int = 1, config=None
             "solvers_ms": {"daqp": [r["fast"]["median_ms"] for r in rows],
                            **{s: [r["qpsolvers"][s]["median_ms"] for r in rows]
                               for s in solvers}},
+            # steps along the plan whose solver gave no usable answer (the controller's
+            # counted fallback answered; its time is in the median above)
+            "solvers_fallbacks": {"daqp": [r["fast"]["fallbacks"] for r in rows],
+                                  **{s: [r["qpsolvers"][s]["fallbacks"] for r in rows]
+                                     for s in solvers}},
             "loadavg": res["machine_after"]["loadavg"]}
 
 

@@ -19,6 +19,7 @@ a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
                      "kkt_scaled": {...}, ...},   # null entries: peer not installed
      "step": {"H": [...], "cvxpy_ms": [...], "clarabel_bare_ms": [...], "fast_ms": [...],
               "fast_solver": str, "solvers_ms": {NAME: [...]},
+              "solvers_fallbacks": {NAME: [...]},  # steps the solver did not answer
               "cvxpy_to_bare_clarabel": [...], "fast_to_bare_daqp": [...], ...},  # ratios
      "sweep_s": float,                      # shooting sweep H = 1..50 at one xi
      "closed_loop_realtime_factor": float,  # scenario 1, H = 10: 0.5 s / wall time
@@ -368,6 +369,12 @@ def format_text(result: dict[str, Any]) -> None:
             if vals:
                 print(f"  {name:8s} " + " ".join("    n/a" if v is None else f"{v:7.2f}"
                                                  for v in vals))
+        for name, counts in step.get("solvers_fallbacks", {}).items():
+            if any(counts):
+                print(f"  {name}: no usable answer at " + ", ".join(
+                    f"{c} of the steps at H = {h}" for h, c in zip(step["H"], counts,
+                                                                   strict=True) if c)
+                      + " (the controller's fallback answered; its time is in the row)")
         for key, label in (("cvxpy_to_bare_clarabel", "cvxpy step / bare Clarabel"),
                            ("fast_to_bare_daqp", "DAQP step / bare daqp.solve")):
             if step.get(key):

@@ -123,12 +123,27 @@ def test_bench_step_ratios_are_each_path_against_its_bare_solver(capsys):
 
 # ------------------------------------------------------------------ --robot (issue 27.6)
 def test_bench_step_on_another_robot(capsys):
-    """``--robot``: the step timing runs on that arm's task and the JSON says which arm."""
-    out = _run(capsys, "--only", "step", "--horizons", "1", "--robot", "three-link-planar")
+    """``--robot``: the step timing runs on that arm's task and the JSON says which arm. A
+    solver that gives no usable answer at a step is warned about and counted in
+    ``solvers_fallbacks`` (on this arm ProxQP fails the last step's QP, which PIQP, OSQP,
+    DAQP and Clarabel solve)."""
+    import re
+    import warnings
+
+    from acmpc_lib.errors import FallbackWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = _run(capsys, "--only", "step", "--horizons", "1", "--robot", "three-link-planar")
     assert out["robot"] == "three-link-planar" and out["n_joints"] == 3
     step = out["step"]
     assert step["H"] == [1]
     assert all(v > 0 for v in step["cvxpy_ms"] + step["fast_ms"] + step["clarabel_bare_ms"])
+    assert set(step["solvers_fallbacks"]) == set(step["solvers_ms"])
+    warned = {m.group(1) for w in caught if issubclass(w.category, FallbackWarning)
+              for m in [re.search(r"backend=qpsolvers/(\w+)", str(w.message))] if m}
+    counted = {name for name, counts in step["solvers_fallbacks"].items() if any(counts)}
+    assert warned == counted  # every warned fallback is counted, and every count warned
 
 
 def test_offline_comparison_on_another_robot_runs_ipopt_and_all_reach_one_optimum():
