@@ -632,57 +632,44 @@ def _free_period_two_link(c: tuple[float, ...], s: list[float], h: float, subste
     """``substeps`` RK4 steps of size ``h`` [s] of the two-link arm in free motion (no table,
     no disturbance) from the state ``s = [q1, q2, dq1, dq2]`` under the held torque
     ``(u1, u2)`` [N m]; ``c``: :meth:`Simulator.setup`'s constants ``(A, B, C, g P1, g P2,
-    ...)``. :meth:`Simulator._rk4` with :meth:`Simulator._rhs` written out in each of its
-    four stages: the same operations in the same order, so the same numbers bit for bit
-    (``tests/arm/test_simulator.py``), in about half the time (no calls, no attribute look-ups
-    per stage). The seam's smooth mode evaluates this map about nine times per control step.
-    ``None`` when a substep leaves the physical bounds (or the arithmetic fails): the caller's
-    substep loop then finds where and raises the explaining error."""
+    ...)``. :meth:`Simulator._rk4` with :meth:`Simulator._rhs` inlined in its stage loop: the
+    same operations in the same order, so the same numbers bit for bit
+    (``tests/arm/test_simulator.py``), in about 0.7 times the time (no call and no attribute
+    look-up per stage). The seam's smooth mode evaluates this map about nine times per control
+    step. ``None`` when a substep leaves the physical bounds (or the arithmetic fails): the
+    caller's substep loop then finds where and raises the explaining error."""
     A, B, C, G1, G2 = c[:5]
     sin, cos, isfinite = math.sin, math.cos, math.isfinite
     AB, C2 = A + B, 2.0 * C
     q1, q2, d1, d2 = s
     hh, s6 = 0.5 * h, h / 6.0
+    # after stage k: the next stage's point is (q + step dq_k, dq + step a_k), and RK4 weighs
+    # the next stage by w (dq_1 .. dq_4 and a_1 .. a_4 with weights 1, 2, 2, 1)
+    after = ((hh, 2.0), (hh, 2.0), (h, 1.0))
     try:
         for _ in range(substeps):
-            # stage 1 at (q, dq)
-            c2, hs, sb = cos(q2), C * sin(q2), sin(q1 + q2)
-            r1 = u1 + hs * (2.0 * d1 * d2 + d2 * d2) - G1 * sin(q1) - G2 * sb
-            r2 = u2 - hs * d1 * d1 - G2 * sb
-            m11, m12 = AB + C2 * c2, B + C * c2
-            det = m11 * B - m12 * m12
-            a1, a2 = (B * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
-            v1, v2 = d1 + hh * a1, d2 + hh * a2
-            # stage 2 at (q + h/2 dq, v)
-            x1, x2 = q1 + hh * d1, q2 + hh * d2
-            c2, hs, sb = cos(x2), C * sin(x2), sin(x1 + x2)
-            r1 = u1 + hs * (2.0 * v1 * v2 + v2 * v2) - G1 * sin(x1) - G2 * sb
-            r2 = u2 - hs * v1 * v1 - G2 * sb
-            m11, m12 = AB + C2 * c2, B + C * c2
-            det = m11 * B - m12 * m12
-            b1, b2 = (B * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
-            w1, w2 = d1 + hh * b1, d2 + hh * b2
-            # stage 3 at (q + h/2 v, w)
-            x1, x2 = q1 + hh * v1, q2 + hh * v2
-            c2, hs, sb = cos(x2), C * sin(x2), sin(x1 + x2)
-            r1 = u1 + hs * (2.0 * w1 * w2 + w2 * w2) - G1 * sin(x1) - G2 * sb
-            r2 = u2 - hs * w1 * w1 - G2 * sb
-            m11, m12 = AB + C2 * c2, B + C * c2
-            det = m11 * B - m12 * m12
-            e1, e2 = (B * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
-            z1, z2 = d1 + h * e1, d2 + h * e2
-            # stage 4 at (q + h w, z)
-            x1, x2 = q1 + h * w1, q2 + h * w2
-            c2, hs, sb = cos(x2), C * sin(x2), sin(x1 + x2)
-            r1 = u1 + hs * (2.0 * z1 * z2 + z2 * z2) - G1 * sin(x1) - G2 * sb
-            r2 = u2 - hs * z1 * z1 - G2 * sb
-            m11, m12 = AB + C2 * c2, B + C * c2
-            det = m11 * B - m12 * m12
-            f1, f2 = (B * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
-            q1, q2 = (q1 + s6 * (d1 + 2.0 * v1 + 2.0 * w1 + z1),
-                      q2 + s6 * (d2 + 2.0 * v2 + 2.0 * w2 + z2))
-            d1, d2 = (d1 + s6 * (a1 + 2.0 * b1 + 2.0 * e1 + f1),
-                      d2 + s6 * (a2 + 2.0 * b2 + 2.0 * e2 + f2))
+            x1, x2, v1, v2 = q1, q2, d1, d2
+            sq1, sq2 = d1, d2
+            for k in range(4):
+                # the accelerations at (x, v): Simulator._rhs's arithmetic, free motion
+                c2, hs, sb = cos(x2), C * sin(x2), sin(x1 + x2)
+                r1 = u1 + hs * (2.0 * v1 * v2 + v2 * v2) - G1 * sin(x1) - G2 * sb
+                r2 = u2 - hs * v1 * v1 - G2 * sb
+                m11, m12 = AB + C2 * c2, B + C * c2
+                det = m11 * B - m12 * m12
+                a1, a2 = (B * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+                if k == 0:
+                    sd1, sd2 = a1, a2
+                else:
+                    w = after[k - 1][1]
+                    sd1, sd2 = sd1 + w * a1, sd2 + w * a2
+                if k < 3:
+                    step, w = after[k]
+                    x1, x2 = q1 + step * v1, q2 + step * v2
+                    v1, v2 = d1 + step * a1, d2 + step * a2
+                    sq1, sq2 = sq1 + w * v1, sq2 + w * v2
+            q1, q2 = q1 + s6 * sq1, q2 + s6 * sq2
+            d1, d2 = d1 + s6 * sd1, d2 + s6 * sd2
             # the bounds of Simulator._period after every substep (NaN fails them all)
             if not (abs(d1) <= DQ_MAX and abs(d2) <= DQ_MAX and isfinite(q1)
                     and isfinite(q2)):
