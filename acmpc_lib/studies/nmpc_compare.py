@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from acmpc_lib.errors import ProblemDefinitionError
-from acmpc_lib.mpc import ACMPC, MPCConfig
+from acmpc_lib.mpc import ACMPC, CompiledSteps, MPCConfig
 from acmpc_lib.mpc.nmpc import NMPC, NMPCOptions, sliding_symbolic
 from acmpc_lib.studies.scenarios import (
     ClosedLoopResult,
@@ -138,6 +138,7 @@ def compare_controllers(scenarios: Sequence[int] = (2, 3),
     rows: list[ComparisonRow] = []
     runs: dict[tuple[int, str, int], list[ClosedLoopResult]] = {}
     planned = None
+    compiled = CompiledSteps()  # the cvxpy family's step problems, compiled once for both scenarios
     for sc in scenarios:
         base = scenario_config(sc, **overrides)
         for fam in families:
@@ -146,7 +147,7 @@ def compare_controllers(scenarios: Sequence[int] = (2, 3),
             if planned is None or float(planned.task.config.xi) != float(cfg.xi):
                 planned = planned_task(cfg.xi)  # one plan for every scenario and family
             res = run_scenario(sc, names, cfg, seed=seed, seeds=seeds, n_jobs=n_jobs,
-                               planned=planned)
+                               planned=planned, compiled=compiled)
             for name, H in names.items():
                 rs, ms = res.runs[name], res.metrics[name]
                 runs[(sc, fam, H)] = rs

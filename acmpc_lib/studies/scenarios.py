@@ -666,7 +666,7 @@ def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: li
 def run_scenario(scenario: int, controllers: dict[str, int | None], config: ScenarioConfig,
                  *, seed: int = 0, seeds: int = 1, n_jobs: int | None = None,
                  scheduler: Any = None, connect_timeout_s: float | None = None,
-                 planned: PlannedTask | None = None) -> ScenarioRun:
+                 planned: PlannedTask | None = None, compiled: Any = None) -> ScenarioRun:
     """Run every controller for seeds ``seed .. seed + seeds - 1``.
 
     ``controllers``: ``{name: horizon or None}``. With ``n_jobs > 1`` (default: one job
@@ -680,7 +680,18 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     ``planned``: the offline part to run on (:func:`plan_task`: another arm or task; it is
     sent to the workers); default a new :func:`planned_task` of ``config.xi`` (the two-link
     task). Its ``xi`` must be ``config.xi``.
+
+    ``compiled``: a :class:`~acmpc_lib.mpc.CompiledSteps` the caller owns and passes to
+    several runs (the cvxpy back-end: each step structure compiled once for all of them,
+    results unchanged); used when the runs stay in this process (``n_jobs = 1``, no
+    ``scheduler``), where parallel workers compile their own. Default: one for this run.
     """
+    from acmpc_lib.mpc import CompiledSteps
+
+    if compiled is not None and not isinstance(compiled, CompiledSteps):
+        raise ProblemDefinitionError(
+            f"compiled must be a CompiledSteps, got {type(compiled).__name__}.",
+            term="compiled", hint="compiled=CompiledSteps(), owned by the caller.")
     if int(seeds) < 1:
         raise ProblemDefinitionError(f"need at least one seed, got {seeds}.", term="seeds")
     seed_list = [int(seed) + i for i in range(int(seeds))]
@@ -702,12 +713,14 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
             part = seed_list[c::chunks]
             if part:
                 jobs.append((name, horizon, part))
-    from acmpc_lib.mpc import CompiledSteps
     from acmpc_lib.studies.sweep import run_jobs
 
     # cvxpy: one cache of compiled step problems for the run's controllers (bit-identical
-    # results; in one process they compile each structure once)
-    compiled = CompiledSteps() if config.backend == "cvxpy" else None
+    # results; in one process they compile each structure once); the caller's if it stays here
+    if config.backend != "cvxpy":
+        compiled = None
+    elif compiled is None or int(n_jobs) != 1 or scheduler is not None:
+        compiled = CompiledSteps()
     outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, planned, compiled)
                                  for name, h, part in jobs],
                     n_jobs=n_jobs, scheduler=scheduler,

@@ -166,6 +166,27 @@ def test_parallel_runs_match_sequential_ones(planned):
         np.testing.assert_allclose(r_seq.q, r_par.q, atol=1e-12)
 
 
+def test_a_callers_compiled_steps_serve_several_runs_and_change_nothing(planned):
+    """The cvxpy back-end with one caller-owned CompiledSteps for two scenarios: the second
+    compiles nothing new, and its run is bit for bit the one that compiles its own."""
+    from acmpc_lib.errors import ProblemDefinitionError
+    from acmpc_lib.mpc import CompiledSteps
+
+    names = {"acmpc_h2": 2}
+    cache = CompiledSteps()
+    run_scenario(1, names, scenario_config(1, backend="cvxpy", noise_sigma=0.0), n_jobs=1,
+                 planned=planned, compiled=cache)
+    compiled_once = len(cache.problems)
+    cfg3 = scenario_config(3, backend="cvxpy", noise_sigma=0.0)
+    shared = run_scenario(3, names, cfg3, n_jobs=1, planned=planned, compiled=cache)
+    assert compiled_once > 0 and len(cache.problems) == compiled_once
+    own = run_scenario(3, names, cfg3, n_jobs=1, planned=planned)
+    np.testing.assert_array_equal(shared.runs["acmpc_h2"][0].u, own.runs["acmpc_h2"][0].u)
+    with pytest.raises(ProblemDefinitionError, match="compiled must be a CompiledSteps"):
+        run_scenario(1, names, scenario_config(1, backend="cvxpy"), n_jobs=1, planned=planned,
+                     compiled={})
+
+
 def test_cli_json_shape_one_and_several_seeds(capsys):
     assert main(["scenario", "3", "--json", "--controllers", "pid,aclqr", "--jobs", "1"]) == 0
     out = json.loads(capsys.readouterr().out)
