@@ -87,19 +87,6 @@ OWN_SCOPE = (
 )
 
 
-def pytest_xdist_auto_num_workers(config) -> int:
-    """``-n auto``: one worker more than the cores this process may use. A worker waits while
-    a chapter's kernel, a CLI subprocess, the grader's children or the browser compute, or
-    while a test sleeps towards a deadline it checks; with one worker per core the cores were
-    idle 6 % of a whole run (``/proc/stat``), with one more 0.7 %, and the run took 5 % less
-    (interleaved runs on 2 cores: 209.7 and 233.8 s against 199.1 and 218.4 s)."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        cores = os.cpu_count() or 1
-    return cores + 1
-
-
 def pytest_xdist_make_scheduler(config, log):
     if config.getoption("dist") != "loadfile":
         return None  # another --dist asked for on the command line: xdist's own
