@@ -107,26 +107,27 @@ def test_scenario_repeats_are_bit_identical_in_one_process_and_across_jobs():
     assert _same_bits(_without_timing(once), _without_timing(jobs2))
 
 
-# longer than the suite's 120 s: two fresh processes each import the library, plan the task and
-# run two seeds of scenario 1 (about 10 s each on an idle machine, over 50 s on a loaded one);
-# each has its own 140 s deadline
+# longer than the suite's 120 s: a fresh process imports the library, plans the task and runs
+# two seeds of scenario 1 (about 5 s on an idle machine, over 30 s on a loaded one), with its
+# own 140 s deadline
 @pytest.mark.timeout(300)
-def test_scenario_cli_gives_the_same_json_in_two_processes():
+def test_scenario_cli_gives_the_same_json_in_two_processes(capsys):
+    """The CLI's JSON in this worker (after whatever ran here before, --jobs 1) and in a fresh
+    process with its own hash seed (--jobs 2, two more processes): the same bits."""
     import json
     import os
     import subprocess
     import sys
 
-    cmd = [sys.executable, "-c", "import sys; from acmpc_lib.cli import main; sys.exit(main())",
-           "scenario", "1", "--H", "3", "--seeds", "2",
-           "--controllers", "acmpc", "--json"]
-    env = dict(os.environ)
-    outs = []
-    for jobs in ("1", "2"):
-        res = subprocess.run(cmd + ["--jobs", jobs], capture_output=True, text=True, env=env,
-                             timeout=140, check=True)
-        outs.append(json.loads(res.stdout))
-    assert _same_bits(_without_timing(outs[0]), _without_timing(outs[1]))
+    from acmpc_lib.cli import main
+
+    args = ["scenario", "1", "--H", "3", "--seeds", "2", "--controllers", "acmpc", "--json"]
+    assert main(args + ["--jobs", "1"]) == 0
+    here = json.loads(capsys.readouterr().out)
+    cmd = [sys.executable, "-c", "import sys; from acmpc_lib.cli import main; sys.exit(main())"]
+    res = subprocess.run(cmd + args + ["--jobs", "2"], capture_output=True, text=True,
+                         env=dict(os.environ), timeout=140, check=True)
+    assert _same_bits(_without_timing(here), _without_timing(json.loads(res.stdout)))
 
 
 # ------------------------------------------------ every network wait has a deadline (25.3)
