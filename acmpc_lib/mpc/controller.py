@@ -283,6 +283,16 @@ class CompiledSteps:
 
     problems: dict[tuple, Any] = field(default_factory=dict)
 
+    @staticmethod
+    def checked(value: Any) -> CompiledSteps | None:
+        """``value`` if it is ``None`` or a :class:`CompiledSteps` (a ``compiled=``
+        argument); anything else is a :class:`ProblemDefinitionError`."""
+        if value is not None and not isinstance(value, CompiledSteps):
+            raise ProblemDefinitionError(
+                f"compiled must be a CompiledSteps, got {type(value).__name__}.",
+                term="compiled", hint="compiled=CompiledSteps(), one per problem and process.")
+        return value
+
     def step(self, structure: StepStructure, extra_cost: Any, t: int) -> Any:
         """The compiled problem of ``structure`` with ``extra_cost`` (built on first use;
         ``t``: the first step that needs it, for the messages of a bad ``extra_cost``)."""
@@ -342,11 +352,7 @@ class ACMPC:
             raise ProblemDefinitionError(
                 f"shared_tail must be a SharedTail, got {type(shared_tail).__name__}.",
                 term="shared_tail", hint="shared_tail=SharedTail(), one per sweep.")
-        if compiled is not None and not isinstance(compiled, CompiledSteps):
-            raise ProblemDefinitionError(
-                f"compiled must be a CompiledSteps, got {type(compiled).__name__}.",
-                term="compiled", hint="compiled=CompiledSteps(), one per problem and process.")
-        self._compiled = compiled if compiled is not None else CompiledSteps()
+        self._compiled = CompiledSteps.checked(compiled) or CompiledSteps()
         self._shared = (shared_tail if shared_tail is not None
                         and shared_tail.joins(plan, cost_to_go, config) else None)
         self.T, self.k, self.n = problem.T, problem.k, problem.n

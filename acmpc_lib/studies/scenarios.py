@@ -688,10 +688,7 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     """
     from acmpc_lib.mpc import CompiledSteps
 
-    if compiled is not None and not isinstance(compiled, CompiledSteps):
-        raise ProblemDefinitionError(
-            f"compiled must be a CompiledSteps, got {type(compiled).__name__}.",
-            term="compiled", hint="compiled=CompiledSteps(), owned by the caller.")
+    compiled = CompiledSteps.checked(compiled)  # a bad value fails on every back-end
     if int(seeds) < 1:
         raise ProblemDefinitionError(f"need at least one seed, got {seeds}.", term="seeds")
     seed_list = [int(seed) + i for i in range(int(seeds))]
