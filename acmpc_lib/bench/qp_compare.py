@@ -19,7 +19,7 @@ factorisation included: what one MPC step pays when the QP changes every step).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import clarabel
 import numpy as np
@@ -76,7 +76,7 @@ class QPSolverRun:
     ----------
     solver: qpsolvers name, or ``"clarabel_bare"`` for Clarabel called directly.
     found: the solver reported success.
-    time_ms: median wall time of one solve [ms].
+    time_ms: median time of one solve [ms] on ``clock``.
     iterations: iterations the solver reports (``None`` when qpsolvers does not pass it on).
     x_error: ``||x - x_ref||_inf`` against the reference solution.
     primal_residual, dual_residual, duality_gap: KKT residuals of the answer.
@@ -206,11 +206,14 @@ def _objective(problem: qpsolvers.Problem, x: np.ndarray) -> float:
 
 
 def compare_qp_solvers(problem: Any, solvers: tuple[str, ...] = QP_SOLVERS, *,
-                       repeats: int = 5, x_ref: np.ndarray | None = None
-                       ) -> list[QPSolverRun]:
+                       repeats: int = 5, x_ref: np.ndarray | None = None,
+                       clock: Literal["wall", "cpu"] = "cpu") -> list[QPSolverRun]:
     """Solve ``problem`` with Clarabel directly and with each of ``solvers`` via qpsolvers.
 
-    ``x_ref`` defaults to Clarabel at :data:`REFERENCE_TOLERANCE` (not timed).
+    ``x_ref`` defaults to Clarabel at :data:`REFERENCE_TOLERANCE` (not timed). ``clock``:
+    the times are medians of ``repeats`` solves on this clock of
+    :func:`~acmpc_lib.bench.timing.measure`; the default ``"cpu"`` keeps the solvers' order
+    when other programs share the cores (a wall time then also holds the waits for a core).
 
     ``problem`` is a ``qpsolvers.Problem`` or a ``StepQP`` (see :func:`as_qp_problem`).
 
@@ -221,7 +224,8 @@ def compare_qp_solvers(problem: Any, solvers: tuple[str, ...] = QP_SOLVERS, *,
     if problem.P is None or problem.P.shape[0] == 0:
         raise ProblemDefinitionError("the QP has no variables.")
     tol = float(SOLVER_SETTINGS["clarabel"]["tol_gap_abs"])
-    timing = measure(lambda: solve_clarabel_bare(problem, tol=tol), repeats=repeats, warmup=1)
+    timing = measure(lambda: solve_clarabel_bare(problem, tol=tol), repeats=repeats, warmup=1,
+                     clock=clock)
     x_bare, iters_bare, _ = timing.result
     if x_ref is None:
         x_ref = solve_clarabel_bare(problem, tol=REFERENCE_TOLERANCE)[0]
@@ -241,7 +245,7 @@ def compare_qp_solvers(problem: Any, solvers: tuple[str, ...] = QP_SOLVERS, *,
         opts = SOLVER_SETTINGS.get(name, {})
         t = measure(lambda pb=pb, name=name, opts=opts:
                     qpsolvers.solve_problem(pb, solver=name, **opts),
-                    repeats=repeats, warmup=1)
+                    repeats=repeats, warmup=1, clock=clock)
         sol: qpsolvers.Solution = t.result
         found = bool(sol.found) and sol.x is not None
         x = sol.x if found else np.full_like(x_ref, np.nan)

@@ -153,6 +153,17 @@ def test_measure_counts_calls_and_ratio_handles_missing():
         measure(lambda: None, repeats=0)
 
 
+def test_the_cpu_clock_leaves_out_waiting_and_the_wall_clock_does_not():
+    import time
+
+    wall = measure(lambda: time.sleep(0.02), repeats=2, warmup=0)
+    cpu = measure(lambda: time.sleep(0.02), repeats=2, warmup=0, clock="cpu")
+    assert (wall.clock, cpu.clock) == ("wall", "cpu")
+    assert wall.min_s >= 0.02 and cpu.median_s < 0.01
+    with pytest.raises(ProblemDefinitionError, match="clock"):
+        measure(lambda: None, clock="sundial")
+
+
 def test_parse_junit_sums_cells_per_notebook():
     from pathlib import Path
 
