@@ -68,6 +68,11 @@ class NonConvexTermError(ACMPCError):
     """A user-written cvxpy term breaks the disciplined convex (DCP/DPP) rules."""
 
 
+class CompiledStoreWarning(UserWarning):
+    """A file of compiled step problems (:class:`acmpc_lib.mpc.store.CompiledStore`) could not
+    be used; the step was compiled again and the file replaced."""
+
+
 class FallbackWarning(UserWarning):
     """A solver step did not give a usable answer and a documented fallback answered.
 

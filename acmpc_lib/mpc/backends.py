@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import clarabel
@@ -478,6 +479,9 @@ class CvxpyStep:
                                - self.slack[mg + mh:])
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         self.compiled: CompiledMaps | None = None
+        #: where compiled maps are read and written (:class:`acmpc_lib.mpc.store.CompiledStore`,
+        #: set by :class:`~acmpc_lib.mpc.CompiledSteps` for steps without ``extra_cost``)
+        self.store: Any = None
 
     def set_values(self, values: list[BlockValues], q_lin: np.ndarray, slack_weight: float,
                    slack_quadratic: float) -> None:
@@ -494,9 +498,10 @@ class CvxpyStep:
         self.w2.value = float(np.sqrt(slack_quadratic))
 
     def compile(self) -> CompiledMaps:
-        """cvxpy's compiled parameter maps (Parameters must hold values)."""
+        """cvxpy's compiled parameter maps (Parameters must hold values); from and to
+        ``store`` when there is one."""
         if self.compiled is None:
-            self.compiled = CompiledMaps(self)
+            self.compiled = CompiledMaps(self) if self.store is None else self.store.maps(self)
         return self.compiled
 
     def solve_reference(self, constant: float, options: dict[str, Any]) -> RawSolution:
@@ -584,7 +589,82 @@ class CompiledMaps:
         self.slack_cols = None if step.slack is None else self._cols(prog, step.slack)
         self.y_cols = np.concatenate([self.x_cols] + ([] if self.slack_cols is None
                                                       else [self.slack_cols]))
-        self.reduction = Reduction(self, int(data["dims"].zero))
+        dims = data["dims"]
+        self.dims = (int(dims.zero), int(dims.nonneg), tuple(int(d) for d in dims.soc))
+        # only the cones of a step without a student's term (zero, nonneg, second-order)
+        # are written by arrays(); anything else is compiled in every process
+        self._other_cones = bool(dims.psd or dims.exp or dims.p3d or getattr(dims, "pnd", []))
+        names = [p.name() for p in step.problem.parameters()]
+        self._names = {p.id: p.name() for p in step.problem.parameters()} \
+            if len(set(names)) == len(names) else None
+        self.reduction = Reduction(self, int(dims.zero))
+
+    #: the arrays of :meth:`arrays` (besides the parameters' names and columns)
+    _ARRAYS = ("P_indices", "P_indptr", "A_indices", "A_indptr", "b_rows", "x_cols", "y_cols")
+    _SPARSE = ("RP", "RA_mat", "RA_b", "Q")
+    _SCALARS = ("n_var", "param_size", "constant_col", "m")
+
+    def arrays(self) -> dict[str, np.ndarray] | None:
+        """Everything the workspaces read, as plain arrays (for ``np.savez``; with
+        :meth:`from_arrays` the same maps in another process), or ``None`` when the maps
+        cannot be written that way (other cones than zero, nonnegative and second-order;
+        two Parameters of one name)."""
+        if self._other_cones or self._names is None:
+            return None
+        out = {name: np.asarray(getattr(self, name)) for name in self._ARRAYS}
+        for name in self._SPARSE:
+            mat = sp.csr_matrix(getattr(self, name))
+            out.update({f"{name}.data": mat.data, f"{name}.indices": mat.indices,
+                        f"{name}.indptr": mat.indptr, f"{name}.shape": np.array(mat.shape)})
+        out["scalars"] = np.array([getattr(self, name) for name in self._SCALARS], np.int64)
+        out["slack_cols"] = np.array([], np.int64) if self.slack_cols is None \
+            else np.asarray(self.slack_cols)
+        out["has_slack"] = np.array(self.slack_cols is not None)
+        out["dims"] = np.array([self.dims[0], self.dims[1], *self.dims[2]], np.int64)
+        ids = list(self.cols)
+        out["param_names"] = np.array([self._names[i] for i in ids])
+        out["param_cols"] = np.array([self.cols[i] for i in ids], np.int64).reshape(-1, 2)
+        return out
+
+    @classmethod
+    def from_arrays(cls, step: CvxpyStep, arrays: dict[str, np.ndarray]) -> CompiledMaps:
+        """The maps :meth:`arrays` wrote, for the Parameters of ``step`` (matched by name:
+        cvxpy's ids differ from one process to the next). Raises ``KeyError`` or
+        ``ValueError`` when ``arrays`` do not fit ``step``."""
+        from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import (
+            dims_to_solver_cones,
+        )
+
+        self = cls.__new__(cls)
+        for name in cls._ARRAYS:
+            setattr(self, name, np.asarray(arrays[name]))
+        for name in cls._SPARSE:
+            setattr(self, name, sp.csr_matrix(
+                (arrays[f"{name}.data"], arrays[f"{name}.indices"], arrays[f"{name}.indptr"]),
+                shape=tuple(int(v) for v in arrays[f"{name}.shape"])))
+        for name, value in zip(cls._SCALARS, arrays["scalars"], strict=True):
+            setattr(self, name, int(value))
+        self.slack_cols = np.asarray(arrays["slack_cols"]) if bool(arrays["has_slack"]) \
+            else None
+        d = [int(v) for v in arrays["dims"]]
+        self.dims = (d[0], d[1], tuple(d[2:]))
+        self.cones = dims_to_solver_cones(SimpleNamespace(
+            zero=d[0], nonneg=d[1], soc=list(d[2:]), psd=[], exp=0, p3d=[], pnd=[]))
+        self._other_cones = False
+        by_name = {p.name(): p for p in step.problem.parameters()}
+        names = [str(v) for v in arrays["param_names"]]
+        if sorted(names) != sorted(by_name) or len(by_name) != len(names):
+            raise KeyError("the saved maps belong to other Parameters")
+        self._names = {by_name[n].id: n for n in names}
+        self.cols = {by_name[n].id: (int(c), int(size))
+                     for n, (c, size) in zip(names, arrays["param_cols"], strict=True)}
+        for n, (_, size) in zip(names, arrays["param_cols"], strict=True):
+            if by_name[n].size != size:
+                raise ValueError(f"Parameter {n} has size {by_name[n].size}, saved {size}")
+        if self.x_cols.size != step.x.size or (self.slack_cols is None) != (step.slack is None):
+            raise ValueError("the saved maps belong to another step")
+        self.reduction = Reduction(self, self.dims[0])
+        return self
 
     @staticmethod
     def _cols(prog, var: cp.Variable) -> np.ndarray:
@@ -686,6 +766,45 @@ class Reduction:
         self.P_indptr = S.indptr.astype(np.int64)
         self._P_keys = np.repeat(np.arange(len(self.K)), np.diff(S.indptr)) * len(self.K) \
             + S.indices
+        self._plan(maps, pos_k, a_cols)
+
+    def _plan(self, maps: CompiledMaps, pos_k: np.ndarray, a_cols: np.ndarray) -> None:
+        """Index plans of :meth:`matrices` (structural: the patterns never change)."""
+        nk, a_idx = len(self.K), maps.A_indices
+        p_cols = np.repeat(np.arange(maps.n_var), np.diff(maps.P_indptr))
+        p_rows = maps.P_indices
+        # diag(P_EE): where each eliminated column's diagonal entry sits in P's data (or -1)
+        diag = np.full(maps.n_var, -1, dtype=np.int64)
+        on_diag = np.nonzero(p_rows == p_cols)[0]
+        diag[p_cols[on_diag]] = on_diag
+        self._pe_pos = diag[self.E]
+        # P_KK (upper): kept entries of P's upper data, straight into P''s data
+        kk = np.nonzero((pos_k[p_rows] >= 0) & (pos_k[p_cols] >= 0))[0]
+        self._pkk_src = kk
+        self._pkk_dst = np.searchsorted(self._P_keys, pos_k[p_cols[kk]] * nk
+                                        + pos_k[p_rows[kk]])
+        # M = -D^{-1} A_RK (CSR by eliminated row): A's entries in rows R, kept columns
+        pos_r = np.full(maps.m, -1, dtype=np.int64)
+        pos_r[self.R] = np.arange(len(self.R))
+        sel = np.nonzero((pos_r[a_idx] >= 0) & (pos_k[a_cols] >= 0))[0]
+        e_of, k_of = pos_r[a_idx[sel]], pos_k[a_cols[sel]]
+        order = np.lexsort((k_of, e_of))
+        self._m_src, self._m_row = sel[order], e_of[order]
+        self._m_indices = k_of[order].astype(np.int64)
+        self._m_indptr = np.concatenate([[0], np.cumsum(np.bincount(
+            self._m_row, minlength=len(self.E)))]).astype(np.int64)
+        # M^T diag(pe) M (upper): every pair a <= b of entries in one row of M
+        first, second = [], []
+        for e in range(len(self.E)):
+            lo, hi = self._m_indptr[e], self._m_indptr[e + 1]
+            i, j = np.triu_indices(hi - lo)
+            first.append(lo + i)
+            second.append(lo + j)
+        self._pair_a = np.concatenate(first + [np.zeros(0, np.int64)]).astype(np.int64)
+        self._pair_b = np.concatenate(second + [np.zeros(0, np.int64)]).astype(np.int64)
+        ka, kb = self._m_indices[self._pair_a], self._m_indices[self._pair_b]
+        self._pair_dst = np.searchsorted(self._P_keys, np.maximum(ka, kb) * nk
+                                         + np.minimum(ka, kb))
 
     @staticmethod
     def _full_P(maps: CompiledMaps, data: np.ndarray) -> sp.csc_matrix:
@@ -696,7 +815,24 @@ class Reduction:
 
     def matrices(self, maps: CompiledMaps, P_data: np.ndarray, A_data: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, sp.csr_matrix, np.ndarray]:
-        """Data of ``P'`` (upper, fixed pattern) and ``A'``; ``M`` and ``diag(P_EE)``."""
+        """Data of ``P'`` (upper, fixed pattern) and ``A'``; ``M`` and ``diag(P_EE)``.
+
+        Gathers and one weighted ``bincount`` on index plans made once per structure;
+        :meth:`matrices_reference` is the same in sparse matrix algebra (the test's twin).
+        """
+        pe = np.where(self._pe_pos >= 0, P_data[self._pe_pos], 0.0)
+        m_data = -A_data[self._m_src] / self.D[self._m_row]
+        M = sp.csr_matrix((m_data, self._m_indices, self._m_indptr),
+                          shape=(len(self.E), len(self.K)))
+        weights = pe[self._m_row[self._pair_a]] * m_data[self._pair_a] * m_data[self._pair_b]
+        data = np.bincount(self._pair_dst, weights=weights, minlength=len(self._P_keys))
+        data += np.bincount(self._pkk_dst, weights=P_data[self._pkk_src],
+                            minlength=len(self._P_keys))
+        return data, A_data[self.A_keep], M, pe
+
+    def matrices_reference(self, maps: CompiledMaps, P_data: np.ndarray, A_data: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray, sp.csr_matrix, np.ndarray]:
+        """:meth:`matrices` written as sparse matrix algebra (slower; for the tests)."""
         P = self._full_P(maps, P_data)
         A = sp.csc_matrix((A_data, maps.A_indices, maps.A_indptr), shape=(maps.m, maps.n_var))
         pe = P.diagonal()[self.E]
@@ -727,7 +863,8 @@ class CvxpyWorkspace:
                  options: dict[str, Any]) -> None:
         self.step = step
         self.slack_weight, self.slack_quadratic = slack_weight, slack_quadratic
-        step.set_values(values, q_lin, slack_weight, slack_quadratic)
+        if step.compiled is None:  # cvxpy compiles with the Parameters' values
+            step.set_values(values, q_lin, slack_weight, slack_quadratic)
         maps = self.maps = step.compile()
         red = self.reduction = maps.reduction
         # the (column, size) of each block's parameters, to write p directly

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import os
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -61,6 +62,7 @@ from acmpc_lib.mpc.backends import (
 from acmpc_lib.mpc.config import MPCConfig
 from acmpc_lib.mpc.cost_to_go import CostToGo
 from acmpc_lib.mpc.step_qp import BlockLayout, BlockValues, StepQP, StepStructure
+from acmpc_lib.mpc.store import CompiledStore
 from acmpc_lib.solvers.plan import Plan
 
 _KIND = {TermKind.COST: "cost", TermKind.INEQ: "ineq", TermKind.EQ: "eq"}
@@ -279,9 +281,27 @@ class CompiledSteps:
     maps, so sharing changes no result (``tests/mpc/test_compiled_steps.py``). The shared
     :class:`~acmpc_lib.mpc.backends.CvxpyStep`'s Parameters hold whatever a controller wrote
     last: set them before ``solve_reference``. ``problems[(structure key, extra_cost)]``.
+
+    ``directory``: also keep the compiled maps in this folder
+    (:class:`~acmpc_lib.mpc.store.CompiledStore`, which states when a file is used), so that
+    other processes (a study's parallel jobs, the next notebook kernel, the next CLI call)
+    read them instead of compiling again; steps with an ``extra_cost`` are compiled in every
+    process. ``store.counts`` says how many were read, compiled and written. A copy sent to a
+    worker process keeps the folder and starts with no problems of its own.
     """
 
     problems: dict[tuple, Any] = field(default_factory=dict)
+    directory: str | os.PathLike | None = None
+    store: CompiledStore | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.directory is not None:
+            self.store = CompiledStore(self.directory)
+            self.directory = self.store.directory
+
+    def fresh(self) -> CompiledSteps:
+        """An empty :class:`CompiledSteps` on the same folder (for another process)."""
+        return CompiledSteps(directory=self.directory)
 
     @staticmethod
     def checked(value: Any) -> CompiledSteps | None:
@@ -300,6 +320,8 @@ class CompiledSteps:
         step = self.problems.get(key)
         if step is None:
             step = self.problems[key] = CvxpyStep(structure, extra_cost, t)
+            if extra_cost is None:
+                step.store = self.store
         return step
 
 

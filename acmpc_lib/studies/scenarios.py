@@ -684,7 +684,8 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     ``compiled``: a :class:`~acmpc_lib.mpc.CompiledSteps` the caller owns and passes to
     several runs (the cvxpy back-end: each step structure compiled once for all of them,
     results unchanged); used when the runs stay in this process (``n_jobs = 1``, no
-    ``scheduler``), where parallel workers compile their own. Default: one for this run.
+    ``scheduler``), where parallel workers compile their own (reading and writing its
+    ``directory``, when it has one). Default: one for this run.
     """
     from acmpc_lib.mpc import CompiledSteps
 
@@ -716,8 +717,10 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     # results; in one process they compile each structure once); the caller's if it stays here
     if config.backend != "cvxpy":
         compiled = None
-    elif compiled is None or int(n_jobs) != 1 or scheduler is not None:
+    elif compiled is None:
         compiled = CompiledSteps()
+    elif int(n_jobs) != 1 or scheduler is not None:
+        compiled = compiled.fresh()  # the workers' own, on the caller's folder if any
     outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, planned, compiled)
                                  for name, h, part in jobs],
                     n_jobs=n_jobs, scheduler=scheduler,

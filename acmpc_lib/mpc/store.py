@@ -1,0 +1,155 @@
+"""Compiled cvxpy step problems kept on disk, so another process need not compile them again.
+
+Compiling one step structure with cvxpy (``get_problem_data``, then
+:class:`~acmpc_lib.mpc.backends.CompiledMaps`) takes 20-100 ms, and a study builds dozens of
+them in every process: a scenario's parallel jobs, each notebook kernel, each CLI call. A
+:class:`CompiledStore` writes the compiled maps of each structure into a folder the caller
+names (one ``.npz`` file per structure, plain arrays, no pickle) and reads them back there,
+where a new :class:`~acmpc_lib.mpc.backends.CvxpyStep` of the same structure only builds its
+cvxpy ``Problem`` (a few ms) and takes the maps from the file.
+
+**What a file holds and when it is used.** The maps are a function of the step's structure
+(:attr:`~acmpc_lib.mpc.step_qp.StepStructure.key`: the problem's signature, the step length,
+which terms sit in which slot, the separator's size) and of the code that builds and
+compiles the problem. A file's name is a SHA-256 of
+
+* the structure's key,
+* the source text of the modules that turn a structure into maps
+  (``acmpc_lib/mpc/backends.py``, ``step_qp.py``, ``controller.py``, this module),
+* the versions of cvxpy, numpy, scipy and clarabel,
+
+so a file is only ever read by the code and libraries that wrote it; any change to one of
+them reads other names and compiles anew (old files are left where they are: delete the
+folder to reclaim the space). A step with a student's ``extra_cost`` is never stored (its
+maps depend on code the key does not see). A file that cannot be read or does not fit the
+step is compiled anew and replaced, with a :class:`~acmpc_lib.errors.CompiledStoreWarning`.
+Files are written to a temporary name and renamed, so processes sharing a folder never read
+half a file. The maps read back are the arrays that were written, so a run gives the same
+numbers, bit for bit, whether it compiled or read them (``tests/mpc/test_store.py``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import warnings
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acmpc_lib.errors import CompiledStoreWarning, ProblemDefinitionError
+from acmpc_lib.mpc.backends import CompiledMaps, CvxpyStep
+
+#: the file format; part of every name (a new format never reads an old file)
+FORMAT = "acmpc-compiled-maps-1"
+#: the modules whose source decides what a structure compiles to
+_SOURCES = ("backends.py", "step_qp.py", "controller.py", "store.py")
+
+
+def _code_tag() -> str:
+    """SHA-256 of the format, the library's step-building sources and the libraries'
+    versions (see the module docstring)."""
+    import clarabel
+    import cvxpy
+    import scipy
+
+    h = hashlib.sha256(FORMAT.encode())
+    for name in _SOURCES:
+        h.update((Path(__file__).parent / name).read_bytes())
+    for module in (cvxpy, np, scipy, clarabel):
+        h.update(f"|{module.__name__}={module.__version__}".encode())
+    return h.hexdigest()
+
+
+@dataclass
+class CompiledStore:
+    """A folder of compiled step maps (module docstring); owned and named by the caller.
+
+    Attributes
+    ----------
+    directory: the folder (created if missing; must be writable).
+    counts: ``{"loaded", "compiled", "saved", "rejected"}``: maps read from the folder,
+        compiled here, written, and files that could not be used (each also a warning).
+    """
+
+    directory: Path
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
+        ("loaded", "compiled", "saved", "rejected"), 0))
+    _tag: str | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.directory, str | os.PathLike):
+            raise ProblemDefinitionError(
+                f"the store's directory must be a path, got {type(self.directory).__name__}.",
+                term="directory", hint="e.g. CompiledSteps(directory='~/.cache/acmpc').")
+        self.directory = Path(self.directory).expanduser()
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            probe = tempfile.NamedTemporaryFile(dir=self.directory, suffix=".probe")
+            probe.close()
+        except OSError as exc:
+            raise ProblemDefinitionError(
+                f"cannot write compiled steps into {self.directory}: {exc.strerror or exc}.",
+                term="directory", hint="name a folder you can write, or leave directory "
+                "out (compile in every process).") from None
+
+    def path(self, step: CvxpyStep) -> Path:
+        """The file of ``step``'s structure."""
+        if self._tag is None:
+            self._tag = _code_tag()
+        key = hashlib.sha256(f"{self._tag}|{step.structure.key!r}".encode()).hexdigest()
+        return self.directory / f"{key[:32]}.npz"
+
+    def load(self, step: CvxpyStep) -> CompiledMaps | None:
+        """The stored maps of ``step``'s structure, or ``None`` (not stored, or unusable:
+        then counted in ``rejected`` and warned about)."""
+        path = self.path(step)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {name: data[name] for name in data.files}
+            maps = CompiledMaps.from_arrays(step, arrays)
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+            self.counts["rejected"] += 1
+            warnings.warn(CompiledStoreWarning(
+                f"the compiled step {path.name} in {self.directory} cannot be used "
+                f"({type(exc).__name__}: {exc}); compiling it again and replacing the file."),
+                stacklevel=4)
+            return None
+        self.counts["loaded"] += 1
+        return maps
+
+    def save(self, step: CvxpyStep, maps: CompiledMaps) -> None:
+        """Write ``maps`` (not when they cannot be written as arrays; see
+        :meth:`~acmpc_lib.mpc.backends.CompiledMaps.arrays`)."""
+        arrays = maps.arrays()
+        if arrays is None:
+            return
+        path = self.path(step)
+        fd, tmp = tempfile.mkstemp(dir=self.directory, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        self.counts["saved"] += 1
+
+    def maps(self, step: CvxpyStep) -> CompiledMaps:
+        """``step``'s maps: read from the folder, else compiled and written."""
+        maps = self.load(step)
+        if maps is None:
+            maps = CompiledMaps(step)
+            self.counts["compiled"] += 1
+            self.save(step, maps)
+        return maps
+
+    def __getstate__(self) -> dict[str, Any]:  # a copy sent to a worker counts its own
+        return {"directory": self.directory, "_tag": self._tag,
+                "counts": dict.fromkeys(self.counts, 0)}
