@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import clarabel
@@ -421,10 +421,30 @@ class CvxpyStep:
     """
 
     def __init__(self, structure: StepStructure, extra_cost=None, t: int | None = None) -> None:
+        self.structure = structure
+        self.extra_cost, self._t = extra_cost, t
+        self.compiled: CompiledMaps | None = None
+        #: where compiled maps are read and written (:class:`acmpc_lib.mpc.store.CompiledStore`,
+        #: set by :class:`~acmpc_lib.mpc.CompiledSteps` for steps without ``extra_cost``)
+        self.store: Any = None
+        if extra_cost is not None:  # a student's term is checked at once (messages name t)
+            self._build()
+
+    #: built on first use (:meth:`_build`): maps read from a store need none of them
+    _LAZY = frozenset({"x", "c_params", "j_params", "q_lin", "w1", "w2", "slack", "problem"})
+
+    def __getattr__(self, name: str) -> Any:
+        if name in CvxpyStep._LAZY and "structure" in self.__dict__:
+            self._build()
+            return self.__dict__[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def _build(self) -> None:
+        """The cvxpy ``Problem`` with its Parameters (cvxpy imported here, once needed)."""
         import cvxpy as cp
-        s = structure
+        extra_cost, t = self.extra_cost, self._t
+        s = self.structure
         k, n, L = s.k, s.n, s.L
-        self.structure = s
         self.x = cp.Variable((L, n), name="x")
         ext = cp.vstack([np.zeros((k, n)), self.x])
         self.c_params: list[cp.Parameter] = []
@@ -478,10 +498,6 @@ class CvxpyStep:
             constraints.append(cp.hstack(res["eq"]) == self.slack[mg:mg + mh]
                                - self.slack[mg + mh:])
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
-        self.compiled: CompiledMaps | None = None
-        #: where compiled maps are read and written (:class:`acmpc_lib.mpc.store.CompiledStore`,
-        #: set by :class:`~acmpc_lib.mpc.CompiledSteps` for steps without ``extra_cost``)
-        self.store: Any = None
 
     def set_values(self, values: list[BlockValues], q_lin: np.ndarray, slack_weight: float,
                    slack_quadratic: float) -> None:
@@ -497,11 +513,18 @@ class CvxpyStep:
         self.w1.value = slack_weight
         self.w2.value = float(np.sqrt(slack_quadratic))
 
-    def compile(self) -> CompiledMaps:
-        """cvxpy's compiled parameter maps (Parameters must hold values); from and to
-        ``store`` when there is one."""
+    def compile(self, prepare: Callable[[], None] | None = None) -> CompiledMaps:
+        """cvxpy's compiled parameter maps; from and to ``store`` when there is one.
+
+        cvxpy compiles with the Parameters' values: ``prepare()`` sets them, called only
+        when the maps are compiled here (not when they come from the store)."""
         if self.compiled is None:
-            self.compiled = CompiledMaps(self) if self.store is None else self.store.maps(self)
+            if self.store is not None:
+                self.compiled = self.store.maps(self, prepare)
+            else:
+                if prepare is not None:
+                    prepare()
+                self.compiled = CompiledMaps(self)
         return self.compiled
 
     def solve_reference(self, constant: float, options: dict[str, Any]) -> RawSolution:
@@ -560,7 +583,13 @@ class CompiledMaps:
         col = prog.param_id_to_col
         self.param_size = prog.total_param_size + 1
         self.constant_col = col[-1] if -1 in col else prog.total_param_size
-        self.cols = {p.id: (col[p.id], p.size) for p in step.problem.parameters()}
+        cols = {p.id: (int(col[p.id]), int(p.size)) for p in step.problem.parameters()}
+        # where each Parameter's values go in p, by its role in the step (the workspaces
+        # write p directly; the weights are absent when the step has no slacks)
+        self.c_cols = [cols[C.id] for C in step.c_params]
+        self.j_cols = [[cols[J.id] for J in jps] for jps in step.j_params]
+        self.q_col = cols[step.q_lin.id][0]
+        self.w_cols = [cols[w.id][0] if w.id in cols else -1 for w in (step.w1, step.w2)]
         if self.constant_col != prog.total_param_size:  # cvxpy's layout changed: say so
             raise RuntimeError("cvxpy's compiled parameter layout is not the expected one; "
                                "CompiledMaps needs cvxpy==1.9.3 (pinned).")
@@ -594,9 +623,6 @@ class CompiledMaps:
         # only the cones of a step without a student's term (zero, nonneg, second-order)
         # are written by arrays(); anything else is compiled in every process
         self._other_cones = bool(dims.psd or dims.exp or dims.p3d or getattr(dims, "pnd", []))
-        names = [p.name() for p in step.problem.parameters()]
-        self._names = {p.id: p.name() for p in step.problem.parameters()} \
-            if len(set(names)) == len(names) else None
         self.reduction = Reduction(self, int(dims.zero))
 
     #: the arrays of :meth:`arrays` (besides the parameters' names and columns)
@@ -607,9 +633,8 @@ class CompiledMaps:
     def arrays(self) -> dict[str, np.ndarray] | None:
         """Everything the workspaces read, as plain arrays (for ``np.savez``; with
         :meth:`from_arrays` the same maps in another process), or ``None`` when the maps
-        cannot be written that way (other cones than zero, nonnegative and second-order;
-        two Parameters of one name)."""
-        if self._other_cones or self._names is None:
+        cannot be written that way (other cones than zero, nonnegative and second-order)."""
+        if self._other_cones:
             return None
         out = {name: np.asarray(getattr(self, name)) for name in self._ARRAYS}
         for name in self._SPARSE:
@@ -621,20 +646,17 @@ class CompiledMaps:
             else np.asarray(self.slack_cols)
         out["has_slack"] = np.array(self.slack_cols is not None)
         out["dims"] = np.array([self.dims[0], self.dims[1], *self.dims[2]], np.int64)
-        ids = list(self.cols)
-        out["param_names"] = np.array([self._names[i] for i in ids])
-        out["param_cols"] = np.array([self.cols[i] for i in ids], np.int64).reshape(-1, 2)
+        out["c_cols"] = np.array(self.c_cols, np.int64).reshape(-1, 2)
+        out["j_counts"] = np.array([len(j) for j in self.j_cols], np.int64)
+        out["j_cols"] = np.array([c for j in self.j_cols for c in j], np.int64).reshape(-1, 2)
+        out["q_w_cols"] = np.array([self.q_col, *self.w_cols], np.int64)
         return out
 
     @classmethod
     def from_arrays(cls, step: CvxpyStep, arrays: dict[str, np.ndarray]) -> CompiledMaps:
-        """The maps :meth:`arrays` wrote, for the Parameters of ``step`` (matched by name:
-        cvxpy's ids differ from one process to the next). Raises ``KeyError`` or
-        ``ValueError`` when ``arrays`` do not fit ``step``."""
-        from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import (
-            dims_to_solver_cones,
-        )
-
+        """The maps :meth:`arrays` wrote, for ``step`` (without building its cvxpy problem:
+        the Parameters' places in ``p`` are stored by their role). Raises ``KeyError`` or
+        ``ValueError`` when ``arrays`` do not fit ``step``'s structure."""
         self = cls.__new__(cls)
         for name in cls._ARRAYS:
             setattr(self, name, np.asarray(arrays[name]))
@@ -648,20 +670,21 @@ class CompiledMaps:
             else None
         d = [int(v) for v in arrays["dims"]]
         self.dims = (d[0], d[1], tuple(d[2:]))
-        self.cones = dims_to_solver_cones(SimpleNamespace(
-            zero=d[0], nonneg=d[1], soc=list(d[2:]), psd=[], exp=0, p3d=[], pnd=[]))
+        # the cones as cvxpy's dims_to_solver_cones builds them (zero, nonnegative, SOC)
+        self.cones = ([clarabel.ZeroConeT(d[0])] if d[0] else []) + (
+            [clarabel.NonnegativeConeT(d[1])] if d[1] else []) + [
+            clarabel.SecondOrderConeT(v) for v in d[2:]]
         self._other_cones = False
-        by_name = {p.name(): p for p in step.problem.parameters()}
-        names = [str(v) for v in arrays["param_names"]]
-        if sorted(names) != sorted(by_name) or len(by_name) != len(names):
-            raise KeyError("the saved maps belong to other Parameters")
-        self._names = {by_name[n].id: n for n in names}
-        self.cols = {by_name[n].id: (int(c), int(size))
-                     for n, (c, size) in zip(names, arrays["param_cols"], strict=True)}
-        for n, (_, size) in zip(names, arrays["param_cols"], strict=True):
-            if by_name[n].size != size:
-                raise ValueError(f"Parameter {n} has size {by_name[n].size}, saved {size}")
-        if self.x_cols.size != step.x.size or (self.slack_cols is None) != (step.slack is None):
+        self.c_cols = [(int(c), int(n)) for c, n in arrays["c_cols"]]
+        flat = [(int(c), int(n)) for c, n in arrays["j_cols"]]
+        ends = np.cumsum(arrays["j_counts"])
+        self.j_cols = [flat[e - c:e] for c, e in zip(arrays["j_counts"], ends, strict=True)]
+        self.q_col, *self.w_cols = (int(v) for v in arrays["q_w_cols"])
+        s = step.structure
+        if len(self.c_cols) != len(s.blocks) or any(
+                n != blk.m * blk.d for (_, n), blk in zip(self.c_cols, s.blocks, strict=True)):
+            raise ValueError("the saved maps have other blocks than the step")
+        if self.x_cols.size != s.L * s.n or (self.slack_cols is None) != (s.n_slack == 0):
             raise ValueError("the saved maps belong to another step")
         self.reduction = Reduction(self, self.dims[0])
         return self
@@ -863,18 +886,15 @@ class CvxpyWorkspace:
                  options: dict[str, Any]) -> None:
         self.step = step
         self.slack_weight, self.slack_quadratic = slack_weight, slack_quadratic
-        if step.compiled is None:  # cvxpy compiles with the Parameters' values
-            step.set_values(values, q_lin, slack_weight, slack_quadratic)
-        maps = self.maps = step.compile()
+        maps = self.maps = step.compile(
+            lambda: step.set_values(values, q_lin, slack_weight, slack_quadratic))
         red = self.reduction = maps.reduction
         # the (column, size) of each block's parameters, to write p directly
-        self._c_slots = [maps.cols[C.id] for C in step.c_params]
-        self._j_slots = [[maps.cols[J.id] for J in jps] for jps in step.j_params]
-        self._q_slot = maps.cols[step.q_lin.id][0]
+        self._c_slots, self._j_slots, self._q_slot = maps.c_cols, maps.j_cols, maps.q_col
         # the slack weights are absent when the step has no slacks
-        self._w_slots = [(maps.cols[w.id][0], v) for w, v in
-                         ((step.w1, slack_weight), (step.w2, np.sqrt(slack_quadratic)))
-                         if w.id in maps.cols]
+        self._w_slots = [(col, v) for col, v in
+                         zip(maps.w_cols, (slack_weight, np.sqrt(slack_quadratic)), strict=True)
+                         if col >= 0]
         p = self._parameters(values, q_lin)
         P, A, self._M, self._pe = red.matrices(maps, *maps.matrices(p))
         nk, no, ne = len(red.K), len(red.O), len(red.E)

@@ -35,7 +35,9 @@ import os
 import tempfile
 import warnings
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -48,20 +50,18 @@ from acmpc_lib.mpc.backends import CompiledMaps, CvxpyStep
 FORMAT = "acmpc-compiled-maps-1"
 #: the modules whose source decides what a structure compiles to
 _SOURCES = ("backends.py", "step_qp.py", "controller.py", "store.py")
+#: the packages whose versions decide it
+_PACKAGES = ("cvxpy", "numpy", "scipy", "clarabel")
 
 
 def _code_tag() -> str:
     """SHA-256 of the format, the library's step-building sources and the libraries'
     versions (see the module docstring)."""
-    import clarabel
-    import cvxpy
-    import scipy
-
     h = hashlib.sha256(FORMAT.encode())
     for name in _SOURCES:
         h.update((Path(__file__).parent / name).read_bytes())
-    for module in (cvxpy, np, scipy, clarabel):
-        h.update(f"|{module.__name__}={module.__version__}".encode())
+    for package in _PACKAGES:  # the installed versions, without importing cvxpy
+        h.update(f"|{package}={metadata.version(package)}".encode())
     return h.hexdigest()
 
 
@@ -141,10 +141,14 @@ class CompiledStore:
             raise
         self.counts["saved"] += 1
 
-    def maps(self, step: CvxpyStep) -> CompiledMaps:
-        """``step``'s maps: read from the folder, else compiled and written."""
+    def maps(self, step: CvxpyStep, prepare: Callable[[], None] | None = None
+             ) -> CompiledMaps:
+        """``step``'s maps: read from the folder, else compiled (after ``prepare()``, which
+        sets the Parameters' values cvxpy compiles with) and written."""
         maps = self.load(step)
         if maps is None:
+            if prepare is not None:
+                prepare()
             maps = CompiledMaps(step)
             self.counts["compiled"] += 1
             self.save(step, maps)

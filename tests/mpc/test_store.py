@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import pickle
 import warnings
+from types import SimpleNamespace
 
 import cvxpy as cp
 import numpy as np
@@ -13,6 +14,7 @@ import pytest
 
 from acmpc_lib.errors import CompiledStoreWarning, ProblemDefinitionError
 from acmpc_lib.mpc import ACMPC, CompiledSteps, MPCConfig, build_cost_to_go
+from acmpc_lib.mpc import store as store_module
 from acmpc_lib.mpc.store import CompiledStore
 from acmpc_lib.studies.shooting import forward_shoot
 from acmpc_lib.tasks.sliding import TaskConfig, generate_trajectory
@@ -42,6 +44,8 @@ def test_maps_read_from_the_folder_give_the_compiled_run_bit_for_bit(planned, tm
     reader = CompiledSteps(directory=tmp_path)  # new Parameters: other cvxpy ids
     read = _shoot(plan, ctg, start, reader)
     assert reader.store.counts == {"loaded": n, "compiled": 0, "saved": 0, "rejected": 0}
+    # read maps need no cvxpy problem (a process that reads them all never imports cvxpy)
+    assert not any("problem" in step.__dict__ for step in reader.problems.values())
     for run in (written, read):
         assert np.array_equal(run.x, reference.x) and run.cost == reference.cost
     # the maps themselves: every array as compiled
@@ -83,10 +87,20 @@ def test_other_code_or_libraries_read_other_files(planned, tmp_path, monkeypatch
     first = CompiledSteps(directory=tmp_path)
     _shoot(plan, ctg, start, first)
     step = next(iter(first.problems.values()))
-    monkeypatch.setattr(cp, "__version__", cp.__version__ + ".other")
-    other = CompiledStore(tmp_path)
-    assert other.path(step) != first.store.path(step)
-    assert other.load(step) is None and other.counts["rejected"] == 0
+    real = store_module.metadata.version
+    monkeypatch.setattr(store_module, "metadata", SimpleNamespace(
+        version=lambda p: real(p) + (".other" if p == "cvxpy" else "")))
+    other_cvxpy = CompiledStore(tmp_path)
+    paths = [other_cvxpy.path(step)]  # the name is fixed when first asked for
+    monkeypatch.undo()
+    monkeypatch.setattr(store_module, "_SOURCES", store_module._SOURCES[:-1])  # other code
+    other_code = CompiledStore(tmp_path)
+    paths.append(other_code.path(step))
+    monkeypatch.undo()
+    assert first.store.path(step).exists() and CompiledStore(tmp_path).path(step).exists()
+    for other, path in zip((other_cvxpy, other_code), paths, strict=True):
+        assert path != first.store.path(step) and not path.exists()
+        assert other.load(step) is None and other.counts["rejected"] == 0
 
 
 def test_a_copy_for_a_worker_keeps_the_folder_not_the_problems(planned, tmp_path):
