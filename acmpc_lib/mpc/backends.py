@@ -7,7 +7,8 @@ call. Workspaces expose the same three methods:
 
 * ``vector(values, q_lin, extra) -> u``: the prefix-dependent numbers of the step as one
   flat vector (for ``linearization="plan"`` this is an affine function of the prefix that
-  the controller precomputes, see :class:`~acmpc_lib.mpc.controller.ACMPC`);
+  the controller precomputes, see :class:`~acmpc_lib.mpc.controller.ACMPC`), and
+  ``vectors(points)``, the same for a list of ``(values, q_lin, extra)`` at once (rows);
 * ``solve_vector(u)``: update only those numbers in the persistent solver and solve;
 * ``solve_full(values, q_lin, extra)``: update matrices and vectors (re-linearized steps).
 
@@ -143,7 +144,17 @@ def _clarabel_solve(solver: clarabel.DefaultSolver, x_cols: slice | None, consta
     return _checked(y, float(sol.obj_val) + constant, status, int(sol.iterations), dt)
 
 
-class ClarabelWorkspace:
+class _Workspace:
+    """What every workspace shares: :meth:`vectors` as one :meth:`vector` per point (a
+    workspace whose vector is one product overrides it with a batched one)."""
+
+    def vectors(self, points: list[tuple[list[BlockValues], np.ndarray, float]]
+                ) -> np.ndarray:
+        """``vector(*point)`` for every point, as the rows of one array."""
+        return np.array([self.vector(*point) for point in points])
+
+
+class ClarabelWorkspace(_Workspace):
     """The step QP assembled directly; one persistent Clarabel solver, data updated in place.
 
     The vector ``u`` of :meth:`vector` is ``[q (n_y); rhs = [b; h]; rc; extra]`` where
@@ -212,7 +223,7 @@ class ClarabelWorkspace:
 
 
 # ---------------------------------------------------------------------- DAQP
-class DaqpWorkspace:
+class DaqpWorkspace(_Workspace):
     """The step QP on a persistent dense ``daqp.Model`` (the fast path).
 
     DAQP's form ``min 1/2 y^T H y + f^T y, blower <= [y; A_d y] <= bupper``: simple bounds
@@ -343,7 +354,7 @@ def qpsolvers_problem(structure: StepStructure, parts: dict[str, np.ndarray],
                              A, parts["b"] if A is not None else None)
 
 
-class QpsolversWorkspace:
+class QpsolversWorkspace(_Workspace):
     """Any qpsolvers solver: the matrices are rebuilt per call (no persistent solver)."""
 
     def __init__(self, structure: StepStructure, values: list[BlockValues],
@@ -700,12 +711,13 @@ class CompiledMaps:
         """Data vectors of ``P`` (upper CSC) and of ``A_c`` for parameter vector ``p``."""
         return self.RP @ p, self.RA_mat @ p
 
-    def vectors(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """``q``, ``b_c`` and the constant ``d`` for parameter vector ``p``."""
+    def vectors(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
+        """``q``, ``b_c`` and the constant ``d`` for parameter vector ``p`` (or for each
+        column of ``p``: then columns, and ``d`` a row)."""
         qd = self.Q @ p
-        b = np.zeros(self.m)
+        b = np.zeros((self.m,) + p.shape[1:])
         b[self.b_rows] = self.RA_b @ p
-        return qd[:-1], b, float(qd[-1])
+        return qd[:-1], b, (float(qd[-1]) if p.ndim == 1 else qd[-1])
 
 
 class Reduction:
@@ -816,15 +828,22 @@ class Reduction:
         self._m_indices = k_of[order].astype(np.int64)
         self._m_indptr = np.concatenate([[0], np.cumsum(np.bincount(
             self._m_row, minlength=len(self.E)))]).astype(np.int64)
-        # M^T diag(pe) M (upper): every pair a <= b of entries in one row of M
-        first, second = [], []
-        for e in range(len(self.E)):
-            lo, hi = self._m_indptr[e], self._m_indptr[e + 1]
-            i, j = np.triu_indices(hi - lo)
-            first.append(lo + i)
-            second.append(lo + j)
-        self._pair_a = np.concatenate(first + [np.zeros(0, np.int64)]).astype(np.int64)
-        self._pair_b = np.concatenate(second + [np.zeros(0, np.int64)]).astype(np.int64)
+        # M^T diag(pe) M (upper): every pair a <= b of entries in one row of M, row by
+        # row (rows of one length at a time, then back in row order)
+        counts = np.diff(self._m_indptr)
+        rows, first, second = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)], \
+            [np.zeros(0, np.int64)]
+        for c in np.unique(counts[counts > 0]):
+            es = np.nonzero(counts == c)[0]
+            i, j = np.triu_indices(c)
+            lo = self._m_indptr[es][:, None]
+            rows.append(np.repeat(es, len(i)))
+            first.append((lo + i).ravel())
+            second.append((lo + j).ravel())
+        rows, first, second = (np.concatenate(v) for v in (rows, first, second))
+        order = np.lexsort((second, first, rows))
+        self._pair_a = first[order].astype(np.int64)
+        self._pair_b = second[order].astype(np.int64)
         ka, kb = self._m_indices[self._pair_a], self._m_indices[self._pair_b]
         self._pair_dst = np.searchsorted(self._P_keys, np.maximum(ka, kb) * nk
                                          + np.minimum(ka, kb))
@@ -868,7 +887,7 @@ class Reduction:
         return data, A_data[self.A_keep], M, pe
 
 
-class CvxpyWorkspace:
+class CvxpyWorkspace(_Workspace):
     """The teaching path of one step ``t``: the cvxpy problem, solved by Clarabel.
 
     The Parameters of the structure's :class:`CvxpyStep` are the interface: a step's
@@ -932,18 +951,28 @@ class CvxpyWorkspace:
         p[self.maps.constant_col] = 1.0
         return p
 
-    def _reduced(self, p: np.ndarray, extra: float) -> np.ndarray:
+    def _reduced(self, p: np.ndarray, extra: float | np.ndarray) -> np.ndarray:
+        """``u`` of parameter vector ``p`` (or ``u`` per column of ``p`` (param_size, N),
+        then ``extra (N,)``: the same products, column by column)."""
         red, M, pe = self.reduction, self._M, self._pe
         q, b, d = self.maps.vectors(p)
-        m = b[red.R] / red.D
+        D, pe_ = (red.D, pe) if p.ndim == 1 else (red.D[:, None], pe[:, None])
+        m = b[red.R] / D
         qE = q[red.E]
-        qK = q[red.K] + M.T @ (pe * m + qE)
-        return np.concatenate([qK, b[red.O], m, qE, [d, extra]])
+        qK = q[red.K] + M.T @ (pe_ * m + qE)
+        tail = [[d], [extra]] if p.ndim == 1 else [d[None], np.asarray(extra)[None]]
+        return np.concatenate([qK, b[red.O], m, qE, *tail])
 
     def vector(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                ) -> np.ndarray:
         """The reduced vectors of the step (see the class docstring)."""
         return self._reduced(self._parameters(values, q_lin), extra)
+
+    def vectors(self, points: list[tuple[list[BlockValues], np.ndarray, float]]
+                ) -> np.ndarray:
+        """:meth:`vector` of every point, the sparse products done once for all."""
+        p = np.column_stack([self._parameters(values, q_lin) for values, q_lin, _ in points])
+        return self._reduced(p, np.array([extra for _, _, extra in points])).T
 
     def _constant(self, u: np.ndarray) -> float:
         nk, no, ne = self._sizes

@@ -457,15 +457,13 @@ class ACMPC:
                            self._linearize(sp_, np.vstack([prefix, self.plan.x[t:t + sp_.L]])))
             ws = self._workspace(t, sp_.structure, *self._values(sp_, term_values, prefix))
             self._work.append(ws)
-            if self._affine:
-                u0 = ws.vector(*self._values(sp_, term_values, np.zeros((k, n))))
+            if self._affine:  # u at z = 0 and at each unit vector e_i, in one call
+                units = np.vstack([np.zeros(kn), np.eye(kn)]).reshape(kn + 1, k, n)
+                rows = ws.vectors([self._values(sp_, term_values, z) for z in units])
+                u0 = rows[0]
                 U = np.zeros((len(u0), kn))
                 fin = np.isfinite(u0)  # infinite bounds do not depend on the prefix
-                for i in range(kn):
-                    e = np.zeros(kn)
-                    e[i] = 1.0
-                    U[fin, i] = ws.vector(*self._values(sp_, term_values,
-                                                        e.reshape(k, n)))[fin] - u0[fin]
+                U[fin] = (rows[1:, fin] - u0[fin]).T
                 self._u0.append(u0)
                 self._U.append(U)
                 if shared is not None and sp_.shrinking:

@@ -127,7 +127,7 @@ def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, 
                start: tuple[float, ...] | None = None,
                direct: TrajectoryResult | None = None, backend: str = "clarabel",
                solver: str = "clarabel", label: str | None = None,
-               **mpc_options: Any) -> ShootingCurve:
+               compiled: Any = None, **mpc_options: Any) -> ShootingCurve:
     """Forward-shoot the sliding task for every horizon in ``Hs`` and score each run.
 
     Parameters
@@ -144,6 +144,8 @@ def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, 
         given and ``start`` differs from the plan's).
     backend, solver: QP back-end (default the fast direct Clarabel path) and the
         qpsolvers solver name for ``backend="qpsolvers"``.
+    compiled: a :class:`~acmpc_lib.mpc.CompiledSteps` for the cvxpy back-end (see
+        :func:`~acmpc_lib.studies.shooting.shooting_sweep`).
     mpc_options: further :class:`~acmpc_lib.mpc.MPCConfig` fields.
     """
     if cost_to_go not in MODES:
@@ -168,7 +170,7 @@ def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, 
     ctg = build_cost_to_go(plan_result.problem, plan, mode=cost_to_go)
     prefix = None if same_start else np.tile(np.asarray(q0), (plan_result.problem.k, 1))
     sweep = shooting_sweep(plan, ctg, Hs, rho=rho, prefix=prefix, linearization=linearization,
-                           backend=backend, solver=solver, **mpc_options)
+                           backend=backend, solver=solver, compiled=compiled, **mpc_options)
     scored = direct.problem
     table = np.array([max(0.0, float(table_penetration(config, r.x).max()))
                       for r in sweep.results])
