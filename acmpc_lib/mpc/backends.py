@@ -661,6 +661,7 @@ class CompiledMaps:
         out["j_counts"] = np.array([len(j) for j in self.j_cols], np.int64)
         out["j_cols"] = np.array([c for j in self.j_cols for c in j], np.int64).reshape(-1, 2)
         out["q_w_cols"] = np.array([self.q_col, *self.w_cols], np.int64)
+        out.update({f"red.{k}": v for k, v in self.reduction.arrays().items()})
         return out
 
     @classmethod
@@ -697,7 +698,8 @@ class CompiledMaps:
             raise ValueError("the saved maps have other blocks than the step")
         if self.x_cols.size != s.L * s.n or (self.slack_cols is None) != (s.n_slack == 0):
             raise ValueError("the saved maps belong to another step")
-        self.reduction = Reduction(self, self.dims[0])
+        self.reduction = Reduction.from_arrays(
+            {k[4:]: v for k, v in arrays.items() if k.startswith("red.")})
         return self
 
     @staticmethod
@@ -738,6 +740,27 @@ class Reduction:
     (built once per compiled problem): the numbers are the workspace's. ``x`` and the
     slacks are never eliminated (the answer is read from them).
     """
+
+    #: everything :meth:`matrices` and the workspaces read (what a stored reduction holds)
+    FIELDS = ("E", "R", "D", "K", "O", "y_cols", "A_keep", "A_indices", "A_indptr",
+              "P_indices", "P_indptr", "_P_keys", "_pe_pos", "_pkk_src", "_pkk_dst", "_m_src",
+              "_m_row", "_m_indices", "_m_indptr", "_pair_a", "_pair_b", "_pair_dst")
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The reduction as plain arrays (:meth:`from_arrays` restores it)."""
+        out = {name: np.asarray(getattr(self, name)) for name in self.FIELDS}
+        out["zero_rows"] = np.array(self.zero_rows)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> Reduction:
+        """The reduction :meth:`arrays` gave (``KeyError`` when one is missing)."""
+        self = cls.__new__(cls)
+        for name in cls.FIELDS:
+            setattr(self, name, np.asarray(arrays[name]))
+        self.A_keep = self.A_keep.astype(bool)
+        self.zero_rows = int(arrays["zero_rows"])
+        return self
 
     def __init__(self, maps: CompiledMaps, zero_rows: int) -> None:
         n, m = maps.n_var, maps.m

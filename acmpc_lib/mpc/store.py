@@ -4,9 +4,10 @@ Compiling one step structure with cvxpy (``get_problem_data``, then
 :class:`~acmpc_lib.mpc.backends.CompiledMaps`) takes 20-100 ms, and a study builds dozens of
 them in every process: a scenario's parallel jobs, each notebook kernel, each CLI call. A
 :class:`CompiledStore` writes the compiled maps of each structure into a folder the caller
-names (one ``.npz`` file per structure, plain arrays, no pickle) and reads them back there,
-where a new :class:`~acmpc_lib.mpc.backends.CvxpyStep` of the same structure only builds its
-cvxpy ``Problem`` (a few ms) and takes the maps from the file.
+names (one ``.npz`` file per structure: plain arrays packed into four, no pickle) and reads
+them back there. A step whose maps come from the file builds no cvxpy problem at all (it is
+built on first use, e.g. by ``solve_reference``), so a process that reads every structure it
+needs never imports cvxpy.
 
 **What a file holds and when it is used.** The maps are a function of the step's structure
 (:attr:`~acmpc_lib.mpc.step_qp.StepStructure.key`: the problem's signature, the step length,
@@ -47,7 +48,7 @@ from acmpc_lib.errors import CompiledStoreWarning, ProblemDefinitionError
 from acmpc_lib.mpc.backends import CompiledMaps, CvxpyStep
 
 #: the file format; part of every name (a new format never reads an old file)
-FORMAT = "acmpc-compiled-maps-1"
+FORMAT = "acmpc-compiled-maps-2"
 #: the modules whose source decides what a structure compiles to
 _SOURCES = ("backends.py", "step_qp.py", "controller.py", "store.py")
 #: the packages whose versions decide it
@@ -63,6 +64,43 @@ def _code_tag() -> str:
     for package in _PACKAGES:  # the installed versions, without importing cvxpy
         h.update(f"|{package}={metadata.version(package)}".encode())
     return h.hexdigest()
+
+
+def pack(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Many small 1-D arrays as four (``names``, ``index``, ``ints``, ``floats``): reading an
+    ``.npz`` costs a header per array, and a structure has about fifty."""
+    names, index, ints, floats = [], [], [], []
+    for name, array in arrays.items():
+        array = np.asarray(array)
+        if array.ndim > 2:
+            raise ValueError(f"{name}: pack takes arrays of at most two dimensions")
+        value = array.ravel()
+        is_float = value.dtype.kind == "f"
+        (floats if is_float else ints).append(value.astype(np.float64 if is_float else np.int64))
+        names.append(name)
+        # width: -1 a scalar, 0 a vector, else the number of columns
+        index.append((int(is_float), value.size, array.shape[1] if array.ndim == 2
+                      else array.ndim - 1))
+    return {"names": np.array(names), "index": np.array(index, np.int64).reshape(-1, 3),
+            "ints": np.concatenate(ints or [np.zeros(0, np.int64)]),
+            "floats": np.concatenate(floats or [np.zeros(0)])}
+
+
+def unpack(packed: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The arrays :func:`pack` was given, as int64 or float64 of their shapes
+    (``ValueError`` if the file is not a packed one)."""
+    if set(packed) != {"names", "index", "ints", "floats"}:
+        raise ValueError(f"not a packed file of compiled maps: {sorted(packed)}")
+    out, pos = {}, [0, 0]
+    sources = (packed["ints"], packed["floats"])
+    for name, (is_float, size, width) in zip(packed["names"], packed["index"], strict=True):
+        value = sources[is_float][pos[is_float]:pos[is_float] + size]
+        if value.size != size:
+            raise ValueError(f"the packed array {name} is cut short")
+        pos[is_float] += size
+        out[str(name)] = value.reshape(()) if width < 0 else (
+            value.reshape(-1, width) if width > 0 else value)
+    return out
 
 
 @dataclass
@@ -110,7 +148,7 @@ class CompiledStore:
         path = self.path(step)
         try:
             with np.load(path, allow_pickle=False) as data:
-                arrays = {name: data[name] for name in data.files}
+                arrays = unpack({name: data[name] for name in data.files})
             maps = CompiledMaps.from_arrays(step, arrays)
         except FileNotFoundError:
             return None
@@ -134,7 +172,7 @@ class CompiledStore:
         fd, tmp = tempfile.mkstemp(dir=self.directory, suffix=".tmp")
         try:
             with os.fdopen(fd, "wb") as f:
-                np.savez(f, **arrays)
+                np.savez(f, **pack(arrays))
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
