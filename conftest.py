@@ -3,6 +3,8 @@ for every notebook kernel nbval starts; notebooks another test already executes 
 run a second time by nbval."""
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 from acmpc_lib.course.execute import ONE_THREAD  # the standard library only, no numpy
@@ -14,7 +16,21 @@ os.environ["MPLBACKEND"] = "Agg"
 for _var, _value in ONE_THREAD.items():
     os.environ.setdefault(_var, _value)
 
+# One folder of compiled cvxpy step problems (acmpc_lib.mpc.store) for the whole run, made
+# here before the workers start, so the workers, the kernels and the subprocesses they start
+# read what another compiled instead of each compiling it again; not the user's own folder.
+# Removed at the end by the process that made it. A value already set is kept.
+_COMPILED_DIR_MADE = None
+if "ACMPC_COMPILED_DIR" not in os.environ:
+    _COMPILED_DIR_MADE = tempfile.mkdtemp(prefix="acmpc-compiled-")
+    os.environ["ACMPC_COMPILED_DIR"] = _COMPILED_DIR_MADE
+
 ROOT = Path(__file__).resolve().parent
+
+
+def pytest_unconfigure(config):
+    if _COMPILED_DIR_MADE is not None and not hasattr(config, "workerinput"):
+        shutil.rmtree(_COMPILED_DIR_MADE, ignore_errors=True)
 
 
 # executed by tests/course/test_chapters.py in one kernel per chapter: the chapter's cells

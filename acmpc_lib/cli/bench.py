@@ -22,9 +22,11 @@ a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
               "solvers_fallbacks": {NAME: [...]},  # steps the solver did not answer
               "cvxpy_to_bare_clarabel": [...], "fast_to_bare_daqp": [...], ...},  # ratios
      "sweep_s": float,                      # shooting sweep H = 1..50 at one xi
+     "sweep_backends": {"clarabel_s", "cvxpy_s", "cvxpy_folder_s", "cvxpy_to_clarabel",
+                        "cvxpy_folder_to_clarabel", ...},   # the same sweep on each path
      "closed_loop_realtime_factor": float,  # scenario 1, H = 10: 0.5 s / wall time
-     "closed_loop_backends": {"clarabel_s", "cvxpy_s", "cvxpy_to_clarabel", ...},
-                                            # scenario 3, set-up and compile included
+     "closed_loop_backends": {...},         # scenario 3, 8 seeds, the same three paths
+                                            # (set-up, and compiling or reading, included)
      "nmpc_step_ms": {"H": [...], "median": [...], "p99": [...], "acmpc_median": [...]},
      "robot": str, "n_joints": int, "skipped": {what: why}, "machine": {...}}
 
@@ -218,26 +220,60 @@ def closed_loop_realtime_factor(H: int = 10, repeats: int = 1, config: Any = Non
     return duration / measure(once, repeats=repeats, warmup=1).median_s
 
 
-def closed_loop_backends(seeds: int = 2, config: Any = None) -> dict[str, Any]:
-    """Wall time [s] of scenario 3 (its six controllers, ``seeds`` seeds, one process) on the
-    direct Clarabel back-end and on the cvxpy one, what a study pays: set-up and cvxpy's
-    compilation included (each controller compiles its own structures, as the scenarios run
-    today). The plan is made once, outside the timing, and both runs use it. ``config``: the
-    task on another arm (with a 3-D contact point: the wipe's scenario 3, chapter 12)."""
+def _backends(run: Any) -> dict[str, Any]:
+    """Wall times [s] of ``run(backend, compiled)`` on the direct Clarabel back-end, on cvxpy
+    compiling every structure in this process, and on cvxpy reading them from a folder of
+    compiled steps that an untimed run filled first (what every run after the first pays)."""
+    import tempfile
     import time
 
+    from acmpc_lib.mpc import CompiledSteps
+
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as folder:
+        run("cvxpy", CompiledSteps(directory=folder))  # fills the folder (untimed)
+        for key, backend, compiled in (("clarabel", "clarabel", None),
+                                       ("cvxpy", "cvxpy", CompiledSteps()),
+                                       ("cvxpy_folder", "cvxpy", CompiledSteps(directory=folder))):
+            t0 = time.perf_counter()
+            run(backend, compiled)
+            out[f"{key}_s"] = time.perf_counter() - t0
+    out["cvxpy_to_clarabel"] = out["cvxpy_s"] / out["clarabel_s"]
+    out["cvxpy_folder_to_clarabel"] = out["cvxpy_folder_s"] / out["clarabel_s"]
+    return out
+
+
+def closed_loop_backends(seeds: int = 8, config: Any = None) -> dict[str, Any]:
+    """Scenario 3 (its six controllers, ``seeds`` seeds, one process) on the three paths of
+    :func:`_backends`, set-up included: what a study pays. The plan is made once, outside the
+    timing. ``config``: the task on another arm (with a 3-D contact point: the wipe's scenario
+    3, chapter 12)."""
     from acmpc_lib.studies.scenarios import run_scenario, scenario_controllers
     from acmpc_lib.studies.wipe import scenario_config_for
 
     planned = _planned(config)
-    out: dict[str, Any] = {"scenario": 3, "seeds": int(seeds), "n_jobs": 1}
-    for backend in ("clarabel", "cvxpy"):
-        t0 = time.perf_counter()
+
+    def run(backend: str, compiled: Any) -> None:
         run_scenario(3, scenario_controllers(3), scenario_config_for(planned, 3, backend=backend),
-                     seed=0, seeds=int(seeds), n_jobs=1, planned=planned)
-        out[f"{backend}_s"] = time.perf_counter() - t0
-    out["cvxpy_to_clarabel"] = out["cvxpy_s"] / out["clarabel_s"]
-    return out
+                     seed=0, seeds=int(seeds), n_jobs=1, planned=planned, compiled=compiled)
+
+    return {"scenario": 3, "seeds": int(seeds), "n_jobs": 1, **_backends(run)}
+
+
+def sweep_backends(hmax: int = 50, config: Any = None) -> dict[str, Any]:
+    """The forward-shooting sweep of Fig 5.4 (``H = 1 .. hmax``, one process) on the three
+    paths of :func:`_backends`; the plan and its cost-to-go are made once, outside."""
+    from acmpc_lib.mpc.cost_to_go import build_cost_to_go
+    from acmpc_lib.studies.shooting import shooting_sweep
+
+    planned = _planned(config)
+    ctg = build_cost_to_go(planned.problem, planned.plan)
+
+    def run(backend: str, compiled: Any) -> None:
+        shooting_sweep(planned.plan, ctg, range(1, int(hmax) + 1), backend=backend,
+                       compiled=compiled)
+
+    return {"H": [1, int(hmax)], **_backends(run)}
 
 
 def _closed_loop(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
@@ -266,16 +302,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     sections = set(args.only or SECTIONS)
     skipped: dict[str, str] = {}
     result: dict[str, Any] = {"ocp": None, "ocp_scaling": None, "step": None, "sweep_s": None,
-                              "closed_loop_realtime_factor": None,
+                              "sweep_backends": None, "closed_loop_realtime_factor": None,
                               "closed_loop_backends": None, "nmpc_step_ms": None}
     if "ocp" in sections:
         result["ocp"] = _ocp(args, skipped)
         result["ocp_scaling"] = _ocp_scaling(args, skipped)
     if "step" in sections:
         result["step"] = _step(args, skipped)
+    config = getattr(args, "task_config", None)
     if "sweep" in sections:
         result["sweep_s"] = _sweep(args, skipped)
-    config = getattr(args, "task_config", None)
+        result["sweep_backends"] = sweep_backends(config=config)
     if "closed_loop" in sections:
         result["closed_loop_realtime_factor"] = _closed_loop(args, skipped)
         result["closed_loop_backends"] = closed_loop_backends(config=config)
@@ -291,6 +328,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 #: the section of each top-level key of the result
 _SECTION_OF = {"ocp": "ocp", "ocp_scaling": "ocp", "step": "step", "sweep_s": "sweep",
+               "sweep_backends": "sweep",
                "closed_loop_realtime_factor": "closed_loop",
                "closed_loop_backends": "closed_loop", "nmpc_step_ms": "nmpc"}
 
@@ -383,11 +421,14 @@ def format_text(result: dict[str, Any]) -> None:
         print(f"shooting sweep: {result['sweep_s']:.2f} s")
     if result.get("closed_loop_realtime_factor") is not None:
         print(f"closed loop: {result['closed_loop_realtime_factor']:.2f} x real time")
-    cb = result.get("closed_loop_backends")
-    if cb:
-        print(f"scenario {cb['scenario']}, {cb['seeds']} seeds, set-up included: clarabel "
-              f"{cb['clarabel_s']:.2f} s, cvxpy {cb['cvxpy_s']:.2f} s "
-              f"({cb['cvxpy_to_clarabel']:.2f} x)")
+    for key in ("sweep_backends", "closed_loop_backends"):
+        cb = result.get(key)
+        if cb:
+            what = (f"shooting sweep H = {cb['H'][0]}..{cb['H'][1]}" if key == "sweep_backends"
+                    else f"scenario {cb['scenario']}, {cb['seeds']} seeds")
+            print(f"{what}, set-up included: clarabel {cb['clarabel_s']:.2f} s, cvxpy "
+                  f"{cb['cvxpy_s']:.2f} s ({cb['cvxpy_to_clarabel']:.2f} x), cvxpy from a filled "
+                  f"folder {cb['cvxpy_folder_s']:.2f} s ({cb['cvxpy_folder_to_clarabel']:.2f} x)")
     nm = result.get("nmpc_step_ms")
     if nm:
         print("one NMPC step (CasADi + IPOPT) vs ACMPC (Clarabel) [ms, median]:")

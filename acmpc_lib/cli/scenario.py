@@ -160,11 +160,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None, metavar="W",
                         help=f"the smooth seam's velocity weight beta in periods (default "
                              f"{SMOOTH_WEIGHT}); only with --seam smooth")
-    parser.add_argument("--backend", choices=list(BACKEND_CHOICES), default="clarabel",
-                        help="the ACMPC step's QP path: clarabel (default: the QP straight to "
-                             "Clarabel), cvxpy (the same QP as a cvxpy problem, the teaching "
-                             "path; each step structure is compiled once, which takes seconds) "
-                             "or daqp (an active-set workspace, the fast path)")
+    parser.add_argument("--backend", choices=list(BACKEND_CHOICES), default="cvxpy",
+                        help="the ACMPC step's QP path: cvxpy (default: the QP as a cvxpy "
+                             "problem, the teaching path; each step structure compiled once "
+                             "and kept in the folder of ACMPC_COMPILED_DIR, default "
+                             "~/.cache/acmpc/compiled), clarabel (the same QP straight to "
+                             "Clarabel) or daqp (an active-set workspace, the fast path)")
     parser.add_argument("--robot", type=robot_type, default="two-link",
                         help="two-link (default, the exact model), three-link-planar, ur5, or "
                         "the path of a URDF of such an arm (pinocchio)")

@@ -36,12 +36,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--H", type=horizon_type(), nargs="+", default=[1, 2, 5, 10, 20, 50],
                         help="horizons to shoot with (default 1 2 5 10 20 50)")
     parser.add_argument("--backend", choices=[*BACKEND_CHOICES, "qpsolvers"],
-                        default="clarabel",
-                        help="the ACMPC step's QP path, as for acmpc scenario: clarabel "
-                             "(default: the QP straight to Clarabel), cvxpy (the same QP as "
-                             "a cvxpy problem, the teaching path; compiled once per step "
-                             "structure for all horizons), daqp (the active-set workspace, "
-                             "the fast path), or qpsolvers with --solver")
+                        default="cvxpy",
+                        help="the ACMPC step's QP path, as for acmpc scenario: cvxpy "
+                             "(default: the QP as a cvxpy problem, the teaching path; each "
+                             "step structure compiled once and kept in the folder of "
+                             "ACMPC_COMPILED_DIR), clarabel (the same QP straight to "
+                             "Clarabel), daqp (the active-set workspace, the fast path), or "
+                             "qpsolvers with --solver")
     parser.add_argument("--solver", type=nonempty, default=None,
                         help="qpsolvers solver for --backend qpsolvers (default daqp)")
     parser.add_argument("--cost-to-go", choices=[m for m in MODES if m != "fixed"],

@@ -170,10 +170,13 @@ def _system_binds() -> list[str]:
 def sandbox_env(*, pythonpath: list[str], extra: dict[str, str] | None = None
                 ) -> dict[str, str]:
     """The kernel's whole environment: nothing of the grader's (no tokens, no paths, no
-    ``HOME``), one thread per numerical library (kernels run side by side)."""
+    ``HOME``), one thread per numerical library (kernels run side by side), and no folder of
+    compiled step problems (``ACMPC_COMPILED_DIR`` empty: a submission compiles its own and
+    never reads or writes what another wrote)."""
     env = {"PATH": os.pathsep.join([str(Path(sys.executable).parent), "/usr/local/bin",
                                     "/usr/bin", "/bin"]),
            "HOME": "/tmp", "LANG": "C.UTF-8", "MPLCONFIGDIR": "/tmp/matplotlib",
+           "ACMPC_COMPILED_DIR": "",
            "PYTHONPATH": os.pathsep.join(pythonpath), "PYTHONDONTWRITEBYTECODE": "1",
            **ONE_THREAD, "PYDEVD_DISABLE_FILE_VALIDATION": "1"}
     env.update(extra or {})

@@ -657,9 +657,12 @@ class CompiledMaps:
             else np.asarray(self.slack_cols)
         out["has_slack"] = np.array(self.slack_cols is not None)
         out["dims"] = np.array([self.dims[0], self.dims[1], *self.dims[2]], np.int64)
-        out["c_cols"] = np.array(self.c_cols, np.int64).reshape(-1, 2)
+        j_flat = [c for j in self.j_cols for c in j]
+        out["c_cols"] = np.array([c for c, _ in self.c_cols], np.int64)
+        out["c_sizes"] = np.array([size for _, size in self.c_cols], np.int64)
         out["j_counts"] = np.array([len(j) for j in self.j_cols], np.int64)
-        out["j_cols"] = np.array([c for j in self.j_cols for c in j], np.int64).reshape(-1, 2)
+        out["j_cols"] = np.array([c for c, _ in j_flat], np.int64)
+        out["j_sizes"] = np.array([size for _, size in j_flat], np.int64)
         out["q_w_cols"] = np.array([self.q_col, *self.w_cols], np.int64)
         out.update({f"red.{k}": v for k, v in self.reduction.arrays().items()})
         return out
@@ -687,8 +690,10 @@ class CompiledMaps:
             [clarabel.NonnegativeConeT(d[1])] if d[1] else []) + [
             clarabel.SecondOrderConeT(v) for v in d[2:]]
         self._other_cones = False
-        self.c_cols = [(int(c), int(n)) for c, n in arrays["c_cols"]]
-        flat = [(int(c), int(n)) for c, n in arrays["j_cols"]]
+        self.c_cols = [(int(c), int(n)) for c, n in zip(arrays["c_cols"], arrays["c_sizes"],
+                                                          strict=True)]
+        flat = [(int(c), int(n)) for c, n in zip(arrays["j_cols"], arrays["j_sizes"],
+                                                 strict=True)]
         ends = np.cumsum(arrays["j_counts"])
         self.j_cols = [flat[e - c:e] for c, e in zip(arrays["j_counts"], ends, strict=True)]
         self.q_col, *self.w_cols = (int(v) for v in arrays["q_w_cols"])

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from acmpc_lib.errors import (
+    CompiledStoreWarning,
     ExtraCostFallbackWarning,
     FallbackWarning,
     NotPositiveDefiniteError,
@@ -62,7 +63,8 @@ from acmpc_lib.mpc.backends import (
 from acmpc_lib.mpc.config import MPCConfig
 from acmpc_lib.mpc.cost_to_go import CostToGo
 from acmpc_lib.mpc.step_qp import BlockLayout, BlockValues, StepQP, StepStructure
-from acmpc_lib.mpc.store import CompiledStore
+from acmpc_lib.mpc.store import ENV as STORE_ENV
+from acmpc_lib.mpc.store import CompiledStore, default_directory
 from acmpc_lib.solvers.plan import Plan
 
 _KIND = {TermKind.COST: "cost", TermKind.INEQ: "ineq", TermKind.EQ: "eq"}
@@ -302,6 +304,24 @@ class CompiledSteps:
     def fresh(self) -> CompiledSteps:
         """An empty :class:`CompiledSteps` on the same folder (for another process)."""
         return CompiledSteps(directory=self.directory)
+
+    @classmethod
+    def default(cls) -> CompiledSteps:
+        """What a study uses when its caller passes no ``compiled``: one on
+        :func:`~acmpc_lib.mpc.store.default_directory`, or one in memory only when that is
+        switched off (``ACMPC_COMPILED_DIR=""``) or cannot be written (then a
+        :class:`~acmpc_lib.errors.CompiledStoreWarning` says so). A controller built
+        directly (``ACMPC(...)``) never uses a folder unless it is given one."""
+        directory = default_directory()
+        if directory is None:
+            return cls()
+        try:
+            return cls(directory=directory)
+        except ProblemDefinitionError as exc:
+            warnings.warn(CompiledStoreWarning(
+                f"{exc.bare_message} The compiled steps stay in this process; set "
+                f"{STORE_ENV} to a folder you can write, or to '' to use none."), stacklevel=2)
+            return cls()
 
     @staticmethod
     def checked(value: Any) -> CompiledSteps | None:

@@ -66,6 +66,21 @@ def _code_tag() -> str:
     return h.hexdigest()
 
 
+#: the environment variable naming the studies' default folder (empty: no folder)
+ENV = "ACMPC_COMPILED_DIR"
+
+
+def default_directory() -> Path | None:
+    """The folder a study uses when its caller names none: ``$ACMPC_COMPILED_DIR`` (set
+    but empty: none, compile in every process), else ``$XDG_CACHE_HOME/acmpc/compiled``,
+    else ``~/.cache/acmpc/compiled``."""
+    value = os.environ.get(ENV)
+    if value is not None:
+        return Path(value).expanduser() if value.strip() else None
+    cache = os.environ.get("XDG_CACHE_HOME", "").strip()
+    return (Path(cache) if cache else Path.home() / ".cache") / "acmpc" / "compiled"
+
+
 def pack(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Many small 1-D arrays as four (``names``, ``index``, ``ints``, ``floats``): reading an
     ``.npz`` costs a header per array, and a structure has about fifty."""
@@ -110,13 +125,14 @@ class CompiledStore:
     Attributes
     ----------
     directory: the folder (created if missing; must be writable).
-    counts: ``{"loaded", "compiled", "saved", "rejected"}``: maps read from the folder,
-        compiled here, written, and files that could not be used (each also a warning).
+    counts: ``{"loaded", "compiled", "saved", "rejected", "unwritten"}``: maps read from
+        the folder, compiled here, written, files that could not be used and maps that could
+        not be written (each of the last two also a warning).
     """
 
     directory: Path
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
-        ("loaded", "compiled", "saved", "rejected"), 0))
+        ("loaded", "compiled", "saved", "rejected", "unwritten"), 0))
     _tag: str | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
@@ -169,7 +185,15 @@ class CompiledStore:
         if arrays is None:
             return
         path = self.path(step)
-        fd, tmp = tempfile.mkstemp(dir=self.directory, suffix=".tmp")
+        try:  # a copy on another machine (a Dask worker) may not have the folder yet
+            self.directory.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=self.directory, suffix=".tmp")
+        except OSError as exc:
+            self.counts["unwritten"] += 1
+            warnings.warn(CompiledStoreWarning(
+                f"cannot write the compiled step {path.name} into {self.directory} "
+                f"({exc.strerror or exc}); it stays in this process only."), stacklevel=4)
+            return
         try:
             with os.fdopen(fd, "wb") as f:
                 np.savez(f, **pack(arrays))

@@ -138,11 +138,12 @@ def compare_controllers(scenarios: Sequence[int] = (2, 3),
     rows: list[ComparisonRow] = []
     runs: dict[tuple[int, str, int], list[ClosedLoopResult]] = {}
     planned = None
-    compiled = CompiledSteps()  # the cvxpy family's step problems, compiled once for both scenarios
+    compiled = CompiledSteps.default()  # the cvxpy family's steps, compiled once for all
     for sc in scenarios:
         base = scenario_config(sc, **overrides)
         for fam in families:
-            cfg = replace(base, backend="cvxpy") if fam == "acmpc_cvxpy" else base
+            # the families' back-ends are fixed here, whatever the scenarios' default
+            cfg = replace(base, backend="cvxpy" if fam == "acmpc_cvxpy" else "clarabel")
             names = {_NAME[fam].format(H=int(H)): int(H) for H in horizons}
             if planned is None or float(planned.task.config.xi) != float(cfg.xi):
                 planned = planned_task(cfg.xi)  # one plan for every scenario and family

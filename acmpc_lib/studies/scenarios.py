@@ -211,7 +211,9 @@ class ScenarioConfig:
     clamp_contact: clamp the contact force at zero (``False``: the thesis's raw force).
     tolerance: tolerance band for ``t_b`` [rad in joint space, m in end-effector space].
     tolerance_space: ``"joint"`` or ``"ee"``.
-    backend: ACMPC QP backend (see :class:`acmpc_lib.mpc.MPCConfig`).
+    backend: ACMPC QP backend (see :class:`acmpc_lib.mpc.MPCConfig`; default the cvxpy
+        teaching path, its compiled steps kept in :meth:`CompiledSteps.default
+        <acmpc_lib.mpc.CompiledSteps.default>`'s folder).
     solver: the qpsolvers solver with ``backend="qpsolvers"`` (e.g. ``"daqp"``, the fast
         path); ``None`` with the other back-ends, which have their own solver.
     pid_omega: natural frequency of the PID's error dynamics [rad/s].
@@ -231,7 +233,7 @@ class ScenarioConfig:
     clamp_contact: bool = False
     tolerance: float = 0.05
     tolerance_space: str = "joint"
-    backend: str = "clarabel"
+    backend: str = "cvxpy"
     solver: str | None = None
     pid_omega: float = 2 * np.pi * 5.0
     seam: str = "smooth"
@@ -357,8 +359,13 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
     a planned task; ``horizon`` overrides the name's ``H``. Every controller sees the plant
     through :func:`make_seam`. ``compiled``: a :class:`~acmpc_lib.mpc.CompiledSteps` shared
     with the caller's other controllers of this plan (the cvxpy back-end's compiled step
-    problems; the PIDs' reference controller uses it too).
+    problems; the PIDs' reference controller uses it too); default
+    :meth:`CompiledSteps.default <acmpc_lib.mpc.CompiledSteps.default>`.
     """
+    if compiled is None and config.backend == "cvxpy":
+        from acmpc_lib.mpc import CompiledSteps
+
+        compiled = CompiledSteps.default()
     arm = planned.task.config.arm
     tau = planned.task.config.tau
     plan = planned.plan
@@ -685,7 +692,8 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     several runs (the cvxpy back-end: each step structure compiled once for all of them,
     results unchanged); used when the runs stay in this process (``n_jobs = 1``, no
     ``scheduler``), where parallel workers compile their own (reading and writing its
-    ``directory``, when it has one). Default: one for this run.
+    ``directory``, when it has one). Default: :meth:`CompiledSteps.default
+    <acmpc_lib.mpc.CompiledSteps.default>` (the user's folder of compiled steps).
     """
     from acmpc_lib.mpc import CompiledSteps
 
@@ -718,7 +726,7 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
     if config.backend != "cvxpy":
         compiled = None
     elif compiled is None:
-        compiled = CompiledSteps()
+        compiled = CompiledSteps.default()
     elif int(n_jobs) != 1 or scheduler is not None:
         compiled = compiled.fresh()  # the workers' own, on the caller's folder if any
     outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, planned, compiled)

@@ -116,30 +116,32 @@ def shooting_sweep(plan: Plan, cost_to_go: CostToGo, Hs: Iterable[int], rho: flo
     """Forward-shoot for every horizon in ``Hs`` (chapter 6 / Fig. 5.4).
 
     ``rho`` is the tube weight (the thesis neglects it in 5.2.3: default 0). Other keyword
-    arguments go to :class:`MPCConfig`; the default back-end here is the fast direct
-    ``"clarabel"`` path (same QP as the cvxpy teaching path). The horizons share their
+    arguments go to :class:`MPCConfig`; the default back-end is the cvxpy teaching path
+    (``backend="clarabel"``: the same QP assembled directly). The horizons share their
     shrinking tail steps (:class:`~acmpc_lib.mpc.SharedTail`: the step at ``t`` with
     ``t + H >= T`` is the same QP for every such ``H``), built once per sweep, and on the
     cvxpy back-end their compiled step problems (:class:`~acmpc_lib.mpc.CompiledSteps`); the
     results are those of separate controllers, bit for bit. ``n_jobs > 1`` runs horizons in
     parallel with joblib (each run then builds its own steps). ``compiled``: the caller's
-    :class:`~acmpc_lib.mpc.CompiledSteps` (default a new one): used here with ``n_jobs = 1``;
+    :class:`~acmpc_lib.mpc.CompiledSteps` (default :meth:`CompiledSteps.default
+    <acmpc_lib.mpc.CompiledSteps.default>`): used here with ``n_jobs = 1``;
     with ``n_jobs > 1`` each run gets an empty one on its folder, if it has one.
     """
     compiled = CompiledSteps.checked(compiled)
     Hs = np.asarray(list(Hs), dtype=int)
     if Hs.size == 0:
         raise ProblemDefinitionError("no horizons given.", term="Hs", hint="e.g. range(1, 51).")
-    config.setdefault("backend", "clarabel")
+    config.setdefault("backend", "cvxpy")
     configs = [MPCConfig(H=int(H), rho=rho, **config) for H in Hs]
     if n_jobs == 1:
         tail = SharedTail()
-        compiled = CompiledSteps() if compiled is None else compiled
+        compiled = CompiledSteps.default() if compiled is None else compiled
         results = [_shoot_one(plan, cost_to_go, c, prefix, tail, compiled) for c in configs]
     else:
         from joblib import Parallel, delayed
 
-        fresh = None if compiled is None or compiled.directory is None else compiled.fresh()
+        compiled = CompiledSteps.default() if compiled is None else compiled
+        fresh = None if compiled.directory is None else compiled.fresh()
         results = Parallel(n_jobs=n_jobs)(delayed(_shoot_one)(plan, cost_to_go, c, prefix,
                                                               None, fresh)
                                           for c in configs)

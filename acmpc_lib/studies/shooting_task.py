@@ -125,7 +125,7 @@ class ShootingCurve:
 def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, *,
                rho: float = 0.0, cost_to_go: str = "penalised", linearization: str = "plan",
                start: tuple[float, ...] | None = None,
-               direct: TrajectoryResult | None = None, backend: str = "clarabel",
+               direct: TrajectoryResult | None = None, backend: str = "cvxpy",
                solver: str = "clarabel", label: str | None = None,
                compiled: Any = None, **mpc_options: Any) -> ShootingCurve:
     """Forward-shoot the sliding task for every horizon in ``Hs`` and score each run.
@@ -142,8 +142,8 @@ def shoot_task(plan_result: TrajectoryResult, Hs: Iterable[int] = ALL_HORIZONS, 
     start: ``(n,)`` [rad] to start from at rest; default the plan's own start.
     direct: the direct solution from ``start`` (solved here with the multistart if not
         given and ``start`` differs from the plan's).
-    backend, solver: QP back-end (default the fast direct Clarabel path) and the
-        qpsolvers solver name for ``backend="qpsolvers"``.
+    backend, solver: QP back-end (default the cvxpy teaching path; ``"clarabel"`` the same
+        QP assembled directly) and the qpsolvers solver name for ``backend="qpsolvers"``.
     compiled: a :class:`~acmpc_lib.mpc.CompiledSteps` for the cvxpy back-end (see
         :func:`~acmpc_lib.studies.shooting.shooting_sweep`).
     mpc_options: further :class:`~acmpc_lib.mpc.MPCConfig` fields.

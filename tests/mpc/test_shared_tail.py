@@ -18,13 +18,14 @@ def planned():
     return res.plan, build_cost_to_go(res.problem, res.plan)
 
 
-def test_a_sweep_with_shared_tails_is_separate_controllers_bit_for_bit(planned):
+@pytest.mark.parametrize("backend", ["cvxpy", "clarabel"])
+def test_a_sweep_with_shared_tails_is_separate_controllers_bit_for_bit(planned, backend):
     plan, ctg = planned
     Hs = [1, 7, 30, 50]
     start = plan.problem.prefix + np.array([[0.02, -0.01], [0.02, -0.01]])  # off the plan
-    sweep = shooting_sweep(plan, ctg, Hs, rho=1.0, prefix=start)
+    sweep = shooting_sweep(plan, ctg, Hs, rho=1.0, prefix=start, backend=backend)
     for H, run in zip(Hs, sweep.results, strict=True):
-        alone = forward_shoot(ACMPC(plan, ctg, MPCConfig(H=H, rho=1.0, backend="clarabel")),
+        alone = forward_shoot(ACMPC(plan, ctg, MPCConfig(H=H, rho=1.0, backend=backend)),
                               start)
         assert np.array_equal(run.x, alone.x), H
         assert run.cost == alone.cost

@@ -39,11 +39,13 @@ def test_maps_read_from_the_folder_give_the_compiled_run_bit_for_bit(planned, tm
     writer = CompiledSteps(directory=tmp_path)
     written = _shoot(plan, ctg, start, writer)
     n = len(writer.problems)
-    assert writer.store.counts == {"loaded": 0, "compiled": n, "saved": n, "rejected": 0}
+    assert writer.store.counts == {"loaded": 0, "compiled": n, "saved": n, "rejected": 0,
+                                   "unwritten": 0}
     assert len(list(tmp_path.glob("*.npz"))) == n and not list(tmp_path.glob("*.tmp"))
     reader = CompiledSteps(directory=tmp_path)  # new Parameters: other cvxpy ids
     read = _shoot(plan, ctg, start, reader)
-    assert reader.store.counts == {"loaded": n, "compiled": 0, "saved": 0, "rejected": 0}
+    assert reader.store.counts == {"loaded": n, "compiled": 0, "saved": 0, "rejected": 0,
+                                   "unwritten": 0}
     # read maps need no cvxpy problem (a process that reads them all never imports cvxpy)
     assert not any("problem" in step.__dict__ for step in reader.problems.values())
     for run in (written, read):
