@@ -141,3 +141,28 @@ def test_the_reduction_equals_its_sparse_algebra_twin(planned):
             assert np.max(np.abs(fast[0] - slow[0])) <= 1e-14 * scale
             assert np.array_equal(fast[1], slow[1]) and np.array_equal(fast[3], slow[3])
             assert abs(fast[2] - slow[2]).max() <= 1e-15 * abs(slow[2]).max()
+
+
+def test_the_studies_default_folder_follows_the_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("ACMPC_COMPILED_DIR", str(tmp_path / "compiled"))
+    assert CompiledSteps.default().directory == tmp_path / "compiled"
+    monkeypatch.setenv("ACMPC_COMPILED_DIR", "")
+    assert CompiledSteps.default().directory is None  # switched off: compile in memory
+    monkeypatch.delenv("ACMPC_COMPILED_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert store_module.default_directory() == tmp_path / "cache" / "acmpc" / "compiled"
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("ACMPC_COMPILED_DIR", str(blocker / "sub"))
+    with pytest.warns(CompiledStoreWarning, match="ACMPC_COMPILED_DIR"):
+        assert CompiledSteps.default().directory is None
+
+
+def test_a_scenario_without_compiled_fills_the_default_folder(tmp_path, monkeypatch):
+    from acmpc_lib.studies.scenarios import ScenarioConfig, planned_task, run_scenario
+
+    monkeypatch.setenv("ACMPC_COMPILED_DIR", str(tmp_path))
+    cfg = ScenarioConfig(noise_sigma=0.0)
+    assert cfg.backend == "cvxpy"
+    run = run_scenario(1, {"acmpc_h2": 2}, cfg, n_jobs=1, planned=planned_task(cfg.xi))
+    assert list(tmp_path.glob("*.npz")) and run.metrics["acmpc_h2"]
