@@ -170,13 +170,14 @@ def _system_binds() -> list[str]:
 def sandbox_env(*, pythonpath: list[str], extra: dict[str, str] | None = None
                 ) -> dict[str, str]:
     """The kernel's whole environment: nothing of the grader's (no tokens, no paths, no
-    ``HOME``), one thread per numerical library (kernels run side by side), and no folder of
-    compiled step problems (``ACMPC_COMPILED_DIR`` empty: a submission compiles its own and
-    never reads or writes what another wrote)."""
+    ``HOME``), one thread per numerical library (kernels run side by side), and a folder of
+    compiled step problems of its own (``ACMPC_COMPILED_DIR`` in the sandbox's private
+    ``/tmp``: the submission's studies compile each step structure once, and it never reads
+    what another submission or the grader wrote)."""
     env = {"PATH": os.pathsep.join([str(Path(sys.executable).parent), "/usr/local/bin",
                                     "/usr/bin", "/bin"]),
            "HOME": "/tmp", "LANG": "C.UTF-8", "MPLCONFIGDIR": "/tmp/matplotlib",
-           "ACMPC_COMPILED_DIR": "",
+           "ACMPC_COMPILED_DIR": "/tmp/acmpc-compiled",
            "PYTHONPATH": os.pathsep.join(pythonpath), "PYTHONDONTWRITEBYTECODE": "1",
            **ONE_THREAD, "PYDEVD_DISABLE_FILE_VALIDATION": "1"}
     env.update(extra or {})
@@ -205,7 +206,8 @@ class Sandbox:
             path = [str(self.library.parent)] + ([str(self.checks)] if self.checks else [])
         env = sandbox_env(pythonpath=path, extra=extra)
         if not self.use_bwrap:  # no private /tmp: the caches go into the submission's folder
-            env |= {"HOME": str(workdir / ".home"), "MPLCONFIGDIR": str(workdir / ".mpl")}
+            env |= {"HOME": str(workdir / ".home"), "MPLCONFIGDIR": str(workdir / ".mpl"),
+                    "ACMPC_COMPILED_DIR": str(workdir / ".acmpc-compiled")}
         return env
 
     def prefix(self, workdir: Path, sockets: Path, env: dict[str, str]) -> list[str]:

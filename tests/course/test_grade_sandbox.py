@@ -279,3 +279,16 @@ def test_submissions_graded_at_once_run_as_different_users(tmp_path):
 
     uids = {uid(slot) for slot in range(4)}
     assert len(uids) == 4 and all(u >= 100_000 for u in uids)
+
+
+def test_a_submission_gets_a_folder_of_compiled_steps_of_its_own(tmp_path, monkeypatch):
+    """Never the grader's (or another submission's) folder: the sandbox's private /tmp, or
+    without bwrap the submission's own working folder."""
+    from acmpc_lib.course.sandbox import Limits, Sandbox, sandbox_env
+
+    monkeypatch.setenv("ACMPC_COMPILED_DIR", str(tmp_path / "graders"))
+    assert sandbox_env(pythonpath=[])["ACMPC_COMPILED_DIR"].startswith("/tmp/")
+    box = Sandbox(Limits(), use_bwrap=False, library=tmp_path, data=None, checks=None,
+                  timeout=10.0)
+    env = box.kernel_env(tmp_path / "alice", {})
+    assert Path(env["ACMPC_COMPILED_DIR"]).is_relative_to(tmp_path / "alice")
