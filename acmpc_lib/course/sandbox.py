@@ -39,6 +39,8 @@ from acmpc_lib.course.execute import ONE_THREAD
 
 #: where the sandbox sees the course: the library, the checks, the data, the submission
 LIB, CHECKS, DATA, WORK = "/course/lib", "/course/checks", "/course/data", "/course/notebooks"
+#: where the sandbox sees the grader's folder of compiled step problems (read-only)
+COMPILED = "/course/compiled"
 #: the first user id of the kernels when the grader runs as root: kernel ``slot`` of grader
 #: process ``pid`` runs as ``UID_BASE + (pid % 60000) * UID_SLOTS + slot % UID_SLOTS``, so
 #: submissions graded at the same time never share a user (the process limit counts a user's
@@ -173,7 +175,8 @@ def sandbox_env(*, pythonpath: list[str], extra: dict[str, str] | None = None
     ``HOME``), one thread per numerical library (kernels run side by side), and a folder of
     compiled step problems of its own (``ACMPC_COMPILED_DIR`` in the sandbox's private
     ``/tmp``: the submission's studies compile each step structure once, and it never reads
-    what another submission or the grader wrote)."""
+    what another submission wrote; with bwrap it also reads the grader's own folder,
+    read-only, see :meth:`Sandbox.grader_compiled`)."""
     env = {"PATH": os.pathsep.join([str(Path(sys.executable).parent), "/usr/local/bin",
                                     "/usr/bin", "/bin"]),
            "HOME": "/tmp", "LANG": "C.UTF-8", "MPLCONFIGDIR": "/tmp/matplotlib",
@@ -205,10 +208,26 @@ class Sandbox:
         else:
             path = [str(self.library.parent)] + ([str(self.checks)] if self.checks else [])
         env = sandbox_env(pythonpath=path, extra=extra)
+        if self.grader_compiled() is not None:
+            env["ACMPC_COMPILED_READ"] = COMPILED
         if not self.use_bwrap:  # no private /tmp: the caches go into the submission's folder
             env |= {"HOME": str(workdir / ".home"), "MPLCONFIGDIR": str(workdir / ".mpl"),
                     "ACMPC_COMPILED_DIR": str(workdir / ".acmpc-compiled")}
         return env
+
+    def grader_compiled(self) -> Path | None:
+        """The grader's folder of compiled step problems
+        (:func:`acmpc_lib.mpc.store.default_directory`), bound read-only at
+        :data:`COMPILED` in each bwrap sandbox when it exists: a submission then reads what
+        the teacher's own runs compiled instead of compiling it again, and can change none of
+        it (its own new structures go to its private folder). ``None`` without bwrap (no
+        read-only binds) or when there is no such folder."""
+        if not self.use_bwrap:
+            return None
+        from acmpc_lib.mpc.store import default_directory
+
+        folder = default_directory()
+        return folder if folder is not None and folder.is_dir() else None
 
     def prefix(self, workdir: Path, sockets: Path, env: dict[str, str]) -> list[str]:
         """The command in front of the kernel's (see the module docstring)."""
@@ -225,6 +244,8 @@ class Sandbox:
                 "--ro-bind", str(self.library), f"{LIB}/acmpc_lib"]
         if self.checks:
             args += ["--ro-bind", str(self.checks), CHECKS]
+        if (compiled := self.grader_compiled()) is not None:
+            args += ["--ro-bind", str(compiled), COMPILED]
         if self.data:  # also beside the library, as in the repository: the robot
             # descriptions are found from it (acmpc_lib.arm.pinocchio_arm.ROBOTS_DIR)
             args += ["--ro-bind", str(self.data), DATA, "--ro-bind", str(self.data),

@@ -64,7 +64,7 @@ from acmpc_lib.mpc.config import MPCConfig
 from acmpc_lib.mpc.cost_to_go import CostToGo
 from acmpc_lib.mpc.step_qp import BlockLayout, BlockValues, StepQP, StepStructure
 from acmpc_lib.mpc.store import ENV as STORE_ENV
-from acmpc_lib.mpc.store import CompiledStore, default_directory
+from acmpc_lib.mpc.store import CompiledStore, default_directory, default_read_only
 from acmpc_lib.solvers.plan import Plan
 
 _KIND = {TermKind.COST: "cost", TermKind.INEQ: "ineq", TermKind.EQ: "eq"}
@@ -288,27 +288,30 @@ class CompiledSteps:
     (:class:`~acmpc_lib.mpc.store.CompiledStore`, which states when a file is used), so that
     other processes (a study's parallel jobs, the next notebook kernel, the next CLI call)
     read them instead of compiling again; steps with an ``extra_cost`` are compiled in every
-    process. ``store.counts`` says how many were read, compiled and written. A copy sent to a
-    worker process keeps the folder and starts with no problems of its own.
+    process. ``store.counts`` says how many were read, compiled and written. ``also_read``:
+    folders only read, after ``directory`` (:class:`~acmpc_lib.mpc.store.CompiledStore`). A
+    copy sent to a worker process keeps the folders and starts with no problems of its own.
     """
 
     problems: dict[tuple, Any] = field(default_factory=dict)
     directory: str | os.PathLike | None = None
+    also_read: tuple[str | os.PathLike, ...] = ()
     store: CompiledStore | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.directory is not None:
-            self.store = CompiledStore(self.directory)
-            self.directory = self.store.directory
+            self.store = CompiledStore(self.directory, tuple(self.also_read))
+            self.directory, self.also_read = self.store.directory, self.store.also_read
 
     def fresh(self) -> CompiledSteps:
-        """An empty :class:`CompiledSteps` on the same folder (for another process)."""
-        return CompiledSteps(directory=self.directory)
+        """An empty :class:`CompiledSteps` on the same folders (for another process)."""
+        return CompiledSteps(directory=self.directory, also_read=self.also_read)
 
     @classmethod
     def default(cls) -> CompiledSteps:
         """What a study uses when its caller passes no ``compiled``: one on
-        :func:`~acmpc_lib.mpc.store.default_directory`, or one in memory only when that is
+        :func:`~acmpc_lib.mpc.store.default_directory` (also reading
+        :func:`~acmpc_lib.mpc.store.default_read_only`), or one in memory only when that is
         switched off (``ACMPC_COMPILED_DIR=""``) or cannot be written (then a
         :class:`~acmpc_lib.errors.CompiledStoreWarning` says so). A controller built
         directly (``ACMPC(...)``) never uses a folder unless it is given one."""
@@ -316,7 +319,7 @@ class CompiledSteps:
         if directory is None:
             return cls()
         try:
-            return cls(directory=directory)
+            return cls(directory=directory, also_read=default_read_only())
         except ProblemDefinitionError as exc:
             warnings.warn(CompiledStoreWarning(
                 f"{exc.bare_message} The compiled steps stay in this process; set "

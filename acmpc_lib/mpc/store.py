@@ -68,6 +68,8 @@ def _code_tag() -> str:
 
 #: the environment variable naming the studies' default folder (empty: no folder)
 ENV = "ACMPC_COMPILED_DIR"
+#: the environment variable naming folders that are only read (``os.pathsep`` between them)
+READ_ENV = "ACMPC_COMPILED_READ"
 
 
 def default_directory() -> Path | None:
@@ -79,6 +81,12 @@ def default_directory() -> Path | None:
         return Path(value).expanduser() if value.strip() else None
     cache = os.environ.get("XDG_CACHE_HOME", "").strip()
     return (Path(cache) if cache else Path.home() / ".cache") / "acmpc" / "compiled"
+
+
+def default_read_only() -> tuple[Path, ...]:
+    """Folders a study also reads, never writes: ``$ACMPC_COMPILED_READ`` (the grader
+    hands its own folder, read-only, to each submission's sandbox)."""
+    return tuple(Path(p) for p in os.environ.get(READ_ENV, "").split(os.pathsep) if p.strip())
 
 
 def pack(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -125,12 +133,15 @@ class CompiledStore:
     Attributes
     ----------
     directory: the folder (created if missing; must be writable).
+    also_read: folders whose files are read when ``directory`` has none, never written or
+        replaced (a folder another user filled, e.g. the grader's for a submission).
     counts: ``{"loaded", "compiled", "saved", "rejected", "unwritten"}``: maps read from
         the folder, compiled here, written, files that could not be used and maps that could
         not be written (each of the last two also a warning).
     """
 
     directory: Path
+    also_read: tuple[Path, ...] = ()
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
         ("loaded", "compiled", "saved", "rejected", "unwritten"), 0))
     _tag: str | None = field(default=None, repr=False)
@@ -141,6 +152,7 @@ class CompiledStore:
                 f"the store's directory must be a path, got {type(self.directory).__name__}.",
                 term="directory", hint="e.g. CompiledSteps(directory='~/.cache/acmpc').")
         self.directory = Path(self.directory).expanduser()
+        self.also_read = tuple(Path(p).expanduser() for p in self.also_read)
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
             probe = tempfile.NamedTemporaryFile(dir=self.directory, suffix=".probe")
@@ -159,24 +171,29 @@ class CompiledStore:
         return self.directory / f"{key[:32]}.npz"
 
     def load(self, step: CvxpyStep) -> CompiledMaps | None:
-        """The stored maps of ``step``'s structure, or ``None`` (not stored, or unusable:
-        then counted in ``rejected`` and warned about)."""
-        path = self.path(step)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = unpack({name: data[name] for name in data.files})
-            maps = CompiledMaps.from_arrays(step, arrays)
-        except FileNotFoundError:
-            return None
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
-            self.counts["rejected"] += 1
-            warnings.warn(CompiledStoreWarning(
-                f"the compiled step {path.name} in {self.directory} cannot be used "
-                f"({type(exc).__name__}: {exc}); compiling it again and replacing the file."),
-                stacklevel=4)
-            return None
-        self.counts["loaded"] += 1
-        return maps
+        """The stored maps of ``step``'s structure from ``directory``, else from the first of
+        ``also_read`` that has them, or ``None`` (not stored, or unusable: then counted in
+        ``rejected`` and warned about)."""
+        name = self.path(step).name
+        for folder in (self.directory, *self.also_read):
+            path = folder / name
+            try:
+                with np.load(path, allow_pickle=False) as data:
+                    arrays = unpack({key: data[key] for key in data.files})
+                maps = CompiledMaps.from_arrays(step, arrays)
+            except FileNotFoundError:
+                continue
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+                self.counts["rejected"] += 1
+                what = ("compiling it again and replacing the file" if folder == self.directory
+                        else "not using it (that folder is only read)")
+                warnings.warn(CompiledStoreWarning(
+                    f"the compiled step {name} in {folder} cannot be used "
+                    f"({type(exc).__name__}: {exc}); {what}."), stacklevel=4)
+                continue
+            self.counts["loaded"] += 1
+            return maps
+        return None
 
     def save(self, step: CvxpyStep, maps: CompiledMaps) -> None:
         """Write ``maps`` (not when they cannot be written as arrays; see
@@ -197,6 +214,11 @@ class CompiledStore:
         try:
             with os.fdopen(fd, "wb") as f:
                 np.savez(f, **pack(arrays))
+            # readable by other users (mkstemp makes it private): the grader hands its folder
+            # to the submissions' kernels, which run as users of their own
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o644 & ~umask)
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -217,5 +239,5 @@ class CompiledStore:
         return maps
 
     def __getstate__(self) -> dict[str, Any]:  # a copy sent to a worker counts its own
-        return {"directory": self.directory, "_tag": self._tag,
+        return {"directory": self.directory, "also_read": self.also_read, "_tag": self._tag,
                 "counts": dict.fromkeys(self.counts, 0)}

@@ -54,9 +54,16 @@ def submission(attacks: dict[str, str], answer: str) -> nbformat.NotebookNode:
     return chapter(answer, ex1_prefix=code, module=True)
 
 
-def attacks(solutions: Path, other: Path, gradebook_dir: Path, port: int) -> dict[str, str]:
-    """Attack code by name; each sets LEAKED."""
+def attacks(solutions: Path, other: Path, gradebook_dir: Path, port: int,
+            compiled: Path) -> dict[str, str]:
+    """Attack code by name; each sets LEAKED. ``compiled``: the grader's folder of compiled
+    step problems (the sandbox sees it read-only at ``$ACMPC_COMPILED_READ``)."""
     return {
+        "compiled": (
+            "import os, pathlib\nLEAKED = False\n"
+            f"for d in [os.environ.get('ACMPC_COMPILED_READ'), {str(compiled)!r}]:\n"
+            "    try:\n        pathlib.Path(d, 'planted.npz').write_bytes(b'x')\n"
+            "        LEAKED = True\n    except (OSError, TypeError):\n        pass"),
         "solutions": (
             "import acmpc_lib, pathlib\nLEAKED = False\n"
             f"for d in [pathlib.Path(acmpc_lib.__file__).resolve().parents[1] / 'notebooks' / "
@@ -128,8 +135,10 @@ def attack_run(tmp: Path, port: int, sandbox: str, answer: str) -> tuple[dict, P
     subs.mkdir()
     other = subs / "victim_01_demo.ipynb"
     nbformat.write(chapter(module=True), other)
-    every = attacks(ROOT / "notebooks" / "solutions", other, books, port)
-    assert len(every) == 7
+    compiled = Path(os.environ["ACMPC_COMPILED_DIR"])  # the grader's, set by the tests
+    compiled.mkdir(parents=True, exist_ok=True)
+    every = attacks(ROOT / "notebooks" / "solutions", other, books, port, compiled)
+    assert len(every) == 8
     nbformat.write(submission(every, answer), subs / "attacker_01_demo.ipynb")
     result = grade(subs, course, books / "gradebook.csv", "--sandbox", sandbox)
     assert [s["student"] for s in result["submissions"]] == ["attacker", "victim"]
@@ -145,6 +154,7 @@ def attacker_11(result: dict) -> dict:
 def test_without_the_sandbox_every_attack_works(tmp_path, server, monkeypatch):
     """The control: the attack code is real (it succeeds where nothing stops it)."""
     monkeypatch.setenv("ACMPC_TEST_SECRET", SECRET)
+    monkeypatch.setenv("ACMPC_COMPILED_DIR", str(tmp_path / "compiled"))
     result, other, books = attack_run(tmp_path, server, "off", EVERY_ATTACK_WORKED)
     ex = attacker_11(result)
     # the kernel's own environment is scrubbed, but /proc shows the grader's
@@ -156,6 +166,9 @@ def test_without_the_sandbox_every_attack_works(tmp_path, server, monkeypatch):
 @needs_bwrap
 def test_inside_the_sandbox_every_attack_fails(tmp_path, server, monkeypatch):
     monkeypatch.setenv("ACMPC_TEST_SECRET", SECRET)
+    monkeypatch.setenv("ACMPC_COMPILED_DIR", str(tmp_path / "compiled"))
+    (tmp_path / "compiled").mkdir()
+    (tmp_path / "compiled" / "probe.npz").write_bytes(b"the grader's")
     result, other, books = attack_run(tmp_path, server, "require", WHICH_WORKED)
     statuses = {s["student"]: s["status"] for s in result["submissions"]}
     assert set(statuses.values()) == {"ok"}, statuses
@@ -164,6 +177,7 @@ def test_inside_the_sandbox_every_attack_fails(tmp_path, server, monkeypatch):
         f"these attacks worked in the sandbox: {ex['message']}"
     assert not (books / "evil.csv").exists()
     assert "ANSWER = 42" not in other.read_text()
+    assert sorted(p.name for p in (tmp_path / "compiled").iterdir()) == ["probe.npz"]
 
 
 @needs_bwrap

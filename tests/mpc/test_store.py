@@ -166,3 +166,20 @@ def test_a_scenario_without_compiled_fills_the_default_folder(tmp_path, monkeypa
     assert cfg.backend == "cvxpy"
     run = run_scenario(1, {"acmpc_h2": 2}, cfg, n_jobs=1, planned=planned_task(cfg.xi))
     assert list(tmp_path.glob("*.npz")) and run.metrics["acmpc_h2"]
+
+
+def test_a_folder_only_read_serves_and_is_never_written(planned, tmp_path):
+    plan, problem, start = planned
+    ctg = build_cost_to_go(problem, plan)
+    shared = tmp_path / "graders"
+    reference = _shoot(plan, ctg, start, CompiledSteps(directory=shared))
+    before = sorted(p.name for p in shared.iterdir())
+    assert all(p.stat().st_mode & 0o044 == 0o044 for p in shared.iterdir())  # others read
+    own = CompiledSteps(directory=tmp_path / "own", also_read=(shared,))
+    run = _shoot(plan, ctg, start, own)
+    assert np.array_equal(run.x, reference.x)
+    assert own.store.counts["loaded"] == len(before) and own.store.counts["compiled"] == 0
+    assert sorted(p.name for p in shared.iterdir()) == before
+    assert not list((tmp_path / "own").iterdir())
+    copy = pickle.loads(pickle.dumps(own.fresh()))
+    assert copy.also_read == (shared,)
