@@ -90,39 +90,37 @@ def default_read_only() -> tuple[Path, ...]:
 
 
 def pack(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Many small 1-D arrays as four (``names``, ``index``, ``ints``, ``floats``): reading an
-    ``.npz`` costs a header per array, and a structure has about fifty."""
+    """Many small scalars and vectors as four arrays (``names``, ``index``, ``ints``,
+    ``floats``): reading an ``.npz`` costs a header per array, and a structure has about
+    fifty."""
     names, index, ints, floats = [], [], [], []
     for name, array in arrays.items():
         array = np.asarray(array)
-        if array.ndim > 2:
-            raise ValueError(f"{name}: pack takes arrays of at most two dimensions")
+        if array.ndim > 1:
+            raise ValueError(f"{name}: pack takes scalars and vectors")
         value = array.ravel()
         is_float = value.dtype.kind == "f"
         (floats if is_float else ints).append(value.astype(np.float64 if is_float else np.int64))
         names.append(name)
-        # width: -1 a scalar, 0 a vector, else the number of columns
-        index.append((int(is_float), value.size, array.shape[1] if array.ndim == 2
-                      else array.ndim - 1))
+        index.append((int(is_float), value.size, array.ndim))
     return {"names": np.array(names), "index": np.array(index, np.int64).reshape(-1, 3),
             "ints": np.concatenate(ints or [np.zeros(0, np.int64)]),
             "floats": np.concatenate(floats or [np.zeros(0)])}
 
 
 def unpack(packed: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The arrays :func:`pack` was given, as int64 or float64 of their shapes
+    """The arrays :func:`pack` was given, as int64 or float64 scalars and vectors
     (``ValueError`` if the file is not a packed one)."""
     if set(packed) != {"names", "index", "ints", "floats"}:
         raise ValueError(f"not a packed file of compiled maps: {sorted(packed)}")
     out, pos = {}, [0, 0]
     sources = (packed["ints"], packed["floats"])
-    for name, (is_float, size, width) in zip(packed["names"], packed["index"], strict=True):
+    for name, (is_float, size, ndim) in zip(packed["names"], packed["index"], strict=True):
         value = sources[is_float][pos[is_float]:pos[is_float] + size]
         if value.size != size:
             raise ValueError(f"the packed array {name} is cut short")
         pos[is_float] += size
-        out[str(name)] = value.reshape(()) if width < 0 else (
-            value.reshape(-1, width) if width > 0 else value)
+        out[str(name)] = value.reshape(()) if ndim == 0 else value
     return out
 
 
@@ -216,9 +214,7 @@ class CompiledStore:
                 np.savez(f, **pack(arrays))
             # readable by other users (mkstemp makes it private): the grader hands its folder
             # to the submissions' kernels, which run as users of their own
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o644 & ~umask)
+            os.chmod(tmp, 0o644)
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
