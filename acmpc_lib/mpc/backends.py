@@ -636,7 +636,8 @@ class CompiledMaps:
         self._other_cones = bool(dims.psd or dims.exp or dims.p3d or getattr(dims, "pnd", []))
         self.reduction = Reduction(self, int(dims.zero))
 
-    #: the arrays of :meth:`arrays` (besides the parameters' names and columns)
+    #: the arrays of :meth:`arrays` (besides the sparse maps, the scalars, the cones, the
+    #: Parameters' places by role and the reduction)
     _ARRAYS = ("P_indices", "P_indptr", "A_indices", "A_indptr", "b_rows", "x_cols", "y_cols")
     _SPARSE = ("RP", "RA_mat", "RA_b", "Q")
     _SCALARS = ("n_var", "param_size", "constant_col", "m")

@@ -133,14 +133,15 @@ def shooting_sweep(plan: Plan, cost_to_go: CostToGo, Hs: Iterable[int], rho: flo
         raise ProblemDefinitionError("no horizons given.", term="Hs", hint="e.g. range(1, 51).")
     config.setdefault("backend", "cvxpy")
     configs = [MPCConfig(H=int(H), rho=rho, **config) for H in Hs]
-    compiled = CompiledSteps.default() if compiled is None else compiled
+    if compiled is None and config["backend"] == "cvxpy":  # no folder for the other paths
+        compiled = CompiledSteps.default()
     if n_jobs == 1:
         tail = SharedTail()  # one for all the horizons
         results = [_shoot_one(plan, cost_to_go, c, prefix, tail, compiled) for c in configs]
     else:
         from joblib import Parallel, delayed
 
-        fresh = None if compiled.directory is None else compiled.fresh()
+        fresh = None if compiled is None or compiled.directory is None else compiled.fresh()
         results = Parallel(n_jobs=n_jobs)(delayed(_shoot_one)(plan, cost_to_go, c, prefix,
                                                               None, fresh)
                                           for c in configs)
