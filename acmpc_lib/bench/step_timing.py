@@ -128,6 +128,11 @@ def time_path(plan: Plan, cost_to_go: CostToGo, config: MPCConfig, repeats: int 
               ) -> tuple[dict[str, float], list[np.ndarray]]:
     """Median step, solver-call and bare-peer times [ms] of one path; its predictions.
 
+    Each step ``t`` is timed right beside its bare peer (the path's ``make_step(t)``, then
+    the fresh solver call on the same matrices), so that both see the machine in the same
+    state: on a shared machine the speed drifts by up to 2x within seconds, and timing all
+    steps of the path first and then all bare calls turned that drift into the ratio.
+
     Returns ``({"step_ms", "p99_ms", "solver_ms", "bare_ms", "ratio_to_bare", "cpu_ms",
     "setup_s", "fallbacks"}, predictions of the last replay)``; ``cpu_ms`` is the median
     thread CPU time of a step (less sensitive than wall time to other processes' load).
@@ -136,9 +141,11 @@ def time_path(plan: Plan, cost_to_go: CostToGo, config: MPCConfig, repeats: int 
     ctrl = ACMPC(plan, cost_to_go, config).setup()
     setup_s = time.perf_counter() - t0
     prefixes = plan_prefixes(plan)
+    calls = bare_calls(ctrl)
     for t, p in enumerate(prefixes):  # warm-up
         ctrl.make_step(t, p)
-    steps, solve, cpu, preds = [], [], [], []
+        calls[t]()
+    steps, solve, cpu, bare, preds = [], [], [], [], []
     for _ in range(repeats):
         ctrl.reset()
         preds = []
@@ -146,15 +153,16 @@ def time_path(plan: Plan, cost_to_go: CostToGo, config: MPCConfig, repeats: int 
             c0 = time.thread_time()
             preds.append(ctrl.make_step(t, p))
             cpu.append(time.thread_time() - c0)
-        steps += [r.step_time_s for r in preds[-len(prefixes):]]
-        solve += [r.solve_time_s for r in preds[-len(prefixes):]]
-    fallbacks = ctrl.stats.fallback_count
-    bare = time_calls(bare_calls(ctrl), repeats)
+            b0 = time.perf_counter()
+            calls[t]()
+            bare.append(time.perf_counter() - b0)
+        steps += [r.step_time_s for r in preds]
+        solve += [r.solve_time_s for r in preds]
     row = {"step_ms": 1e3 * float(np.median(steps)),
            "p99_ms": 1e3 * float(np.percentile(steps, 99)),
            "solver_ms": 1e3 * float(np.median(solve)), "bare_ms": 1e3 * float(np.median(bare)),
            "cpu_ms": 1e3 * float(np.median(cpu)), "setup_s": setup_s,
-           "fallbacks": int(fallbacks)}
+           "fallbacks": int(ctrl.stats.fallback_count)}
     row["ratio_to_bare"] = row["step_ms"] / row["bare_ms"]
     return row, [r.prediction for r in preds]
 

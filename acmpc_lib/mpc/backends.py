@@ -302,7 +302,8 @@ class DaqpWorkspace(_Workspace):
         iters = int(info["iterations"])
         if exitflag <= 0:
             return _failed(f"daqp exitflag {exitflag}", dt, iters)
-        objective = float(y @ (0.5 * (H @ y) + f)) + constant
+        # (ndarray.dot: half the time of ``y @ (0.5 * (H @ y) + f)`` on these small arrays)
+        objective = float(y.dot(H.dot(y)) * 0.5 + f.dot(y)) + constant
         if not math.isfinite(objective):  # NaN/inf in y propagates (NaN * 0 is NaN)
             return _failed(f"non-finite answer (daqp exitflag {exitflag})", dt, iters)
         return RawSolution(y, objective, "daqp exitflag 1" if exitflag == 1 else
@@ -321,7 +322,7 @@ class DaqpWorkspace(_Workspace):
         except Exception as exc:  # noqa: BLE001
             return _failed(f"daqp update raised {type(exc).__name__}: {exc}",
                            time.perf_counter() - t0)
-        return self._solve(self._base[0], f, float(rc @ rc + u[-1]), t0)
+        return self._solve(self._base[0], f, float(rc.dot(rc) + u[-1]), t0)
 
     def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                    ) -> RawSolution:

@@ -751,7 +751,7 @@ class ACMPC:
         it = 0
         for it in range(1, cfg.sqp_iterations + 1):  # noqa: B007
             if it == 1 and self._affine:
-                raw = ws.solve_vector(self._u0[t] + self._U[t] @ prefix.ravel())
+                raw = ws.solve_vector(self._U[t].dot(prefix.ravel()) + self._u0[t])
             else:
                 _, values, q_lin, extra = self._prepare(t, prefix, lin)
                 raw = ws.solve_full(values, q_lin, extra)
