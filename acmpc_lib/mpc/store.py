@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import tempfile
 import warnings
 import zipfile
@@ -55,6 +56,17 @@ _SOURCES = ("backends.py", "step_qp.py", "controller.py", "store.py")
 _PACKAGES = ("cvxpy", "numpy", "scipy", "clarabel")
 
 
+def _version(package: str) -> str:
+    """The installed version of ``package``: its ``__version__`` when it is already
+    imported (numpy, scipy and clarabel are, by the back-ends), else from its metadata
+    (cvxpy, which a process that reads every step it needs never imports). The metadata
+    route parses the whole METADATA file (numpy's and scipy's carry their licences),
+    2-3 ms a package, and a study makes a new store each time it is called."""
+    module = sys.modules.get(package)
+    version = getattr(module, "__version__", None)
+    return version if isinstance(version, str) else metadata.version(package)
+
+
 def _code_tag() -> str:
     """SHA-256 of the format, the library's step-building sources and the libraries'
     versions (see the module docstring)."""
@@ -62,7 +74,7 @@ def _code_tag() -> str:
     for name in _SOURCES:
         h.update((Path(__file__).parent / name).read_bytes())
     for package in _PACKAGES:  # the installed versions, without importing cvxpy
-        h.update(f"|{package}={metadata.version(package)}".encode())
+        h.update(f"|{package}={_version(package)}".encode())
     return h.hexdigest()
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pickle
 import warnings
-from types import SimpleNamespace
+from importlib import metadata
 
 import cvxpy as cp
 import numpy as np
@@ -89,9 +89,9 @@ def test_other_code_or_libraries_read_other_files(planned, tmp_path, monkeypatch
     first = CompiledSteps(directory=tmp_path)
     _shoot(plan, ctg, start, first)
     step = next(iter(first.problems.values()))
-    real = store_module.metadata.version
-    monkeypatch.setattr(store_module, "metadata", SimpleNamespace(
-        version=lambda p: real(p) + (".other" if p == "cvxpy" else "")))
+    real = store_module._version
+    monkeypatch.setattr(store_module, "_version",
+                        lambda p: real(p) + (".other" if p == "cvxpy" else ""))
     other_cvxpy = CompiledStore(tmp_path)
     paths = [other_cvxpy.path(step)]  # the name is fixed when first asked for
     monkeypatch.undo()
@@ -103,6 +103,16 @@ def test_other_code_or_libraries_read_other_files(planned, tmp_path, monkeypatch
     for other, path in zip((other_cvxpy, other_code), paths, strict=True):
         assert path != first.store.path(step) and not path.exists()
         assert other.load(step) is None and other.counts["rejected"] == 0
+
+
+def test_the_versions_in_the_name_are_the_installed_ones():
+    """A package's ``__version__`` (taken when it is imported) is its installed version, the
+    one its metadata gives (taken when it is not: cvxpy in a process that only reads)."""
+    import importlib
+
+    for package in store_module._PACKAGES:
+        importlib.import_module(package)
+        assert store_module._version(package) == metadata.version(package), package
 
 
 def test_a_copy_for_a_worker_keeps_the_folder_not_the_problems(planned, tmp_path):
