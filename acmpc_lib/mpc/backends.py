@@ -886,25 +886,42 @@ class Reduction:
         return (up + sp.triu(up, k=1).T).tocsc()
 
     def matrices(self, maps: CompiledMaps, P_data: np.ndarray, A_data: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, sp.csr_matrix, np.ndarray]:
-        """Data of ``P'`` (upper, fixed pattern) and ``A'``; ``M`` and ``diag(P_EE)``.
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Data of ``P'`` (upper, fixed pattern) and ``A'``; the data of ``M`` (in its fixed
+        CSR pattern, :meth:`m_matrix` makes it a matrix) and ``diag(P_EE)``.
 
         Gathers and one weighted ``bincount`` on index plans made once per structure;
         :meth:`matrices_reference` is the same in sparse matrix algebra (the test's twin).
         """
         pe = np.where(self._pe_pos >= 0, P_data[self._pe_pos], 0.0)
         m_data = -A_data[self._m_src] / self.D[self._m_row]
-        M = sp.csr_matrix((m_data, self._m_indices, self._m_indptr),
-                          shape=(len(self.E), len(self.K)))
         weights = pe[self._m_row[self._pair_a]] * m_data[self._pair_a] * m_data[self._pair_b]
         data = np.bincount(self._pair_dst, weights=weights, minlength=len(self._P_keys))
         data += np.bincount(self._pkk_dst, weights=P_data[self._pkk_src],
                             minlength=len(self._P_keys))
-        return data, A_data[self.A_keep], M, pe
+        return data, A_data[self.A_keep], m_data, pe
+
+    def m_matrix(self, m_data: np.ndarray) -> sp.csr_matrix:
+        """``M`` ``(n_E, n_K)`` from its data (:meth:`matrices`)."""
+        return sp.csr_matrix((m_data, self._m_indices, self._m_indptr),
+                             shape=(len(self.E), len(self.K)))
+
+    def mt_dot(self, m_data: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """``M^T w`` for ``M``'s data (:meth:`matrices`) and ``w`` ``(n_E,)`` or
+        ``(n_E, N)``: one weighted ``bincount`` (``np.add.at`` for several columns) on the
+        fixed pattern. Building ``M`` and scipy's ``M.T @ w`` (a new transpose each call)
+        made three matrices for a product of a few hundred entries in every workspace."""
+        rows, cols, nk = self._m_row, self._m_indices, len(self.K)
+        if w.ndim == 1:
+            return np.bincount(cols, weights=m_data * w[rows], minlength=nk)
+        out = np.zeros((nk, w.shape[1]))
+        np.add.at(out, cols, m_data[:, None] * w[rows])
+        return out
 
     def matrices_reference(self, maps: CompiledMaps, P_data: np.ndarray, A_data: np.ndarray
                            ) -> tuple[np.ndarray, np.ndarray, sp.csr_matrix, np.ndarray]:
-        """:meth:`matrices` written as sparse matrix algebra (slower; for the tests)."""
+        """:meth:`matrices` written as sparse matrix algebra (slower; for the tests), ``M`` as
+        a matrix."""
         P = self._full_P(maps, P_data)
         A = sp.csc_matrix((A_data, maps.A_indices, maps.A_indptr), shape=(maps.m, maps.n_var))
         pe = P.diagonal()[self.E]
@@ -989,7 +1006,7 @@ class CvxpyWorkspace(_Workspace):
         D, pe_ = (red.D, pe) if p.ndim == 1 else (red.D[:, None], pe[:, None])
         m = b[red.R] / D
         qE = q[red.E]
-        qK = q[red.K] + M.T @ (pe_ * m + qE)
+        qK = q[red.K] + red.mt_dot(M, pe_ * m + qE)
         tail = [[d], [extra]] if p.ndim == 1 else [d[None], np.asarray(extra)[None]]
         return np.concatenate([qK, b[red.O], m, qE, *tail])
 

@@ -150,7 +150,12 @@ def test_the_reduction_equals_its_sparse_algebra_twin(planned):
             scale = np.max(np.abs(slow[0]))
             assert np.max(np.abs(fast[0] - slow[0])) <= 1e-14 * scale
             assert np.array_equal(fast[1], slow[1]) and np.array_equal(fast[3], slow[3])
-            assert abs(fast[2] - slow[2]).max() <= 1e-15 * abs(slow[2]).max()
+            M = red.m_matrix(fast[2])
+            assert abs(M - slow[2]).max() <= 1e-15 * abs(slow[2]).max()
+            for w in (rng.standard_normal(len(red.E)), rng.standard_normal((len(red.E), 3))):
+                ref = slow[2].T @ w
+                assert np.max(np.abs(red.mt_dot(fast[2], w) - ref)) <= 1e-14 * np.max(
+                    np.abs(ref), initial=1.0)
 
 
 def test_the_studies_default_folder_follows_the_environment(tmp_path, monkeypatch):
