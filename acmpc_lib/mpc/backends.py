@@ -962,7 +962,7 @@ class CvxpyWorkspace(_Workspace):
                          zip(maps.w_cols, (slack_weight, np.sqrt(slack_quadratic)), strict=True)
                          if col >= 0]
         p = self._parameters(values, q_lin)
-        P, A, self._M, self._pe = red.matrices(maps, *maps.matrices(p))
+        P, A, self._m_data, self._pe = red.matrices(maps, *maps.matrices(p))
         nk, no, ne = len(red.K), len(red.O), len(red.E)
         self._sizes = (nk, no, ne)
         u = self._reduced(p, extra)
@@ -1001,12 +1001,12 @@ class CvxpyWorkspace(_Workspace):
     def _reduced(self, p: np.ndarray, extra: float | np.ndarray) -> np.ndarray:
         """``u`` of parameter vector ``p`` (or ``u`` per column of ``p`` (param_size, N),
         then ``extra (N,)``: the same products, column by column)."""
-        red, M, pe = self.reduction, self._M, self._pe
+        red, m_data, pe = self.reduction, self._m_data, self._pe
         q, b, d = self.maps.vectors(p)
         D, pe_ = (red.D, pe) if p.ndim == 1 else (red.D[:, None], pe[:, None])
         m = b[red.R] / D
         qE = q[red.E]
-        qK = q[red.K] + red.mt_dot(M, pe_ * m + qE)
+        qK = q[red.K] + red.mt_dot(m_data, pe_ * m + qE)
         tail = [[d], [extra]] if p.ndim == 1 else [d[None], np.asarray(extra)[None]]
         return np.concatenate([qK, b[red.O], m, qE, *tail])
 
@@ -1042,12 +1042,12 @@ class CvxpyWorkspace(_Workspace):
     def solve_full(self, values: list[BlockValues], q_lin: np.ndarray, extra: float
                    ) -> RawSolution:
         p = self._parameters(values, q_lin)
-        P, A, M, pe = self.reduction.matrices(self.maps, *self.maps.matrices(p))
-        base = (self._M, self._pe)
-        self._M, self._pe = M, pe
+        P, A, m_data, pe = self.reduction.matrices(self.maps, *self.maps.matrices(p))
+        base = (self._m_data, self._pe)
+        self._m_data, self._pe = m_data, pe
         u = self._reduced(p, extra)
         constant = self._constant(u)
-        self._M, self._pe = base
+        self._m_data, self._pe = base
         nk, no, _ = self._sizes
         t0 = time.perf_counter()
         self._dirty = True
