@@ -775,8 +775,10 @@ class ACMPC:
                 kind = "sqp"
                 status = (f"fallback (last good SQP iterate {it - 1}) after solver status "
                           f"'{status}' in iteration {it}")
+            # (the largest slack by Python's max: a step has a few dozen slacks, where numpy's
+            # reduction costs more in its call than in its work)
             result = StepResult(t, pred[0].copy(), pred, status, iters, it, solve_time, 0.0,
-                                failed, float(slack.max()) if slack.size else 0.0,
+                                failed, max(slack.tolist(), default=0.0),
                                 good.objective, sp_.shrinking, kind)
         else:
             pred, why = self._fallback(t, prefix, sp_.L)
