@@ -353,14 +353,18 @@ def psd_cost_to_go(ctg):
 
 
 def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
-                    horizon: int | None = None, compiled: Any = None) -> Controller:
+                    horizon: int | None = None, compiled: Any = None,
+                    reference: ClosedLoopResult | None = None) -> Controller:
     """Build the controller called ``name`` (``pid``, ``pid_ct``, ``acmpc``, ``acmpc_h<H>``,
     ``acmpc_exact_h<H>``, ``nmpc_h<H>``, ``aclqr``, ``replanning``, ``acmpc_extended``) for
     a planned task; ``horizon`` overrides the name's ``H``. Every controller sees the plant
     through :func:`make_seam`. ``compiled``: a :class:`~acmpc_lib.mpc.CompiledSteps` shared
     with the caller's other controllers of this plan (the cvxpy back-end's compiled step
     problems; the PIDs' reference controller uses it too); default
-    :meth:`CompiledSteps.default <acmpc_lib.mpc.CompiledSteps.default>`.
+    :meth:`CompiledSteps.default <acmpc_lib.mpc.CompiledSteps.default>`. ``reference``: a
+    PID's :func:`executable_reference` of ``planned`` and ``config`` when the caller has
+    already run it (a noise-free closed loop of the whole task: :func:`run_scenario` runs it
+    once for all its PIDs); default: run here.
     """
     if compiled is None and config.backend == "cvxpy":
         from acmpc_lib.mpc import CompiledSteps
@@ -372,7 +376,8 @@ def make_controller(name: str, planned: PlannedTask, config: ScenarioConfig,
     if name in PID_SCHEDULES:
         from acmpc_lib.controllers.pid import PIDController, PIDGains
 
-        ref = executable_reference(planned, config, compiled)
+        ref = (executable_reference(planned, config, compiled) if reference is None
+               else reference)
         ctrl: Controller = PIDController.from_reference(
             arm, ref.u, ref.q, ref.dq, tau, PIDGains(omega=config.pid_omega), name=name,
             schedule=PID_SCHEDULES[name])
@@ -647,13 +652,15 @@ def summarize(metrics: list[Metrics]) -> dict[str, Any]:
 
 
 def _run_chunk(name: str, horizon: int | None, config: ScenarioConfig, seeds: list[int],
-               scenario: int, planned: PlannedTask, compiled: Any = None
+               scenario: int, planned: PlannedTask, compiled: Any = None,
+               reference: ClosedLoopResult | None = None
                ) -> tuple[list[ClosedLoopResult], list[Metrics]]:
     """Worker: set one controller up once and run it for several seeds on ``planned`` (the
     plan :func:`run_scenario` made once and sent); ``compiled``: the run's
     :class:`~acmpc_lib.mpc.CompiledSteps` (in one process the jobs share it; a worker
-    process gets its own copy)."""
-    ctrl = make_controller(name, planned, config, horizon, compiled)
+    process gets its own copy); ``reference``: the PIDs' executable reference, when the
+    run made it once for all of them."""
+    ctrl = make_controller(name, planned, config, horizon, compiled, reference)
     runs, metrics, failures = [], [], {}
     q0 = None if config.q0_sim is None else np.asarray(config.q0_sim, float)
     for seed in seeds:
@@ -729,7 +736,15 @@ def run_scenario(scenario: int, controllers: dict[str, int | None], config: Scen
         compiled = CompiledSteps.default()
     elif int(n_jobs) != 1 or scheduler is not None:
         compiled = compiled.fresh()  # the workers' own, on the caller's folder if any
-    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, planned, compiled)
+    # the PIDs' executable reference (a noise-free closed loop of the whole task, the same
+    # for every PID of the run): run once when the jobs stay in this process; parallel
+    # workers each run their own, at the same time (the same numbers either way)
+    reference = None
+    if (int(n_jobs) == 1 and scheduler is None
+            and sum(name in PID_SCHEDULES for name in controllers) > 1):
+        reference = executable_reference(planned, config, compiled)
+    outs = run_jobs(_run_chunk, [(name, h, config, part, scenario, planned, compiled,
+                                  reference if name in PID_SCHEDULES else None)
                                  for name, h, part in jobs],
                     n_jobs=n_jobs, scheduler=scheduler,
                     **({} if connect_timeout_s is None else

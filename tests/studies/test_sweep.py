@@ -198,3 +198,22 @@ def test_the_deadlines_must_be_positive_and_finite():
     for bad in (0, -1.0, float("inf"), float("nan"), "5", True):
         with pytest.raises(ProblemDefinitionError, match="positive finite number of seconds"):
             run_jobs(_power, [(1.0, 1)], scheduler="127.0.0.1:1", connect_timeout_s=bad)
+
+
+def test_the_pids_of_a_run_share_one_executable_reference_with_the_same_numbers(monkeypatch):
+    """In one process a run makes the PIDs' noise-free reference loop once for both PIDs;
+    each PID then runs exactly as when it is alone in a run and makes its own."""
+    from acmpc_lib.studies import scenarios
+
+    made = []
+    real = scenarios.executable_reference
+    monkeypatch.setattr(scenarios, "executable_reference",
+                        lambda *a, **kw: made.append(1) or real(*a, **kw))
+    cfg = scenarios.scenario_config(3)
+    both = scenarios.run_scenario(3, {"pid": None, "pid_ct": None}, cfg, seeds=2, n_jobs=1)
+    assert len(made) == 1
+    for name in ("pid", "pid_ct"):
+        alone = scenarios.run_scenario(3, {name: None}, cfg, seeds=2, n_jobs=1)
+        assert _same_bits(_without_timing(alone.to_json()["controllers"][name]),
+                          _without_timing(both.to_json()["controllers"][name]))
+    assert len(made) == 3
