@@ -482,7 +482,7 @@ class ACMPC:
             self._work.append(ws)
             if self._affine:  # u at z = 0 and at each unit vector e_i, in one call
                 units = np.vstack([np.zeros(kn), np.eye(kn)]).reshape(kn + 1, k, n)
-                rows = ws.vectors([self._values(sp_, term_values, z) for z in units])
+                rows = ws.vectors(self._values_many(sp_, term_values, units))
                 u0 = rows[0]
                 U = np.zeros((len(u0), kn))
                 fin = np.isfinite(u0)  # infinite bounds do not depend on the prefix
@@ -644,50 +644,60 @@ class ACMPC:
     def _values(self, sp_: _StepPlan, term_values: list[BlockValues], prefix: np.ndarray
                 ) -> tuple[list[BlockValues], np.ndarray, float]:
         """Fold the prefix into the offsets, append terminal blocks; q_lin and constant."""
+        return self._values_many(sp_, term_values, prefix[None])[0]
+
+    def _values_many(self, sp_: _StepPlan, term_values: list[BlockValues],
+                     prefixes: np.ndarray) -> list[tuple[list[BlockValues], np.ndarray, float]]:
+        """:meth:`_values` at each prefix of ``prefixes`` ``(N, k, n)``, the folds done for
+        all of them at once (set-up evaluates a step at ``k n + 1`` prefixes for its map)."""
         k, n, L, t = self.k, self.n, sp_.L, sp_.t
-        ext_pre = np.zeros((k + L, n))
-        ext_pre[:k] = prefix
+        N = len(prefixes)
+        ext_pre = np.zeros((N, k + L, n))
+        ext_pre[:, :k] = prefixes
         st = sp_.structure
         blocks, groups = st.blocks, st.prefix_groups
-        values = [self._fold(groups[i], blocks[i].ext_rows, val, ext_pre)
+        folded = [self._fold(groups[i], blocks[i].ext_rows, val, ext_pre)
                   for i, val in enumerate(term_values)]
         q_lin = np.zeros(L * n)
-        extra = 0.0
+        extra = np.zeros(N)
         if not sp_.shrinking:
             tau = t + self.H
             term = self._terminal[tau]
-            i = len(values)
-            values.append(self._fold(groups[i], blocks[i].ext_rows,
+            i = len(folded)
+            folded.append(self._fold(groups[i], blocks[i].ext_rows,
                                      BlockValues(term.L[None], term.l[None]), ext_pre))
             gz = term.g.reshape(k, n)
             for j, r in enumerate(st.terminal_rows):
                 if r >= k:
                     q_lin[(r - k) * n:(r - k + 1) * n] += gz[j]
                 else:
-                    extra += float(gz[j] @ prefix[r])
+                    extra += prefixes[:, r] @ gz[j]
             extra += term.const
-            values.append(BlockValues(self._tube_J, (-self._sqrt_rho * self.plan.x[t + L - 1])
-                                      [None]))
-            if len(blocks) > len(values):
+            tube = (-self._sqrt_rho * self.plan.x[t + L - 1])[None]
+            folded.append((self._tube_J, np.broadcast_to(tube, (N, *tube.shape))))
+            if len(blocks) > len(folded):
                 A, b = self._separator(tau)
-                i = len(values)
-                values.append(self._fold(groups[i], blocks[i].ext_rows,
+                i = len(folded)
+                folded.append(self._fold(groups[i], blocks[i].ext_rows,
                                          BlockValues(A[None], -b[None]), ext_pre))
-        return values, q_lin, extra
+        return [([BlockValues(J, c[j]) for J, c in folded], q_lin.copy(), float(extra[j]))
+                for j in range(N)]
 
     @staticmethod
     def _fold(groups: np.ndarray, rows: np.ndarray, val: BlockValues,
-              ext_pre: np.ndarray) -> BlockValues:
-        """Move the prefix columns of ``J`` into ``c`` (``ext_pre``: prefix, then zeros).
+              ext_pre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Move the prefix columns of ``J`` into ``c`` at each of ``N`` points (``ext_pre``
+        ``(N, k + L, n)``: a prefix, then zeros); ``(J, c (N, m, d))``.
 
         ``groups``: the row groups whose window ``rows`` reaches into the prefix.
         """
+        N = len(ext_pre)
         if groups.size == 0:
-            return val
-        c = val.c.copy()
-        W = ext_pre[rows[groups]].reshape(groups.size, -1)
-        c[groups] += np.einsum("mdw,mw->md", val.J[groups], W)
-        return BlockValues(val.J, c)
+            return val.J, np.broadcast_to(val.c, (N, *val.c.shape))
+        c = np.repeat(val.c[None], N, axis=0)
+        W = ext_pre[:, rows[groups]].reshape(N, groups.size, -1)
+        c[:, groups] += np.einsum("mdw,Nmw->Nmd", val.J[groups], W)
+        return val.J, c
 
     def _initial_ext(self, sp_: _StepPlan, prefix: np.ndarray) -> np.ndarray | None:
         """Linearization point for "previous": shifted prediction, plan for new slots."""

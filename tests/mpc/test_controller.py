@@ -573,3 +573,23 @@ def test_the_constructor_names_a_wrong_argument_type(curve, which, words):
     args[which] = "oops"
     with pytest.raises(ProblemDefinitionError, match=words):
         ACMPC(args["plan"], args["ctg"], args["config"])
+
+
+@pytest.mark.parametrize("backend", [{"backend": "cvxpy"}, {"backend": "clarabel"},
+                                     {"backend": "qpsolvers", "solver": "daqp"}])
+@pytest.mark.parametrize("fixture", ["curve", "lq"])
+def test_the_prefix_map_equals_the_vectors_evaluated_at_the_prefix(backend, fixture, request):
+    """Set-up's affine map ``u(z) = u_0 + U z`` (the folds batched over the k n + 1 points
+    it is made from) against the step's vectors evaluated at ``z`` directly, at random
+    prefixes, every step, both cost-to-go modes (``curve``: penalised, ``lq``: exact)."""
+    plan, ctg = request.getfixturevalue(fixture)
+    ctrl = ACMPC(plan, ctg, MPCConfig(H=3, **backend)).setup()
+    rng = np.random.default_rng(1)
+    for t, sp_ in enumerate(ctrl._steps):
+        z = _plan_prefix(plan, t) + 0.1 * rng.standard_normal((ctrl.k, ctrl.n))
+        direct = ctrl._work[t].vector(*ctrl._values(sp_, sp_.plan_values, z))
+        mapped = ctrl._U[t].dot(z.ravel()) + ctrl._u0[t]
+        fin = np.isfinite(direct)
+        assert np.array_equal(fin, np.isfinite(mapped))
+        scale = max(1.0, float(np.max(np.abs(direct[fin]))))
+        assert np.max(np.abs(mapped[fin] - direct[fin])) <= 1e-12 * scale, t
