@@ -818,17 +818,19 @@ class Reduction:
         # A' = A_OK: the entries of A's fixed pattern in kept rows and columns
         a_cols = np.repeat(np.arange(n), counts)
         self.A_keep = keep_rows[a_idx] & keep_cols[a_cols]
-        self.A_indices = pos_o[a_idx[self.A_keep]].astype(np.int64)
+        # (the patterns of Clarabel's matrices are int32, which scipy keeps as they are when
+        # a workspace builds them: int64 ones it scanned and converted every time)
+        self.A_indices = pos_o[a_idx[self.A_keep]].astype(np.int32)
         self.A_indptr = np.concatenate([[0], np.cumsum(np.bincount(
-            pos_k[a_cols[self.A_keep]], minlength=len(self.K)))]).astype(np.int64)
+            pos_k[a_cols[self.A_keep]], minlength=len(self.K)))]).astype(np.int32)
         # P' pattern: structural union of P_KK and M^T M (ones: no cancellation)
         ones = self._full_P(maps, np.ones(len(maps.P_indices)))
         A1 = sp.csc_matrix((np.ones(len(a_idx)), a_idx, a_ptr), shape=(m, n))
         M1 = A1[self.R][:, self.K]
         S = sp.triu(ones[self.K][:, self.K] + (M1.T @ M1).tocsc()).tocsc()
         S.sort_indices()
-        self.P_indices = S.indices.astype(np.int64)
-        self.P_indptr = S.indptr.astype(np.int64)
+        self.P_indices = S.indices.astype(np.int32)
+        self.P_indptr = S.indptr.astype(np.int32)
         self._P_keys = np.repeat(np.arange(len(self.K)), np.diff(S.indptr)) * len(self.K) \
             + S.indices
         self._plan(maps, pos_k, a_cols)
