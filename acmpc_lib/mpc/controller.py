@@ -467,6 +467,7 @@ class ACMPC:
         self._affine = self.config.linearization == "plan"
         self._work, self._u0, self._U = [], [], []
         ext = self._ext_plan
+        units = np.vstack([np.zeros(kn), np.eye(kn)]).reshape(kn + 1, k, n)
         shared = self._shared.steps if self._shared is not None else None
         for t, sp_ in enumerate(self._steps):
             if shared is not None and sp_.shrinking and t in shared:
@@ -478,11 +479,14 @@ class ACMPC:
             prefix = ext[t:t + k]
             term_values = (sp_.plan_values if sp_.plan_values is not None else
                            self._linearize(sp_, np.vstack([prefix, self.plan.x[t:t + sp_.L]])))
-            ws = self._workspace(t, sp_.structure, *self._values(sp_, term_values, prefix))
+            # the values at the plan's prefix (the workspace is built there) and, for the
+            # map, at z = 0 and at each unit vector e_i: one batch
+            points = self._values_many(sp_, term_values, np.concatenate(
+                [prefix[None], units]) if self._affine else prefix[None])
+            ws = self._workspace(t, sp_.structure, *points[0])
             self._work.append(ws)
             if self._affine:  # u at z = 0 and at each unit vector e_i, in one call
-                units = np.vstack([np.zeros(kn), np.eye(kn)]).reshape(kn + 1, k, n)
-                rows = ws.vectors(self._values_many(sp_, term_values, units))
+                rows = ws.vectors(points[1:])
                 u0 = rows[0]
                 U = np.zeros((len(u0), kn))
                 fin = np.isfinite(u0)  # infinite bounds do not depend on the prefix
@@ -673,27 +677,28 @@ class ACMPC:
                 else:
                     extra += prefixes[:, r] @ gz[j]
             extra += term.const
-            tube = (-self._sqrt_rho * self.plan.x[t + L - 1])[None]
-            folded.append((self._tube_J, np.broadcast_to(tube, (N, *tube.shape))))
+            folded.append((self._tube_J, (-self._sqrt_rho * self.plan.x[t + L - 1])[None]))
             if len(blocks) > len(folded):
                 A, b = self._separator(tau)
                 i = len(folded)
                 folded.append(self._fold(groups[i], blocks[i].ext_rows,
                                          BlockValues(A[None], -b[None]), ext_pre))
-        return [([BlockValues(J, c[j]) for J, c in folded], q_lin.copy(), float(extra[j]))
-                for j in range(N)]
+        # (a block's c is (m, d) when no row reaches into the prefix: the same at every point)
+        return [([BlockValues(J, c[j] if c.ndim == 3 else c) for J, c in folded], q_lin.copy(),
+                 float(extra[j])) for j in range(N)]
 
     @staticmethod
     def _fold(groups: np.ndarray, rows: np.ndarray, val: BlockValues,
               ext_pre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Move the prefix columns of ``J`` into ``c`` at each of ``N`` points (``ext_pre``
-        ``(N, k + L, n)``: a prefix, then zeros); ``(J, c (N, m, d))``.
+        ``(N, k + L, n)``: a prefix, then zeros); ``(J, c (N, m, d))``, or ``val``'s own
+        ``(J, c)`` when no row group reaches into the prefix.
 
         ``groups``: the row groups whose window ``rows`` reaches into the prefix.
         """
         N = len(ext_pre)
         if groups.size == 0:
-            return val.J, np.broadcast_to(val.c, (N, *val.c.shape))
+            return val.J, val.c
         c = np.repeat(val.c[None], N, axis=0)
         W = ext_pre[:, rows[groups]].reshape(N, groups.size, -1)
         c[:, groups] += np.einsum("mdw,Nmw->Nmd", val.J[groups], W)
