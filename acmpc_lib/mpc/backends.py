@@ -753,6 +753,9 @@ class Reduction:
               "P_indices", "P_indptr", "_P_keys", "_pe_pos", "_pkk_src", "_pkk_dst", "_m_src",
               "_m_row", "_m_indices", "_m_indptr", "_pair_a", "_pair_b", "_pair_dst")
 
+    #: the patterns of the matrices handed to Clarabel (int32: see ``__init__``)
+    PATTERNS = ("A_indices", "A_indptr", "P_indices", "P_indptr")
+
     def arrays(self) -> dict[str, np.ndarray]:
         """The reduction as plain arrays (:meth:`from_arrays` restores it)."""
         out = {name: np.asarray(getattr(self, name)) for name in self.FIELDS}
@@ -766,6 +769,8 @@ class Reduction:
         for name in cls.FIELDS:
             setattr(self, name, np.asarray(arrays[name]))
         self.A_keep = self.A_keep.astype(bool)
+        for name in self.PATTERNS:  # int32, as built (a packed file holds int64)
+            setattr(self, name, getattr(self, name).astype(np.int32))
         self.zero_rows = int(arrays["zero_rows"])
         return self
 

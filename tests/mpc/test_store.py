@@ -55,6 +55,8 @@ def test_maps_read_from_the_folder_give_the_compiled_run_bit_for_bit(planned, tm
         a, b = step.compiled.arrays(), reader.problems[key].compiled.arrays()
         assert a.keys() == b.keys()
         assert all(np.array_equal(a[name], b[name]) for name in a)
+        ra, rb = step.compiled.reduction, reader.problems[key].compiled.reduction
+        assert all(getattr(ra, f).dtype == getattr(rb, f).dtype for f in type(ra).FIELDS)
 
 
 def test_a_students_term_is_never_written(planned, tmp_path):
