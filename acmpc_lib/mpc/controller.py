@@ -282,7 +282,9 @@ class CompiledSteps:
     builds its own workspaces (its own Clarabel solver, its own numbers) from the shared
     maps, so sharing changes no result (``tests/mpc/test_compiled_steps.py``). The shared
     :class:`~acmpc_lib.mpc.backends.CvxpyStep`'s Parameters hold whatever a controller wrote
-    last: set them before ``solve_reference``. ``problems[(structure key, extra_cost)]``.
+    last: set them before ``solve_reference``. ``problems[(structure key, extra_cost)]``;
+    ``structures[structure key]``: the step structures themselves, built once for all the
+    controllers (a scenario's horizons share their shrinking tails' structures).
 
     ``directory``: also keep the compiled maps in this folder
     (:class:`~acmpc_lib.mpc.store.CompiledStore`, which states when a file is used), so that
@@ -294,6 +296,9 @@ class CompiledSteps:
     """
 
     problems: dict[tuple, Any] = field(default_factory=dict)
+    #: the step structures by key (immutable, like the compiled problems: the controllers
+    #: of one problem share them, a controller of another H its shrinking tail's)
+    structures: dict[tuple, StepStructure] = field(default_factory=dict, repr=False)
     directory: str | os.PathLike | None = None
     also_read: tuple[str | os.PathLike, ...] = ()
     store: CompiledStore | None = field(default=None, init=False, repr=False)
@@ -445,7 +450,7 @@ class ACMPC:
         self._signature = problem_signature(problem)
         self._sqrt_rho = float(np.sqrt(cfg.rho))
         self._tube_J = (self._sqrt_rho * np.eye(self.n))[None]
-        self._structures: dict[tuple, StepStructure] = {}
+        self._structures = self._compiled.structures
         shared = self._shared.steps if self._shared is not None else {}
         self._steps = [shared[t][0] if t + self.H >= self.T and t in shared
                        else self._step_plan(t) for t in range(self.T)]
