@@ -23,6 +23,11 @@ from acmpc_lib.komo import Term, TermKind
 TILT_TARGET_DEG = 2.0
 #: 12.1: the share of the wipe's sliding steps that a levelled plan must keep.
 SLIDING_KEPT = 0.5
+#: 12.1: the largest weight the level term may have, relative to the acceleration cost's (1):
+#: beyond it the acceleration cost is below the solver's tolerance beside the term, the
+#: term acts as a hard constraint and whether the plan converges depends on rounding (a
+#: weight of 1e12 converged on one machine and not on another).
+MAX_WEIGHT = 1e8
 #: 12.2: the resolution of the period asked for [s] (one millisecond).
 PERIOD_STEP = 1e-3
 #: 12.2: periods outside this range [s] are no answer for a 50-step wipe (0.1 s to 10 s).
@@ -72,6 +77,13 @@ def check_level_tool(term: Term) -> ExerciseFeedback:
         return not_yet(ex, f"the term's weight is {term.weight:g}: zero switches it off and a "
                        "negative weight would reward a tilted tool.",
                        "give the term a positive weight.")
+    if not term.weight <= MAX_WEIGHT:
+        return not_yet(ex, f"the term's weight is {term.weight:g}, more than {MAX_WEIGHT:g} "
+                       "times the acceleration cost's: beside it the smoothness of the wipe "
+                       "is lost in rounding, so the term dwarfs every other and acts as a hard "
+                       "constraint, and whether the plan converges depends on the machine.",
+                       "the exercise asks for a cost the plan trades against smoothness: a "
+                       "weight comparable to the acceleration cost's is enough.")
     from acmpc_lib.arm.pinocchio_arm import course_robot
     from acmpc_lib.tasks.sliding import KKT_TOLERANCE, contact_summary, table_task
     from acmpc_lib.tasks.ur5 import ur5_wipe_task

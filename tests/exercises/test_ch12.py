@@ -51,7 +51,8 @@ def test_level_tool_that_fights_the_wipe():
     (_level(name="table"), "own terms"),
     (_level(make=inequality), "a cost"),
     (_level(times=[60]), "cannot be planned"),
-    (_level(weight=1e12), "cannot be planned"),
+    (_level(weight=1e12), "dwarfs every other"),
+    (_level(weight=np.inf), "dwarfs every other"),
 ])
 def test_level_tool_malformed(term, words):
     fb = check_level_tool(term)
