@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import os
 import time
 import warnings
@@ -611,8 +612,10 @@ class ACMPC:
     def _check_step(self, t: int, prefix: np.ndarray) -> np.ndarray:
         if (type(t) is int and 0 <= t < self.T and type(prefix) is np.ndarray
                 and prefix.shape == self._prefix_shape and prefix.dtype == np.float64
-                and np.isfinite(prefix).all()):
-            return prefix  # the common case, checked cheaply
+                and all(map(math.isfinite, prefix.ravel().tolist()))):
+            # the common case, checked cheaply (a few entries: Python's isfinite on each
+            # costs a fifth of numpy's isfinite().all() call)
+            return prefix
         if isinstance(t, bool) or not isinstance(t, int | np.integer) or not 0 <= t < self.T:
             raise ProblemDefinitionError(f"the step must be an integer in [0, {self.T - 1}], "
                                          f"got {t!r} ({type(t).__name__}).", term="t",
@@ -766,27 +769,13 @@ class ACMPC:
         ws = self._work[t]
         cfg = self.config
         nx = sp_.L * self.n
-        lin = None
-        solve_time, iters, status, sol, failed = 0.0, 0, "", None, False
-        it = 0
-        for it in range(1, cfg.sqp_iterations + 1):  # noqa: B007
-            if it == 1 and self._affine:
-                raw = ws.solve_vector(self._U[t].dot(prefix.ravel()) + self._u0[t])
-            else:
-                _, values, q_lin, extra = self._prepare(t, prefix, lin)
-                raw = ws.solve_full(values, q_lin, extra)
-            solve_time += raw.solve_time_s
-            iters = None if (iters is None or raw.iterations is None) else iters + raw.iterations
-            status = raw.status
-            if not raw.success:
-                failed = True
-                break
-            x_new = raw.y[:nx].reshape(sp_.L, self.n)
-            change = np.inf if sol is None else float(np.max(np.abs(x_new - sol[0])))
-            sol = (x_new, raw)
-            lin = x_new
-            if change < cfg.sqp_tolerance:
-                break
+        if self._affine and cfg.sqp_iterations == 1:  # one QP from the prefix map
+            raw = ws.solve_vector(self._U[t].dot(prefix.ravel()) + self._u0[t])
+            it, solve_time, iters, status = 1, raw.solve_time_s, raw.iterations, raw.status
+            failed = not raw.success
+            sol = None if failed else (raw.y[:nx].reshape(sp_.L, self.n), raw)
+        else:
+            it, solve_time, iters, status, sol, failed = self._iterate(t, prefix)
         kind = None
         if sol is not None:
             pred, good = sol
@@ -812,6 +801,35 @@ class ACMPC:
         result.step_time_s = time.perf_counter() - t_start
         self._records.append(result)
         return result
+
+    def _iterate(self, t: int, prefix: np.ndarray
+                 ) -> tuple[int, float, int | None, str, tuple | None, bool]:
+        """The SQP iterations of step ``t``: ``(iterations, solver time [s], solver
+        iterations, last status, (prediction, raw) of the last good iterate or None,
+        whether an iteration failed)``."""
+        sp_, ws, cfg = self._steps[t], self._work[t], self.config
+        nx = sp_.L * self.n
+        solve_time, iters, status, sol, failed, lin = 0.0, 0, "", None, False, None
+        it = 0
+        for it in range(1, cfg.sqp_iterations + 1):  # noqa: B007
+            if it == 1 and self._affine:
+                raw = ws.solve_vector(self._U[t].dot(prefix.ravel()) + self._u0[t])
+            else:
+                _, values, q_lin, extra = self._prepare(t, prefix, lin)
+                raw = ws.solve_full(values, q_lin, extra)
+            solve_time += raw.solve_time_s
+            iters = None if (iters is None or raw.iterations is None) else iters + raw.iterations
+            status = raw.status
+            if not raw.success:
+                failed = True
+                break
+            x_new = raw.y[:nx].reshape(sp_.L, self.n)
+            change = np.inf if sol is None else float(np.max(np.abs(x_new - sol[0])))
+            sol = (x_new, raw)
+            lin = x_new
+            if change < cfg.sqp_tolerance:
+                break
+        return it, solve_time, iters, status, sol, failed
 
     _FALLBACK_TEXT = {
         "policy": "the solver gave no usable answer; the cost-to-go policy answered",

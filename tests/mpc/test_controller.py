@@ -490,8 +490,10 @@ def test_controller_errors(curve):
     ctrl = ACMPC(plan, ctg, H=2)
     with pytest.raises(ProblemDefinitionError, match="prefix has shape"):
         ctrl.make_step(0, np.zeros((3, 2)))
-    with pytest.raises(ProblemDefinitionError, match="NaN"):
-        ctrl.make_step(0, np.full((2, 2), np.nan))
+    for bad in ([np.nan, 0.0], [0.0, np.inf], [np.inf, -np.inf]):
+        with pytest.raises(ProblemDefinitionError, match="NaN") as exc:
+            ctrl.make_step(1, np.array([[0.0, 0.0], bad]))
+        assert exc.value.term == "prefix" and exc.value.time_step == 1
     with pytest.raises(ProblemDefinitionError, match="integer in"):
         ctrl.make_step(T, plan.problem.prefix)
     other = build_cost_to_go(curve_problem(T=6), solve(curve_problem(T=6), "al",
