@@ -4,6 +4,7 @@ run a second time by nbval."""
 
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -15,6 +16,15 @@ os.environ["MPLBACKEND"] = "Agg"
 # (the course's own kernels get the same, see ONE_THREAD). A value already set is kept.
 for _var, _value in ONE_THREAD.items():
     os.environ.setdefault(_var, _value)
+
+# Bytecode caches on, whatever PYTHONDONTWRITEBYTECODE says (some container images set it):
+# without them each xdist worker rewrites the asserts of every test module again in every run
+# (collection took 4.9-6.9 s a worker without the caches and 3.1-3.9 s with them, measured
+# here), and every kernel and subprocess compiles what it imports. The caches go into the
+# clone's __pycache__ folders (ignored by git); the grader's sandbox still writes none
+# (acmpc_lib.course.sandbox).
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False  # this process too (with -n 0 it imports the test modules)
 
 # One folder of compiled cvxpy step problems (acmpc_lib.mpc.store) for the whole run, made
 # here before the workers start, so the workers, the kernels and the subprocesses they start
