@@ -59,6 +59,7 @@ from acmpc_lib.mpc.backends import (
     CvxpyWorkspace,
     DaqpWorkspace,
     QpsolversWorkspace,
+    RawSolution,
     default_solver_options,
 )
 from acmpc_lib.mpc.config import MPCConfig
@@ -766,11 +767,10 @@ class ACMPC:
         if t == 0:
             self._prev = None
         sp_ = self._steps[t]
-        ws = self._work[t]
         cfg = self.config
         nx = sp_.L * self.n
         if self._affine and cfg.sqp_iterations == 1:  # one QP from the prefix map
-            raw = ws.solve_vector(self._U[t].dot(prefix.ravel()) + self._u0[t])
+            raw = self._solve_mapped(t, prefix)
             it, solve_time, iters, status = 1, raw.solve_time_s, raw.iterations, raw.status
             failed = not raw.success
             sol = None if failed else (raw.y[:nx].reshape(sp_.L, self.n), raw)
@@ -802,6 +802,11 @@ class ACMPC:
         self._records.append(result)
         return result
 
+    def _solve_mapped(self, t: int, prefix: np.ndarray) -> RawSolution:
+        """Step ``t``'s QP at the plan's linearization, its vectors ``u = u_0 + U z`` from the
+        prefix map (``z``: the prefix, flattened)."""
+        return self._work[t].solve_vector(self._U[t].dot(prefix.ravel()) + self._u0[t])
+
     def _iterate(self, t: int, prefix: np.ndarray
                  ) -> tuple[int, float, int | None, str, tuple | None, bool]:
         """The SQP iterations of step ``t``: ``(iterations, solver time [s], solver
@@ -813,7 +818,7 @@ class ACMPC:
         it = 0
         for it in range(1, cfg.sqp_iterations + 1):  # noqa: B007
             if it == 1 and self._affine:
-                raw = ws.solve_vector(self._U[t].dot(prefix.ravel()) + self._u0[t])
+                raw = self._solve_mapped(t, prefix)
             else:
                 _, values, q_lin, extra = self._prepare(t, prefix, lin)
                 raw = ws.solve_full(values, q_lin, extra)
