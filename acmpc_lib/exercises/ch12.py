@@ -58,7 +58,8 @@ def check_level_tool(term: Term) -> ExerciseFeedback:
 
     ``term``: a cost term (e.g. ``cost("tool_level", AffineFeature(...), steps,
     weight=...)``) over the UR5's six joint angles. The check adds it to the course's wipe
-    problem, plans, and measures the tilt from the tool frame's orientation."""
+    problem, plans, and measures the tilt from the tool frame's orientation; a weight above
+    :data:`MAX_WEIGHT` is refused before planning (a hard constraint in disguise)."""
     ex = "12.1 level tool"
     try:
         require_type(term, "level_term", Term, "cost('tool_level', feature, steps, weight=...)")
