@@ -11,10 +11,9 @@ to tell a faster change from a faster hour: on the 2-core machine of the README 
 
 from __future__ import annotations
 
-import statistics
-import time
-
 import numpy as np
+
+from acmpc_lib.bench.timing import measure
 
 
 def workload() -> int:
@@ -29,13 +28,8 @@ def workload() -> int:
 
 
 def host_speed(repeats: int = 7) -> float:
-    """Median wall time [s] of :func:`workload` over ``repeats`` runs."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        workload()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    """Median wall time [s] of :func:`workload` over ``repeats`` runs (no warm-up run)."""
+    return measure(workload, repeats=repeats, warmup=0).median_s
 
 
 if __name__ == "__main__":
