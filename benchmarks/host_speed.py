@@ -4,7 +4,7 @@ workload (a pure-Python loop and twenty 200 x 200 solves) [s].
 A virtual machine's speed can vary by the hour with its host's load, and every wall time this
 folder reports (and the test suite's) moves with it. Run this before and after a measurement
 to tell a faster change from a faster hour: on the 2-core machine of the README it printed
-0.030 s before the suite's fastest runs and 0.05-0.06 s around its slow ones.
+0.030 s before the suite's fastest runs and 0.04-0.06 s around its slow ones.
 
     python benchmarks/host_speed.py
 """
