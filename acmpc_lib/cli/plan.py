@@ -50,8 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None,
                         help="table height for the end-effector centre [m] (default: the "
                         "robot's task, -0.65 for the two- and three-link arms, 0.05 for ur5)")
-    parser.add_argument("--method", choices=("al", "sqp"), default="al",
-                        help="offline solver (default al)")
+    parser.add_argument("--method", choices=("al", "sqp", "al_sqp", "auto"), default="al",
+                        help="offline solver (default al, the thesis's; al_sqp: two AL outer "
+                        "iterations, then SQP; auto: the library's pick for the problem)")
     parser.add_argument("--robot", type=robot_type, default="two-link",
                         help="two-link (default, the exact model), three-link-planar, ur5, or "
                         "the path of a URDF of such an arm (pinocchio)")

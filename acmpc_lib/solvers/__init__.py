@@ -1,10 +1,12 @@
 """Offline optimal control solvers returning a :class:`Plan` with multipliers (thesis 4.2).
 
-* :func:`solve_sqp`: SQP; one Clarabel QP of fixed banded structure, updated every iteration
-  (no cvxpy in the loop), multipliers from the QP duals.
+* :func:`solve_sqp`: SQP; one PIQP (or Clarabel) QP of fixed banded structure, updated every
+  iteration (no cvxpy in the loop), multipliers from the QP duals.
 * :func:`solve_al`: KOMO-style augmented Lagrangian (banded Newton steps), also returns the
   final penalties ``mu``, ``nu`` that the fixed augmented Lagrangian (5.2) needs.
-* :func:`solve`: pick one by name.
+* :func:`solve_al_sqp`: the augmented Lagrangian's first outer iterations, then SQP from
+  its iterate and multipliers (long horizons).
+* :func:`solve`: pick one by name; ``method="auto"`` lets :func:`choose_method` pick.
 """
 
 from __future__ import annotations
@@ -16,18 +18,22 @@ import numpy as np
 from acmpc_lib.errors import ProblemDefinitionError
 from acmpc_lib.komo import KOMOProblem
 from acmpc_lib.solvers.augmented_lagrangian import solve_al
+from acmpc_lib.solvers.hybrid import choose_method, solve_al_sqp
 from acmpc_lib.solvers.plan import KKTResiduals, Plan, kkt_residuals
 from acmpc_lib.solvers.sqp import solve_sqp
 
-METHODS = {"sqp": solve_sqp, "al": solve_al}
+METHODS = {"sqp": solve_sqp, "al": solve_al, "al_sqp": solve_al_sqp}
 
 
 def solve(problem: KOMOProblem, method: str = "sqp", x0: np.ndarray | None = None,
           **opts: Any) -> Plan:
-    """Solve ``problem`` with ``method`` ``"sqp"`` or ``"al"``; ``opts`` go to the solver."""
+    """Solve ``problem`` with ``method`` ``"sqp"``, ``"al"``, ``"al_sqp"`` or ``"auto"``
+    (:func:`choose_method`); ``opts`` go to the solver."""
+    if method == "auto":
+        method = choose_method(problem)
     if method not in METHODS:
         raise ProblemDefinitionError(f"unknown solver method '{method}'.", term="method",
-                                     hint=f"use one of {sorted(METHODS)}.")
+                                     hint=f"use one of {sorted(METHODS) + ['auto']}.")
     return METHODS[method](problem, x0, **opts)
 
 
@@ -46,5 +52,5 @@ def straight_line_guess(problem: KOMOProblem, target: np.ndarray) -> np.ndarray:
     return start + s[:, None] * (target - start)
 
 
-__all__ = ["METHODS", "KKTResiduals", "Plan", "kkt_residuals", "solve", "solve_al",
-           "solve_sqp", "straight_line_guess"]
+__all__ = ["METHODS", "KKTResiduals", "Plan", "choose_method", "kkt_residuals", "solve",
+           "solve_al", "solve_al_sqp", "solve_sqp", "straight_line_guess"]

@@ -1,4 +1,4 @@
-"""Sequential quadratic programming for KOMO problems, QPs solved by Clarabel (thesis 4.2).
+"""Sequential quadratic programming for KOMO problems, QPs solved by PIQP or Clarabel (thesis 4.2).
 
 One iteration at the current ``(x, lambda, kappa)``:
 
@@ -37,12 +37,17 @@ One iteration at the current ``(x, lambda, kappa)``:
    ``sigma`` only grows: whenever it is below ``1.1 max|multipliers|`` it is set to twice that.
    Multipliers move with the step: ``lambda <- lambda + alpha (lambda_QP - lambda)``.
 
-The QP has the same sparsity in every iteration (banded ``P``, the stacked constraint
-Jacobian ``[Jg; Jh]``), so one ``clarabel.DefaultSolver`` is built on the first iteration
-of a solve and only its data are ``update``d afterwards; ``P`` is filled from the banded
-Hessian storage and ``A`` from the per-term Jacobian blocks
+The QP has the same sparsity in every iteration (banded ``P``, the constraint Jacobians
+``Jg`` and ``Jh``), so one solver is built on the first iteration of a solve and only its
+data are ``update``d afterwards: PIQP's sparse proximal interior point by default
+(``qp_solver="piqp"``, 2-3x faster than Clarabel on these QPs at the same accuracy), or
+``clarabel.DefaultSolver`` (``qp_solver="clarabel"``), which also answers any QP PIQP
+leaves unsolved (counted and warned: :class:`_Subproblems`). ``P`` is filled from the
+banded Hessian storage and the Jacobians from the per-term blocks
 (:class:`~acmpc_lib.komo.problem.BandedEvaluation`), no cvxpy problem and no
 ``scipy.sparse`` product in the loop. (cvxpy is only used by the infeasibility diagnosis.)
+``lam0`` and ``kappa0`` warm-start the multipliers:
+:func:`~acmpc_lib.solvers.hybrid.solve_al_sqp` starts SQP from the augmented Lagrangian's.
 A QP with equalities only (a few rows) is solved exactly by a banded Cholesky factor and
 its Schur complement instead (:func:`_equality_qp`).
 
@@ -55,13 +60,20 @@ constraint terms whose removal makes the linearised constraints feasible.
 from __future__ import annotations
 
 import time
+import warnings
 from collections import defaultdict
 
 import clarabel
 import numpy as np
+import piqp
 import scipy.sparse as sp
 
-from acmpc_lib.errors import InfeasibleProblemError, SolverError
+from acmpc_lib.errors import (
+    FallbackWarning,
+    InfeasibleProblemError,
+    ProblemDefinitionError,
+    SolverError,
+)
 from acmpc_lib.komo import BandedEvaluation, Evaluation, KOMOProblem, TermKind
 from acmpc_lib.solvers.banded import banded_solve, cholesky_upper_banded
 from acmpc_lib.solvers.plan import Plan, kkt_residuals
@@ -198,13 +210,16 @@ def diagnose_infeasibility(problem: KOMOProblem, ev: Evaluation) -> InfeasiblePr
              "constraint try another initial guess).")
 
 
-class _ClarabelQP:
-    """The SQP's QP with a fixed sparsity, solved by one persistent Clarabel solver.
+class _BandedQP:
+    """The SQP's QP with a fixed sparsity: the patterns of ``P`` and ``[Jg; Jh]``.
 
-    ``P`` (upper triangle, CSC) holds every entry of the band ``(k+1) n - 1``; ``A`` is
-    ``[Jg; Jh]`` with the structural pattern of the problem. Built per :func:`solve_sqp`
-    call (never shared between solves).
+    ``P`` (upper triangle, CSC) holds every entry of the band ``(k+1) n - 1``; the constraint
+    rows are ``[Jg; Jh]`` with the structural pattern of the problem. A subclass solves it
+    with one persistent solver, built per :func:`solve_sqp` call (never shared between
+    solves): :meth:`p_data` and :meth:`a_data` give the data in the order its matrices keep.
     """
+
+    name = ""
 
     def __init__(self, problem: KOMOProblem) -> None:
         self.problem = problem
@@ -216,19 +231,61 @@ class _ClarabelQP:
         self._P_pattern = sp.csc_matrix((np.ones(rows.size), rows, np.searchsorted(
             j_idx[order], np.arange(N + 1))), shape=(N, N))
         self._diag = np.nonzero(k_idx[order] == u)[0]  # the diagonal entries, by column
-        # A = [Jg; Jh]: CSR pattern of the problem, then the permutation to CSC
-        mg, mh = problem.num_ineq, problem.num_eq
+        # [Jg; Jh]: CSR pattern of the problem; its data numbered 1.. to track permutations
+        self.mg, self.mh = mg, mh = problem.num_ineq, problem.num_eq
         og, ig, pg = problem._csr[TermKind.INEQ]
         oh, ih, ph = problem._csr[TermKind.EQ]
         nnz_g = ig.size
-        csr = sp.csr_matrix((np.arange(1, nnz_g + ih.size + 1, dtype=float),
-                             np.concatenate([ig, ih]), np.concatenate([pg, ph[1:] + nnz_g])),
-                            shape=(mg + mh, N))
+        self._rows_csr = sp.csr_matrix(
+            (np.arange(1, nnz_g + ih.size + 1, dtype=float), np.concatenate([ig, ih]),
+             np.concatenate([pg, ph[1:] + nnz_g])), shape=(mg + mh, N))
+        self._csr_order = (og, oh)
+
+    @staticmethod
+    def _csc(csr: sp.csr_matrix) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``csr`` as CSC and the positions of its CSC data in the CSR numbering."""
         csc = csr.tocsc()
         csc.sort_indices()
-        self._a_perm = csc.data.astype(np.int64) - 1
-        self._A_pattern = csc
-        self._csr_order = (og, oh)
+        return csc, csc.data.astype(np.int64) - 1
+
+    def p_data(self, ab: np.ndarray, shift: float) -> np.ndarray:
+        """CSC data of ``P`` from upper banded ``ab`` plus ``shift`` on the diagonal."""
+        data = ab.ravel()[self._p_flat]
+        data[self._diag] += shift
+        return data
+
+    def _csr_data(self, ev: BandedEvaluation) -> np.ndarray:
+        """CSR data of ``[Jg; Jh]`` from the per-term blocks."""
+        p = self.problem
+        parts = []
+        for kind, order in zip((TermKind.INEQ, TermKind.EQ), self._csr_order, strict=True):
+            data = [J.ravel()[lay.mask] for lay, J in zip(p._layouts[kind], ev.blocks[kind],
+                                                          strict=True)]
+            if data:
+                parts.append(np.concatenate(data)[order])
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def a_data(self, ev: BandedEvaluation) -> np.ndarray:
+        """The constraint data of ``[Jg; Jh]`` at ``ev``, in the order :meth:`solve` takes."""
+        return self._csr_data(ev)[self._a_perm]
+
+    def solve(self, P: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, str]:
+        """``min 1/2 dx^T P dx + q^T dx`` s.t. ``Jg dx <= b_g``, ``Jh dx = b_h``
+        (``b = [b_g; b_h]``); returns ``(dx, z, status)`` with ``z = [lambda; kappa]`` the
+        duals of the rows and ``status`` in Clarabel's words (``"Solved"``, ...)."""
+        raise NotImplementedError
+
+
+class _ClarabelQP(_BandedQP):
+    """The SQP's QP solved by one persistent Clarabel solver (``A = [Jg; Jh]``, one CSC)."""
+
+    name = "clarabel"
+
+    def __init__(self, problem: KOMOProblem) -> None:
+        super().__init__(problem)
+        self._A_pattern, self._a_perm = self._csc(self._rows_csr)
+        mg, mh = self.mg, self.mh
         self.cones = [c for c in (clarabel.NonnegativeConeT(mg) if mg else None,
                                   clarabel.ZeroConeT(mh) if mh else None) if c is not None]
         settings = clarabel.DefaultSettings()
@@ -238,26 +295,7 @@ class _ClarabelQP:
         self.settings = settings
         self.solver = None
 
-    def p_data(self, ab: np.ndarray, shift: float) -> np.ndarray:
-        """CSC data of ``P`` from upper banded ``ab`` plus ``shift`` on the diagonal."""
-        data = ab.ravel()[self._p_flat]
-        data[self._diag] += shift
-        return data
-
-    def a_data(self, ev: BandedEvaluation) -> np.ndarray:
-        """CSC data of ``[Jg; Jh]`` from the per-term blocks."""
-        p = self.problem
-        parts = []
-        for kind, order in zip((TermKind.INEQ, TermKind.EQ), self._csr_order, strict=True):
-            data = [J.ravel()[lay.mask] for lay, J in zip(p._layouts[kind], ev.blocks[kind],
-                                                          strict=True)]
-            if data:
-                parts.append(np.concatenate(data)[order])
-        flat = np.concatenate(parts) if parts else np.zeros(0)
-        return flat[self._a_perm]
-
     def solve(self, P: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray):
-        """Solve; returns ``(x, z, status)`` (``z`` the duals of ``A x + s = b``)."""
         if self.solver is None:
             Pm = self._P_pattern.copy()
             Pm.data = P.copy()
@@ -268,6 +306,68 @@ class _ClarabelQP:
             self.solver.update(P=P, q=q, A=A, b=b)
         sol = self.solver.solve()
         return np.asarray(sol.x, float), np.asarray(sol.z, float), str(sol.status)
+
+
+#: PIQP settings for the QP subproblems: the same accuracy as :data:`CLARABEL_SETTINGS`
+PIQP_SETTINGS = {"eps_abs": 1e-12, "eps_rel": 1e-12, "eps_duality_gap_abs": 1e-12,
+                 "eps_duality_gap_rel": 1e-12, "max_iter": 200}
+
+#: PIQP's statuses in Clarabel's words (anything else is a failed solve)
+_PIQP_STATUS = {"PIQP_SOLVED": "Solved", "PIQP_PRIMAL_INFEASIBLE": "PrimalInfeasible"}
+
+
+class _PIQPQP(_BandedQP):
+    """The SQP's QP solved by one persistent PIQP sparse solver (proximal interior point).
+
+    PIQP takes the inequality rows ``G = Jg`` and the equality rows ``A = Jh`` as two
+    matrices, so :meth:`a_data` returns the CSC data of ``Jg`` followed by that of ``Jh``.
+    On a band it is 2-3x faster than Clarabel at the same accuracy (``acmpc bench``).
+    """
+
+    name = "piqp"
+
+    def __init__(self, problem: KOMOProblem) -> None:
+        super().__init__(problem)
+        mg = self.mg
+        nnz_g = int(self._rows_csr.indptr[mg])
+        self._G_pattern, perm_g = self._csc(self._rows_csr[:mg])
+        self._E_pattern, perm_e = self._csc(self._rows_csr[mg:])
+        self._a_perm = np.concatenate([perm_g, perm_e])
+        self._split = nnz_g
+        self.solver = None
+
+    @staticmethod
+    def _with(pattern: sp.csc_matrix, data: np.ndarray) -> sp.csc_matrix | None:
+        if pattern.shape[0] == 0:
+            return None
+        return sp.csc_matrix((data, pattern.indices, pattern.indptr), shape=pattern.shape)
+
+    def solve(self, P: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray):
+        mg = self.mg
+        Pm = self._with(self._P_pattern, P)
+        G = self._with(self._G_pattern, A[:self._split])
+        E = self._with(self._E_pattern, A[self._split:])
+        h, be = (b[:mg], b[mg:])
+        if self.solver is None:
+            self.solver = piqp.SparseSolver()
+            self.solver.settings.verbose = False
+            for key, value in PIQP_SETTINGS.items():
+                setattr(self.solver.settings, key, value)
+            self.solver.setup(Pm, q, E, be if E is not None else None, G, None,
+                              h if G is not None else None)
+        else:
+            self.solver.update(P=Pm, c=q, A=E, b=be if E is not None else None, G=G,
+                               h_u=h if G is not None else None)
+        status = self.solver.solve()
+        res = self.solver.result
+        z = np.concatenate([np.asarray(res.z_u, float) if mg else np.zeros(0),
+                            np.asarray(res.y, float) if self.mh else np.zeros(0)])
+        name = status.name
+        return np.asarray(res.x, float), z, _PIQP_STATUS.get(name, name)
+
+
+#: the QP solvers of :func:`solve_sqp` (``qp_solver=``)
+QP_SOLVERS = {"piqp": _PIQPQP, "clarabel": _ClarabelQP}
 
 
 _QP_OK = {"Solved", "AlmostSolved"}
@@ -301,15 +401,83 @@ def _equality_qp(ev: BandedEvaluation, H: np.ndarray, shift: float, q: np.ndarra
     return -(Z[:, 0] + Z[:, 1:] @ kappa), kappa
 
 
-def _solve_step(problem: KOMOProblem, qp: _ClarabelQP, ev: BandedEvaluation, P: np.ndarray,
+class _Subproblems:
+    """The QP subproblems of one :func:`solve_sqp` call: the chosen solver (one persistent
+    instance) and Clarabel as the fallback, built when first needed.
+
+    When the chosen solver ends a QP without a finite ``Solved`` answer, Clarabel solves the
+    same QP; so it does when the chosen one calls a QP infeasible whose linearised
+    constraints have a solution (:func:`_solve_step` checks). Each such QP is counted
+    (``fallbacks``, ``info["qp_fallbacks"]`` of the plan) and the first one of a solve
+    raises a :class:`~acmpc_lib.errors.FallbackWarning` (``kind="qp"``). An infeasibility
+    verdict is passed on, to be confirmed or overruled.
+    """
+
+    def __init__(self, problem: KOMOProblem, name: str) -> None:
+        if name not in QP_SOLVERS:
+            raise SolverError(f"unknown QP solver '{name}' for the SQP subproblems.",
+                              hint=f"use one of {sorted(QP_SOLVERS)}.")
+        self.problem = problem
+        self.primary: _BandedQP = QP_SOLVERS[name](problem)
+        self.backup: _ClarabelQP | None = None
+        self.fallbacks = 0
+
+    @property
+    def can_fall_back(self) -> bool:
+        """Whether another solver can answer (the chosen one is not Clarabel itself)."""
+        return not isinstance(self.primary, _ClarabelQP)
+
+    def solve(self, ev: BandedEvaluation, P: np.ndarray, q: np.ndarray, A: np.ndarray,
+              it: int) -> tuple[np.ndarray, np.ndarray, str]:
+        """``(dx, z, status)`` of the QP at ``ev`` (``A = primary.a_data(ev)``)."""
+        dx, z, status = self.primary.solve(P, q, A, -np.concatenate([ev.g, ev.h]))
+        usable = status in _QP_OK and np.all(np.isfinite(dx)) and np.all(np.isfinite(z))
+        if usable or status in _QP_INFEASIBLE or not self.can_fall_back:
+            return dx, z, status
+        return self.fall_back(ev, P, q, it, status)
+
+    def fall_back(self, ev: BandedEvaluation, P: np.ndarray, q: np.ndarray, it: int,
+                  status: str) -> tuple[np.ndarray, np.ndarray, str]:
+        """The same QP solved by Clarabel (counted; the first one of a solve warns)."""
+        if self.backup is None:
+            self.backup = _ClarabelQP(self.problem)
+        self.fallbacks += 1
+        if self.fallbacks == 1:
+            warnings.warn(FallbackWarning(
+                f"{self.primary.name} ended the QP subproblem of SQP iteration {it} with "
+                f"status '{status}'; Clarabel solved it instead (counted in "
+                "plan.info['qp_fallbacks']).", kind="qp", status=status), stacklevel=5)
+        return self.backup.solve(P, q, self.backup.a_data(ev), -np.concatenate([ev.g, ev.h]))
+
+
+def _initial_multipliers(value: np.ndarray | None, size: int, name: str, *,
+                         nonnegative: bool) -> np.ndarray:
+    """``value`` checked as ``(size,)`` finite numbers (``>= 0`` if ``nonnegative``); zeros
+    when ``None``."""
+    if value is None:
+        return np.zeros(size)
+    out = np.array(value, dtype=float).ravel()
+    if out.shape != (size,) or not np.all(np.isfinite(out)) or (
+            nonnegative and np.any(out < 0)):
+        what = "finite numbers >= 0" if nonnegative else "finite numbers"
+        raise ProblemDefinitionError(
+            f"{name} must be {size} {what} (one per row), got shape "
+            f"{np.shape(value)}.", term=name,
+            hint="pass the multipliers of a plan of the same problem (plan.lam, plan.kappa).")
+    return out
+
+
+def _solve_step(problem: KOMOProblem, qp: _Subproblems, ev: BandedEvaluation, P: np.ndarray,
                 q: np.ndarray, A: np.ndarray, lam: np.ndarray, kappa: np.ndarray, it: int):
     """Solve one QP subproblem; returns ``(dx, lambda_QP, kappa_QP, status)``."""
-    b = -np.concatenate([ev.g, ev.h])
-    dx, z, status = qp.solve(P, q, A, b)
+    dx, z, status = qp.solve(ev, P, q, A, it)
     if status in _QP_INFEASIBLE:
         dense = problem.evaluate(ev.x)
         if not linearisation_feasible(problem, dense):
             raise diagnose_infeasibility(problem, dense)
+        if qp.can_fall_back:
+            dx, z, status = qp.fall_back(ev, P, q, it, status)
+    if status in _QP_INFEASIBLE:
         raise SolverError(f"the QP subproblem of SQP iteration {it} ended with status "
                           f"'{status}' although its linearised constraints have a solution "
                           "(the QP is badly scaled)." + scaling_note(problem),
@@ -368,7 +536,9 @@ def _clipped(problem: KOMOProblem, ev: BandedEvaluation, weights) -> np.ndarray:
 
 def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float = 1e-9,
               max_iter: int = 100, delta: float = 1e-8, hessian: str = "auto",
-              strict: bool = True, verbose: bool = False) -> Plan:
+              qp_solver: str = "piqp", lam0: np.ndarray | None = None,
+              kappa0: np.ndarray | None = None, strict: bool = True,
+              verbose: bool = False) -> Plan:
     """Solve ``problem`` by SQP (see the module docstring) and return a :class:`Plan`.
 
     Parameters
@@ -381,6 +551,12 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
     delta: proximal (Levenberg) weight in the QP objective.
     hessian: ``"auto"`` (exact Lagrangian Hessian when positive definite, else clipped),
         ``"clipped"`` (Gauss-Newton + PSD-clipped curvature) or ``"gauss-newton"``.
+    qp_solver: the solver of the QP subproblems, ``"piqp"`` (default: PIQP's sparse
+        interior point, 2-3x faster than Clarabel on the band) or ``"clarabel"``; a QP the
+        chosen one leaves unsolved goes to Clarabel (counted in ``info["qp_fallbacks"]``,
+        with a :class:`~acmpc_lib.errors.FallbackWarning`).
+    lam0, kappa0: initial multipliers, ``(num_ineq,)`` (``>= 0``) and ``(num_eq,)``,
+        stacked like ``g`` and ``h`` (a warm start, e.g. from :func:`solve_al`); default 0.
     strict: raise :class:`SolverError` when ``tol`` is not reached in ``max_iter``; with
         ``False`` return the last iterate with ``info["converged"] = False``.
     verbose: print one line per iteration.
@@ -388,21 +564,22 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
     Raises
     ------
     InfeasibleProblemError: a QP subproblem is infeasible (conflicting terms are named).
-    SolverError: Clarabel failed or the iteration did not converge (with ``strict``).
+    SolverError: a QP subproblem failed on both solvers, or the iteration did not
+        converge (with ``strict``).
     """
     if not (np.isfinite(tol) and 1e-14 <= tol <= 1e-2):
         raise SolverError(f"tol={tol} is outside [1e-14, 1e-2].",
                           hint="the scaled KKT tolerance is relative: 1e-9 is a good value.")
     start = time.perf_counter()
     x = initial_guess(problem, x0)
-    lam = np.zeros(problem.num_ineq)
-    kappa = np.zeros(problem.num_eq)
+    lam = _initial_multipliers(lam0, problem.num_ineq, "lam0", nonnegative=True)
+    kappa = _initial_multipliers(kappa0, problem.num_eq, "kappa0", nonnegative=False)
     if hessian not in ("auto", "clipped", "gauss-newton"):
         raise SolverError(f"unknown hessian mode '{hessian}'.",
                           hint="use 'auto', 'clipped' or 'gauss-newton'.")
     use_curvature = hessian != "gauss-newton" and any(
         not t.feature.linear for t in problem.terms)
-    qp = _ClarabelQP(problem)
+    qp = _Subproblems(problem, qp_solver)
     sigma = 1.0
     ev = problem.evaluate_banded(x)
     log: list[dict] = []
@@ -422,7 +599,7 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
             break
         H, q, model, active, pd = _hessian_model(problem, ev, use_curvature, lam, kappa,
                                                  delta, hessian)
-        A = qp.a_data(ev)
+        A = qp.primary.a_data(ev)
         # the proximal term only where the model needs it: on an ill-conditioned but
         # positive definite model (e.g. long horizons, smallest eigenvalue ~ (pi/T)^4) a
         # fixed delta would shorten every step in the slow modes and stall the iteration
@@ -434,13 +611,13 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
         if exact is not None:
             (dx, kappa_qp), lam_qp, status = exact, lam, "schur"
         else:
-            dx, lam_qp, kappa_qp, status = _solve_step(problem, qp, ev, qp.p_data(H, shift),
-                                                       q, A, lam, kappa, it)
+            dx, lam_qp, kappa_qp, status = _solve_step(
+                problem, qp, ev, qp.primary.p_data(H, shift), q, A, lam, kappa, it)
         if active is not None and np.any(lam_qp[active] <= 1e-10 * np.max(lam_qp)):
             H = _clipped(problem, ev, {COST: 2.0 * ev.r, INEQ: lam, EQ: kappa})
             model = "clipped"
             dx, lam_qp, kappa_qp, status = _solve_step(
-                problem, qp, ev, qp.p_data(H, delta), grad_f, A, lam, kappa, it)
+                problem, qp, ev, qp.primary.p_data(H, delta), grad_f, A, lam, kappa, it)
         dx = dx.reshape(x.shape)
         biggest = float(np.max(np.abs(np.concatenate([lam_qp, kappa_qp])), initial=0.0))
         if sigma < 1.1 * biggest:
@@ -473,4 +650,5 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
                           hint="raise max_iter, loosen tol, or try method='al'.")
     return Plan(problem=problem, x=x, lam=lam, kappa=kappa, cost=ev.cost, kkt=kkt,
                 method="sqp", iterations=it, log=log, solve_time_s=time.perf_counter() - start,
-                info={"converged": converged, "sigma": sigma})
+                info={"converged": converged, "sigma": sigma, "qp_solver": qp_solver,
+                      "qp_fallbacks": qp.fallbacks})

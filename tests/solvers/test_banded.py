@@ -15,7 +15,7 @@ import scipy.sparse as sp
 
 from acmpc_lib.komo import TermKind
 from acmpc_lib.solvers.banded import to_upper_banded
-from acmpc_lib.solvers.sqp import _ClarabelQP, _equality_qp, _hessian_model
+from acmpc_lib.solvers.sqp import _PIQPQP, _ClarabelQP, _equality_qp, _hessian_model
 from acmpc_lib.tasks.oned import oned_problem
 from acmpc_lib.tasks.sliding import TaskConfig, initial_guesses, table_task
 
@@ -68,12 +68,13 @@ def _cvxpy_qp(P: np.ndarray, q, Jg, g, Jh, h):
     return dx.value, ineq.dual_value, eq.dual_value
 
 
-def test_clarabel_qp_equals_the_cvxpy_qp(point):
-    """Same QP, two formulations: same optimal value, and the direct answer satisfies the
-    QP's KKT conditions; a second solve after ``update`` at another point too (the fixed
-    structure is reused correctly)."""
+@pytest.mark.parametrize("solver", [_ClarabelQP, _PIQPQP], ids=["clarabel", "piqp"])
+def test_the_banded_qp_equals_the_cvxpy_qp(point, solver):
+    """Same QP, two formulations: same optimal value, and the direct answer (Clarabel's or
+    PIQP's) satisfies the QP's KKT conditions; a second solve after ``update`` at another
+    point too (the fixed structure is reused correctly)."""
     problem, x, lam, kappa, rng = point
-    qp = _ClarabelQP(problem)
+    qp = solver(problem)
     m = problem.num_ineq
     for xi in (x, x + 0.02 * rng.normal(size=x.shape)):
         bev, ev = problem.evaluate_banded(xi), problem.evaluate(xi)

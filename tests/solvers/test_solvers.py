@@ -187,17 +187,19 @@ def test_tolerance_outside_its_range_is_rejected(method, tol):
 
 
 def test_long_horizon_sliding_task_sqp_and_al_agree():
-    """T = 200: a long, weakly active sliding contact (multipliers ~1e-8). Both methods
-    converge on the scaled criterion to the same plan (two methods, one optimum)."""
+    """T = 200: a long, weakly active sliding contact (multipliers ~1e-8). The three methods
+    converge on the scaled criterion to the same plan (three methods, one optimum)."""
     from acmpc_lib.tasks.sliding import TaskConfig, initial_guesses, table_task
 
     config = TaskConfig(T=200)
     problem = table_task(config)
     x0 = initial_guesses(config)["straight_line"]
-    sqp, al = solve(problem, "sqp", x0), solve(problem, "al", x0)
-    for plan in (sqp, al):
+    sqp, al, al_sqp = (solve(problem, m, x0) for m in ("sqp", "al", "al_sqp"))
+    for plan in (sqp, al, al_sqp):
         assert plan.info["converged"] and plan.kkt.scaled_max <= 1e-9
     assert al.cost == pytest.approx(sqp.cost, rel=1e-8)
+    assert al_sqp.cost == pytest.approx(sqp.cost, rel=1e-10)
+    np.testing.assert_allclose(al_sqp.x, sqp.x, atol=1e-6)
     np.testing.assert_allclose(al.x, sqp.x, atol=1e-5)
     np.testing.assert_allclose(al.multipliers("table"), sqp.multipliers("table"), atol=1e-6)
     np.testing.assert_allclose(al.kappa, sqp.kappa, rtol=1e-5, atol=1e-9)
@@ -275,3 +277,125 @@ def test_the_infeasible_statuses_are_cvxpys():
     from acmpc_lib.solvers import sqp
 
     assert sqp._INFEASIBLE == {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE}
+
+
+# --------------------------------------------------------------------------- QP solvers
+def test_sqp_reaches_the_same_plan_with_piqp_and_clarabel(disk_plans):
+    """The QP subproblems solved by PIQP (default) or Clarabel: one optimum, the same
+    multipliers, no fallback."""
+    problem, sqp, _ = disk_plans
+    x0 = straight_line_guess(problem, [2.0, 0.0])
+    other = solve(problem, "sqp", x0, qp_solver="clarabel")
+    assert sqp.info["qp_solver"] == "piqp" and other.info["qp_solver"] == "clarabel"
+    assert sqp.info["qp_fallbacks"] == 0 == other.info["qp_fallbacks"]
+    assert other.kkt.scaled_max <= 1e-9
+    assert other.cost == pytest.approx(sqp.cost, rel=1e-10)
+    np.testing.assert_allclose(other.x, sqp.x, atol=1e-7)
+    np.testing.assert_allclose(other.lam, sqp.lam, atol=1e-7)
+
+
+def test_a_qp_piqp_leaves_unsolved_goes_to_clarabel_counted_and_warned(disk_plans,
+                                                                       monkeypatch):
+    """Every QP PIQP 'fails' is answered by Clarabel: the plan is Clarabel's own, every
+    fallback is counted and the first one warns (once per solve)."""
+    from acmpc_lib.errors import FallbackWarning
+    from acmpc_lib.solvers import sqp as sqp_module
+
+    problem, _, _ = disk_plans
+    x0 = straight_line_guess(problem, [2.0, 0.0])
+    reference = solve(problem, "sqp", x0, qp_solver="clarabel")
+    real = sqp_module._PIQPQP.solve
+
+    def failing(self, P, q, A, b):
+        dx, z, _ = real(self, P, q, A, b)
+        return dx, z, "PIQP_MAX_ITER_REACHED"
+
+    monkeypatch.setattr(sqp_module._PIQPQP, "solve", failing)
+    with pytest.warns(FallbackWarning, match="Clarabel solved it instead") as record:
+        plan = solve(problem, "sqp", x0)
+    assert len([w for w in record if issubclass(w.category, FallbackWarning)]) == 1
+    assert record[0].message.kind == "qp"
+    assert record[0].message.status == "PIQP_MAX_ITER_REACHED"
+    assert plan.info["qp_fallbacks"] == reference.iterations
+    np.testing.assert_array_equal(plan.x, reference.x)
+
+
+def test_an_unknown_qp_solver_is_named(disk_plans):
+    problem, _, _ = disk_plans
+    with pytest.raises(SolverError, match="unknown QP solver 'osqp'") as exc:
+        solve(problem, "sqp", qp_solver="osqp")
+    assert "clarabel" in exc.value.hint and "piqp" in exc.value.hint
+
+
+# --------------------------------------------------------------------------- warm starts
+def test_sqp_started_at_a_kkt_point_stops_at_once(disk_plans):
+    """Given a plan's own trajectory and multipliers, SQP certifies them without a step."""
+    from acmpc_lib.solvers import solve_sqp
+
+    problem, sqp, al = disk_plans
+    for plan in (sqp, al):
+        again = solve_sqp(problem, plan.x, lam0=plan.lam, kappa0=plan.kappa)
+        assert again.iterations == 0
+        np.testing.assert_array_equal(again.x, plan.x)
+
+
+@pytest.mark.parametrize("bad,what", [("short", "lam0"), ("negative", "lam0"),
+                                      ("nan", "kappa0")])
+def test_bad_initial_multipliers_are_rejected(disk_plans, bad, what):
+    from acmpc_lib.errors import ProblemDefinitionError
+    from acmpc_lib.solvers import solve_sqp
+
+    problem, sqp, _ = disk_plans
+    lam, kappa = sqp.lam.copy(), sqp.kappa.copy()
+    if bad == "short":
+        lam = lam[:-1]
+    elif bad == "negative":
+        lam[0] = -1.0
+    else:
+        kappa[0] = np.nan
+    with pytest.raises(ProblemDefinitionError, match=what) as exc:
+        solve_sqp(problem, sqp.x, lam0=lam, kappa0=kappa)
+    assert exc.value.term == what
+
+
+@pytest.fixture(scope="module")
+def sliding_100():
+    from acmpc_lib.tasks.sliding import TaskConfig, initial_guesses, table_task
+
+    config = TaskConfig(T=100)
+    return table_task(config), initial_guesses(config)["straight_line"]
+
+
+def test_al_then_sqp_needs_fewer_sqp_iterations_than_sqp_alone(sliding_100):
+    """T = 100: two AL outer iterations find the contact; SQP from the AL's iterate and
+    multipliers then needs fewer iterations than SQP from the guess, to the same optimum."""
+    problem, x0 = sliding_100
+    sqp, hybrid = solve(problem, "sqp", x0), solve(problem, "al_sqp", x0)
+    assert hybrid.method == "al_sqp" and hybrid.info["converged"]
+    assert hybrid.kkt.scaled_max <= 1e-9
+    assert hybrid.info["al_outer"] == 2 and hybrid.iterations < sqp.iterations
+    assert [e["phase"] for e in hybrid.log] == ["al"] * 2 + ["sqp"] * (hybrid.iterations + 1)
+    assert hybrid.cost == pytest.approx(sqp.cost, rel=1e-10)
+    assert hybrid.mu is None and hybrid.nu is None
+
+
+def test_auto_picks_by_the_number_of_inequality_rows(sliding_100):
+    from acmpc_lib.solvers import choose_method
+    from acmpc_lib.solvers.hybrid import AUTO_AL_SQP_MIN_INEQ
+
+    problem, x0 = sliding_100
+    assert problem.num_ineq > AUTO_AL_SQP_MIN_INEQ and choose_method(problem) == "al_sqp"
+    assert solve(problem, "auto", x0).method == "al_sqp"
+    small = _disk_problem()
+    assert small.num_ineq <= AUTO_AL_SQP_MIN_INEQ and choose_method(small) == "sqp"
+    assert solve(small, "auto", straight_line_guess(small, [2.0, 0.0])).method == "sqp"
+
+
+def test_al_sqp_returns_the_al_plan_when_the_al_converges_first():
+    """An equality-only problem the AL solves within its outer iterations: no SQP runs."""
+    problem = oned_problem(T=10)
+    al = solve(problem, "al")
+    plan = solve(problem, "al_sqp", al_outer=al.iterations)
+    assert plan.method == "al_sqp" and plan.iterations == 0
+    assert plan.info["converged"] and plan.info["al_outer"] == al.iterations
+    np.testing.assert_array_equal(plan.x, al.x)

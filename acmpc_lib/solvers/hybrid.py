@@ -1,0 +1,76 @@
+"""The augmented Lagrangian's first outer iterations, then SQP from its iterate (``"al_sqp"``).
+
+Plain SQP identifies the active set of task (5.5) slowly on long horizons: the pull towards
+the table makes most contact rows weakly active (``D_c = 0`` is also where the pull cost is
+smallest), and each QP moves the ends of the contact by a few steps only (25 iterations at
+T = 200 against 6 at T = 50, ``acmpc bench``). The augmented Lagrangian's penalty Newton
+steps find the contact in one or two outer iterations but then converge only linearly.
+:func:`solve_al_sqp` takes the best of both: ``al_outer`` outer iterations of
+:func:`~acmpc_lib.solvers.augmented_lagrangian.solve_al`, then :func:`solve_sqp` started
+from the AL's trajectory and multipliers (``lam0``, ``kappa0``), which converges in a few
+Newton-SQP iterations. The answer is certified by the same scaled KKT residuals as either.
+
+:func:`choose_method` is the library's choice for ``solve(method="auto")``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from acmpc_lib.komo import KOMOProblem
+from acmpc_lib.solvers.augmented_lagrangian import solve_al
+from acmpc_lib.solvers.plan import Plan
+from acmpc_lib.solvers.sqp import solve_sqp
+
+#: problems with more inequality rows than this start SQP from the AL ("auto"); on task
+#: (5.5) SQP alone was faster at T = 50 (50 rows), AL-then-SQP at T = 100 and 200
+AUTO_AL_SQP_MIN_INEQ = 50
+
+
+def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float = 1e-9,
+                 al_outer: int = 2, strict: bool = True, verbose: bool = False,
+                 **sqp_opts: Any) -> Plan:
+    """``al_outer`` outer iterations of the augmented Lagrangian, then SQP (module doc).
+
+    Parameters
+    ----------
+    problem, x0, tol, strict, verbose: as for :func:`~acmpc_lib.solvers.sqp.solve_sqp`
+        (``x0 (T, n)``; ``tol`` bounds every scaled KKT residual of the final answer).
+    al_outer: outer iterations of the augmented Lagrangian before SQP takes over (>= 1).
+    sqp_opts: further options of :func:`solve_sqp` (``max_iter``, ``qp_solver``, ...).
+
+    Returns a :class:`Plan` with ``method="al_sqp"``; ``iterations`` counts the SQP
+    iterations, ``info`` holds ``al_outer``, ``al_inner_steps`` and the SQP's own entries;
+    ``log`` is the AL's log followed by the SQP's (each entry tagged ``"phase"``). When
+    the augmented Lagrangian converges within ``al_outer`` iterations its plan is returned
+    (``iterations = 0``). ``mu`` and ``nu`` are ``None`` as for SQP: the AL phase stops
+    before its penalties settle.
+    """
+    start = time.perf_counter()
+    al = solve_al(problem, x0, tol=tol, max_outer=int(al_outer), strict=False,
+                  verbose=verbose)
+    al_log = [{**e, "phase": "al"} for e in al.log]
+    al_info = {"al_outer": al.iterations, "al_inner_steps": al.info["inner_steps"]}
+    if al.info["converged"]:
+        plan, sqp_log, sqp_iterations = al, [], 0
+        info = {**al.info, **al_info}
+    else:
+        plan = solve_sqp(problem, al.x, tol=tol, lam0=al.lam, kappa0=al.kappa, strict=strict,
+                         verbose=verbose, **sqp_opts)
+        sqp_log = [{**e, "phase": "sqp"} for e in plan.log]
+        sqp_iterations = plan.iterations
+        info = {**plan.info, **al_info}
+    return replace(plan, method="al_sqp", iterations=sqp_iterations, log=al_log + sqp_log,
+                   mu=None, nu=None, solve_time_s=time.perf_counter() - start, info=info)
+
+
+def choose_method(problem: KOMOProblem) -> str:
+    """The library's solver for ``problem``: ``"sqp"``, or ``"al_sqp"`` when it has more
+    than :data:`AUTO_AL_SQP_MIN_INEQ` inequality rows (where plain SQP's active-set search
+    grows with the horizon; measured on task (5.5): SQP 6, 9, 25 iterations at
+    T = 50, 100, 200)."""
+    return "al_sqp" if problem.num_ineq > AUTO_AL_SQP_MIN_INEQ else "sqp"
