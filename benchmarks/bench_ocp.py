@@ -78,9 +78,9 @@ def main() -> None:
     print()
     print(f"scaling with T (interleaved, median of {args.repeats}; ratio = time / IPOPT's "
           "in the same run)")
-    print(f"{'T':>5s} {'sqp [ms]':>10s} {'al [ms]':>10s} {'ipopt [ms]':>11s} "
-          f"{'komo [ms]':>10s} {'sqp/ip':>7s} {'al/ip':>7s} {'its sqp/al/ip':>14s} "
-          f"{'KKT sqp':>8s} {'KKT al':>8s}  target")
+    print(f"{'T':>5s} {'sqp [ms]':>10s} {'al [ms]':>10s} {'al_sqp [ms]':>12s} "
+          f"{'ipopt [ms]':>11s} {'komo [ms]':>10s} {'sqp/ip':>7s} {'al/ip':>7s} "
+          f"{'al_sqp/ip':>10s} {'its sqp/al/al_sqp/ip':>21s} {'auto':>7s}  target")
 
     def ms(v):
         return "n/a" if v is None else f"{1e3 * v:.1f}"
@@ -88,21 +88,25 @@ def main() -> None:
     def rx(v):
         return "n/a" if v is None else f"{v:.2f}"
 
-    def e(v):
-        return "n/a" if v is None else f"{v:.0e}"
-
     for i, T in enumerate(scaling["T"]):
-        its = "/".join(str(scaling["iterations"][n][i]) for n in ("sqp", "al", "ipopt"))
-        ratios = [scaling["ratio_to_ipopt"][n][i] for n in ("sqp", "al")]
-        best = min((r for r in ratios if r is not None), default=None)
+        its = "/".join(str(scaling["iterations"][n][i]) for n in ("sqp", "al", "al_sqp",
+                                                                  "ipopt"))
+        ratios = [scaling["ratio_to_ipopt"][n][i] for n in ("sqp", "al", "al_sqp")]
+        best = scaling["best_to_ipopt"][i]
         target = SCALING_TARGETS.get(T)
         verdict = "" if target is None or best is None else \
             f"<= {target:g}: {'met' if best <= target else 'NOT met'} ({best:.2f})"
         print(f"{T:5d} {ms(scaling['sqp_s'][i]):>10s} {ms(scaling['al_s'][i]):>10s} "
-              f"{ms(scaling['ipopt_s'][i]):>11s} {ms(scaling['komo_s'][i]):>10s} "
-              f"{rx(ratios[0]):>7s} {rx(ratios[1]):>7s} {its:>14s} "
-              f"{e(scaling['kkt_scaled']['sqp'][i]):>8s} {e(scaling['kkt_scaled']['al'][i]):>8s}"
-              f"  {verdict}")
+              f"{ms(scaling['al_sqp_s'][i]):>12s} {ms(scaling['ipopt_s'][i]):>11s} "
+              f"{ms(scaling['komo_s'][i]):>10s} {rx(ratios[0]):>7s} {rx(ratios[1]):>7s} "
+              f"{rx(ratios[2]):>10s} {its:>21s} {scaling['auto'][i]:>7s}  {verdict}")
+    print("scaled KKT: " + "; ".join(
+        f"{n} " + ", ".join("n/a" if v is None else f"{v:.0e}" for v in scaling["kkt_scaled"][n])
+        for n in ("sqp", "al", "al_sqp")))
+    print("cost vs IPOPT's (relative, negative = ours lower): " + "; ".join(
+        f"{n} " + ", ".join("n/a" if v is None else f"{v:+.1e}"
+                            for v in scaling["cost_gap_to_ipopt"][n])
+        for n in ("sqp", "al", "al_sqp")))
     for name, why in {**scaling["skipped"], **scaling["notes"]}.items():
         print(f"  {name}: {why}")
     la = out["machine"]["load_average"]

@@ -10,8 +10,9 @@ The acceptance criteria of issue 8 are computed, not asserted:
 * ``cost_gap_rel``: ``(our best cost - best peer cost) / best peer cost`` (must be ``<= 1e-6``);
 * ``time_ratio``: ``our faster method's time / fastest peer's time`` (target ``<= 3``).
 
-:func:`ocp_scaling` repeats the comparison for several horizons ``T`` (issue 16.3: at
-``T = 50`` the faster of SQP/AL at most 1.5x IPOPT, at ``T = 200`` at most 3x). Its solvers
+:func:`ocp_scaling` repeats the comparison for several horizons ``T`` (issue 26.3: at
+``T = 50`` and ``T = 200`` the fastest of SQP, AL and AL-then-SQP at most 1.0x IPOPT; it
+also reports which one ``solve(method="auto")`` picks and its ratio). Its solvers
 are timed *interleaved* (one solve of each in turn, ``repeats`` rounds), so a burst of load
 on the shared machine hits all of them alike and the ratios stay meaningful.
 """
@@ -35,16 +36,17 @@ from acmpc_lib.bench.ocp_peers import (
 )
 from acmpc_lib.bench.timing import measure, ratio
 from acmpc_lib.errors import ACMPCError, ProblemDefinitionError
-from acmpc_lib.solvers import solve
+from acmpc_lib.solvers import choose_method, solve
 from acmpc_lib.tasks.sliding import TaskConfig, initial_guesses, table_task
 
-OURS = ("sqp", "al")
+OURS = ("sqp", "al", "al_sqp")
 PEERS = ("ipopt", "komo")
 COST_TOLERANCE_REL = 1e-6
 TIME_RATIO_TARGET = 3.0
-#: horizons of :func:`ocp_scaling` and the targets of issue 16.3 (faster of ours / IPOPT)
+#: horizons of :func:`ocp_scaling` and the targets of issue 26.3 (fastest of ours / IPOPT;
+#: issue 16.3 had asked for 1.5 and 3)
 SCALING_T = (50, 100, 200)
-SCALING_TARGETS = {50: 1.5, 200: 3.0}
+SCALING_TARGETS = {50: 1.0, 200: 1.0}
 #: a solver whose warm-up solve takes longer is timed once (rai KOMO at T = 200 takes ~8 s)
 SLOW_SOLVE_S = 2.0
 #: why a peer does not run on an arm: rai KOMO is posed for the two-link arm only
@@ -120,7 +122,8 @@ class OCPComparison:
         best, fast = self.best_peer, self.fastest_peer
         return {
             "xi": self.xi, "guess": self.guess,
-            "sqp_s": t("sqp"), "al_s": t("al"), "ipopt_s": t("ipopt"), "komo_s": t("komo"),
+            "sqp_s": t("sqp"), "al_s": t("al"), "al_sqp_s": t("al_sqp"),
+            "ipopt_s": t("ipopt"), "komo_s": t("komo"),
             "costs": {n: c(n) for n in (*OURS, *PEERS)},
             "violations": {n: (r.violation if r.available else None)
                            for n, r in self.results.items()},
@@ -200,11 +203,16 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
 
     Returns the ``"ocp_scaling"`` object of ``acmpc bench --json``::
 
-        {"T": [...], "sqp_s": [...], "al_s": [...], "ipopt_s": [...], "komo_s": [...],
-         "ratio_to_ipopt": {"sqp": [...], "al": [...]}, "iterations": {name: [...]},
-         "kkt_scaled": {"sqp": [...], "al": [...]}, "costs": {name: [...]},
-         "targets": {"50": 1.5, "200": 3.0}, "repeats": int, "skipped": {name: why},
+        {"T": [...], "sqp_s": [...], "al_s": [...], "al_sqp_s": [...], "ipopt_s": [...],
+         "komo_s": [...], "ratio_to_ipopt": {"sqp": [...], "al": [...], "al_sqp": [...]},
+         "auto": [name per T], "auto_to_ipopt": [...], "best_to_ipopt": [...],
+         "cost_gap_to_ipopt": {ours: [(ours - IPOPT's) / IPOPT's cost per T]},
+         "iterations": {name: [...]}, "kkt_scaled": {ours: [...]}, "costs": {name: [...]},
+         "targets": {"50": 1.0, "200": 1.0}, "repeats": int, "skipped": {name: why},
          "notes": {name@T: what}}
+
+    ``"auto"`` is :func:`~acmpc_lib.solvers.choose_method`'s pick for the problem and
+    ``"auto_to_ipopt"`` its ratio; ``"best_to_ipopt"`` the smallest of our ratios.
 
     ``null`` marks a peer that is not installed (or not asked for) and a solver that
     failed. Every solver starts from the same guess; each round times one solve of each,
@@ -217,6 +225,8 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
     names = (*OURS, *PEERS)
     out: dict[str, Any] = {"T": [int(T) for T in Ts], **{f"{n}_s": [] for n in names},
                            "ratio_to_ipopt": {n: [] for n in OURS},
+                           "auto": [], "auto_to_ipopt": [], "best_to_ipopt": [],
+                           "cost_gap_to_ipopt": {n: [] for n in OURS},
                            "iterations": {n: [] for n in names},
                            "kkt_scaled": {n: [] for n in OURS},
                            "costs": {n: [] for n in names},
@@ -291,9 +301,16 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
                 x, iters = res[0], res[1]
                 out["iterations"][name].append(int(iters))
                 out["costs"][name].append(float(problem.cost(x)))
-        ip = out["ipopt_s"][-1]
+        ip, ip_cost = out["ipopt_s"][-1], out["costs"]["ipopt"][-1]
         for name in OURS:
-            t = out[f"{name}_s"][-1]
+            t, c = out[f"{name}_s"][-1], out["costs"][name][-1]
             out["ratio_to_ipopt"][name].append(None if t is None or ip is None
                                                else ratio(t, ip))
+            out["cost_gap_to_ipopt"][name].append(
+                None if c is None or ip_cost is None else (c - ip_cost) / abs(ip_cost))
+        auto = choose_method(problem)
+        ratios = [out["ratio_to_ipopt"][n][-1] for n in OURS]
+        out["auto"].append(auto)
+        out["auto_to_ipopt"].append(out["ratio_to_ipopt"][auto][-1])
+        out["best_to_ipopt"].append(min((r for r in ratios if r is not None), default=None))
     return out

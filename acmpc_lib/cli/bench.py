@@ -13,10 +13,11 @@ from scenario 2's).
 Layout of the JSON object (times are medians; ``null`` for anything that did not run, with
 a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
 
-    {"ocp": {"sqp_s", "al_s", "ipopt_s", "komo_s", "costs": {...}, ...},
-     "ocp_scaling": {"T": [50, 100, 200], "sqp_s": [...], "al_s": [...], "ipopt_s": [...],
-                     "komo_s": [...], "ratio_to_ipopt": {...}, "iterations": {...},
-                     "kkt_scaled": {...}, ...},   # null entries: peer not installed
+    {"ocp": {"sqp_s", "al_s", "al_sqp_s", "ipopt_s", "komo_s", "costs": {...}, ...},
+     "ocp_scaling": {"T": [50, 100, 200], "sqp_s": [...], "al_s": [...], "al_sqp_s": [...],
+                     "ipopt_s": [...], "komo_s": [...], "ratio_to_ipopt": {...},
+                     "auto": [...], "auto_to_ipopt": [...], "best_to_ipopt": [...],
+                     "iterations": {...}, "kkt_scaled": {...}, ...},  # null: not installed
      "step": {"H": [...], "cvxpy_ms": [...], "clarabel_bare_ms": [...], "fast_ms": [...],
               "fast_solver": str, "solvers_ms": {NAME: [...]},
               "solvers_fallbacks": {NAME: [...]},  # steps the solver did not answer
@@ -376,7 +377,7 @@ def format_text(result: dict[str, Any]) -> None:
     ocp = result.get("ocp")
     if ocp:
         print(f"offline solve of task (5.5), xi = {ocp['xi']}, from '{ocp['guess']}':")
-        for name in ("sqp", "al", "ipopt", "komo"):
+        for name in ("sqp", "al", "al_sqp", "ipopt", "komo"):
             t, c = ocp.get(f"{name}_s"), ocp["costs"].get(name)
             if t is None:
                 print(f"  {name:6s} not run")
@@ -390,13 +391,14 @@ def format_text(result: dict[str, Any]) -> None:
         print("offline solve vs T [ms] (interleaved medians; ratio to IPOPT):")
         for i, T in enumerate(scaling["T"]):
             row = []
-            for name in ("sqp", "al", "ipopt", "komo"):
+            for name in ("sqp", "al", "al_sqp", "ipopt", "komo"):
                 t = scaling[f"{name}_s"][i]
                 row.append(f"{name} " + ("n/a" if t is None else f"{1e3 * t:.1f}"))
-            ratios = [scaling["ratio_to_ipopt"][n][i] for n in ("sqp", "al")]
-            best = min((r for r in ratios if r is not None), default=None)
+            best, auto = scaling["best_to_ipopt"][i], scaling["auto_to_ipopt"][i]
             print(f"  T {T:4d}: " + ", ".join(row)
-                  + ("" if best is None else f"; faster of ours / IPOPT {best:.2f} x"))
+                  + ("" if best is None else f"; fastest of ours / IPOPT {best:.2f} x")
+                  + ("" if auto is None else
+                     f"; auto ({scaling['auto'][i]}) / IPOPT {auto:.2f} x"))
     step = result.get("step")
     if step:
         print("one ACMPC step [ms]:")

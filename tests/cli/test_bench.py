@@ -12,7 +12,8 @@ import pytest
 from acmpc_lib.bench import ocp_peers
 from acmpc_lib.cli import main
 
-OCP_KEYS = {"sqp_s", "al_s", "ipopt_s", "komo_s", "costs"}
+OCP_KEYS = {"sqp_s", "al_s", "al_sqp_s", "ipopt_s", "komo_s", "costs"}
+OURS = ("sqp", "al", "al_sqp")
 
 
 def _run(capsys, *argv: str) -> dict:
@@ -26,10 +27,10 @@ def _run(capsys, *argv: str) -> dict:
 
 def _check_ocp(ocp: dict) -> None:
     assert OCP_KEYS <= set(ocp)
-    assert {k for k in ocp["costs"] if not k.endswith("_reason")} == {"sqp", "al", "ipopt", "komo"}
+    assert {k for k in ocp["costs"] if not k.endswith("_reason")} == {*OURS, "ipopt", "komo"}
     for name in ("ipopt", "komo"):   # a peer that did not run: null with its reason beside
         assert (ocp["costs"][name] is None) == (f"{name}_reason" in ocp["costs"])
-    for name in ("sqp", "al"):
+    for name in OURS:
         assert isinstance(ocp[f"{name}_s"], float) and ocp[f"{name}_s"] > 0
         assert isinstance(ocp["costs"][name], float)
 
@@ -37,11 +38,13 @@ def _check_ocp(ocp: dict) -> None:
 def _check_scaling(scaling: dict, peers_present: bool) -> None:
     """The ``ocp_scaling`` object: one entry per T for every solver, null for a missing peer."""
     assert scaling["T"] == [50, 100, 200]
-    for name in ("sqp", "al", "ipopt", "komo"):
+    for name in (*OURS, "ipopt", "komo"):
         assert len(scaling[f"{name}_s"]) == 3
-    for name in ("sqp", "al"):
+    for name in OURS:
         assert all(isinstance(t, float) and t > 0 for t in scaling[f"{name}_s"])
         assert all(k <= 1e-8 for k in scaling["kkt_scaled"][name])
+    # the library's pick on task (5.5): SQP on 50 inequality rows, AL-then-SQP beyond
+    assert scaling["auto"] == ["sqp", "al_sqp", "al_sqp"]
     for name in ("ipopt", "komo"):
         if peers_present:
             assert all(t > 0 for t in scaling[f"{name}_s"])
@@ -49,6 +52,15 @@ def _check_scaling(scaling: dict, peers_present: bool) -> None:
             assert scaling[f"{name}_s"] == [None, None, None]
             assert "not installed" in scaling[f"{name}_s_reason"]
             assert scaling["ratio_to_ipopt"]["sqp"] == [None, None, None]
+            assert scaling["best_to_ipopt"] == [None, None, None]
+    if peers_present:  # every ratio is its time over IPOPT's, the best the smallest
+        for i in range(3):
+            ratios = [scaling["ratio_to_ipopt"][n][i] for n in OURS]
+            for n, r in zip(OURS, ratios, strict=True):
+                assert r == pytest.approx(scaling[f"{n}_s"][i] / scaling["ipopt_s"][i])
+            assert scaling["best_to_ipopt"][i] == min(ratios)
+            assert scaling["auto_to_ipopt"][i] == scaling["ratio_to_ipopt"][
+                scaling["auto"][i]][i]
 
 
 def test_bench_json_with_peers_missing(capsys, monkeypatch):
