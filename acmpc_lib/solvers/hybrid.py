@@ -2,9 +2,10 @@
 
 Plain SQP identifies the active set of task (5.5) slowly on long horizons: the pull towards
 the table makes most contact rows weakly active (``D_c = 0`` is also where the pull cost is
-smallest), and each QP moves the ends of the contact by a few steps only (25 iterations at
-T = 200 against 6 at T = 50, ``acmpc bench``). The augmented Lagrangian's penalty Newton
-steps find the contact in one or two outer iterations but then converge only linearly.
+smallest), and each QP changes the predicted active set by a few rows only (3-8 per iteration
+at T = 200; 25 iterations there against 6 at T = 50, ``acmpc bench``). The augmented
+Lagrangian's penalty Newton steps find the contact in one or two outer iterations but then
+converge only linearly.
 :func:`solve_al_sqp` takes the best of both: ``al_outer`` outer iterations of
 :func:`~acmpc_lib.solvers.augmented_lagrangian.solve_al`, then :func:`solve_sqp` started
 from the AL's trajectory and multipliers (``lam0``, ``kappa0``), which converges in a few
