@@ -27,9 +27,12 @@ from acmpc_lib.solvers.augmented_lagrangian import solve_al
 from acmpc_lib.solvers.plan import Plan
 from acmpc_lib.solvers.sqp import solve_sqp
 
-#: problems with more inequality rows than this start SQP from the AL ("auto"); on task
-#: (5.5) SQP alone was faster at T = 50 (50 rows), AL-then-SQP at T = 100 and 200
-AUTO_AL_SQP_MIN_INEQ = 50
+#: problems with at most this many variables are solved by SQP alone ("auto"); measured
+#: (``acmpc bench``, T = 50, 100, 200): SQP alone was faster only on the two-link task at
+#: T = 50 (100 variables: 7.5 against 9.2 ms), AL-then-SQP on the two-link arm from T = 100,
+#: and on the three-link (150+) and six-joint (300+) arms, where plain SQP needed up to 19
+#: iterations and did not converge at all on the six-joint arm at T = 200
+AUTO_SQP_MAX_VARS = 100
 
 
 def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float = 1e-9,
@@ -70,8 +73,7 @@ def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: flo
 
 
 def choose_method(problem: KOMOProblem) -> str:
-    """The library's solver for ``problem``: ``"sqp"``, or ``"al_sqp"`` when it has more
-    than :data:`AUTO_AL_SQP_MIN_INEQ` inequality rows (where plain SQP's active-set search
-    grows with the horizon; measured on task (5.5): SQP 6, 9, 25 iterations at
-    T = 50, 100, 200)."""
-    return "al_sqp" if problem.num_ineq > AUTO_AL_SQP_MIN_INEQ else "sqp"
+    """The library's solver for ``problem``: ``"sqp"`` for at most
+    :data:`AUTO_SQP_MAX_VARS` variables, else ``"al_sqp"`` (plain SQP's active-set search
+    grows with the horizon and the arm; see the constant)."""
+    return "sqp" if problem.num_vars <= AUTO_SQP_MAX_VARS else "al_sqp"

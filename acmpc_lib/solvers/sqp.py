@@ -20,13 +20,18 @@ One iteration at the current ``(x, lambda, kappa)``:
    exact Lagrangian Hessian ``H = 2 Jr^T Jr + C + delta I``: if its banded Cholesky factor
    ``H = U^T U`` exists, the QP objective is the same quadratic model written as
    ``grad f^T dx + 1/2 ||U dx||^2`` (exact Newton-SQP, quadratic convergence). If ``H`` is
-   indefinite, we add ``rho (||h + Jh dx||^2 + ||g_A + Jg_A dx||^2)`` over the equalities and
-   the predicted active inequalities
+   indefinite, we add ``rho (||h + Jh dx||^2 + ||max(g_A, 0) + Jg_A dx||^2)`` over the
+   equalities and the predicted active inequalities
    ``A = {lambda_i > 1e-8 max(lambda) or g_i >= 0}`` with
    ``rho = rho0 * 10^j``, ``j = 0..8``, until ``H + 2 rho (Jh^T Jh + Jg_A^T Jg_A)`` is positive
    definite: the penalty vanishes on the linearised active constraints, so the step and the
    multipliers are those of the exact model whenever the active set is right (the classic
-   augmented-Lagrangian convexification). The QP's answer is kept only if every inequality
+   augmented-Lagrangian convexification). ``max(g_A, 0)`` rather than ``g_A``: an interior
+   point leaves tiny multipliers on rows that are not active (``lambda_i ~ 1e-12`` at
+   ``g_i = -0.1``), and ``g_A`` would pull the step towards making them active; its gradient
+   ``2 rho Jg_A^T g_A`` then stays in the QP's linear term at ``dx = 0`` and SQP stalls at a
+   point that is not stationary (the six-joint arm's task stopped at a scaled stationarity
+   of 3e-7). The QP's answer is kept only if every inequality
    in ``A`` has a positive QP multiplier (the predicted active set was right); otherwise,
    and if no ``rho`` works, the QP is re-solved in the clipped form. ``"clipped"`` and
    ``"gauss-newton"`` force a form.
@@ -512,7 +517,7 @@ def _hessian_model(problem: KOMOProblem, ev: BandedEvaluation, curvature: bool,
         active = (lam > 1e-8 * float(np.max(lam, initial=0.0))) | (ev.g >= 0)
         if active.any() or problem.num_eq:
             JtJ = ev.band({INEQ: active.astype(float), EQ: np.ones(ev.h.size)})
-            ca = ev.jt({INEQ: np.where(active, ev.g, 0.0), EQ: ev.h})
+            ca = ev.jt({INEQ: np.where(active, np.maximum(ev.g, 0.0), 0.0), EQ: ev.h})
             rho0 = 1e-3 * (1.0 + float(np.max(np.abs(H[u]))))
             for j in range(9):
                 rho = rho0 * 10.0**j

@@ -43,7 +43,7 @@ def _check_scaling(scaling: dict, peers_present: bool) -> None:
     for name in OURS:
         assert all(isinstance(t, float) and t > 0 for t in scaling[f"{name}_s"])
         assert all(k <= 1e-8 for k in scaling["kkt_scaled"][name])
-    # the library's pick on task (5.5): SQP on 50 inequality rows, AL-then-SQP beyond
+    # the library's pick on task (5.5): SQP on 100 variables (T = 50), AL-then-SQP beyond
     assert scaling["auto"] == ["sqp", "al_sqp", "al_sqp"]
     for name in ("ipopt", "komo"):
         if peers_present:

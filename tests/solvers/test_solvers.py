@@ -379,16 +379,32 @@ def test_al_then_sqp_needs_fewer_sqp_iterations_than_sqp_alone(sliding_100):
     assert hybrid.mu is None and hybrid.nu is None
 
 
-def test_auto_picks_by_the_number_of_inequality_rows(sliding_100):
+def test_auto_picks_by_the_number_of_variables(sliding_100):
     from acmpc_lib.solvers import choose_method
-    from acmpc_lib.solvers.hybrid import AUTO_AL_SQP_MIN_INEQ
+    from acmpc_lib.solvers.hybrid import AUTO_SQP_MAX_VARS
 
     problem, x0 = sliding_100
-    assert problem.num_ineq > AUTO_AL_SQP_MIN_INEQ and choose_method(problem) == "al_sqp"
+    assert problem.num_vars > AUTO_SQP_MAX_VARS and choose_method(problem) == "al_sqp"
     assert solve(problem, "auto", x0).method == "al_sqp"
     small = _disk_problem()
-    assert small.num_ineq <= AUTO_AL_SQP_MIN_INEQ and choose_method(small) == "sqp"
+    assert small.num_vars <= AUTO_SQP_MAX_VARS and choose_method(small) == "sqp"
     assert solve(small, "auto", straight_line_guess(small, [2.0, 0.0])).method == "sqp"
+
+
+def test_sqp_converges_on_the_six_joint_arm_and_meets_the_al():
+    """The UR5's sliding task at T = 50: convexified QPs whose predicted active set holds
+    rows an interior point left with tiny multipliers; SQP must still reach a KKT point (it
+    used to stall at a scaled stationarity of 3e-7), the same one as the AL."""
+    from acmpc_lib.arm.robots import robot_model
+    from acmpc_lib.tasks.sliding import initial_guesses, table_task
+    from acmpc_lib.tasks.three_link import course_task
+
+    config = course_task(robot_model("ur5"))
+    problem, x0 = table_task(config), initial_guesses(config)["straight_line"]
+    sqp, al = solve(problem, "sqp", x0), solve(problem, "al", x0)
+    assert sqp.info["converged"] and sqp.kkt.scaled_max <= 1e-9
+    assert any(e.get("hessian", "").startswith("exact+rho") for e in sqp.log)
+    assert sqp.cost == pytest.approx(al.cost, rel=1e-7)
 
 
 def test_al_sqp_returns_the_al_plan_when_the_al_converges_first():
