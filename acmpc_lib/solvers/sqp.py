@@ -233,25 +233,33 @@ class _BandedQP:
         order = np.lexsort((k_idx, j_idx))  # column-major, rows ascending inside a column
         self._p_flat = (k_idx * N + j_idx)[order]
         rows = j_idx[order] - (u - k_idx[order])
-        self._P_pattern = sp.csc_matrix((np.ones(rows.size), rows, np.searchsorted(
-            j_idx[order], np.arange(N + 1))), shape=(N, N))
+        self._P_pattern = (rows, np.searchsorted(j_idx[order], np.arange(N + 1)), (N, N))
         self._diag = np.nonzero(k_idx[order] == u)[0]  # the diagonal entries, by column
-        # [Jg; Jh]: CSR pattern of the problem; its data numbered 1.. to track permutations
+        # [Jg; Jh]: the CSR pattern of the problem (row and column of every entry)
         self.mg, self.mh = mg, mh = problem.num_ineq, problem.num_eq
         og, ig, pg = problem._csr[TermKind.INEQ]
         oh, ih, ph = problem._csr[TermKind.EQ]
-        nnz_g = ig.size
-        self._rows_csr = sp.csr_matrix(
-            (np.arange(1, nnz_g + ih.size + 1, dtype=float), np.concatenate([ig, ih]),
-             np.concatenate([pg, ph[1:] + nnz_g])), shape=(mg + mh, N))
+        self._csr_indptr = np.concatenate([pg, ph[1:] + ig.size])
+        self._csr_rows = np.repeat(np.arange(mg + mh), np.diff(self._csr_indptr))
+        self._csr_cols = np.concatenate([ig, ih])
         self._csr_order = (og, oh)
 
+    def _csc_rows(self, r0: int, r1: int) -> tuple[tuple, np.ndarray]:
+        """Rows ``r0:r1`` of ``[Jg; Jh]`` in CSC: ``((indices, indptr, shape), positions)``,
+        ``positions`` the CSR data index of each CSC entry (numpy only: scipy's conversions
+        cost more than a QP solve here)."""
+        lo, hi = self._csr_indptr[r0], self._csr_indptr[r1]
+        rows, cols = self._csr_rows[lo:hi] - r0, self._csr_cols[lo:hi]
+        order = np.lexsort((rows, cols))  # column-major, rows ascending inside a column
+        N = self.problem.num_vars
+        indptr = np.searchsorted(cols[order], np.arange(N + 1))
+        return (rows[order], indptr, (r1 - r0, N)), lo + order
+
     @staticmethod
-    def _csc(csr: sp.csr_matrix) -> tuple[sp.csc_matrix, np.ndarray]:
-        """``csr`` as CSC and the positions of its CSC data in the CSR numbering."""
-        csc = csr.tocsc()
-        csc.sort_indices()
-        return csc, csc.data.astype(np.int64) - 1
+    def _matrix(pattern: tuple, data: np.ndarray) -> sp.csc_matrix:
+        """A CSC matrix of ``pattern = (indices, indptr, shape)`` holding a copy of ``data``."""
+        indices, indptr, shape = pattern
+        return sp.csc_matrix((np.array(data, dtype=float), indices, indptr), shape=shape)
 
     def p_data(self, ab: np.ndarray, shift: float) -> np.ndarray:
         """CSC data of ``P`` from upper banded ``ab`` plus ``shift`` on the diagonal."""
@@ -289,8 +297,8 @@ class _ClarabelQP(_BandedQP):
 
     def __init__(self, problem: KOMOProblem) -> None:
         super().__init__(problem)
-        self._A_pattern, self._a_perm = self._csc(self._rows_csr)
         mg, mh = self.mg, self.mh
+        self._A_pattern, self._a_perm = self._csc_rows(0, mg + mh)
         self.cones = [c for c in (clarabel.NonnegativeConeT(mg) if mg else None,
                                   clarabel.ZeroConeT(mh) if mh else None) if c is not None]
         settings = clarabel.DefaultSettings()
@@ -302,11 +310,9 @@ class _ClarabelQP(_BandedQP):
 
     def solve(self, P: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray):
         if self.solver is None:
-            Pm = self._P_pattern.copy()
-            Pm.data = P.copy()
-            Am = self._A_pattern.copy()
-            Am.data = A.copy()
-            self.solver = clarabel.DefaultSolver(Pm, q, Am, b, self.cones, self.settings)
+            self.solver = clarabel.DefaultSolver(self._matrix(self._P_pattern, P), q,
+                                                 self._matrix(self._A_pattern, A), b,
+                                                 self.cones, self.settings)
         else:
             self.solver.update(P=P, q=q, A=A, b=b)
         sol = self.solver.solve()
@@ -333,36 +339,42 @@ class _PIQPQP(_BandedQP):
 
     def __init__(self, problem: KOMOProblem) -> None:
         super().__init__(problem)
-        mg = self.mg
-        nnz_g = int(self._rows_csr.indptr[mg])
-        self._G_pattern, perm_g = self._csc(self._rows_csr[:mg])
-        self._E_pattern, perm_e = self._csc(self._rows_csr[mg:])
+        mg, mh = self.mg, self.mh
+        self._G_pattern, perm_g = self._csc_rows(0, mg)
+        self._E_pattern, perm_e = self._csc_rows(mg, mg + mh)
         self._a_perm = np.concatenate([perm_g, perm_e])
-        self._split = nnz_g
+        self._split = perm_g.size
+        self._mats: list[sp.csc_matrix | None] = []
         self.solver = None
 
-    @staticmethod
-    def _with(pattern: sp.csc_matrix, data: np.ndarray) -> sp.csc_matrix | None:
-        if pattern.shape[0] == 0:
+    def _own(self, pattern: tuple) -> sp.csc_matrix | None:
+        """A CSC matrix of ``pattern``'s structure with its own data (``None`` if no rows)."""
+        if pattern[2][0] == 0:
             return None
-        return sp.csc_matrix((data, pattern.indices, pattern.indptr), shape=pattern.shape)
+        return self._matrix(pattern, np.zeros(pattern[0].size))
 
     def solve(self, P: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray):
         mg = self.mg
-        Pm = self._with(self._P_pattern, P)
-        G = self._with(self._G_pattern, A[:self._split])
-        E = self._with(self._E_pattern, A[self._split:])
-        h, be = (b[:mg], b[mg:])
+        if self.solver is None:
+            # three matrices of fixed structure, refilled in place before every call
+            # (PIQP copies them; building scipy matrices each time cost 13 % of a solve)
+            self._mats = [self._own(self._P_pattern), self._own(self._G_pattern),
+                          self._own(self._E_pattern)]
+        Pm, G, E = self._mats
+        Pm.data[:] = P
+        if G is not None:
+            G.data[:] = A[:self._split]
+        if E is not None:
+            E.data[:] = A[self._split:]
+        h, be = (b[:mg] if G is not None else None), (b[mg:] if E is not None else None)
         if self.solver is None:
             self.solver = piqp.SparseSolver()
             self.solver.settings.verbose = False
             for key, value in PIQP_SETTINGS.items():
                 setattr(self.solver.settings, key, value)
-            self.solver.setup(Pm, q, E, be if E is not None else None, G, None,
-                              h if G is not None else None)
+            self.solver.setup(Pm, q, E, be, G, None, h)
         else:
-            self.solver.update(P=Pm, c=q, A=E, b=be if E is not None else None, G=G,
-                               h_u=h if G is not None else None)
+            self.solver.update(P=Pm, c=q, A=E, b=be, G=G, h_u=h)
         status = self.solver.solve()
         res = self.solver.result
         z = np.concatenate([np.asarray(res.z_u, float) if mg else np.zeros(0),
