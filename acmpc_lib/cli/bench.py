@@ -24,7 +24,7 @@ a ``<name>_reason`` beside it and the reason under ``"skipped"``)::
               "cvxpy_to_bare_clarabel": [...], "fast_to_bare_daqp": [...], ...},  # ratios
      "sweep_s": float,                      # shooting sweep H = 1..50 at one xi
      "sweep_backends": {"clarabel_s", "cvxpy_s", "cvxpy_folder_s", "cvxpy_to_clarabel",
-                        "cvxpy_folder_to_clarabel", ...},   # the same sweep on each path
+                        "cvxpy_folder_to_clarabel", "rounds", ...},  # the sweep on each path
      "closed_loop_realtime_factor": float,  # scenario 1, H = 10: 0.5 s / wall time
      "closed_loop_backends": {...},         # scenario 3, 8 seeds, the same three paths
                                             # (set-up, and compiling or reading, included)
@@ -221,30 +221,45 @@ def closed_loop_realtime_factor(H: int = 10, repeats: int = 1, config: Any = Non
     return duration / measure(once, repeats=repeats, warmup=1).median_s
 
 
-def _backends(run: Any) -> dict[str, Any]:
+def _backends(run: Any, rounds: int = 3) -> dict[str, Any]:
     """Wall times [s] of ``run(backend, compiled)`` on the direct Clarabel back-end, on cvxpy
     compiling every structure in this process, and on cvxpy reading them from a folder of
-    compiled steps that an untimed run filled first (what every run after the first pays)."""
+    compiled steps that an untimed run filled first (what every run after the first pays).
+
+    The direct and the folder runs take turns for ``rounds`` rounds and report medians: a
+    study takes a few seconds, and on a shared machine one run of each had put a 1.5x burst
+    of load into the ratio (1.49 once, 0.88-1.16 in the runs around it). The compiling run
+    (``cvxpy_s``) is timed once: it is there to show what the folder saves.
+    """
     import tempfile
     import time
 
+    import numpy as np
+
     from acmpc_lib.mpc import CompiledSteps
 
-    out: dict[str, Any] = {}
+    def timed(backend: str, compiled: Any) -> float:
+        t0 = time.perf_counter()
+        run(backend, compiled)
+        return time.perf_counter() - t0
+
+    samples: dict[str, list[float]] = {"clarabel": [], "cvxpy_folder": []}
     with tempfile.TemporaryDirectory() as folder:
         run("cvxpy", CompiledSteps(directory=folder))  # fills the folder (untimed)
-        for key, backend, compiled in (("clarabel", "clarabel", None),
-                                       ("cvxpy", "cvxpy", CompiledSteps()),
-                                       ("cvxpy_folder", "cvxpy", CompiledSteps(directory=folder))):
-            t0 = time.perf_counter()
-            run(backend, compiled)
-            out[f"{key}_s"] = time.perf_counter() - t0
+        cvxpy_s = timed("cvxpy", CompiledSteps())
+        for _ in range(int(rounds)):
+            samples["clarabel"].append(timed("clarabel", None))
+            samples["cvxpy_folder"].append(timed("cvxpy", CompiledSteps(directory=folder)))
+    out: dict[str, Any] = {"clarabel_s": float(np.median(samples["clarabel"])),
+                           "cvxpy_s": cvxpy_s,
+                           "cvxpy_folder_s": float(np.median(samples["cvxpy_folder"])),
+                           "rounds": int(rounds)}
     out["cvxpy_to_clarabel"] = out["cvxpy_s"] / out["clarabel_s"]
     out["cvxpy_folder_to_clarabel"] = out["cvxpy_folder_s"] / out["clarabel_s"]
     return out
 
 
-def closed_loop_backends(seeds: int = 8, config: Any = None) -> dict[str, Any]:
+def closed_loop_backends(seeds: int = 8, config: Any = None, rounds: int = 3) -> dict[str, Any]:
     """Scenario 3 (its six controllers, ``seeds`` seeds, one process) on the three paths of
     :func:`_backends`, set-up included: what a study pays. The plan is made once, outside the
     timing. ``config``: the task on another arm (with a 3-D contact point: the wipe's scenario
@@ -258,10 +273,10 @@ def closed_loop_backends(seeds: int = 8, config: Any = None) -> dict[str, Any]:
         run_scenario(3, scenario_controllers(3), scenario_config_for(planned, 3, backend=backend),
                      seed=0, seeds=int(seeds), n_jobs=1, planned=planned, compiled=compiled)
 
-    return {"scenario": 3, "seeds": int(seeds), "n_jobs": 1, **_backends(run)}
+    return {"scenario": 3, "seeds": int(seeds), "n_jobs": 1, **_backends(run, rounds)}
 
 
-def sweep_backends(hmax: int = 50, config: Any = None) -> dict[str, Any]:
+def sweep_backends(hmax: int = 50, config: Any = None, rounds: int = 3) -> dict[str, Any]:
     """The forward-shooting sweep of Fig 5.4 (``H = 1 .. hmax``, one process) on the three
     paths of :func:`_backends`; the plan and its cost-to-go are made once, outside."""
     from acmpc_lib.mpc.cost_to_go import build_cost_to_go
@@ -274,7 +289,7 @@ def sweep_backends(hmax: int = 50, config: Any = None) -> dict[str, Any]:
         shooting_sweep(planned.plan, ctg, range(1, int(hmax) + 1), backend=backend,
                        compiled=compiled)
 
-    return {"H": [1, int(hmax)], **_backends(run)}
+    return {"H": [1, int(hmax)], **_backends(run, rounds)}
 
 
 def _closed_loop(args: argparse.Namespace, skipped: dict[str, str]) -> float | None:
@@ -313,10 +328,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     config = getattr(args, "task_config", None)
     if "sweep" in sections:
         result["sweep_s"] = _sweep(args, skipped)
-        result["sweep_backends"] = sweep_backends(config=config)
+        result["sweep_backends"] = sweep_backends(config=config, rounds=args.repeats)
     if "closed_loop" in sections:
         result["closed_loop_realtime_factor"] = _closed_loop(args, skipped)
-        result["closed_loop_backends"] = closed_loop_backends(config=config)
+        result["closed_loop_backends"] = closed_loop_backends(config=config,
+                                                              rounds=args.repeats)
     if "nmpc" in sections:
         result["nmpc_step_ms"] = _nmpc(args)
     explain_nulls(result, lambda path: _why_null(path, sections, skipped))
