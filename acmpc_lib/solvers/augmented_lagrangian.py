@@ -72,6 +72,7 @@ from acmpc_lib.solvers.plan import Plan, kkt_residuals
 from acmpc_lib.solvers.sqp import (
     diagnose_infeasibility,
     initial_guess,
+    initial_multipliers,
     linearisation_feasible,
     scaling_note,
 )
@@ -227,7 +228,8 @@ def _inner(problem: KOMOProblem, state: ALState, x: np.ndarray, omega: float,
 def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float = 1e-9,
              mu0: float = 1.0, nu0: float = 1.0, growth: float = 10.0, shrink: float = 0.25,
              penalty_max: float = 1e6, max_outer: int = 100, max_inner: int = 50,
-             eps: float = 1e-12, curvature: bool = True, strict: bool = True,
+             eps: float = 1e-12, curvature: bool = True, lam0: np.ndarray | None = None,
+             kappa0: np.ndarray | None = None, strict: bool = True,
              verbose: bool = False) -> Plan:
     """Solve ``problem`` with the KOMO-style augmented Lagrangian (module docstring).
 
@@ -242,6 +244,8 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
     max_outer, max_inner: iteration limits of the multiplier loop and of each inner solve.
     eps: relative Levenberg damping of the Newton system (scaled by ``1 + max diag``).
     curvature: use second-order terms in the Newton matrix (falls back to Gauss-Newton).
+    lam0, kappa0: initial multipliers ``(num_ineq,)`` (``>= 0``) and ``(num_eq,)`` (a warm
+        start, e.g. to continue an earlier solve with its ``mu``, ``nu``); default 0.
     strict: raise :class:`SolverError` if ``tol`` is not reached; else return the last
         iterate with ``info["converged"] = False``.
     verbose: print one line per outer iteration.
@@ -257,7 +261,9 @@ def solve_al(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float =
                           hint="the scaled KKT tolerance is relative: 1e-9 is a good value.")
     start = time.perf_counter()
     x = initial_guess(problem, x0)
-    state = ALState(np.zeros(problem.num_ineq), np.zeros(problem.num_eq), float(mu0), float(nu0))
+    state = ALState(initial_multipliers(lam0, problem.num_ineq, "lam0", nonnegative=True),
+                    initial_multipliers(kappa0, problem.num_eq, "kappa0", nonnegative=False),
+                    float(mu0), float(nu0))
     ev = problem.evaluate_banded(x, jacobians=False)
     viol_g = float(np.max(ev.g, initial=0.0))
     viol_h = float(np.max(np.abs(ev.h), initial=0.0))

@@ -17,11 +17,13 @@ Newton-SQP iterations. The answer is certified by the same scaled KKT residuals 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
+from acmpc_lib.errors import FallbackWarning, InfeasibleProblemError, SolverError
 from acmpc_lib.komo import KOMOProblem
 from acmpc_lib.solvers.augmented_lagrangian import solve_al
 from acmpc_lib.solvers.plan import Plan
@@ -36,8 +38,8 @@ AUTO_SQP_MAX_VARS = 100
 
 
 def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float = 1e-9,
-                 al_outer: int = 2, strict: bool = True, verbose: bool = False,
-                 **sqp_opts: Any) -> Plan:
+                 al_outer: int = 2, max_iter: int = 25, strict: bool = True,
+                 verbose: bool = False, **sqp_opts: Any) -> Plan:
     """``al_outer`` outer iterations of the augmented Lagrangian, then SQP (module doc).
 
     Parameters
@@ -45,31 +47,54 @@ def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: flo
     problem, x0, tol, strict, verbose: as for :func:`~acmpc_lib.solvers.sqp.solve_sqp`
         (``x0 (T, n)``; ``tol`` bounds every scaled KKT residual of the final answer).
     al_outer: outer iterations of the augmented Lagrangian before SQP takes over (>= 1).
-    sqp_opts: further options of :func:`solve_sqp` (``max_iter``, ``qp_solver``, ...).
+    max_iter: iterations the SQP phase may take. Started near the answer it needs a few;
+        when it does not converge in ``max_iter`` or a QP fails (a badly scaled problem,
+        e.g. task (5.5) at ``xi = 1e6``), :func:`solve_al` solves the problem from ``x0``
+        instead, so ``al_sqp`` answers wherever the AL does, with the AL's plan; a
+        :class:`~acmpc_lib.errors.FallbackWarning` says so and ``info["fallback"] = "al"``.
+    sqp_opts: further options of :func:`solve_sqp` (``qp_solver``, ``hessian``, ...).
 
-    Returns a :class:`Plan` with ``method="al_sqp"``; ``iterations`` counts the SQP
-    iterations, ``info`` holds ``al_outer``, ``al_inner_steps`` and the SQP's own entries;
-    ``log`` is the AL's log followed by the SQP's (each entry tagged ``"phase"``). When
-    the augmented Lagrangian converges within ``al_outer`` iterations its plan is returned
-    (``iterations = 0``). ``mu`` and ``nu`` are ``None`` as for SQP: the AL phase stops
-    before its penalties settle.
+    Returns a :class:`Plan` with ``method="al_sqp"``; ``iterations`` counts the iterations
+    of the phase that answered (SQP's, or the AL's outer ones), ``info`` holds
+    ``al_outer``, ``al_inner_steps``, ``sqp_iterations``, ``fallback`` (``None`` or
+    ``"al"``) and the answering solver's own entries; ``log`` is the phases' logs in order
+    (each entry tagged ``"phase"``: ``"al"``, ``"sqp"``, ``"al-from-start"``). When the
+    augmented Lagrangian converges within ``al_outer`` iterations its plan is returned
+    (``iterations = 0``). ``mu`` and ``nu`` are those of an AL that converged, else
+    ``None`` as for SQP (the AL phase stops before its penalties settle).
     """
     start = time.perf_counter()
     al = solve_al(problem, x0, tol=tol, max_outer=int(al_outer), strict=False,
                   verbose=verbose)
-    al_log = [{**e, "phase": "al"} for e in al.log]
-    al_info = {"al_outer": al.iterations, "al_inner_steps": al.info["inner_steps"]}
+    log = [{**e, "phase": "al"} for e in al.log]
+    info: dict[str, Any] = {"al_outer": al.iterations, "al_inner_steps": al.info["inner_steps"],
+                            "sqp_iterations": 0, "fallback": None}
     if al.info["converged"]:
-        plan, sqp_log, sqp_iterations = al, [], 0
-        info = {**al.info, **al_info}
+        return replace(al, method="al_sqp", iterations=0, log=log,
+                       solve_time_s=time.perf_counter() - start, info={**al.info, **info})
+    try:
+        sqp = solve_sqp(problem, al.x, tol=tol, lam0=al.lam, kappa0=al.kappa,
+                        max_iter=max_iter, strict=False, verbose=verbose, **sqp_opts)
+    except (SolverError, InfeasibleProblemError) as exc:  # a QP failed on both solvers
+        why = f"stopped ({exc})"
     else:
-        plan = solve_sqp(problem, al.x, tol=tol, lam0=al.lam, kappa0=al.kappa, strict=strict,
-                         verbose=verbose, **sqp_opts)
-        sqp_log = [{**e, "phase": "sqp"} for e in plan.log]
-        sqp_iterations = plan.iterations
-        info = {**plan.info, **al_info}
-    return replace(plan, method="al_sqp", iterations=sqp_iterations, log=al_log + sqp_log,
-                   mu=None, nu=None, solve_time_s=time.perf_counter() - start, info=info)
+        log += [{**e, "phase": "sqp"} for e in sqp.log]
+        info["sqp_iterations"] = sqp.iterations
+        if sqp.info["converged"]:
+            return replace(sqp, method="al_sqp", log=log, mu=None, nu=None,
+                           solve_time_s=time.perf_counter() - start,
+                           info={**sqp.info, **info})
+        why = (f"did not reach tol={tol:g} in {sqp.iterations} iterations (scaled KKT "
+               f"residual {sqp.kkt.scaled_max:.1e})")
+    warnings.warn(FallbackWarning(
+        f"SQP from the augmented Lagrangian's iterate {why}; the augmented Lagrangian "
+        "solved the problem from the start instead (plan.info['fallback'] = 'al').",
+        kind="al_sqp", status="sqp did not converge"), stacklevel=2)
+    rest = solve_al(problem, x0, tol=tol, strict=strict, verbose=verbose)
+    log += [{**e, "phase": "al-from-start"} for e in rest.log]
+    info["fallback"] = "al"
+    return replace(rest, method="al_sqp", log=log, solve_time_s=time.perf_counter() - start,
+                   info={**rest.info, **info})
 
 
 def choose_method(problem: KOMOProblem) -> str:

@@ -467,8 +467,8 @@ class _Subproblems:
         return self.backup.solve(P, q, self.backup.a_data(ev), -np.concatenate([ev.g, ev.h]))
 
 
-def _initial_multipliers(value: np.ndarray | None, size: int, name: str, *,
-                         nonnegative: bool) -> np.ndarray:
+def initial_multipliers(value: np.ndarray | None, size: int, name: str, *,
+                        nonnegative: bool) -> np.ndarray:
     """``value`` checked as ``(size,)`` finite numbers (``>= 0`` if ``nonnegative``); zeros
     when ``None``."""
     if value is None:
@@ -589,8 +589,8 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
                           hint="the scaled KKT tolerance is relative: 1e-9 is a good value.")
     start = time.perf_counter()
     x = initial_guess(problem, x0)
-    lam = _initial_multipliers(lam0, problem.num_ineq, "lam0", nonnegative=True)
-    kappa = _initial_multipliers(kappa0, problem.num_eq, "kappa0", nonnegative=False)
+    lam = initial_multipliers(lam0, problem.num_ineq, "lam0", nonnegative=True)
+    kappa = initial_multipliers(kappa0, problem.num_eq, "kappa0", nonnegative=False)
     if hessian not in ("auto", "clipped", "gauss-newton"):
         raise SolverError(f"unknown hessian mode '{hessian}'.",
                           hint="use 'auto', 'clipped' or 'gauss-newton'.")

@@ -328,22 +328,26 @@ def test_an_unknown_qp_solver_is_named(disk_plans):
 
 
 # --------------------------------------------------------------------------- warm starts
-def test_sqp_started_at_a_kkt_point_stops_at_once(disk_plans):
-    """Given a plan's own trajectory and multipliers, SQP certifies them without a step."""
-    from acmpc_lib.solvers import solve_sqp
+def test_a_solver_started_at_a_kkt_point_stops_at_once(disk_plans):
+    """Given a plan's own trajectory and multipliers, SQP certifies them without a step and
+    the AL (with the plan's penalties) in one outer iteration."""
+    from acmpc_lib.solvers import solve_al, solve_sqp
 
     problem, sqp, al = disk_plans
     for plan in (sqp, al):
         again = solve_sqp(problem, plan.x, lam0=plan.lam, kappa0=plan.kappa)
         assert again.iterations == 0
         np.testing.assert_array_equal(again.x, plan.x)
+    again = solve_al(problem, al.x, lam0=al.lam, kappa0=al.kappa, mu0=al.mu, nu0=al.nu)
+    assert again.iterations == 1 and again.kkt.scaled_max <= 1e-9
+    np.testing.assert_allclose(again.x, al.x, atol=1e-9)
 
 
+@pytest.mark.parametrize("method", ["sqp", "al"])
 @pytest.mark.parametrize("bad,what", [("short", "lam0"), ("negative", "lam0"),
                                       ("nan", "kappa0")])
-def test_bad_initial_multipliers_are_rejected(disk_plans, bad, what):
+def test_bad_initial_multipliers_are_rejected(disk_plans, bad, what, method):
     from acmpc_lib.errors import ProblemDefinitionError
-    from acmpc_lib.solvers import solve_sqp
 
     problem, sqp, _ = disk_plans
     lam, kappa = sqp.lam.copy(), sqp.kappa.copy()
@@ -354,7 +358,7 @@ def test_bad_initial_multipliers_are_rejected(disk_plans, bad, what):
     else:
         kappa[0] = np.nan
     with pytest.raises(ProblemDefinitionError, match=what) as exc:
-        solve_sqp(problem, sqp.x, lam0=lam, kappa0=kappa)
+        solve(problem, method, sqp.x, lam0=lam, kappa0=kappa)
     assert exc.value.term == what
 
 
@@ -415,3 +419,22 @@ def test_al_sqp_returns_the_al_plan_when_the_al_converges_first():
     assert plan.method == "al_sqp" and plan.iterations == 0
     assert plan.info["converged"] and plan.info["al_outer"] == al.iterations
     np.testing.assert_array_equal(plan.x, al.x)
+
+
+def test_al_sqp_answers_with_the_al_where_its_sqp_phase_fails(stiff_sliding, stiff_al):
+    """Task (5.5) at xi = 1e6: SQP from the AL's iterate does not converge in its 25
+    iterations; the AL then solves the problem from the start, so the answer is the AL's
+    plan bit for bit, and a FallbackWarning says so."""
+    from acmpc_lib.errors import FallbackWarning
+
+    _, problem, guesses = stiff_sliding
+    with pytest.warns(FallbackWarning, match="solved the problem from the start") as record:
+        plan = solve(problem, "al_sqp", guesses["straight_line"])
+    assert [w.message.kind for w in record if issubclass(w.category, FallbackWarning)] \
+        == ["al_sqp"]
+    assert plan.method == "al_sqp" and plan.info["fallback"] == "al"
+    assert plan.info["sqp_iterations"] == 25 and plan.info["converged"]
+    np.testing.assert_array_equal(plan.x, stiff_al.x)
+    np.testing.assert_array_equal(plan.lam, stiff_al.lam)
+    assert (plan.mu, plan.nu) == (stiff_al.mu, stiff_al.nu)
+    assert {e["phase"] for e in plan.log} == {"al", "sqp", "al-from-start"}
