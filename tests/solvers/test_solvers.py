@@ -329,8 +329,9 @@ def test_an_unknown_qp_solver_is_named(disk_plans):
 
 # --------------------------------------------------------------------------- warm starts
 def test_a_solver_started_at_a_kkt_point_stops_at_once(disk_plans):
-    """Given a plan's own trajectory and multipliers, SQP certifies them without a step and
-    the AL (with the plan's penalties) in one outer iteration."""
+    """Given a plan's own trajectory and multipliers, SQP certifies them without a step; the
+    AL (with the plan's penalties) needs one Newton step (its first multiplier update moves
+    lambda by 2 mu g, g ~ 1e-10, which the next inner problem absorbs)."""
     from acmpc_lib.solvers import solve_al, solve_sqp
 
     problem, sqp, al = disk_plans
@@ -339,7 +340,8 @@ def test_a_solver_started_at_a_kkt_point_stops_at_once(disk_plans):
         assert again.iterations == 0
         np.testing.assert_array_equal(again.x, plan.x)
     again = solve_al(problem, al.x, lam0=al.lam, kappa0=al.kappa, mu0=al.mu, nu0=al.nu)
-    assert again.iterations == 1 and again.kkt.scaled_max <= 1e-9
+    assert again.info["inner_steps"] <= 1 and again.iterations <= 2
+    assert again.kkt.scaled_max <= 1e-9
     np.testing.assert_allclose(again.x, al.x, atol=1e-9)
 
 
