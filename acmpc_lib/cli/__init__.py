@@ -26,11 +26,12 @@ import math
 import pkgutil
 import re
 import sys
+import warnings
 from typing import Any
 
 import numpy as np
 
-from acmpc_lib.errors import ACMPCError
+from acmpc_lib.errors import ACMPCError, CompiledStoreWarning, FallbackWarning
 
 
 def to_jsonable(obj: Any, path: str = "") -> Any:
@@ -123,6 +124,21 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+#: the library's own warnings, printed by the CLI as one line each
+LIBRARY_WARNINGS = (FallbackWarning, CompiledStoreWarning)
+
+
+def _warning_printer(command: str, default: Any) -> Any:
+    """A ``warnings.showwarning`` that prints the library's warnings as one line
+    ``acmpc <command>: warning: <message>`` (no source line) and passes others on."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, LIBRARY_WARNINGS):
+            sys.stderr.write(f"acmpc {command}: warning: {_one_line(str(message))}\n")
+        else:
+            default(message, category, filename, lineno, file, line)
+    return show
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code (0 ok, 2 bad input or a library error,
     1 an unexpected internal error, 130 interrupted). Errors are one line on stderr."""
@@ -134,7 +150,9 @@ def main(argv: list[str] | None = None) -> int:
         validate = getattr(args._module, "validate", None)
         if validate is not None:
             validate(args)
-        result = to_jsonable(args._module.run(args))
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_printer(args.command, warnings.showwarning)
+            result = to_jsonable(args._module.run(args))
     except ACMPCError as exc:
         sys.stderr.write(f"acmpc {args.command}: error: {_one_line(exc)}\n")
         return 2

@@ -47,3 +47,17 @@ def test_tau_defaults_to_the_robots_task(capsys):
     assert _plan(capsys, "--robot", "ur5")["tau"] == WIPE_TAU
     assert _plan(capsys, "--robot", "ur5", "--tau", "0.01")["tau"] == 0.01
     assert _plan(capsys)["tau"] == 0.01
+
+
+@pytest.mark.parametrize("method", ["al_sqp", "auto"])
+def test_a_library_fallback_is_one_warning_line(capsys, method):
+    """xi = 1e-9 at T = 200: the SQP phase of al_sqp cycles on a degenerate contact row and
+    the AL answers from the start. The CLI says so in one line (no source line, no
+    traceback) and still prints the plan, which is the AL's."""
+    assert main(["plan", "--json", "--xi", "1e-9", "--T", "200", "--method", method]) == 0
+    captured = capsys.readouterr()
+    out, err = json.loads(captured.out), captured.err
+    assert err.count("\n") == 1 and err.startswith("acmpc plan: warning: SQP from the")
+    assert "the augmented Lagrangian solved the problem from the start" in err
+    al = _plan(capsys, "--xi", "1e-9", "--T", "200", "--method", "al")
+    assert out["x"] == al["x"]
