@@ -149,10 +149,12 @@ def _ours(name: str, problem, x_init: np.ndarray, repeats: int) -> PeerResult:
     except ACMPCError as exc:
         return PeerResult(name, True, status="failed", note=str(exc))
     plan = timing.result
+    note = "problem built once; solve() timed (its QP/Newton set-up included)"
+    if plan.info.get("fallback"):
+        note += f"; its SQP phase did not converge, the {plan.info['fallback'].upper()} answered"
     return PeerResult(name, True, plan.x, problem.cost(plan.x),
                       problem.constraint_violation(plan.x), timing.median_s, timing.samples_s,
-                      plan.iterations, f"kkt {plan.kkt.max:.1e}",
-                      note="problem built once; solve() timed (its QP/Newton set-up included)")
+                      plan.iterations, f"kkt {plan.kkt.max:.1e}", note=note)
 
 
 def _task(xi: float, T: int, guess: str, config: TaskConfig | None = None):
@@ -293,6 +295,9 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
                     out["kkt_scaled"][name].append(None)
                 continue
             res = results[name]
+            if name in OURS and res.info.get("fallback"):
+                out["notes"][f"{name}@T={T}"] = (f"its SQP phase did not converge, the "
+                                                  f"{res.info['fallback'].upper()} answered")
             if name in OURS:
                 out["iterations"][name].append(int(res.iterations))
                 out["costs"][name].append(float(res.cost))
