@@ -128,15 +128,16 @@ def _one_line(text: str) -> str:
 LIBRARY_WARNINGS = (FallbackWarning, CompiledStoreWarning)
 
 
-def _warning_printer(command: str, default: Any) -> Any:
-    """A ``warnings.showwarning`` that prints the library's warnings as one line
-    ``acmpc <command>: warning: <message>`` (no source line) and passes others on."""
-    def show(message, category, filename, lineno, file=None, line=None):
+def _warning_formatter(command: str, default: Any) -> Any:
+    """A ``warnings.formatwarning`` that writes the library's warnings as one line
+    ``acmpc <command>: warning: <message>`` (no source line) and leaves others as they are.
+    (Replacing the format, not ``showwarning``, keeps ``catch_warnings(record=True)`` of a
+    caller recording them.)"""
+    def fmt(message, category, filename, lineno, line=None):
         if issubclass(category, LIBRARY_WARNINGS):
-            sys.stderr.write(f"acmpc {command}: warning: {_one_line(str(message))}\n")
-        else:
-            default(message, category, filename, lineno, file, line)
-    return show
+            return f"acmpc {command}: warning: {_one_line(str(message))}\n"
+        return default(message, category, filename, lineno, line)
+    return fmt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -150,9 +151,12 @@ def main(argv: list[str] | None = None) -> int:
         validate = getattr(args._module, "validate", None)
         if validate is not None:
             validate(args)
-        with warnings.catch_warnings():
-            warnings.showwarning = _warning_printer(args.command, warnings.showwarning)
+        default_format = warnings.formatwarning
+        warnings.formatwarning = _warning_formatter(args.command, default_format)
+        try:
             result = to_jsonable(args._module.run(args))
+        finally:
+            warnings.formatwarning = default_format
     except ACMPCError as exc:
         sys.stderr.write(f"acmpc {args.command}: error: {_one_line(exc)}\n")
         return 2

@@ -50,14 +50,21 @@ def test_tau_defaults_to_the_robots_task(capsys):
 
 
 @pytest.mark.parametrize("method", ["al_sqp", "auto"])
-def test_a_library_fallback_is_one_warning_line(capsys, method):
+def test_a_library_fallback_is_one_warning_line(method):
     """xi = 1e-9 at T = 200: the SQP phase of al_sqp cycles on a degenerate contact row and
-    the AL answers from the start. The CLI says so in one line (no source line, no
-    traceback) and still prints the plan, which is the AL's."""
-    assert main(["plan", "--json", "--xi", "1e-9", "--T", "200", "--method", method]) == 0
-    captured = capsys.readouterr()
-    out, err = json.loads(captured.out), captured.err
-    assert err.count("\n") == 1 and err.startswith("acmpc plan: warning: SQP from the")
-    assert "the augmented Lagrangian solved the problem from the start" in err
-    al = _plan(capsys, "--xi", "1e-9", "--T", "200", "--method", "al")
-    assert out["x"] == al["x"]
+    the AL answers from the start. The CLI (a real process: pytest records warnings itself)
+    says so in one line, no source line, no traceback, and still prints the plan: the AL's."""
+    import subprocess
+    import sys
+
+    def plan(m: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "acmpc_lib", "plan", "--json", "--xi", "1e-9",
+                               "--T", "200", "--method", m], capture_output=True, text=True,
+                              timeout=120, check=False)
+
+    got, al = plan(method), plan("al")
+    assert got.returncode == 0 == al.returncode
+    assert got.stderr.count("\n") == 1 and got.stderr.startswith("acmpc plan: warning: SQP")
+    assert "the augmented Lagrangian solved the problem from the start" in got.stderr
+    assert al.stderr == ""
+    assert json.loads(got.stdout)["x"] == json.loads(al.stdout)["x"]
