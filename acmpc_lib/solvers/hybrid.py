@@ -38,7 +38,7 @@ AUTO_SQP_MAX_VARS = 100
 
 
 def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float = 1e-9,
-                 al_outer: int = 2, max_iter: int = 25, strict: bool = True,
+                 al_outer: int = 2, max_iter: int = 25, stall: int = 5, strict: bool = True,
                  verbose: bool = False, **sqp_opts: Any) -> Plan:
     """``al_outer`` outer iterations of the augmented Lagrangian, then SQP (module doc).
 
@@ -47,8 +47,9 @@ def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: flo
     problem, x0, tol, strict, verbose: as for :func:`~acmpc_lib.solvers.sqp.solve_sqp`
         (``x0 (T, n)``; ``tol`` bounds every scaled KKT residual of the final answer).
     al_outer: outer iterations of the augmented Lagrangian before SQP takes over (>= 1).
-    max_iter: iterations the SQP phase may take. Started near the answer it needs a few;
-        when it does not converge in ``max_iter`` or a QP fails (a badly scaled problem,
+    max_iter, stall: iterations the SQP phase may take, and how many it may go without
+        halving its scaled KKT residual. Started near the answer it needs a few; when it
+        does not converge in ``max_iter``, stalls, or a QP fails (a badly scaled problem,
         e.g. task (5.5) at ``xi = 1e6``), :func:`solve_al` solves the problem from ``x0``
         instead, so ``al_sqp`` answers wherever the AL does, with the AL's plan; a
         :class:`~acmpc_lib.errors.FallbackWarning` says so and ``info["fallback"] = "al"``.
@@ -56,7 +57,7 @@ def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: flo
 
     Returns a :class:`Plan` with ``method="al_sqp"``; ``iterations`` counts the iterations
     of the phase that answered (SQP's, or the AL's outer ones), ``info`` holds
-    ``al_outer``, ``al_inner_steps``, ``sqp_iterations``, ``fallback`` (``None`` or
+    ``al_outer``, ``al_inner_steps``, ``sqp_iterations``, ``sqp_stalled``, ``fallback`` (``None`` or
     ``"al"``) and the answering solver's own entries; ``log`` is the phases' logs in order
     (each entry tagged ``"phase"``: ``"al"``, ``"sqp"``, ``"al-from-start"``). When the
     augmented Lagrangian converges within ``al_outer`` iterations its plan is returned
@@ -68,24 +69,26 @@ def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: flo
                   verbose=verbose)
     log = [{**e, "phase": "al"} for e in al.log]
     info: dict[str, Any] = {"al_outer": al.iterations, "al_inner_steps": al.info["inner_steps"],
-                            "sqp_iterations": 0, "fallback": None}
+                            "sqp_iterations": 0, "sqp_stalled": False, "fallback": None}
     if al.info["converged"]:
         return replace(al, method="al_sqp", iterations=0, log=log,
                        solve_time_s=time.perf_counter() - start, info={**al.info, **info})
     try:
         sqp = solve_sqp(problem, al.x, tol=tol, lam0=al.lam, kappa0=al.kappa,
-                        max_iter=max_iter, strict=False, verbose=verbose, **sqp_opts)
+                        max_iter=max_iter, stall=stall, strict=False, verbose=verbose,
+                        **sqp_opts)
     except (SolverError, InfeasibleProblemError) as exc:  # a QP failed on both solvers
         why = f"stopped ({exc})"
     else:
         log += [{**e, "phase": "sqp"} for e in sqp.log]
-        info["sqp_iterations"] = sqp.iterations
+        info["sqp_iterations"], info["sqp_stalled"] = sqp.iterations, sqp.info["stalled"]
         if sqp.info["converged"]:
             return replace(sqp, method="al_sqp", log=log, mu=None, nu=None,
                            solve_time_s=time.perf_counter() - start,
                            info={**sqp.info, **info})
-        why = (f"did not reach tol={tol:g} in {sqp.iterations} iterations (scaled KKT "
-               f"residual {sqp.kkt.scaled_max:.1e})")
+        how = (f"stalled after {sqp.iterations} iterations" if sqp.info["stalled"]
+               else f"did not reach tol={tol:g} in {sqp.iterations} iterations")
+        why = f"{how} (scaled KKT residual {sqp.kkt.scaled_max:.1e})"
     warnings.warn(FallbackWarning(
         f"SQP from the augmented Lagrangian's iterate {why}; the augmented Lagrangian "
         "solved the problem from the start instead (plan.info['fallback'] = 'al').",

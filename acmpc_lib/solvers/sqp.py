@@ -554,8 +554,8 @@ def _clipped(problem: KOMOProblem, ev: BandedEvaluation, weights) -> np.ndarray:
 def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float = 1e-9,
               max_iter: int = 100, delta: float = 1e-8, hessian: str = "auto",
               qp_solver: str = "piqp", lam0: np.ndarray | None = None,
-              kappa0: np.ndarray | None = None, strict: bool = True,
-              verbose: bool = False) -> Plan:
+              kappa0: np.ndarray | None = None, stall: int | None = None,
+              strict: bool = True, verbose: bool = False) -> Plan:
     """Solve ``problem`` by SQP (see the module docstring) and return a :class:`Plan`.
 
     Parameters
@@ -574,6 +574,9 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
         with a :class:`~acmpc_lib.errors.FallbackWarning`).
     lam0, kappa0: initial multipliers, ``(num_ineq,)`` (``>= 0``) and ``(num_eq,)``,
         stacked like ``g`` and ``h`` (a warm start, e.g. from :func:`solve_al`); default 0.
+    stall: stop early (not converged, ``info["stalled"] = True``) when the scaled KKT
+        residual has not halved over the last ``stall`` iterations; ``None`` (default)
+        runs to ``max_iter``. (A warm-started SQP converges fast or not at all.)
     strict: raise :class:`SolverError` when ``tol`` is not reached in ``max_iter``; with
         ``False`` return the last iterate with ``info["converged"] = False``.
     verbose: print one line per iteration.
@@ -600,7 +603,7 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
     sigma = 1.0
     ev = problem.evaluate_banded(x)
     log: list[dict] = []
-    converged = False
+    converged = stalled = False
     it = 0
     for it in range(max_iter + 1):
         kkt = kkt_residuals(problem, x, lam, kappa, ev)
@@ -613,6 +616,10 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
             converged = True
             break
         if it == max_iter:
+            break
+        if stall is not None and it >= stall and \
+                kkt.scaled_max > 0.5 * log[it - stall]["scaled_max"]:
+            stalled = True
             break
         H, q, model, active, pd = _hessian_model(problem, ev, use_curvature, lam, kappa,
                                                  delta, hessian)
@@ -662,10 +669,12 @@ def solve_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: float 
     if not converged:  # the loop's last residuals belong to (x, lam, kappa) when converged
         kkt = kkt_residuals(problem, x, lam, kappa, ev)
     if not converged and strict:
-        raise SolverError(f"SQP did not reach tol={tol:g} in {max_iter} iterations "
-                          f"(KKT residuals {kkt.as_dict()})." + scaling_note(problem),
-                          hint="raise max_iter, loosen tol, or try method='al'.")
+        how = (f"stalled after {it} iterations (no halving of the scaled KKT residual in "
+               f"{stall})" if stalled else f"did not reach tol={tol:g} in {it} iterations")
+        raise SolverError(f"SQP {how} (KKT residuals {kkt.as_dict()})." + scaling_note(problem),
+                          hint="raise max_iter or stall, loosen tol, or try method='al'.")
     return Plan(problem=problem, x=x, lam=lam, kappa=kappa, cost=ev.cost, kkt=kkt,
                 method="sqp", iterations=it, log=log, solve_time_s=time.perf_counter() - start,
-                info={"converged": converged, "sigma": sigma, "qp_solver": qp_solver,
+                info={"converged": converged, "stalled": stalled, "sigma": sigma,
+                      "qp_solver": qp_solver,
                       "qp_fallbacks": qp.fallbacks})

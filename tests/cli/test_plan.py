@@ -53,7 +53,8 @@ def test_tau_defaults_to_the_robots_task(capsys):
 def test_a_library_fallback_is_one_warning_line(method):
     """xi = 1e-9 at T = 200: the SQP phase of al_sqp cycles on a degenerate contact row and
     the AL answers from the start. The CLI (a real process: pytest records warnings itself)
-    says so in one line, no source line, no traceback, and still prints the plan: the AL's."""
+    says so in one line per fallback, no source line, no traceback, and still prints the
+    plan: the AL's."""
     import subprocess
     import sys
 
@@ -64,7 +65,10 @@ def test_a_library_fallback_is_one_warning_line(method):
 
     got, al = plan(method), plan("al")
     assert got.returncode == 0 == al.returncode
-    assert got.stderr.count("\n") == 1 and got.stderr.startswith("acmpc plan: warning: SQP")
-    assert "the augmented Lagrangian solved the problem from the start" in got.stderr
+    lines = got.stderr.splitlines()  # one per start of the multistart that fell back
+    assert lines and all(line.startswith("acmpc plan: warning: SQP from the augmented "
+                                         "Lagrangian's iterate") for line in lines)
+    assert all("the augmented Lagrangian solved the problem from the start" in line
+               for line in lines)
     assert al.stderr == ""
     assert json.loads(got.stdout)["x"] == json.loads(al.stdout)["x"]

@@ -424,9 +424,9 @@ def test_al_sqp_returns_the_al_plan_when_the_al_converges_first():
 
 
 def test_al_sqp_answers_with_the_al_where_its_sqp_phase_fails(stiff_sliding, stiff_al):
-    """Task (5.5) at xi = 1e6: SQP from the AL's iterate does not converge in its 25
-    iterations; the AL then solves the problem from the start, so the answer is the AL's
-    plan bit for bit, and a FallbackWarning says so."""
+    """Task (5.5) at xi = 1e6: SQP from the AL's iterate stalls (its scaled KKT residual
+    does not halve in 5 iterations); the AL then solves the problem from the start, so the
+    answer is the AL's plan bit for bit, and a FallbackWarning says so."""
     from acmpc_lib.errors import FallbackWarning
 
     _, problem, guesses = stiff_sliding
@@ -435,7 +435,11 @@ def test_al_sqp_answers_with_the_al_where_its_sqp_phase_fails(stiff_sliding, sti
     assert [w.message.kind for w in record if issubclass(w.category, FallbackWarning)] \
         == ["al_sqp"]
     assert plan.method == "al_sqp" and plan.info["fallback"] == "al"
-    assert plan.info["sqp_iterations"] == 25 and plan.info["converged"]
+    assert plan.info["sqp_stalled"] and plan.info["converged"]
+    sqp_phase = [e for e in plan.log if e["phase"] == "sqp"]
+    assert len(sqp_phase) == plan.info["sqp_iterations"] + 1 < 25
+    last, before = sqp_phase[-1]["scaled_max"], sqp_phase[-6]["scaled_max"]
+    assert last > 0.5 * before > 0
     np.testing.assert_array_equal(plan.x, stiff_al.x)
     np.testing.assert_array_equal(plan.lam, stiff_al.lam)
     assert (plan.mu, plan.nu) == (stiff_al.mu, stiff_al.nu)
