@@ -23,7 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from acmpc_lib.errors import FallbackWarning, InfeasibleProblemError, SolverError
+from acmpc_lib.errors import (
+    FallbackWarning,
+    InfeasibleProblemError,
+    ProblemDefinitionError,
+    SolverError,
+)
 from acmpc_lib.komo import KOMOProblem
 from acmpc_lib.solvers.augmented_lagrangian import solve_al
 from acmpc_lib.solvers.plan import Plan
@@ -57,15 +62,20 @@ def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: flo
 
     Returns a :class:`Plan` with ``method="al_sqp"``; ``iterations`` counts the iterations
     of the phase that answered (SQP's, or the AL's outer ones), ``info`` holds
-    ``al_outer``, ``al_inner_steps``, ``sqp_iterations``, ``sqp_stalled``, ``fallback`` (``None`` or
-    ``"al"``) and the answering solver's own entries; ``log`` is the phases' logs in order
-    (each entry tagged ``"phase"``: ``"al"``, ``"sqp"``, ``"al-from-start"``). When the
-    augmented Lagrangian converges within ``al_outer`` iterations its plan is returned
-    (``iterations = 0``). ``mu`` and ``nu`` are those of an AL that converged, else
+    ``al_outer``, ``al_inner_steps``, ``sqp_iterations``, ``sqp_stalled``, ``fallback``
+    (``None`` or ``"al"``) and the answering solver's own entries; ``log`` is the phases'
+    logs in order (each entry tagged ``"phase"``: ``"al"``, ``"sqp"``, ``"al-from-start"``).
+    When the augmented Lagrangian converges within ``al_outer`` iterations its plan is
+    returned (``iterations = 0``). ``mu`` and ``nu`` are those of an AL that converged, else
     ``None`` as for SQP (the AL phase stops before its penalties settle).
     """
+    for name, value in (("al_outer", al_outer), ("max_iter", max_iter), ("stall", stall)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ProblemDefinitionError(f"{name} must be an integer >= 1, got {value!r}.",
+                                         term=name, hint="the defaults are al_outer=2, "
+                                         "max_iter=25, stall=5.")
     start = time.perf_counter()
-    al = solve_al(problem, x0, tol=tol, max_outer=int(al_outer), strict=False,
+    al = solve_al(problem, x0, tol=tol, max_outer=al_outer, strict=False,
                   verbose=verbose)
     log = [{**e, "phase": "al"} for e in al.log]
     info: dict[str, Any] = {"al_outer": al.iterations, "al_inner_steps": al.info["inner_steps"],
@@ -77,8 +87,9 @@ def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: flo
         sqp = solve_sqp(problem, al.x, tol=tol, lam0=al.lam, kappa0=al.kappa,
                         max_iter=max_iter, stall=stall, strict=False, verbose=verbose,
                         **sqp_opts)
-    except (SolverError, InfeasibleProblemError) as exc:  # a QP failed on both solvers
-        why = f"stopped ({exc})"
+    except (SolverError, InfeasibleProblemError) as exc:
+        # a QP failed on both solvers, or a linearisation had no solution
+        status, why = "qp failed", f"stopped ({exc})"
     else:
         log += [{**e, "phase": "sqp"} for e in sqp.log]
         info["sqp_iterations"], info["sqp_stalled"] = sqp.iterations, sqp.info["stalled"]
@@ -86,13 +97,14 @@ def solve_al_sqp(problem: KOMOProblem, x0: np.ndarray | None = None, *, tol: flo
             return replace(sqp, method="al_sqp", log=log, mu=None, nu=None,
                            solve_time_s=time.perf_counter() - start,
                            info={**sqp.info, **info})
+        status = "stalled" if sqp.info["stalled"] else "max_iter"
         how = (f"stalled after {sqp.iterations} iterations" if sqp.info["stalled"]
                else f"did not reach tol={tol:g} in {sqp.iterations} iterations")
         why = f"{how} (scaled KKT residual {sqp.kkt.scaled_max:.1e})"
     warnings.warn(FallbackWarning(
         f"SQP from the augmented Lagrangian's iterate {why}; the augmented Lagrangian "
         "solved the problem from the start instead (plan.info['fallback'] = 'al').",
-        kind="al_sqp", status="sqp did not converge"), stacklevel=2)
+        kind="al_sqp", status=status), stacklevel=2)
     rest = solve_al(problem, x0, tol=tol, strict=strict, verbose=verbose)
     log += [{**e, "phase": "al-from-start"} for e in rest.log]
     info["fallback"] = "al"

@@ -432,8 +432,8 @@ def test_al_sqp_answers_with_the_al_where_its_sqp_phase_fails(stiff_sliding, sti
     _, problem, guesses = stiff_sliding
     with pytest.warns(FallbackWarning, match="solved the problem from the start") as record:
         plan = solve(problem, "al_sqp", guesses["straight_line"])
-    assert [w.message.kind for w in record if issubclass(w.category, FallbackWarning)] \
-        == ["al_sqp"]
+    assert [(w.message.kind, w.message.status) for w in record
+            if issubclass(w.category, FallbackWarning)] == [("al_sqp", "stalled")]
     assert plan.method == "al_sqp" and plan.info["fallback"] == "al"
     assert plan.info["sqp_stalled"] and plan.info["converged"]
     sqp_phase = [e for e in plan.log if e["phase"] == "sqp"]
@@ -444,3 +444,14 @@ def test_al_sqp_answers_with_the_al_where_its_sqp_phase_fails(stiff_sliding, sti
     np.testing.assert_array_equal(plan.lam, stiff_al.lam)
     assert (plan.mu, plan.nu) == (stiff_al.mu, stiff_al.nu)
     assert {e["phase"] for e in plan.log} == {"al", "sqp", "al-from-start"}
+
+
+@pytest.mark.parametrize("option,value", [("al_outer", 0), ("max_iter", -1), ("stall", 2.5),
+                                          ("stall", True)])
+def test_al_sqp_rejects_bad_phase_limits(disk_plans, option, value):
+    from acmpc_lib.errors import ProblemDefinitionError
+
+    problem, _, _ = disk_plans
+    with pytest.raises(ProblemDefinitionError, match=option) as exc:
+        solve(problem, "al_sqp", **{option: value})
+    assert exc.value.term == option
