@@ -332,7 +332,9 @@ class _PIQPQP(_BandedQP):
 
     PIQP takes the inequality rows ``G = Jg`` and the equality rows ``A = Jh`` as two
     matrices, so :meth:`a_data` returns the CSC data of ``Jg`` followed by that of ``Jh``.
-    On a band it is 2-3x faster than Clarabel at the same accuracy (``acmpc bench``).
+    On task (5.5)'s QPs it took 0.6 ms against Clarabel's 1.3 ms at T = 50 and 1.5 against
+    5 ms at T = 200 (same process, both at the tolerances above, the same answers to their
+    KKT residuals of 1e-12).
     """
 
     name = "piqp"
@@ -432,8 +434,9 @@ class _Subproblems:
 
     def __init__(self, problem: KOMOProblem, name: str) -> None:
         if name not in QP_SOLVERS:
-            raise SolverError(f"unknown QP solver '{name}' for the SQP subproblems.",
-                              hint=f"use one of {sorted(QP_SOLVERS)}.")
+            raise ProblemDefinitionError(f"unknown QP solver '{name}' for the SQP subproblems.",
+                                         term="qp_solver",
+                                         hint=f"use one of {sorted(QP_SOLVERS)}.")
         self.problem = problem
         self.primary: _BandedQP = QP_SOLVERS[name](problem)
         self.backup: _ClarabelQP | None = None

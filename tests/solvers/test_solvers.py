@@ -320,10 +320,15 @@ def test_a_qp_piqp_leaves_unsolved_goes_to_clarabel_counted_and_warned(disk_plan
     np.testing.assert_array_equal(plan.x, reference.x)
 
 
-def test_an_unknown_qp_solver_is_named(disk_plans):
+@pytest.mark.parametrize("method", ["sqp", "al_sqp"])
+def test_an_unknown_qp_solver_is_named(disk_plans, method):
+    """Bad input, not a solver failure: al_sqp must not fall back to the AL over a typo."""
+    from acmpc_lib.errors import ProblemDefinitionError
+
     problem, _, _ = disk_plans
-    with pytest.raises(SolverError, match="unknown QP solver 'osqp'") as exc:
-        solve(problem, "sqp", qp_solver="osqp")
+    with pytest.raises(ProblemDefinitionError, match="unknown QP solver 'osqp'") as exc:
+        solve(problem, method, qp_solver="osqp")
+    assert exc.value.term == "qp_solver"
     assert "clarabel" in exc.value.hint and "piqp" in exc.value.hint
 
 
