@@ -142,6 +142,12 @@ class OCPComparison:
         }
 
 
+def _fallback_note(plan) -> str:
+    """``""``, or what answered when al_sqp's SQP phase did not converge."""
+    fallback = plan.info.get("fallback")
+    return f"its SQP phase did not converge, the {fallback.upper()} answered" if fallback else ""
+
+
 def _ours(name: str, problem, x_init: np.ndarray, repeats: int) -> PeerResult:
     try:
         timing = measure(lambda: solve(problem, method=name, x0=x_init), repeats=repeats,
@@ -150,8 +156,8 @@ def _ours(name: str, problem, x_init: np.ndarray, repeats: int) -> PeerResult:
         return PeerResult(name, True, status="failed", note=str(exc))
     plan = timing.result
     note = "problem built once; solve() timed (its QP/Newton set-up included)"
-    if plan.info.get("fallback"):
-        note += f"; its SQP phase did not converge, the {plan.info['fallback'].upper()} answered"
+    if _fallback_note(plan):
+        note += "; " + _fallback_note(plan)
     return PeerResult(name, True, plan.x, problem.cost(plan.x),
                       problem.constraint_violation(plan.x), timing.median_s, timing.samples_s,
                       plan.iterations, f"kkt {plan.kkt.max:.1e}", note=note)
@@ -295,9 +301,8 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
                     out["kkt_scaled"][name].append(None)
                 continue
             res = results[name]
-            if name in OURS and res.info.get("fallback"):
-                out["notes"][f"{name}@T={T}"] = (f"its SQP phase did not converge, the "
-                                                  f"{res.info['fallback'].upper()} answered")
+            if name in OURS and _fallback_note(res):
+                out["notes"][f"{name}@T={T}"] = _fallback_note(res)
             if name in OURS:
                 out["iterations"][name].append(int(res.iterations))
                 out["costs"][name].append(float(res.cost))
