@@ -211,8 +211,9 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
 
     Returns the ``"ocp_scaling"`` object of ``acmpc bench --json``::
 
-        {"T": [...], "sqp_s": [...], "al_s": [...], "al_sqp_s": [...], "ipopt_s": [...],
-         "komo_s": [...], "ratio_to_ipopt": {"sqp": [...], "al": [...], "al_sqp": [...]},
+        {"xi": float, "T": [...], "sqp_s": [...], "al_s": [...], "al_sqp_s": [...],
+         "ipopt_s": [...], "komo_s": [...],
+         "ratio_to_ipopt": {"sqp": [...], "al": [...], "al_sqp": [...]},
          "auto": [name per T], "auto_to_ipopt": [...], "best_to_ipopt": [...],
          "cost_gap_to_ipopt": {ours: [(ours - IPOPT's) / IPOPT's cost per T]},
          "iterations": {name: [...]}, "kkt_scaled": {ours: [...]}, "costs": {name: [...]},
@@ -231,7 +232,8 @@ def ocp_scaling(Ts: tuple[int, ...] = SCALING_T, *, xi: float = 0.025,
     if repeats < 1:
         raise ProblemDefinitionError(f"repeats must be >= 1, got {repeats}.", term="repeats")
     names = (*OURS, *PEERS)
-    out: dict[str, Any] = {"T": [int(T) for T in Ts], **{f"{n}_s": [] for n in names},
+    out: dict[str, Any] = {"xi": float(xi), "T": [int(T) for T in Ts],
+                           **{f"{n}_s": [] for n in names},
                            "ratio_to_ipopt": {n: [] for n in OURS},
                            "auto": [], "auto_to_ipopt": [], "best_to_ipopt": [],
                            "cost_gap_to_ipopt": {n: [] for n in OURS},

@@ -1,9 +1,11 @@
 """The augmented Lagrangian's first outer iterations, then SQP from its iterate (``"al_sqp"``).
 
-Plain SQP identifies the active set of task (5.5) slowly on long horizons: the pull towards
-the table makes most contact rows weakly active (``D_c = 0`` is also where the pull cost is
-smallest), and each QP changes the predicted active set by a few rows only (3-8 per iteration
-at T = 200; 25 iterations there against 6 at T = 50, ``acmpc bench``). The augmented
+Plain SQP identifies the active set of task (5.5) slowly on long horizons: pulled towards the
+table, the plan at T = 200 stays within 0.1 mm of it on 153 of its 200 steps, but only 40 of
+those rows carry a multiplier above 1e-6 of the largest (``D_c = 0`` is also where the pull
+cost is smallest), so which rows are active is a near tie, and each QP changes the predicted
+active set by a few rows only (3-8 per iteration; 25 iterations there against 6 at T = 50,
+``acmpc bench``). The augmented
 Lagrangian's penalty Newton steps find the contact in one or two outer iterations but then
 converge only linearly.
 :func:`solve_al_sqp` takes the best of both: ``al_outer`` outer iterations of
